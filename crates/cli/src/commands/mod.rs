@@ -1,0 +1,12 @@
+//! The subcommands, one module each.
+
+pub mod run;
+
+use crate::cli::{Cli, Command};
+
+/// Runs the parsed command.
+pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Run(args) => run::run(&args).map(|_| ()),
+    }
+}

@@ -1,0 +1,236 @@
+//! SPH smoothing kernels (model.md, "Kernel").
+//!
+//! `h` is the smoothing length and both kernels have support `2h` (model.md reads the
+//! paper's "support radius h" as the smoothing length, so that grid cells of edge `2h`
+//! hold every neighbour). Each kernel is a small `Copy` type with its `h`-dependent
+//! constants precomputed, used through the [`Kernel`] trait as a generic parameter so the
+//! pair loops have no dynamic dispatch.
+
+use crate::Real;
+use serde::{Deserialize, Serialize};
+use std::f32::consts::PI;
+
+/// A radially symmetric smoothing kernel with compact support `2h`.
+pub trait Kernel: Copy + Send + Sync + 'static {
+    /// Builds the kernel for smoothing length `h` (m).
+    fn new(h: Real) -> Self;
+    /// The smoothing length `h` (m).
+    fn h(&self) -> Real;
+    /// Support radius, `2h` (m).
+    fn support(&self) -> Real {
+        2.0 * self.h()
+    }
+    /// W(r, h) (1/m^3).
+    fn w(&self, r: Real) -> Real;
+    /// (1/r) dW/dr (1/m^5), finite at r = 0, so that grad_i W_ij = x_ij * grad_over_r(r).
+    fn grad_over_r(&self, r: Real) -> Real;
+    /// The Laplacian of W, d2W/dr2 + (2/r) dW/dr (1/m^5). Used only by the paper's literal
+    /// viscosity form (model.md, "The kernel Laplacian").
+    fn laplacian(&self, r: Real) -> Real;
+}
+
+/// Which kernel a scene uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelKind {
+    /// Monaghan's (1992) cubic spline, the paper's kernel.
+    #[default]
+    CubicSpline,
+    /// Wendland C2, the kernel the paper cites; smoother, no pairing instability.
+    WendlandC2,
+}
+
+impl KernelKind {
+    /// The scene-file spelling of this kernel.
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelKind::CubicSpline => "cubic_spline",
+            KernelKind::WendlandC2 => "wendland_c2",
+        }
+    }
+
+    /// Parses the scene-file spelling.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "cubic_spline" => Some(KernelKind::CubicSpline),
+            "wendland_c2" => Some(KernelKind::WendlandC2),
+            _ => None,
+        }
+    }
+
+    /// W(r, h) for this kernel; a convenience for code off the hot path (meshing, tests).
+    pub fn w(self, r: Real, h: Real) -> Real {
+        match self {
+            KernelKind::CubicSpline => CubicSpline::new(h).w(r),
+            KernelKind::WendlandC2 => WendlandC2::new(h).w(r),
+        }
+    }
+}
+
+/// Monaghan's cubic spline (model.md): sigma = 1/(pi h^3), q = r/h.
+#[derive(Clone, Copy, Debug)]
+pub struct CubicSpline {
+    h: Real,
+    inv_h: Real,
+    sigma: Real,
+    sigma5: Real,
+}
+
+impl Kernel for CubicSpline {
+    fn new(h: Real) -> Self {
+        CubicSpline { h, inv_h: 1.0 / h, sigma: 1.0 / (PI * h * h * h), sigma5: 1.0 / (PI * h.powi(5)) }
+    }
+    #[inline]
+    fn h(&self) -> Real {
+        self.h
+    }
+    #[inline]
+    fn w(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 1.0 {
+            self.sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            self.sigma * 0.25 * t * t * t
+        } else {
+            0.0
+        }
+    }
+    #[inline]
+    fn grad_over_r(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 1.0 {
+            // (1/r) dW/dr = (-3 + 2.25 q) / (pi h^5): no 0/0 at r = 0 (model.md).
+            self.sigma5 * (-3.0 + 2.25 * q)
+        } else if q < 2.0 {
+            let t = 2.0 - q;
+            self.sigma5 * (-0.75 * t * t / q)
+        } else {
+            0.0
+        }
+    }
+    #[inline]
+    fn laplacian(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 1.0 {
+            self.sigma5 * (-9.0 + 9.0 * q)
+        } else if q < 2.0 {
+            self.sigma5 * 3.0 * (2.0 - q) * (q - 1.0) / q
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Wendland C2 in 3D with support 2h (model.md): W = 21/(16 pi h^3) (1 - q/2)^4 (1 + 2q).
+#[derive(Clone, Copy, Debug)]
+pub struct WendlandC2 {
+    h: Real,
+    inv_h: Real,
+    alpha: Real,
+    alpha2: Real,
+}
+
+impl Kernel for WendlandC2 {
+    fn new(h: Real) -> Self {
+        let alpha = 21.0 / (16.0 * PI * h * h * h);
+        WendlandC2 { h, inv_h: 1.0 / h, alpha, alpha2: alpha / (h * h) }
+    }
+    #[inline]
+    fn h(&self) -> Real {
+        self.h
+    }
+    #[inline]
+    fn w(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 2.0 {
+            let t = 1.0 - 0.5 * q;
+            let t2 = t * t;
+            self.alpha * t2 * t2 * (1.0 + 2.0 * q)
+        } else {
+            0.0
+        }
+    }
+    #[inline]
+    fn grad_over_r(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 2.0 {
+            let t = 1.0 - 0.5 * q;
+            self.alpha2 * (-5.0 * t * t * t)
+        } else {
+            0.0
+        }
+    }
+    #[inline]
+    fn laplacian(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        if q < 2.0 {
+            let t = 1.0 - 0.5 * q;
+            self.alpha2 * 15.0 * t * t * (q - 1.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Integrates f(r) 4 pi r^2 dr over [0, 2h] with a fine midpoint rule, in f64.
+    fn radial_integral(f: impl Fn(Real) -> Real, h: Real) -> f64 {
+        let n = 200_000;
+        let dr = 2.0 * h as f64 / n as f64;
+        (0..n)
+            .map(|i| {
+                let r = (i as f64 + 0.5) * dr;
+                f(r as Real) as f64 * 4.0 * std::f64::consts::PI * r * r * dr
+            })
+            .sum()
+    }
+
+    fn check_kernel<K: Kernel>() {
+        for h in [0.01, 0.37, 2.0] {
+            let k = K::new(h);
+            let integral = radial_integral(|r| k.w(r), h);
+            assert!((integral - 1.0).abs() < 1e-5, "integral of W = {integral} at h = {h}");
+            assert_eq!(k.w(2.0 * h), 0.0);
+            assert_eq!(k.w(2.5 * h), 0.0);
+            assert!(k.grad_over_r(0.0).is_finite());
+            // grad_over_r against a central difference of W, and the Laplacian against a
+            // central difference of r^2 dW/dr (lap W = r^-2 d/dr (r^2 dW/dr)).
+            for i in 1..40 {
+                let r = (i as f64 * 0.049 * h as f64) as f64;
+                let e = 1e-4 * h as f64;
+                let w = |r: f64| k.w(r as Real) as f64;
+                let dwdr = (w(r + e) - w(r - e)) / (2.0 * e);
+                let g = k.grad_over_r(r as Real) as f64 * r;
+                let scale = (k.grad_over_r(0.0) as f64 * h as f64).abs();
+                assert!((g - dwdr).abs() < 2e-3 * scale, "dW/dr at r = {r}: {g} vs {dwdr}");
+                let flux = |r: f64| r * r * k.grad_over_r(r as Real) as f64 * r;
+                let lap = (flux(r + e) - flux(r - e)) / (2.0 * e) / (r * r);
+                let got = k.laplacian(r as Real) as f64;
+                let lscale = scale / h as f64;
+                assert!((got - lap).abs() < 5e-3 * lscale, "lap W at r = {r}: {got} vs {lap}");
+            }
+        }
+    }
+
+    #[test]
+    fn cubic_spline_is_normalised_and_consistent() {
+        check_kernel::<CubicSpline>();
+    }
+
+    #[test]
+    fn wendland_c2_is_normalised_and_consistent() {
+        check_kernel::<WendlandC2>();
+    }
+
+    #[test]
+    fn cubic_spline_laplacian_changes_sign_at_h() {
+        // model.md: lap W < 0 inside r = h and > 0 outside, the literal form's weakness.
+        let k = CubicSpline::new(1.0);
+        assert!(k.laplacian(0.9) < 0.0);
+        assert!(k.laplacian(1.1) > 0.0);
+    }
+}
