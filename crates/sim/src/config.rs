@@ -1,0 +1,289 @@
+//! The simulation's parameters, as a scene file's sections hold them. Every field carries
+//! its unit; `validate` names the key and the value that are wrong.
+
+use crate::kernel::KernelKind;
+use serde::{Deserialize, Serialize};
+
+/// `[material]`: the paper's material parameters (model.md, "Symbols and units").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Rest density rho0 (kg/m^3). Not given by the paper.
+    pub rho0: f64,
+    /// Numerical sound speed c (m/s), p = c^2 (rho - rho0). Not given by the paper.
+    pub sound_speed: f64,
+    /// Viscosity coefficient nu (Pa s, dynamic: eq. 4 divides it by rho). Paper: 1.
+    #[serde(default)]
+    pub nu: f64,
+    /// Elastic modulus mu (Pa); elastic stress = mu epsE. Paper: 10 or 100.
+    #[serde(default)]
+    pub mu: f64,
+    /// Plastic flow rate k (1/s). Paper: 1 or 0.2.
+    #[serde(default)]
+    pub k: f64,
+    /// Yield point D on |dev(epsE)| (dimensionless). Not given by the paper.
+    #[serde(default, rename = "D")]
+    pub yield_strain: f64,
+    /// Jump number J of eta (dimensionless). Paper: 10.
+    #[serde(default = "default_j", rename = "J")]
+    pub jump_number: f64,
+    /// Power-law index n of eta (dimensionless, > 0). Paper: 0.5.
+    #[serde(default = "default_n", rename = "n")]
+    pub power_index: f64,
+    /// Viscosity scale eta1 of the dimensional eta (Pa s). 1 reproduces the paper.
+    #[serde(default = "one")]
+    pub eta1: f64,
+    /// Rate scale rate1 of the dimensional eta (1/s). 1 reproduces the paper.
+    #[serde(default = "one")]
+    pub rate1: f64,
+    /// How the viscous term is discretised.
+    #[serde(default)]
+    pub viscosity_form: ViscosityForm,
+}
+
+fn default_j() -> f64 {
+    10.0
+}
+fn default_n() -> f64 {
+    0.5
+}
+fn one() -> f64 {
+    1.0
+}
+
+/// The discretisation of eq. 14's viscous term (model.md, "The kernel Laplacian").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscosityForm {
+    /// Morris, Fox & Zhu (1997): always dissipative. The default.
+    #[default]
+    Morris,
+    /// The paper's literal `nu sum m_j (u_j - u_i)/(rho_i rho_j) lap W_ij`; injects energy
+    /// for pairs closer than h with the cubic spline. For reproduction only.
+    Laplacian,
+}
+
+/// `[particles]`: the discretisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Discretisation {
+    /// Lattice spacing dx of the initial particles (m) at resolution 1.
+    pub spacing: f64,
+    /// Smoothing length over spacing, h / dx (the support is 2h).
+    #[serde(default = "default_h_ratio")]
+    pub smoothing_ratio: f64,
+    /// Kernel: `cubic_spline` (paper) or `wendland_c2`.
+    #[serde(default)]
+    pub kernel: KernelKind,
+    /// Particle-count multiplier: the spacing used is `spacing / resolution^(1/3)`, so 10,
+    /// 100, 400 give about that many times the particles.
+    #[serde(default = "one")]
+    pub resolution: f64,
+}
+
+fn default_h_ratio() -> f64 {
+    1.3
+}
+
+impl Discretisation {
+    /// The spacing actually used, after the resolution knob (m).
+    pub fn effective_spacing(&self) -> f64 {
+        self.spacing / self.resolution.cbrt()
+    }
+    /// The smoothing length h (m).
+    pub fn h(&self) -> f64 {
+        self.smoothing_ratio * self.effective_spacing()
+    }
+}
+
+/// `[domain]`: where particles may be, gravity, the floor and walls.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// Lower corner (m). A particle leaving the domain stops the run with an error.
+    pub min: [f64; 3],
+    /// Upper corner (m).
+    pub max: [f64; 3],
+    /// Gravity (m/s^2).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// The floor, the plane y = 0, that no particle crosses.
+    #[serde(default = "yes")]
+    pub floor: bool,
+    /// Coulomb friction coefficient of the floor and walls (dimensionless, >= 0; 0 = slip).
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    /// Axis-aligned walls on the domain's faces (x and z, and the top), same friction.
+    #[serde(default)]
+    pub walls: bool,
+}
+
+fn default_gravity() -> [f64; 3] {
+    [0.0, -9.81, 0.0]
+}
+fn yes() -> bool {
+    true
+}
+fn default_friction() -> f64 {
+    0.5
+}
+
+/// `[time]`: time span, frames and the time step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSettings {
+    /// End time (s).
+    pub end: f64,
+    /// Frames per second of output (1/s); frame 0 is the initial state.
+    #[serde(default = "default_fps")]
+    pub fps: f64,
+    /// Courant factor of the CFL limit, dt <= cfl h / (c_eff + |u|max) (model.md: 0.25).
+    #[serde(default = "default_cfl")]
+    pub cfl: f64,
+    /// Optional upper bound on the adaptive time step (s).
+    #[serde(default)]
+    pub dt_max: Option<f64>,
+    /// Optional fixed time step (s), used instead of the adaptive one.
+    #[serde(default)]
+    pub dt: Option<f64>,
+    /// What a fixed `dt` above the stability limit does: `error` (stop before the run,
+    /// naming the limit) or `adapt` (take the adaptive step instead).
+    #[serde(default)]
+    pub on_unstable_dt: UnstableDt,
+}
+
+fn default_fps() -> f64 {
+    30.0
+}
+fn default_cfl() -> f64 {
+    0.25
+}
+
+/// See [`TimeSettings::on_unstable_dt`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UnstableDt {
+    #[default]
+    Error,
+    Adapt,
+}
+
+/// Everything the solver needs besides the initial particles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimConfig {
+    pub material: Material,
+    pub particles: Discretisation,
+    pub domain: Domain,
+    pub time: TimeSettings,
+}
+
+/// A parameter that is out of range: the scene key, its value, and why.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {reason}")]
+pub struct ConfigError {
+    pub key: String,
+    pub value: String,
+    pub reason: String,
+}
+
+impl ConfigError {
+    pub fn new(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
+        ConfigError {
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(key, v, "must be positive and finite"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::new(
+            key,
+            v,
+            "must be zero or positive, and finite",
+        ))
+    }
+}
+
+fn finite3(key: &str, v: [f64; 3]) -> Result<(), ConfigError> {
+    if v.iter().all(|c| c.is_finite()) {
+        Ok(())
+    } else {
+        Err(ConfigError::new(key, format!("{v:?}"), "must be finite"))
+    }
+}
+
+impl SimConfig {
+    /// Checks every parameter; the error names the first bad key and its value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let m = &self.material;
+        positive("material.rho0", m.rho0)?;
+        positive("material.sound_speed", m.sound_speed)?;
+        non_negative("material.nu", m.nu)?;
+        non_negative("material.mu", m.mu)?;
+        non_negative("material.k", m.k)?;
+        non_negative("material.D", m.yield_strain)?;
+        non_negative("material.J", m.jump_number)?;
+        positive("material.n", m.power_index)?;
+        positive("material.eta1", m.eta1)?;
+        positive("material.rate1", m.rate1)?;
+        let p = &self.particles;
+        positive("particles.spacing", p.spacing)?;
+        positive("particles.smoothing_ratio", p.smoothing_ratio)?;
+        positive("particles.resolution", p.resolution)?;
+        let d = &self.domain;
+        finite3("domain.min", d.min)?;
+        finite3("domain.max", d.max)?;
+        finite3("domain.gravity", d.gravity)?;
+        non_negative("domain.friction", d.friction)?;
+        for a in 0..3 {
+            if d.max[a] <= d.min[a] {
+                return Err(ConfigError::new(
+                    "domain.max",
+                    format!("{:?}", d.max),
+                    "must exceed domain.min on every axis",
+                ));
+            }
+        }
+        if d.floor && !(d.min[1] <= 0.0 && d.max[1] > 0.0) {
+            return Err(ConfigError::new(
+                "domain.min",
+                format!("{:?}", d.min),
+                "with a floor, the domain must contain y = 0",
+            ));
+        }
+        let t = &self.time;
+        positive("time.end", t.end)?;
+        positive("time.fps", t.fps)?;
+        positive("time.cfl", t.cfl)?;
+        if t.cfl > 1.0 {
+            return Err(ConfigError::new(
+                "time.cfl",
+                t.cfl,
+                "must be at most 1 (0.25 is the stable default)",
+            ));
+        }
+        if let Some(v) = t.dt_max {
+            positive("time.dt_max", v)?;
+        }
+        if let Some(v) = t.dt {
+            positive("time.dt", v)?;
+        }
+        Ok(())
+    }
+}

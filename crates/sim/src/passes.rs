@@ -1,0 +1,212 @@
+//! The two neighbour passes of each evaluation, and the per-particle constitutive update
+//! between them.
+//!
+//! 1. [`rates`]: d rho/dt (eq. 3, with model.md's factor-rho fix) and, when elastic, the
+//!    strain rate sym(grad u) (eqs. 8-9).
+//! 2. [`update_fluid`] / [`update_elastic`]: continuity density, EOS, elastic strain
+//!    (eqs. 7, 12 with model.md's k), plastic rate (eq. 11), viscoplastic stress (eq. 13),
+//!    folded into one stress tensor per particle.
+//! 3. [`momentum`]: eq. 14's four sums (pressure, viscosity, elastic, viscoplastic) in one
+//!    pass: pressure, elastic and viscoplastic stresses share the symmetric form
+//!    `sum_j m_j (S_i/rho_i^2 + S_j/rho_j^2) . grad_i W_ij`, so they are one tensor sum.
+//!
+//! Sums are gathered per particle in a fixed neighbour order, so results do not depend
+//! on the number of threads. Which terms run is chosen by const generics, so a term a
+//! scene does not need costs nothing in the pair loop.
+
+use crate::kernel::Kernel;
+use crate::neighbors::Grid;
+use crate::particles::Particles;
+use crate::rheology::{plastic_rate, viscoplastic_stress};
+use crate::tensor::Sym3;
+use crate::Real;
+use glam::{Mat3, Vec3A};
+use rayon::prelude::*;
+
+/// Material constants in the hot path's precision.
+#[derive(Clone, Copy, Debug)]
+pub struct Coefficients {
+    pub rho0: Real,
+    pub c2: Real,
+    pub nu: Real,
+    pub mu: Real,
+    pub k: Real,
+    pub yield_strain: Real,
+    pub j: Real,
+    pub n: Real,
+    pub eta1: Real,
+    pub rate1: Real,
+    pub gravity: Vec3A,
+}
+
+/// Minimum work per rayon task: keeps scheduling overhead small for small scenes.
+const MIN_LEN: usize = 256;
+
+/// Pass 1: d rho/dt and (if `ELASTIC`) sym(grad u), into `p.drho` and `p.strain_rate`.
+pub fn rates<K: Kernel, const ELASTIC: bool>(p: &mut Particles, grid: &Grid, kernel: K) {
+    let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
+    let support2 = kernel.support() * kernel.support();
+    let body = |i: usize| -> (Real, Sym3) {
+        let (xi, ui) = (x[i], u[i]);
+        let mut drho = 0.0;
+        let mut grad_u = Mat3::ZERO;
+        grid.for_each_neighbor_range(xi, |range| {
+            for j in range {
+                let d = xi - x[j];
+                let r2 = d.length_squared();
+                if r2 >= support2 {
+                    continue;
+                }
+                let g = d * kernel.grad_over_r(r2.sqrt());
+                let du = ui - u[j];
+                // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
+                drho += mass[j] * du.dot(g);
+                if ELASTIC {
+                    // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
+                    let w = -mass[j] * du;
+                    grad_u += Mat3::from_cols((w * g.x).into(), (w * g.y).into(), (w * g.z).into());
+                }
+            }
+        });
+        let rate = if ELASTIC {
+            Sym3::sym_part(&grad_u) * (1.0 / rho[i])
+        } else {
+            Sym3::ZERO
+        };
+        (drho, rate)
+    };
+    if ELASTIC {
+        p.drho
+            .par_iter_mut()
+            .zip(p.strain_rate.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, (drho, rate))| (*drho, *rate) = body(i));
+    } else {
+        p.drho
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, drho)| *drho = body(i).0);
+    }
+}
+
+/// Update without elasticity: rho += dt d rho/dt, p = c^2 (rho - rho0), store p / rho^2.
+pub fn update_fluid(p: &mut Particles, c: &Coefficients, dt: Real) {
+    p.rho
+        .par_iter_mut()
+        .zip(p.drho.par_iter())
+        .zip(p.p_over_rho2.par_iter_mut())
+        .with_min_len(MIN_LEN)
+        .for_each(|((rho, &drho), out)| {
+            *rho += dt * drho;
+            *out = c.c2 * (*rho - c.rho0) / (*rho * *rho);
+        });
+}
+
+/// Update with elasticity (and, if `PLASTIC`, plasticity). With the plastic rate R_n of
+/// the current strain: epsE_{n+1} = epsE_n + dt (sym(grad u) - R_n) (eqs. 7, 12); then
+/// R_{n+1} from epsE_{n+1} (eq. 11), the viscoplastic stress eta(T) R_{n+1} (eq. 13), and
+/// the stress tensor S = (-p I + mu epsE + epsP) / rho^2 for the momentum pass. With no
+/// flow this makes |dev epsE| - D decay exactly as (1 - k dt)^n (model.md).
+pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, dt: Real) {
+    let state = p
+        .rho
+        .par_iter_mut()
+        .zip(p.drho.par_iter())
+        .zip(p.eps_e.par_iter_mut());
+    let out = p
+        .strain_rate
+        .par_iter()
+        .zip(p.stress_over_rho2.par_iter_mut());
+    let finish = |rho: &mut Real,
+                  drho: Real,
+                  eps: &mut Sym3,
+                  rate: Sym3,
+                  prate: Option<&mut Sym3>,
+                  s: &mut Sym3| {
+        *rho += dt * drho;
+        let pressure = c.c2 * (*rho - c.rho0);
+        let visco = match prate {
+            Some(r) => {
+                *eps += (rate - *r) * dt;
+                *r = plastic_rate(eps, c.k, c.yield_strain);
+                viscoplastic_stress(r, c.j, c.n, c.eta1, c.rate1)
+            }
+            None => {
+                *eps += rate * dt;
+                Sym3::ZERO
+            }
+        };
+        *s = (*eps * c.mu + visco + Sym3::diagonal(-pressure)) * (1.0 / (*rho * *rho));
+    };
+    if PLASTIC {
+        state
+            .zip(out)
+            .zip(p.plastic_rate.par_iter_mut())
+            .with_min_len(MIN_LEN)
+            .for_each(|((((rho, &drho), eps), (&rate, s)), r)| {
+                finish(rho, drho, eps, rate, Some(r), s)
+            });
+    } else {
+        state
+            .zip(out)
+            .with_min_len(MIN_LEN)
+            .for_each(|(((rho, &drho), eps), (&rate, s))| finish(rho, drho, eps, rate, None, s));
+    }
+}
+
+/// Viscosity discretisations, as const-generic codes.
+pub const VISC_NONE: u8 = 0;
+pub const VISC_MORRIS: u8 = 1;
+pub const VISC_LAPLACIAN: u8 = 2;
+
+/// Pass 2, eq. 14: du/dt into `p.a`. `ELASTIC` selects the tensor stress sum (pressure,
+/// elastic and viscoplastic together) over the scalar pressure sum; `VISC` the viscous form.
+pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
+    p: &mut Particles,
+    grid: &Grid,
+    kernel: K,
+    c: &Coefficients,
+) {
+    let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
+    let (pr, st) = (&p.p_over_rho2, &p.stress_over_rho2);
+    let support2 = kernel.support() * kernel.support();
+    let eps_h2 = 0.01 * kernel.h() * kernel.h();
+    p.a.par_iter_mut()
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .for_each(|(i, a)| {
+            let (xi, ui, rhoi) = (x[i], u[i], rho[i]);
+            let mut acc = Vec3A::ZERO;
+            let mut visc = Vec3A::ZERO;
+            grid.for_each_neighbor_range(xi, |range| {
+                for j in range {
+                    let d = xi - x[j];
+                    let r2 = d.length_squared();
+                    if r2 >= support2 {
+                        continue;
+                    }
+                    let r = r2.sqrt();
+                    let g = d * kernel.grad_over_r(r);
+                    let mj = mass[j];
+                    if ELASTIC {
+                        acc += (st[i] + st[j]).dot(g) * mj;
+                    } else {
+                        acc -= g * (mj * (pr[i] + pr[j]));
+                    }
+                    match VISC {
+                        // Morris et al. 1997 (model.md): always dissipative.
+                        VISC_MORRIS => {
+                            let f = 2.0 * mj * d.dot(g) / (rho[j] * (r2 + eps_h2));
+                            visc += (ui - u[j]) * f;
+                        }
+                        // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
+                        VISC_LAPLACIAN => visc += (u[j] - ui) * (mj * kernel.laplacian(r) / rho[j]),
+                        _ => {}
+                    }
+                }
+            });
+            *a = acc + visc * (c.nu / rhoi) + c.gravity;
+        });
+}

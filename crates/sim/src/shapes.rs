@@ -1,0 +1,302 @@
+//! Initial particle sets: cubic lattices of spacing `dx` clipped to a body's inside.
+//!
+//! Lattices are aligned so that a body's lowest layer sits `dx/2` above its lowest point
+//! (a body standing on the floor touches it with a half-spacing gap, as a particle's
+//! volume would). Meshes use an exact inside test: a ray along +x from each lattice row
+//! is intersected with every triangle once, and the signed crossings give the winding
+//! number of each point in the row (non-zero = inside).
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// `[[body]]`: one body of material, sampled on a lattice.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Body {
+    /// A ball: `center` (m), `radius` (m).
+    Sphere {
+        center: [f64; 3],
+        radius: f64,
+        /// Initial velocity (m/s).
+        #[serde(default)]
+        velocity: [f64; 3],
+    },
+    /// An axis-aligned box between `min` and `max` (m).
+    Box {
+        min: [f64; 3],
+        max: [f64; 3],
+        #[serde(default)]
+        velocity: [f64; 3],
+    },
+    /// A vertical cylinder: base centre `base` (m), `radius` (m), `height` (m).
+    Cylinder {
+        base: [f64; 3],
+        radius: f64,
+        height: f64,
+        #[serde(default)]
+        velocity: [f64; 3],
+    },
+    /// A closed triangle mesh (PLY) at `path` (relative to the scene file), scaled by
+    /// `scale` about the origin, then moved by `translate` (m).
+    Mesh {
+        path: String,
+        #[serde(default = "unit")]
+        scale: f64,
+        #[serde(default)]
+        translate: [f64; 3],
+        #[serde(default)]
+        velocity: [f64; 3],
+    },
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+impl Body {
+    /// Initial velocity of the body's particles (m/s).
+    pub fn velocity(&self) -> [f64; 3] {
+        match self {
+            Body::Sphere { velocity, .. }
+            | Body::Box { velocity, .. }
+            | Body::Cylinder { velocity, .. }
+            | Body::Mesh { velocity, .. } => *velocity,
+        }
+    }
+
+    /// The body's volume (m^3), for estimating particle counts before sampling. For a
+    /// mesh, pass its (unscaled) enclosed volume.
+    pub fn volume(&self, mesh_volume: Option<f64>) -> f64 {
+        match self {
+            Body::Sphere { radius, .. } => 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3),
+            Body::Box { min, max, .. } => (0..3).map(|a| (max[a] - min[a]).max(0.0)).product(),
+            Body::Cylinder { radius, height, .. } => {
+                std::f64::consts::PI * radius * radius * height
+            }
+            Body::Mesh { scale, .. } => mesh_volume.unwrap_or(0.0) * scale.powi(3),
+        }
+    }
+}
+
+/// A closed, outward-oriented triangle mesh (the body's surface), in f64.
+#[derive(Clone, Debug, Default)]
+pub struct Surface {
+    pub vertices: Vec<DVec3>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Surface {
+    /// Enclosed volume by the divergence theorem (positive for outward winding).
+    pub fn volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.vertices[i as usize]);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
+    }
+
+    fn transformed(&self, scale: f64, translate: DVec3) -> Surface {
+        Surface {
+            vertices: self
+                .vertices
+                .iter()
+                .map(|&v| v * scale + translate)
+                .collect(),
+            triangles: self.triangles.clone(),
+        }
+    }
+}
+
+/// Lattice points `origin + dx (i, j, k)` covering `[lo, hi]`, kept where `inside` holds.
+fn lattice(lo: DVec3, hi: DVec3, dx: f64, mut inside: impl FnMut(DVec3) -> bool) -> Vec<DVec3> {
+    let origin = lo + DVec3::splat(0.5 * dx);
+    let n = ((hi - lo) / dx).ceil().max(DVec3::ONE).as_uvec3();
+    let mut out = Vec::new();
+    for k in 0..n.z {
+        for j in 0..n.y {
+            for i in 0..n.x {
+                let p = origin + DVec3::new(i as f64, j as f64, k as f64) * dx;
+                if inside(p) {
+                    out.push(p);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The particle positions of `body` at spacing `dx` (m). `surface` is required for
+/// [`Body::Mesh`] (the mesh as read, before `scale` and `translate`).
+pub fn sample(body: &Body, dx: f64, surface: Option<&Surface>) -> Vec<DVec3> {
+    match body {
+        Body::Sphere { center, radius, .. } => {
+            let c = DVec3::from(*center);
+            // Centre the lattice on the sphere so the sample is symmetric.
+            let r = *radius;
+            let m = (r / dx).floor() + 1.0;
+            let lo = c - DVec3::splat((m + 0.5) * dx);
+            lattice(lo, c + DVec3::splat((m + 0.5) * dx), dx, |p| {
+                (p - c).length_squared() <= r * r
+            })
+        }
+        Body::Box { min, max, .. } => lattice(DVec3::from(*min), DVec3::from(*max), dx, |_| true),
+        Body::Cylinder {
+            base,
+            radius,
+            height,
+            ..
+        } => {
+            let b = DVec3::from(*base);
+            let (r, hgt) = (*radius, *height);
+            let lo = b - DVec3::new(r, 0.0, r);
+            let hi = b + DVec3::new(r, hgt, r);
+            lattice(lo, hi, dx, |p| {
+                let d = p - b;
+                d.x * d.x + d.z * d.z <= r * r && d.y >= 0.0 && d.y <= hgt
+            })
+        }
+        Body::Mesh {
+            scale, translate, ..
+        } => {
+            let surface = surface
+                .expect("mesh body sampled without its surface")
+                .transformed(*scale, DVec3::from(*translate));
+            sample_inside(&surface, dx)
+        }
+    }
+}
+
+/// Lattice points strictly inside a closed surface, by per-row signed ray crossings.
+pub fn sample_inside(surface: &Surface, dx: f64) -> Vec<DVec3> {
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for &v in &surface.vertices {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if surface.triangles.is_empty() {
+        return Vec::new();
+    }
+    let origin = lo + DVec3::splat(0.5 * dx);
+    let n = ((hi - lo) / dx).ceil().max(DVec3::ONE).as_uvec3();
+    // Tiny irrational offset of the ray off the lattice row, so no ray passes exactly
+    // through a vertex or along an edge of a mesh whose coordinates are "round".
+    let jitter = DVec3::new(
+        0.0,
+        1.0e-7 * std::f64::consts::SQRT_2,
+        1.0e-7 * std::f64::consts::PI,
+    ) * dx;
+    let mut crossings: Vec<(f64, i32)> = Vec::new();
+    let mut out = Vec::new();
+    for k in 0..n.z {
+        for j in 0..n.y {
+            let row = origin + DVec3::new(0.0, j as f64, k as f64) * dx;
+            let (y, z) = (row.y + jitter.y, row.z + jitter.z);
+            crossings.clear();
+            for t in &surface.triangles {
+                let [a, b, c] = t.map(|i| surface.vertices[i as usize]);
+                if let Some(hit) = ray_x_crossing(a, b, c, y, z) {
+                    crossings.push(hit);
+                }
+            }
+            crossings.sort_by(|p, q| p.0.total_cmp(&q.0));
+            for i in 0..n.x {
+                let x = row.x + i as f64 * dx;
+                // Winding number: signed crossings to the right of x.
+                let w: i32 = crossings.iter().filter(|c| c.0 > x).map(|c| c.1).sum();
+                if w != 0 {
+                    out.push(DVec3::new(x, row.y, row.z));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Where the line {(s, y, z)} crosses triangle abc, and the sign of the triangle's normal
+/// x-component (+1 leaving the solid along +x, for outward winding).
+fn ray_x_crossing(a: DVec3, b: DVec3, c: DVec3, y: f64, z: f64) -> Option<(f64, i32)> {
+    // Edge functions in the (y, z) plane.
+    let e = |p: DVec3, q: DVec3| (q.y - p.y) * (z - p.z) - (q.z - p.z) * (y - p.y);
+    let (w0, w1, w2) = (e(b, c), e(c, a), e(a, b));
+    let inside = (w0 >= 0.0 && w1 >= 0.0 && w2 >= 0.0) || (w0 <= 0.0 && w1 <= 0.0 && w2 <= 0.0);
+    let sum = w0 + w1 + w2;
+    if !inside || sum == 0.0 {
+        return None;
+    }
+    let x = (w0 * a.x + w1 * b.x + w2 * c.x) / sum;
+    let nx = (b - a).cross(c - a).x;
+    Some((x, if nx > 0.0 { -1 } else { 1 }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An axis-aligned cube as 12 outward triangles.
+    fn cube(lo: f64, hi: f64) -> Surface {
+        let v = |i: u32| {
+            DVec3::new(
+                if i & 1 == 0 { lo } else { hi },
+                if i & 2 == 0 { lo } else { hi },
+                if i & 4 == 0 { lo } else { hi },
+            )
+        };
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let mut triangles = Vec::new();
+        for q in quads {
+            triangles.push([q[0], q[1], q[2]]);
+            triangles.push([q[0], q[2], q[3]]);
+        }
+        Surface {
+            vertices: (0..8).map(v).collect(),
+            triangles,
+        }
+    }
+
+    #[test]
+    fn cube_surface_is_outward_and_samples_like_a_box() {
+        let s = cube(0.0, 1.0);
+        assert!((s.volume() - 1.0).abs() < 1e-12);
+        let pts = sample_inside(&s, 0.1);
+        let boxed = sample(
+            &Body::Box {
+                min: [0.0; 3],
+                max: [1.0; 3],
+                velocity: [0.0; 3],
+            },
+            0.1,
+            None,
+        );
+        assert_eq!(pts.len(), 1000);
+        assert_eq!(pts.len(), boxed.len());
+    }
+
+    #[test]
+    fn sphere_sample_fills_its_volume() {
+        let body = Body::Sphere {
+            center: [0.0, 2.0, 0.0],
+            radius: 1.0,
+            velocity: [0.0; 3],
+        };
+        let dx = 0.05;
+        let pts = sample(&body, dx, None);
+        let expected = body.volume(None) / dx.powi(3);
+        assert!(
+            (pts.len() as f64 - expected).abs() < 0.01 * expected,
+            "{} vs {expected}",
+            pts.len()
+        );
+        assert!(pts
+            .iter()
+            .all(|p| (*p - DVec3::new(0.0, 2.0, 0.0)).length() <= 1.0));
+    }
+}

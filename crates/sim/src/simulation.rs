@@ -1,0 +1,570 @@
+//! The time loop: leapfrog (kick-drift-kick) integration of eq. 14 (model.md,
+//! "Positions"), with density and elastic strain advanced once per step with the
+//! half-step velocity.
+//!
+//! One step of size dt, from the state (x, u, rho, epsE, R, a) at time t:
+//!
+//! 1. kick:  u += dt/2 a
+//! 2. drift: x += dt u, then boundaries
+//! 3. sort particles by grid cell
+//! 4. pass 1 at (x, u): d rho/dt and sym(grad u); then rho += dt d rho/dt,
+//!    epsE += dt (sym(grad u) - R), R = plastic rate of epsE, stress tensor
+//! 5. pass 2: a = du/dt of eq. 14
+//! 6. kick:  u += dt/2 a; boundaries; checks (non-finite state stops the run)
+//!
+//! This evaluates the neighbour sums once per step and is second order in x and u for
+//! position-dependent forces. The time step is chosen before each step from the bounds
+//! of model.md at the current maximum speed and acceleration.
+
+use crate::boundary::Boundaries;
+use crate::config::{SimConfig, UnstableDt, ViscosityForm};
+use crate::error::SimError;
+use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+use crate::neighbors::Grid;
+use crate::particles::{Particles, Scratch, Terms};
+use crate::passes::{self, Coefficients, VISC_LAPLACIAN, VISC_MORRIS, VISC_NONE};
+use crate::rheology::eta_max;
+use crate::stats::FrameStats;
+use crate::timestep::{DtLimit, StepBounds};
+use crate::Real;
+use glam::{DVec3, Vec3A};
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+/// The initial particles: positions (m), velocities (m/s). Mass is rho0 dx^3 each, the
+/// density rho0, the strain zero.
+#[derive(Clone, Debug, Default)]
+pub struct InitialState {
+    pub positions: Vec<DVec3>,
+    pub velocities: Vec<DVec3>,
+}
+
+/// Running statistics of the time step.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DtStats {
+    pub steps: u64,
+    pub min: f64,
+    pub max: f64,
+    pub sum: f64,
+    /// How many steps each bound set.
+    pub limited_by: BTreeMap<DtLimit, u64>,
+}
+
+impl DtStats {
+    fn record(&mut self, dt: f64, limit: DtLimit) {
+        if self.steps == 0 {
+            self.min = dt;
+            self.max = dt;
+        }
+        self.steps += 1;
+        self.min = self.min.min(dt);
+        self.max = self.max.max(dt);
+        self.sum += dt;
+        *self.limited_by.entry(limit).or_insert(0) += 1;
+    }
+    /// Mean dt (s).
+    pub fn mean(&self) -> f64 {
+        if self.steps == 0 {
+            0.0
+        } else {
+            self.sum / self.steps as f64
+        }
+    }
+    /// The bound that set dt most often.
+    pub fn dominant(&self) -> Option<DtLimit> {
+        self.limited_by
+            .iter()
+            .max_by_key(|(_, &n)| n)
+            .map(|(&l, _)| l)
+    }
+}
+
+/// A simulation of one scene.
+pub struct Simulation {
+    config: SimConfig,
+    terms: Terms,
+    coef: Coefficients,
+    bounds: StepBounds,
+    boundaries: Boundaries,
+    h: Real,
+    spacing: f64,
+    p: Particles,
+    scratch: Scratch,
+    grid: Grid,
+    time: f64,
+    step: u64,
+    max_speed: f64,
+    max_accel: f64,
+    dt_stats: DtStats,
+}
+
+/// Runs `$body` with `K` bound to the scene's kernel type.
+macro_rules! with_kernel {
+    ($kind:expr, $h:expr, |$k:ident: $K:ident| $body:expr) => {
+        match $kind {
+            KernelKind::CubicSpline => {
+                type $K = CubicSpline;
+                let $k = CubicSpline::new($h);
+                $body
+            }
+            KernelKind::WendlandC2 => {
+                type $K = WendlandC2;
+                let $k = WendlandC2::new($h);
+                $body
+            }
+        }
+    };
+}
+
+impl Simulation {
+    /// Validates `config`, places the initial particles and evaluates the initial
+    /// accelerations.
+    pub fn new(config: SimConfig, initial: InitialState) -> Result<Simulation, SimError> {
+        config.validate()?;
+        let n = initial.positions.len();
+        if n == 0 {
+            return Err(SimError::NoParticles);
+        }
+        let m = &config.material;
+        let terms = Terms {
+            elastic: m.mu > 0.0,
+            plastic: m.mu > 0.0 && m.k > 0.0,
+            viscous: m.nu > 0.0,
+        };
+        let spacing = config.particles.effective_spacing();
+        let h = config.particles.h();
+        let eta_max_eta1 = eta_max(m.jump_number, m.power_index) * m.eta1;
+        let t = &config.time;
+        let bounds = StepBounds::new(
+            h,
+            t.cfl,
+            m.sound_speed,
+            m.rho0,
+            m.nu,
+            m.mu,
+            m.k,
+            eta_max_eta1,
+            terms.plastic,
+            t.dt_max,
+        );
+        let g = config.domain.gravity;
+        let coef = Coefficients {
+            rho0: m.rho0 as Real,
+            c2: (m.sound_speed * m.sound_speed) as Real,
+            nu: m.nu as Real,
+            mu: m.mu as Real,
+            k: m.k as Real,
+            yield_strain: m.yield_strain as Real,
+            j: m.jump_number as Real,
+            n: m.power_index as Real,
+            eta1: m.eta1 as Real,
+            rate1: m.rate1 as Real,
+            gravity: Vec3A::new(g[0] as Real, g[1] as Real, g[2] as Real),
+        };
+        let d = &config.domain;
+        let (min, max) = (DVec3::from(d.min), DVec3::from(d.max));
+        let boundaries = Boundaries {
+            floor: d.floor,
+            walls: d.walls,
+            min: min.as_vec3().into(),
+            max: max.as_vec3().into(),
+            friction: d.friction as Real,
+        };
+        let mut p = Particles::with_terms(n, terms);
+        let mass = (m.rho0 * spacing.powi(3)) as Real;
+        for i in 0..n {
+            let x = initial.positions[i];
+            let problem = if !x.is_finite() {
+                Some("not finite")
+            } else if !(x.cmpge(min).all() && x.cmple(max).all()) {
+                Some("outside the domain")
+            } else if d.floor && x.y < 0.0 {
+                Some("below the floor (y < 0)")
+            } else {
+                None
+            };
+            if let Some(problem) = problem {
+                return Err(SimError::BadInitialParticle {
+                    particle: i as u32,
+                    position: x.to_array(),
+                    problem,
+                });
+            }
+            p.x[i] = x.as_vec3().into();
+            p.u[i] = initial
+                .velocities
+                .get(i)
+                .copied()
+                .unwrap_or(DVec3::ZERO)
+                .as_vec3()
+                .into();
+            p.mass[i] = mass;
+            p.rho[i] = m.rho0 as Real;
+        }
+        let grid = Grid::new(boundaries.min, boundaries.max, 2.0 * h as Real, n);
+        let mut sim = Simulation {
+            config,
+            terms,
+            coef,
+            bounds,
+            boundaries,
+            h: h as Real,
+            spacing,
+            p,
+            scratch: Scratch::default(),
+            grid,
+            time: 0.0,
+            step: 0,
+            max_speed: 0.0,
+            max_accel: 0.0,
+            dt_stats: DtStats::default(),
+        };
+        sim.sort()?;
+        sim.evaluate(0.0);
+        sim.finish_step(0.0)?;
+        if let Some(dt) = sim.config.time.dt {
+            sim.check_fixed_dt(dt)?;
+        }
+        Ok(sim)
+    }
+
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+    pub fn terms(&self) -> Terms {
+        self.terms
+    }
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+    pub fn len(&self) -> usize {
+        self.p.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.p.is_empty()
+    }
+    /// Smoothing length h (m).
+    pub fn h(&self) -> Real {
+        self.h
+    }
+    /// Particle spacing after the resolution knob (m).
+    pub fn spacing(&self) -> f64 {
+        self.spacing
+    }
+    pub fn dt_stats(&self) -> &DtStats {
+        &self.dt_stats
+    }
+    /// The particle state, in grid-sorted order (see `Particles::id`).
+    pub fn particles(&self) -> &Particles {
+        &self.p
+    }
+    /// The state-independent time-step bounds.
+    pub fn bounds(&self) -> &StepBounds {
+        &self.bounds
+    }
+    /// Bytes held by the particle arrays and the grid.
+    pub fn memory_bytes(&self) -> usize {
+        Particles::bytes_per_particle(self.terms) * self.len() + self.grid.bytes()
+    }
+
+    /// The dt the next step would take (ignoring frame landing), and its bound.
+    pub fn next_dt(&self) -> (f64, DtLimit) {
+        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        match (self.config.time.dt, self.config.time.on_unstable_dt) {
+            (Some(dt), UnstableDt::Error) => (dt, DtLimit::Fixed),
+            (Some(dt), UnstableDt::Adapt) if dt <= stable => (dt, DtLimit::Fixed),
+            _ => (stable, limit),
+        }
+    }
+
+    fn check_fixed_dt(&self, dt: f64) -> Result<(), SimError> {
+        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        if dt > stable && self.config.time.on_unstable_dt == UnstableDt::Error {
+            return Err(SimError::UnstableDt {
+                step: self.step,
+                time: self.time,
+                dt,
+                limit: limit.name(),
+                bound: stable,
+            });
+        }
+        Ok(())
+    }
+
+    /// Advances to exactly `target` (s), the last step shortened to land on it. Calls
+    /// `progress` after each step.
+    pub fn advance_to(
+        &mut self,
+        target: f64,
+        mut progress: impl FnMut(&Simulation),
+    ) -> Result<(), SimError> {
+        while self.time < target {
+            let (mut dt, mut limit) = self.next_dt();
+            if self.config.time.dt.is_some() && limit == DtLimit::Fixed {
+                self.check_fixed_dt(dt)?;
+            }
+            let remaining = target - self.time;
+            if dt >= remaining {
+                dt = remaining;
+                limit = DtLimit::Frame;
+            } else if dt > 0.5 * remaining {
+                // Two near-equal steps rather than a long one and a sliver.
+                dt = 0.5 * remaining;
+                limit = DtLimit::Frame;
+            }
+            self.step_by(dt)?;
+            self.dt_stats.record(dt, limit);
+            if limit == DtLimit::Frame && dt == remaining {
+                self.time = target;
+            }
+            progress(self);
+        }
+        Ok(())
+    }
+
+    /// One leapfrog step of size `dt` (s).
+    pub fn step_by(&mut self, dt: f64) -> Result<(), SimError> {
+        let dtr = dt as Real;
+        let half = 0.5 * dtr;
+        let b = self.boundaries;
+        // 1-2. kick and drift.
+        self.p
+            .x
+            .par_iter_mut()
+            .zip(self.p.u.par_iter_mut())
+            .zip(self.p.a.par_iter())
+            .with_min_len(1024)
+            .for_each(|((x, u), &a)| {
+                *u += a * half;
+                *x += *u * dtr;
+                b.apply(x, u);
+            });
+        self.step += 1;
+        // 3. sort.
+        self.sort()?;
+        // 4-5. passes.
+        self.evaluate(dtr);
+        // 6. kick.
+        self.p
+            .u
+            .par_iter_mut()
+            .zip(self.p.x.par_iter_mut())
+            .zip(self.p.a.par_iter())
+            .with_min_len(1024)
+            .for_each(|((u, x), &a)| {
+                *u += a * half;
+                b.apply(x, u);
+            });
+        self.time += dt;
+        self.finish_step(dt)
+    }
+
+    fn sort(&mut self) -> Result<(), SimError> {
+        if let Err(out) = self.grid.sort(&self.p.x) {
+            let particle = self.p.id[out.index];
+            let position = out.position.to_array();
+            if !out.position.is_finite() {
+                return Err(SimError::NonFinite {
+                    step: self.step,
+                    time: self.time,
+                    particle,
+                    quantity: "position",
+                    value: format!("{position:?}"),
+                });
+            }
+            let d = &self.config.domain;
+            return Err(SimError::LeftDomain {
+                step: self.step,
+                time: self.time,
+                particle,
+                position,
+                min: d.min,
+                max: d.max,
+            });
+        }
+        let n = self.p.len();
+        let perm = self.grid.permutation(n);
+        self.p.permute(perm, &mut self.scratch);
+        Ok(())
+    }
+
+    /// Pass 1, the constitutive update with step `dt`, pass 2.
+    fn evaluate(&mut self, dt: Real) {
+        let (p, grid, c, terms) = (&mut self.p, &self.grid, &self.coef, self.terms);
+        let visc = match (terms.viscous, self.config.material.viscosity_form) {
+            (false, _) => VISC_NONE,
+            (true, ViscosityForm::Morris) => VISC_MORRIS,
+            (true, ViscosityForm::Laplacian) => VISC_LAPLACIAN,
+        };
+        with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+            if terms.elastic {
+                passes::rates::<K, true>(p, grid, k);
+                if terms.plastic {
+                    passes::update_elastic::<true>(p, c, dt);
+                } else {
+                    passes::update_elastic::<false>(p, c, dt);
+                }
+                match visc {
+                    VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS>(p, grid, k, c),
+                    VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN>(p, grid, k, c),
+                    _ => passes::momentum::<K, true, VISC_NONE>(p, grid, k, c),
+                }
+            } else {
+                passes::rates::<K, false>(p, grid, k);
+                passes::update_fluid(p, c, dt);
+                match visc {
+                    VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS>(p, grid, k, c),
+                    VISC_LAPLACIAN => passes::momentum::<K, false, VISC_LAPLACIAN>(p, grid, k, c),
+                    _ => passes::momentum::<K, false, VISC_NONE>(p, grid, k, c),
+                }
+            }
+        });
+    }
+
+    /// Maximum speed and acceleration for the next dt; stops on non-finite state.
+    fn finish_step(&mut self, _dt: f64) -> Result<(), SimError> {
+        let p = &self.p;
+        let (speed2, accel2, bad) =
+            p.u.par_iter()
+                .zip(p.a.par_iter())
+                .zip(p.rho.par_iter())
+                .with_min_len(1024)
+                .map(|((u, a), &rho)| {
+                    let ok = u.is_finite() && a.is_finite() && rho.is_finite() && rho > 0.0;
+                    (u.length_squared(), a.length_squared(), !ok)
+                })
+                .reduce(
+                    || (0.0, 0.0, false),
+                    |x, y| (x.0.max(y.0), x.1.max(y.1), x.2 || y.2),
+                );
+        let strain_bad = self.terms.elastic && !p.eps_e.par_iter().all(|e| e.is_finite());
+        if bad || strain_bad || !speed2.is_finite() || !accel2.is_finite() {
+            return Err(self.find_bad_particle());
+        }
+        self.max_speed = (speed2 as f64).sqrt();
+        self.max_accel = (accel2 as f64).sqrt();
+        Ok(())
+    }
+
+    /// The lowest-id particle with a non-finite or impossible quantity.
+    fn find_bad_particle(&self) -> SimError {
+        let p = &self.p;
+        let (step, time) = (self.step, self.time);
+        let mut worst: Option<SimError> = None;
+        let mut worst_id = u32::MAX;
+        for i in 0..p.len() {
+            let id = p.id[i];
+            if id >= worst_id {
+                continue;
+            }
+            let non_finite = |quantity: &'static str, value: String| SimError::NonFinite {
+                step,
+                time,
+                particle: id,
+                quantity,
+                value,
+            };
+            let found = if !p.x[i].is_finite() {
+                Some(non_finite("position", format!("{:?}", p.x[i].to_array())))
+            } else if !p.u[i].is_finite() {
+                Some(non_finite("velocity", format!("{:?}", p.u[i].to_array())))
+            } else if !p.rho[i].is_finite() {
+                Some(non_finite("density", p.rho[i].to_string()))
+            } else if p.rho[i] <= 0.0 {
+                Some(SimError::NonPositiveDensity {
+                    step,
+                    time,
+                    particle: id,
+                    value: p.rho[i],
+                })
+            } else if self.terms.elastic && !p.eps_e[i].is_finite() {
+                Some(non_finite("elastic strain", format!("{:?}", p.eps_e[i])))
+            } else if !p.a[i].is_finite() {
+                Some(non_finite(
+                    "acceleration",
+                    format!("{:?}", p.a[i].to_array()),
+                ))
+            } else {
+                None
+            };
+            if let Some(e) = found {
+                worst = Some(e);
+                worst_id = id;
+            }
+        }
+        worst.unwrap_or(SimError::NonFinite {
+            step,
+            time,
+            particle: 0,
+            quantity: "state",
+            value: "unknown".into(),
+        })
+    }
+
+    /// Energies and extents of the current state, in f64, summed in id-independent but
+    /// thread-independent (sequential) order.
+    pub fn stats(&self) -> FrameStats {
+        FrameStats::compute(
+            &self.p,
+            self.coef.rho0 as f64,
+            self.config.domain.gravity,
+            self.terms.elastic,
+        )
+    }
+
+    /// Mean number of neighbours within the support (including the particle itself).
+    pub fn mean_neighbors(&self) -> f64 {
+        let s2 = (2.0 * self.h) * (2.0 * self.h);
+        let x = &self.p.x;
+        let total: usize = (0..x.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut n = 0;
+                self.grid.for_each_neighbor_range(x[i], |r| {
+                    n += r.filter(|&j| (x[j] - x[i]).length_squared() < s2).count()
+                });
+                n
+            })
+            .sum();
+        total as f64 / x.len().max(1) as f64
+    }
+
+    /// Copies the state into id order: positions, velocities, densities, masses and the
+    /// Frobenius norm of epsE (0 without elasticity).
+    pub fn snapshot(&self) -> Snapshot {
+        let n = self.p.len();
+        let mut s = Snapshot {
+            time: self.time,
+            positions: vec![[0.0; 3]; n],
+            velocities: vec![[0.0; 3]; n],
+            densities: vec![0.0; n],
+            masses: vec![0.0; n],
+            strain: vec![0.0; n],
+        };
+        for i in 0..n {
+            let id = self.p.id[i] as usize;
+            s.positions[id] = self.p.x[i].to_array();
+            s.velocities[id] = self.p.u[i].to_array();
+            s.densities[id] = self.p.rho[i];
+            s.masses[id] = self.p.mass[i];
+            if self.terms.elastic {
+                s.strain[id] = self.p.eps_e[i].norm();
+            }
+        }
+        s
+    }
+}
+
+/// The state in original particle order, for output.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Snapshot {
+    pub time: f64,
+    pub positions: Vec<[f32; 3]>,
+    pub velocities: Vec<[f32; 3]>,
+    pub densities: Vec<f32>,
+    pub masses: Vec<f32>,
+    pub strain: Vec<f32>,
+}
