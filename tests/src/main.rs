@@ -1,1 +1,6 @@
+//! End-to-end tests of ooze: one test binary, one module per concern.
 
+mod bad_input;
+mod claims;
+mod scenes;
+mod util;

@@ -3,6 +3,9 @@
 
 pub mod cli;
 pub mod commands;
+pub mod progress;
+pub mod report;
+pub mod scene;
 
 use clap::Parser;
 use std::ffi::OsString;

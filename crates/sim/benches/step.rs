@@ -1,1 +1,108 @@
-fn main() {}
+//! One full time step of the sphere drop (scene `sphere_drop_b`, built here in code) at
+//! 2.6k, ~100k and ~1M particles, and of its Newtonian variant (mu = k = 0), which skips
+//! the strain storage and the elastic/viscoplastic sums.
+//!
+//! `cargo bench -p ooze-sim --bench step` (set RAYON_NUM_THREADS=1 for one thread).
+//! `OOZE_BENCH_SIZES=1,40` limits the resolutions (particle-count multipliers).
+//! Prints neighbours per particle so pair evaluations per second can be derived:
+//! pairs/s = particles * neighbours * 2 passes / (time per step).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use ooze_sim::config::*;
+use ooze_sim::shapes::{self, Body};
+use ooze_sim::{InitialState, KernelKind, Simulation};
+use std::time::Duration;
+
+fn config(mu: f64, k: f64, resolution: f64) -> SimConfig {
+    SimConfig {
+        material: Material {
+            rho0: 1.0,
+            sound_speed: 100.0,
+            nu: 1.0,
+            mu,
+            k,
+            yield_strain: 0.05,
+            jump_number: 10.0,
+            power_index: 0.5,
+            eta1: 1.0,
+            rate1: 1.0,
+            viscosity_form: ViscosityForm::Morris,
+        },
+        particles: Discretisation {
+            spacing: 0.1167,
+            smoothing_ratio: 1.3,
+            kernel: KernelKind::CubicSpline,
+            resolution,
+        },
+        domain: Domain {
+            min: [-4.0, 0.0, -4.0],
+            max: [4.0, 4.0, 4.0],
+            gravity: [0.0, -9.81, 0.0],
+            floor: true,
+            friction: 0.5,
+            walls: false,
+        },
+        time: TimeSettings {
+            end: 4.0,
+            fps: 30.0,
+            cfl: 0.25,
+            dt_max: None,
+            dt: None,
+            on_unstable_dt: UnstableDt::Error,
+        },
+    }
+}
+
+fn sphere(cfg: &SimConfig) -> InitialState {
+    let body = Body::Sphere {
+        center: [0.0, 2.0, 0.0],
+        radius: 1.0,
+        velocity: [0.0; 3],
+    };
+    let positions = shapes::sample(&body, cfg.particles.effective_spacing(), None);
+    InitialState {
+        velocities: vec![Default::default(); positions.len()],
+        positions,
+        ..Default::default()
+    }
+}
+
+fn bench_step(c: &mut Criterion) {
+    let sizes: Vec<f64> = std::env::var("OOZE_BENCH_SIZES")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1.0, 40.0, 400.0]);
+    let mut group = c.benchmark_group("step");
+    group
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4))
+        .sample_size(10);
+    for &res in &sizes {
+        for (label, mu, k) in [("unified", 100.0, 1.0), ("newtonian", 0.0, 0.0)] {
+            let cfg = config(mu, k, res);
+            let mut sim = Simulation::new(cfg.clone(), sphere(&cfg)).expect("bench scene");
+            let n = sim.len();
+            // Fall a little so the state is not the perfect lattice.
+            for _ in 0..5 {
+                let (dt, _) = sim.next_dt();
+                sim.step_by(dt).unwrap();
+            }
+            let nb = sim.mean_neighbors();
+            eprintln!(
+                "step/{label}/{n}: {n} particles, {nb:.1} neighbours per particle, {} threads",
+                rayon::current_num_threads()
+            );
+            group.throughput(Throughput::Elements(n as u64));
+            group.bench_function(BenchmarkId::new(label, n), |b| {
+                b.iter(|| {
+                    let (dt, _) = sim.next_dt();
+                    sim.step_by(dt).unwrap();
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);

@@ -25,18 +25,21 @@ use crate::particles::{Particles, Scratch, Terms};
 use crate::passes::{self, Coefficients, VISC_LAPLACIAN, VISC_MORRIS, VISC_NONE};
 use crate::rheology::eta_max;
 use crate::stats::FrameStats;
+use crate::tensor::Sym3;
 use crate::timestep::{DtLimit, StepBounds};
 use crate::Real;
 use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
-/// The initial particles: positions (m), velocities (m/s). Mass is rho0 dx^3 each, the
-/// density rho0, the strain zero.
+/// The initial particles: positions (m), velocities (m/s), and optionally elastic
+/// strains (empty: zero). Mass is rho0 dx^3 each, the density rho0.
 #[derive(Clone, Debug, Default)]
 pub struct InitialState {
     pub positions: Vec<DVec3>,
     pub velocities: Vec<DVec3>,
+    /// Initial elastic strain epsE per particle; ignored without elasticity.
+    pub strain: Vec<Sym3>,
 }
 
 /// Running statistics of the time step.
@@ -200,6 +203,9 @@ impl Simulation {
                 .into();
             p.mass[i] = mass;
             p.rho[i] = m.rho0 as Real;
+            if terms.elastic {
+                p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
+            }
         }
         let grid = Grid::new(boundaries.min, boundaries.max, 2.0 * h as Real, n);
         let mut sim = Simulation {

@@ -1,18 +1,158 @@
-//! `ooze run`: simulate a scene.
+//! `ooze run`: simulate a scene, writing particle frames and `run.json`.
 
+use crate::progress::Progress;
+use crate::report::{RunReport, REPORT_FILE};
+use crate::scene::Scene;
+use anyhow::{Context, Result};
 use clap::Args;
-use std::path::PathBuf;
+use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
+use ooze_sim::Simulation;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-#[derive(Debug, Args)]
+/// The scene `ooze run` takes when given none.
+pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
+
+#[derive(Debug, Args, Clone, Default)]
 pub struct RunArgs {
     /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
     pub scene: Option<PathBuf>,
     /// Output directory. Default: out/<scene name>.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Stop at this simulated time (s) instead of the scene's time.end.
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
 }
 
-/// Runs a scene (work in progress: the simulator lands with issue 2).
-pub fn run(_args: &RunArgs) -> anyhow::Result<PathBuf> {
-    anyhow::bail!("not yet")
+/// What a finished run produced.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    pub out_dir: PathBuf,
+    pub report: RunReport,
+}
+
+/// The particle frame file of frame `index` in `run_dir`.
+pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
+    run_dir
+        .join("particles")
+        .join(format!("frame_{index:04}.ply"))
+}
+
+/// Runs `ooze run` with `args`, on a thread pool of `--threads` workers.
+pub fn run(args: &RunArgs) -> Result<RunOutcome> {
+    let mut pool = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        anyhow::ensure!(n > 0, "--threads = 0: must be at least 1");
+        pool = pool.num_threads(n);
+    }
+    let pool = pool.build().context("cannot start the worker threads")?;
+    pool.install(|| run_in_pool(args))
+}
+
+fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
+    let scene_path = args
+        .scene
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
+    let scene = Scene::load(&scene_path, args.resolution)?;
+    if let Some(t) = args.until {
+        anyhow::ensure!(
+            t.is_finite() && t >= 0.0,
+            "--until = {t}: must be zero or positive, and finite"
+        );
+    }
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
+    let end = args.until.unwrap_or(scene.file.time.end);
+
+    let started = Instant::now();
+    let initial = scene.initial_state();
+    let mut sim = Simulation::new(scene.file.sim_config(), initial)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+
+    // Only now, with the scene known to be good, touch the output folder.
+    let particles_dir = out_dir.join("particles");
+    std::fs::create_dir_all(&particles_dir)
+        .with_context(|| format!("cannot create {}", particles_dir.display()))?;
+    remove_stale_frames(&particles_dir)?;
+
+    let fps = scene.file.time.fps;
+    let frames = (end * fps + 1e-9).floor() as u32;
+    let mut report = RunReport::new(&scene, &sim);
+    let progress = Progress::new(frames as u64, args.quiet);
+    write_particle_frame(&out_dir, &sim, 0)?;
+    report.push_frame(&sim);
+    let mut result = Ok(());
+    for f in 1..=frames {
+        let target = f as f64 / fps;
+        let step = sim.advance_to(target, |s| progress.step(s.time(), s.steps()));
+        if let Err(e) = step {
+            result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
+            break;
+        }
+        write_particle_frame(&out_dir, &sim, f)?;
+        report.push_frame(&sim);
+        progress.frame(f as u64);
+        report.finish(&sim, started.elapsed().as_secs_f64(), None);
+        report.write(&out_dir)?;
+    }
+    progress.done();
+    let error = result.as_ref().err().map(|e| format!("{e:#}"));
+    report.finish(&sim, started.elapsed().as_secs_f64(), error);
+    report.write(&out_dir)?;
+    result?;
+    Ok(RunOutcome { out_dir, report })
+}
+
+/// Writes the current state of `sim` as frame `index`.
+fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<()> {
+    let s = sim.snapshot();
+    let cfg = sim.config();
+    let frame = ParticleFrame {
+        meta: FrameMeta {
+            frame: index,
+            time: s.time,
+            kernel: cfg.particles.kernel,
+            h: sim.h(),
+            spacing: sim.spacing() as f32,
+            rho0: cfg.material.rho0 as f32,
+        },
+        positions: s.positions,
+        velocities: s.velocities,
+        densities: s.densities,
+        masses: s.masses,
+        strain: s.strain,
+    };
+    let path = frame_path(out_dir, index);
+    write_atomic(&path, |w| write_frame(w, &frame))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Removes frames of an earlier run in the same folder, so the folder holds one run.
+fn remove_stale_frames(dir: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
+        let path = entry?.path();
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if name.starts_with("frame_") && name.ends_with(".ply") {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("cannot remove stale {}", path.display()))?;
+        }
+    }
+    let _ = std::fs::remove_file(dir.parent().unwrap_or(dir).join(REPORT_FILE));
+    Ok(())
 }

@@ -1,0 +1,257 @@
+//! Scene files: TOML, `version = 1`, documented key by key in `scenes/README.md`.
+//!
+//! Loading checks everything before anything is written: syntax, unknown keys, types,
+//! ranges (via `SimConfig::validate`), the mesh files a body needs (present and closed),
+//! and whether the particle count fits in memory.
+
+use anyhow::{bail, Context, Result};
+use ooze_sim::shapes::{self, Body, Surface};
+use ooze_sim::{Discretisation, Domain, InitialState, Material, SimConfig, TimeSettings};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The scene-file format version this build reads.
+pub const SCENE_VERSION: u32 = 1;
+
+/// A scene file as parsed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Format version; must be 1.
+    pub version: u32,
+    /// Short name, used for the default output folder and figure labels.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Free text.
+    #[serde(default)]
+    pub description: Option<String>,
+    pub material: Material,
+    pub particles: Discretisation,
+    pub domain: Domain,
+    pub time: TimeSettings,
+    /// The bodies of material (`[[body]]`), at least one.
+    #[serde(rename = "body")]
+    pub bodies: Vec<Body>,
+}
+
+impl SceneFile {
+    /// The simulator's part of the scene.
+    pub fn sim_config(&self) -> SimConfig {
+        SimConfig {
+            material: self.material.clone(),
+            particles: self.particles.clone(),
+            domain: self.domain.clone(),
+            time: self.time.clone(),
+        }
+    }
+}
+
+/// A loaded scene: the file, where it came from, and its bodies' surfaces.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub path: PathBuf,
+    pub file: SceneFile,
+    /// The surface of each `mesh` body, by body index (None for analytic shapes).
+    pub surfaces: Vec<Option<Surface>>,
+}
+
+impl Scene {
+    /// The scene's name: its `name` key, else the file stem.
+    pub fn name(&self) -> String {
+        self.file.name.clone().unwrap_or_else(|| {
+            self.path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        })
+    }
+
+    /// Reads, parses and checks the scene at `path`. `resolution` overrides
+    /// `particles.resolution`.
+    pub fn load(path: &Path, resolution: Option<f64>) -> Result<Scene> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read scene file {}", path.display()))?;
+        let mut file: SceneFile =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        if file.version != SCENE_VERSION {
+            bail!(
+                "{}: version = {}: this ooze reads scene version {SCENE_VERSION}",
+                path.display(),
+                file.version
+            );
+        }
+        if let Some(r) = resolution {
+            file.particles.resolution = r;
+        }
+        file.sim_config()
+            .validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        if file.bodies.is_empty() {
+            bail!(
+                "{}: body: the scene needs at least one [[body]]",
+                path.display()
+            );
+        }
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut surfaces = Vec::new();
+        for (i, body) in file.bodies.iter().enumerate() {
+            check_body(body, i).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            surfaces.push(match body {
+                Body::Mesh { path: mesh, .. } => {
+                    let full = base.join(mesh);
+                    let m = ooze_io::read_trimesh_file(&full).map_err(|e| {
+                        anyhow::anyhow!("{}: body[{i}].path = {mesh:?}: {e}", path.display())
+                    })?;
+                    Some(Surface {
+                        vertices: m
+                            .vertices
+                            .iter()
+                            .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+                            .collect(),
+                        triangles: m.triangles,
+                    })
+                }
+                _ => None,
+            });
+        }
+        let scene = Scene {
+            path: path.to_path_buf(),
+            file,
+            surfaces,
+        };
+        scene.check_memory()?;
+        Ok(scene)
+    }
+
+    /// Estimated particle count, from the bodies' volumes (before sampling).
+    pub fn estimated_particles(&self) -> f64 {
+        let dx = self.file.particles.effective_spacing();
+        self.file
+            .bodies
+            .iter()
+            .zip(&self.surfaces)
+            .map(|(b, s)| b.volume(s.as_ref().map(Surface::volume)) / dx.powi(3))
+            .sum()
+    }
+
+    /// Refuses a spacing whose particles would not fit in the memory available.
+    fn check_memory(&self) -> Result<()> {
+        let n = self.estimated_particles();
+        let cfg = self.file.sim_config();
+        let terms = ooze_sim::particles::Terms {
+            elastic: cfg.material.mu > 0.0,
+            plastic: cfg.material.mu > 0.0 && cfg.material.k > 0.0,
+            viscous: cfg.material.nu > 0.0,
+        };
+        // State, plus the f64 initial positions and one output snapshot.
+        let per = ooze_sim::particles::Particles::bytes_per_particle(terms) as f64 + 48.0 + 36.0;
+        let d = &cfg.domain;
+        let cell = 2.0 * cfg.particles.h() as f32;
+        let grid = ooze_sim::neighbors::Grid::bytes_for(
+            glam::DVec3::from(d.min).as_vec3().into(),
+            glam::DVec3::from(d.max).as_vec3().into(),
+            cell,
+            n as usize,
+        );
+        let need = n * per + grid;
+        let avail = available_memory_bytes();
+        if need > avail || !need.is_finite() {
+            bail!(
+                "{}: particles.spacing = {} (resolution {}): about {:.3e} particles and a grid of {:.3e} cells need {:.1} GiB, more than the {:.1} GiB of memory available",
+                self.path.display(),
+                self.file.particles.spacing,
+                self.file.particles.resolution,
+                n,
+                grid / 4.0,
+                need / f64::from(1u32 << 30),
+                avail / f64::from(1u32 << 30)
+            );
+        }
+        Ok(())
+    }
+
+    /// Samples the bodies into the initial particle set.
+    pub fn initial_state(&self) -> InitialState {
+        let dx = self.file.particles.effective_spacing();
+        let mut s = InitialState::default();
+        for (body, surface) in self.file.bodies.iter().zip(&self.surfaces) {
+            let pts = shapes::sample(body, dx, surface.as_ref());
+            let v = glam::DVec3::from(body.velocity());
+            s.velocities.extend(std::iter::repeat(v).take(pts.len()));
+            s.positions.extend(pts);
+        }
+        s
+    }
+}
+
+fn check_body(body: &Body, i: usize) -> std::result::Result<(), String> {
+    let bad = |key: &str, v: String, why: &str| Err(format!("body[{i}].{key} = {v}: {why}"));
+    let finite3 = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
+    if !finite3(&body.velocity()) {
+        return bad(
+            "velocity",
+            format!("{:?}", body.velocity()),
+            "must be finite",
+        );
+    }
+    match body {
+        Body::Sphere { center, radius, .. } => {
+            if !finite3(center) {
+                return bad("center", format!("{center:?}"), "must be finite");
+            }
+            if !(radius.is_finite() && *radius > 0.0) {
+                return bad("radius", radius.to_string(), "must be positive and finite");
+            }
+        }
+        Body::Box { min, max, .. } => {
+            if !finite3(min) || !finite3(max) || (0..3).any(|a| max[a] <= min[a]) {
+                return bad(
+                    "max",
+                    format!("{max:?}"),
+                    "must be finite and exceed min on every axis",
+                );
+            }
+        }
+        Body::Cylinder {
+            base,
+            radius,
+            height,
+            ..
+        } => {
+            if !finite3(base) {
+                return bad("base", format!("{base:?}"), "must be finite");
+            }
+            if !(radius.is_finite() && *radius > 0.0) {
+                return bad("radius", radius.to_string(), "must be positive and finite");
+            }
+            if !(height.is_finite() && *height > 0.0) {
+                return bad("height", height.to_string(), "must be positive and finite");
+            }
+        }
+        Body::Mesh {
+            scale, translate, ..
+        } => {
+            if !(scale.is_finite() && *scale > 0.0) {
+                return bad("scale", scale.to_string(), "must be positive and finite");
+            }
+            if !finite3(translate) {
+                return bad("translate", format!("{translate:?}"), "must be finite");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// MemAvailable from /proc/meminfo, or 8 GiB where it cannot be read.
+pub fn available_memory_bytes() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map(|kb| kb * 1024.0)
+        .unwrap_or(8.0 * f64::from(1u32 << 30))
+}

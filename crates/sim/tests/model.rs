@@ -1,0 +1,284 @@
+//! Physics checks of the simulator against exact answers (issue 2's acceptance list).
+
+use glam::{DMat3, DVec3};
+use ooze_sim::config::*;
+use ooze_sim::shapes::{self, Body};
+use ooze_sim::tensor::Sym3;
+use ooze_sim::{InitialState, KernelKind, Simulation};
+
+fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
+    SimConfig {
+        material: Material {
+            rho0: 1.0,
+            sound_speed: 20.0,
+            nu,
+            mu,
+            k,
+            yield_strain: 0.0,
+            jump_number: 10.0,
+            power_index: 0.5,
+            eta1: 1.0,
+            rate1: 1.0,
+            viscosity_form: ViscosityForm::Morris,
+        },
+        particles: Discretisation {
+            spacing: 0.1,
+            smoothing_ratio: 1.3,
+            kernel: KernelKind::CubicSpline,
+            resolution: 1.0,
+        },
+        domain: Domain {
+            min: [-5.0; 3],
+            max: [5.0; 3],
+            gravity: [0.0; 3],
+            floor: false,
+            friction: 0.0,
+            walls: false,
+        },
+        time: TimeSettings {
+            end: 1.0,
+            fps: 10.0,
+            cfl: 0.25,
+            dt_max: None,
+            dt: None,
+            on_unstable_dt: UnstableDt::Error,
+        },
+    }
+}
+
+fn lattice_box(half: f64, dx: f64) -> Vec<DVec3> {
+    shapes::sample(
+        &Body::Box {
+            min: [-half; 3],
+            max: [half; 3],
+            velocity: [0.0; 3],
+        },
+        dx,
+        None,
+    )
+}
+
+/// A deterministic pseudo-random sequence in [-1, 1).
+fn noise(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+}
+
+#[test]
+fn velocity_gradient_of_a_linear_field_is_exact_in_the_lattice_interior() {
+    let a = DMat3::from_cols_array(&[0.3, -1.2, 0.5, 0.7, 0.1, -0.4, 2.0, 0.25, -0.6]);
+    let cfg = config(10.0, 0.0, 0.0);
+    let positions = lattice_box(0.8, 0.1);
+    let velocities = positions.iter().map(|&x| a * x).collect();
+    let sim = Simulation::new(
+        cfg,
+        InitialState {
+            positions,
+            velocities,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let p = sim.particles();
+    let sym = |m: &DMat3| {
+        let s = (*m + m.transpose()) * 0.5;
+        [
+            s.x_axis.x, s.y_axis.y, s.z_axis.z, s.y_axis.x, s.z_axis.x, s.z_axis.y,
+        ]
+    };
+    let want = sym(&a);
+    let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut checked = 0;
+    for i in 0..p.len() {
+        // Interior: farther than the support (2h = 0.26) from the box faces.
+        if p.x[i].abs().max_element() > 0.8 - 0.3 {
+            continue;
+        }
+        let r = p.strain_rate[i];
+        let got = [r.xx, r.yy, r.zz, r.xy, r.xz, r.yz].map(|v| v as f64);
+        for c in 0..6 {
+            assert!(
+                (got[c] - want[c]).abs() <= 1e-3 * scale,
+                "particle {i} component {c}: {} vs {}",
+                got[c],
+                want[c]
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked > 100, "only {checked} interior particles");
+}
+
+/// Linear momentum of a gravity-free blob with random velocities, for every combination
+/// of terms: the symmetric pair forms conserve it to round-off.
+#[test]
+fn linear_momentum_is_conserved_without_boundaries_or_gravity() {
+    for (mu, k, nu) in [
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0),
+        (100.0, 0.0, 0.0),
+        (100.0, 1.0, 1.0),
+    ] {
+        let mut cfg = config(mu, k, nu);
+        cfg.material.yield_strain = 0.01;
+        let positions = shapes::sample(
+            &Body::Sphere {
+                center: [0.0; 3],
+                radius: 0.5,
+                velocity: [0.0; 3],
+            },
+            0.1,
+            None,
+        );
+        let mut rnd = noise(7);
+        let velocities: Vec<DVec3> = positions
+            .iter()
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()))
+            .collect();
+        let mut sim = Simulation::new(
+            cfg,
+            InitialState {
+                positions,
+                velocities,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let p0 = DVec3::from(sim.stats().momentum);
+        let scale: f64 = sim
+            .particles()
+            .u
+            .iter()
+            .zip(&sim.particles().mass)
+            .map(|(u, &m)| u.length() as f64 * m as f64)
+            .sum();
+        sim.advance_to(0.05, |_| {}).unwrap();
+        assert!(sim.steps() > 20);
+        let drift = (DVec3::from(sim.stats().momentum) - p0).length() / scale;
+        assert!(
+            drift < 1e-5,
+            "mu={mu} k={k} nu={nu}: momentum drift {drift:e} of sum m|u|"
+        );
+    }
+}
+
+/// With no flow (isolated particles), |dev epsE| - D decays exactly as (1 - k dt)^n.
+#[test]
+fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
+    let (k, d, dt) = (2.0, 0.01, 0.005);
+    let mut cfg = config(100.0, k, 0.0);
+    cfg.material.yield_strain = d;
+    cfg.time.dt = Some(dt);
+    // Particles 1 m apart: no neighbours, so grad u = 0 and nothing moves.
+    let positions: Vec<DVec3> = (0..3).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
+    let strain = vec![
+        Sym3 {
+            xx: 0.2,
+            yy: -0.1,
+            zz: -0.1,
+            ..Sym3::ZERO
+        },
+        Sym3 {
+            xy: 0.3,
+            ..Sym3::ZERO
+        },
+        Sym3 {
+            xx: 0.05,
+            yy: 0.02,
+            zz: 0.1,
+            xy: -0.04,
+            xz: 0.03,
+            yz: 0.06,
+        },
+    ];
+    let excess0: Vec<f64> = strain
+        .iter()
+        .map(|e| e.deviator().norm() as f64 - d)
+        .collect();
+    let sim0 = InitialState {
+        velocities: vec![DVec3::ZERO; 3],
+        positions,
+        strain,
+    };
+    let mut sim = Simulation::new(cfg, sim0).unwrap();
+    let n = 100;
+    for _ in 0..n {
+        sim.step_by(dt).unwrap();
+    }
+    let p = sim.particles();
+    for i in 0..3 {
+        let id = p.id[i] as usize;
+        let excess = p.eps_e[i].deviator().norm() as f64 - d;
+        let want = excess0[id] * (1.0 - k * dt).powi(n);
+        assert!(
+            (excess - want).abs() < 1e-5 * excess0[id],
+            "particle {id}: {excess} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut cfg = config(100.0, 1.0, 1.0);
+            cfg.domain.gravity = [0.0, -9.81, 0.0];
+            cfg.domain.floor = true;
+            cfg.domain.min[1] = 0.0;
+            let positions = shapes::sample(
+                &Body::Sphere {
+                    center: [0.0, 0.6, 0.0],
+                    radius: 0.5,
+                    velocity: [0.0; 3],
+                },
+                0.1,
+                None,
+            );
+            let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
+            let mut sim = Simulation::new(
+                cfg,
+                InitialState {
+                    positions,
+                    velocities,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+            sim.advance_to(0.1, |_| {}).unwrap();
+            sim.snapshot()
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn zero_coefficients_store_nothing() {
+    let positions = lattice_box(0.2, 0.1);
+    let init = || InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions: positions.clone(),
+        ..Default::default()
+    };
+    let newtonian = Simulation::new(config(0.0, 0.0, 1.0), init()).unwrap();
+    assert!(
+        newtonian.particles().eps_e.is_empty() && newtonian.particles().plastic_rate.is_empty()
+    );
+    let elastic = Simulation::new(config(10.0, 0.0, 1.0), init()).unwrap();
+    assert!(!elastic.particles().eps_e.is_empty() && elastic.particles().plastic_rate.is_empty());
+    let unified = Simulation::new(config(10.0, 1.0, 1.0), init()).unwrap();
+    assert!(
+        newtonian.memory_bytes() < elastic.memory_bytes()
+            && elastic.memory_bytes() < unified.memory_bytes()
+    );
+}
