@@ -8,64 +8,9 @@
 //! pairs/s = particles * neighbours * 2 passes / (time per step).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
-use ooze_sim::{InitialState, KernelKind, Simulation};
+use ooze_sim::presets::sphere_drop;
+use ooze_sim::Simulation;
 use std::time::Duration;
-
-fn config(mu: f64, k: f64, resolution: f64) -> SimConfig {
-    SimConfig {
-        material: Material {
-            rho0: 1.0,
-            sound_speed: 100.0,
-            nu: 1.0,
-            mu,
-            k,
-            yield_strain: 0.05,
-            jump_number: 10.0,
-            power_index: 0.5,
-            eta1: 1.0,
-            rate1: 1.0,
-            viscosity_form: ViscosityForm::Morris,
-        },
-        particles: Discretisation {
-            spacing: 0.1167,
-            smoothing_ratio: 1.3,
-            kernel: KernelKind::CubicSpline,
-            resolution,
-        },
-        domain: Domain {
-            min: [-4.0, 0.0, -4.0],
-            max: [4.0, 4.0, 4.0],
-            gravity: [0.0, -9.81, 0.0],
-            floor: true,
-            friction: 0.5,
-            walls: false,
-        },
-        time: TimeSettings {
-            end: 4.0,
-            fps: 30.0,
-            cfl: 0.25,
-            dt_max: None,
-            dt: None,
-            on_unstable_dt: UnstableDt::Error,
-        },
-    }
-}
-
-fn sphere(cfg: &SimConfig) -> InitialState {
-    let body = Body::Sphere {
-        center: [0.0, 2.0, 0.0],
-        radius: 1.0,
-        velocity: [0.0; 3],
-    };
-    let positions = shapes::sample(&body, cfg.particles.effective_spacing(), None);
-    InitialState {
-        velocities: vec![Default::default(); positions.len()],
-        positions,
-        ..Default::default()
-    }
-}
 
 fn bench_step(c: &mut Criterion) {
     let sizes: Vec<f64> = std::env::var("OOZE_BENCH_SIZES")
@@ -79,8 +24,8 @@ fn bench_step(c: &mut Criterion) {
         .sample_size(10);
     for &res in &sizes {
         for (label, mu, k) in [("unified", 100.0, 1.0), ("newtonian", 0.0, 0.0)] {
-            let cfg = config(mu, k, res);
-            let mut sim = Simulation::new(cfg.clone(), sphere(&cfg)).expect("bench scene");
+            let (cfg, initial) = sphere_drop(mu, k, res);
+            let mut sim = Simulation::new(cfg, initial).expect("bench scene");
             let n = sim.len();
             // Fall a little so the state is not the perfect lattice.
             for _ in 0..5 {

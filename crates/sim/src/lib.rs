@@ -15,6 +15,7 @@ pub mod kernel;
 pub mod neighbors;
 pub mod particles;
 pub mod passes;
+pub mod presets;
 pub mod rheology;
 pub mod shapes;
 pub mod simulation;

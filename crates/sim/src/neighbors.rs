@@ -22,6 +22,8 @@ pub struct Grid {
     cell_of: Vec<u32>,
     /// `perm[k]`: which old particle index goes to sorted position `k`.
     perm: Vec<u32>,
+    /// Sorted positions as three coordinate arrays, for the vectorised range filter.
+    soa: [Vec<Real>; 3],
 }
 
 /// A particle outside the grid's domain.
@@ -45,6 +47,11 @@ impl Grid {
             cell_start: vec![0; cells + 1],
             cell_of: vec![0; capacity],
             perm: vec![0; capacity],
+            soa: [
+                vec![0.0; capacity],
+                vec![0.0; capacity],
+                vec![0.0; capacity],
+            ],
         }
     }
 
@@ -55,14 +62,14 @@ impl Grid {
 
     /// Bytes the grid holds, for memory estimates.
     pub fn bytes(&self) -> usize {
-        4 * (self.cell_start.len() + self.cell_of.len() + self.perm.len())
+        4 * (self.cell_start.len() + self.cell_of.len() + self.perm.len() + 3 * self.soa[0].len())
     }
 
     /// Bytes a grid over this domain would hold, without building it.
     pub fn bytes_for(min: Vec3A, max: Vec3A, cell: Real, capacity: usize) -> f64 {
         let e = (max - min) / cell;
         4.0 * ((e.x.floor() as f64 + 1.0) * (e.y.floor() as f64 + 1.0) * (e.z.floor() as f64 + 1.0)
-            + 2.0 * capacity as f64)
+            + 5.0 * capacity as f64)
     }
 
     #[inline]
@@ -143,6 +150,124 @@ impl Grid {
     }
 }
 
+impl Grid {
+    /// Copies the sorted positions into the coordinate arrays the filter reads; call
+    /// after reordering the particles by [`Grid::permutation`].
+    pub fn store_positions(&mut self, sorted: &[Vec3A]) {
+        for (k, x) in sorted.iter().enumerate() {
+            self.soa[0][k] = x.x;
+            self.soa[1][k] = x.y;
+            self.soa[2][k] = x.z;
+        }
+    }
+
+    /// Calls `f(j, x_i - x_j, |x_i - x_j|^2)` for every sorted particle `j` (including
+    /// `i` itself) closer to `xi` than `sqrt(radius2)`, in increasing `j` order.
+    /// `positions` are the sorted positions given to [`Grid::store_positions`].
+    ///
+    /// With 27 cells of edge 2h around a particle about 85% of candidates are out of
+    /// range, so the filter dominates: it runs in two phases per chunk of candidates, a
+    /// branch-free distance test over the coordinate arrays that the compiler vectorises,
+    /// then a branch-free compaction of the indices in range.
+    #[inline]
+    pub fn for_each_neighbor(
+        &self,
+        positions: &[Vec3A],
+        xi: Vec3A,
+        radius2: Real,
+        mut f: impl FnMut(usize, Vec3A, Real),
+    ) {
+        const CHUNK: usize = 128;
+        let mut inside = [0u8; CHUNK];
+        let mut buf = [0u32; CHUNK];
+        let [xs, ys, zs] = &self.soa;
+        self.for_each_neighbor_range(xi, |range| {
+            let mut start = range.start;
+            while start < range.end {
+                let end = (start + CHUNK).min(range.end);
+                let len = end - start;
+                let mask = &mut inside[..len];
+                let coords = xs[start..end]
+                    .iter()
+                    .zip(&ys[start..end])
+                    .zip(&zs[start..end]);
+                for (m, ((&x, &y), &z)) in mask.iter_mut().zip(coords) {
+                    let (dx, dy, dz) = (xi.x - x, xi.y - y, xi.z - z);
+                    *m = (dx * dx + dy * dy + dz * dz < radius2) as u8;
+                }
+                let mut n = 0;
+                for (k, &m) in mask.iter().enumerate() {
+                    buf[n & (CHUNK - 1)] = (start + k) as u32;
+                    n += m as usize;
+                }
+                for &j in &buf[..n] {
+                    let d = xi - positions[j as usize];
+                    f(j as usize, d, d.length_squared());
+                }
+                start = end;
+            }
+        });
+    }
+}
+
+/// The neighbours found by pass 1, kept for pass 2 so the grid is scanned once per step:
+/// up to `cap` sorted indices per particle in a fixed slot (allocated once). A particle
+/// with more neighbours than `cap` keeps its true count, and pass 2 scans the grid for it.
+#[derive(Clone, Debug, Default)]
+pub struct NeighborList {
+    cap: usize,
+    count: Vec<u32>,
+    index: Vec<u32>,
+    /// The kernel's (1/r) dW/dr for each stored pair, so pass 2 skips the square root
+    /// and the kernel evaluation.
+    grad: Vec<Real>,
+}
+
+impl NeighborList {
+    /// Room for `n` particles with `cap` neighbours each.
+    pub fn new(n: usize, cap: usize) -> NeighborList {
+        NeighborList {
+            cap,
+            count: vec![0; n],
+            index: vec![0; n * cap],
+            grad: vec![0.0; n * cap],
+        }
+    }
+
+    /// Slots per particle.
+    pub fn cap(&self) -> usize {
+        self.cap
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        4 * (self.count.len() + self.index.len() + self.grad.len())
+    }
+
+    /// The stored neighbours of `i` and their kernel factors, or None if it had more
+    /// than `cap`.
+    #[inline]
+    pub fn get(&self, i: usize) -> Option<(&[u32], &[Real])> {
+        let n = self.count[i] as usize;
+        let r = i * self.cap..i * self.cap + n;
+        (n <= self.cap).then(|| (&self.index[r.clone()], &self.grad[r]))
+    }
+
+    /// Mutable (count, indices, kernel factors) slots for filling in parallel.
+    pub fn slots_mut(
+        &mut self,
+    ) -> impl rayon::iter::IndexedParallelIterator<Item = (&mut u32, (&mut [u32], &mut [Real]))>
+    {
+        use rayon::prelude::*;
+        let cap = self.cap.max(1);
+        self.count.par_iter_mut().zip(
+            self.index
+                .par_chunks_mut(cap)
+                .zip(self.grad.par_chunks_mut(cap)),
+        )
+    }
+}
+
 /// Reorders `data` by `perm` into `scratch` and swaps them (so `data[k] = old[perm[k]]`).
 pub fn apply_permutation<T: Copy + Send + Sync>(
     data: &mut Vec<T>,
@@ -175,13 +300,12 @@ mod tests {
         grid.sort(points).unwrap();
         let perm = grid.permutation(points.len()).to_vec();
         let sorted: Vec<Vec3A> = perm.iter().map(|&p| points[p as usize]).collect();
+        grid.store_positions(&sorted);
         let mut pairs = Vec::new();
         for (k, &x) in sorted.iter().enumerate() {
-            grid.for_each_neighbor_range(x, |r| {
-                for j in r {
-                    if j != k && (sorted[j] - x).length_squared() < radius * radius {
-                        pairs.push((perm[k], perm[j]));
-                    }
+            grid.for_each_neighbor(&sorted, x, radius * radius, |j, _, _| {
+                if j != k {
+                    pairs.push((perm[k], perm[j]));
                 }
             });
         }

@@ -15,7 +15,7 @@
 //! scene does not need costs nothing in the pair loop.
 
 use crate::kernel::Kernel;
-use crate::neighbors::Grid;
+use crate::neighbors::{Grid, NeighborList};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_stress};
 use crate::tensor::Sym3;
@@ -43,51 +43,83 @@ pub struct Coefficients {
 const MIN_LEN: usize = 256;
 
 /// Pass 1: d rho/dt and (if `ELASTIC`) sym(grad u), into `p.drho` and `p.strain_rate`.
-pub fn rates<K: Kernel, const ELASTIC: bool>(p: &mut Particles, grid: &Grid, kernel: K) {
+///
+/// The velocity gradient is eq. 8's sum with the Bonet & Lok (1999) first-order
+/// correction: `grad u = (sum_j m_j (u_j - u_i) (x) grad W) (sum_j m_j (x_j - x_i) (x)
+/// grad W)^-1`. Departure from model.md: the plain sum is off by the lattice's kernel
+/// moment, measured 0.65% in a cubic lattice interior at h = 1.3 dx and about 50% at a
+/// free surface, where it would create spurious elastic strain; the corrected sum is
+/// exact for linear fields. Where the moment matrix is near-singular (fewer than a
+/// plane's worth of neighbours) the plain sum is used.
+pub fn rates<K: Kernel, const ELASTIC: bool>(
+    p: &mut Particles,
+    grid: &Grid,
+    list: &mut NeighborList,
+    kernel: K,
+) {
     let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
     let support2 = kernel.support() * kernel.support();
-    let body = |i: usize| -> (Real, Sym3) {
-        let (xi, ui) = (x[i], u[i]);
-        let mut drho = 0.0;
-        let mut grad_u = Mat3::ZERO;
-        grid.for_each_neighbor_range(xi, |range| {
-            for j in range {
-                let d = xi - x[j];
-                let r2 = d.length_squared();
-                if r2 >= support2 {
-                    continue;
+    let body =
+        |i: usize, count: &mut u32, (slot, grads): (&mut [u32], &mut [Real])| -> (Real, Sym3) {
+            let (xi, ui) = (x[i], u[i]);
+            let mut drho = 0.0;
+            // Columns of sum_j m_j (u_j - u_i) (x) grad W and sum_j m_j (x_j - x_i) (x) grad W,
+            // as SIMD vectors: column b accumulates w * g_b.
+            let mut grad_u = [Vec3A::ZERO; 3];
+            let mut moment = [Vec3A::ZERO; 3];
+            let mut n = 0usize;
+            grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+                let gr = kernel.grad_over_r(r2.sqrt());
+                if n < slot.len() {
+                    slot[n] = j as u32;
+                    grads[n] = gr;
                 }
-                let g = d * kernel.grad_over_r(r2.sqrt());
+                n += 1;
+                let g = d * gr;
                 let du = ui - u[j];
                 // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
                 drho += mass[j] * du.dot(g);
                 if ELASTIC {
                     // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
                     let w = -mass[j] * du;
-                    grad_u += Mat3::from_cols((w * g.x).into(), (w * g.y).into(), (w * g.z).into());
+                    let v = -mass[j] * d;
+                    for b in 0..3 {
+                        grad_u[b] += w * g[b];
+                        moment[b] += v * g[b];
+                    }
                 }
-            }
-        });
-        let rate = if ELASTIC {
-            Sym3::sym_part(&grad_u) * (1.0 / rho[i])
-        } else {
-            Sym3::ZERO
+            });
+            *count = n as u32;
+            let rate = if ELASTIC {
+                let inv_rho = 1.0 / rho[i];
+                let grad_u = Mat3::from_cols(grad_u[0].into(), grad_u[1].into(), grad_u[2].into());
+                let moment = Mat3::from_cols(moment[0].into(), moment[1].into(), moment[2].into());
+                // moment / rho_i is the identity for a full, regular neighbourhood.
+                if (moment * inv_rho).determinant() > 0.05 {
+                    Sym3::sym_part(&(grad_u * moment.inverse()))
+                } else {
+                    Sym3::sym_part(&grad_u) * inv_rho
+                }
+            } else {
+                Sym3::ZERO
+            };
+            (drho, rate)
         };
-        (drho, rate)
-    };
     if ELASTIC {
         p.drho
             .par_iter_mut()
             .zip(p.strain_rate.par_iter_mut())
+            .zip(list.slots_mut())
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, (drho, rate))| (*drho, *rate) = body(i));
+            .for_each(|(i, ((drho, rate), (count, slot)))| (*drho, *rate) = body(i, count, slot));
     } else {
         p.drho
             .par_iter_mut()
+            .zip(list.slots_mut())
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, drho)| *drho = body(i).0);
+            .for_each(|(i, (drho, (count, slot)))| *drho = body(i, count, slot).0);
     }
 }
 
@@ -166,6 +198,7 @@ pub const VISC_LAPLACIAN: u8 = 2;
 pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
     p: &mut Particles,
     grid: &Grid,
+    list: &NeighborList,
     kernel: K,
     c: &Coefficients,
 ) {
@@ -180,33 +213,38 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
             let (xi, ui, rhoi) = (x[i], u[i], rho[i]);
             let mut acc = Vec3A::ZERO;
             let mut visc = Vec3A::ZERO;
-            grid.for_each_neighbor_range(xi, |range| {
-                for j in range {
-                    let d = xi - x[j];
-                    let r2 = d.length_squared();
-                    if r2 >= support2 {
-                        continue;
+            let mut pair = |j: usize, d: Vec3A, r2: Real, gr: Real| {
+                let g = d * gr;
+                let mj = mass[j];
+                if ELASTIC {
+                    acc += (st[i] + st[j]).dot(g) * mj;
+                } else {
+                    acc -= g * (mj * (pr[i] + pr[j]));
+                }
+                match VISC {
+                    // Morris et al. 1997 (model.md): always dissipative.
+                    VISC_MORRIS => {
+                        let f = 2.0 * mj * d.dot(g) / (rho[j] * (r2 + eps_h2));
+                        visc += (ui - u[j]) * f;
                     }
-                    let r = r2.sqrt();
-                    let g = d * kernel.grad_over_r(r);
-                    let mj = mass[j];
-                    if ELASTIC {
-                        acc += (st[i] + st[j]).dot(g) * mj;
-                    } else {
-                        acc -= g * (mj * (pr[i] + pr[j]));
+                    // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
+                    VISC_LAPLACIAN => {
+                        visc += (u[j] - ui) * (mj * kernel.laplacian(r2.sqrt()) / rho[j])
                     }
-                    match VISC {
-                        // Morris et al. 1997 (model.md): always dissipative.
-                        VISC_MORRIS => {
-                            let f = 2.0 * mj * d.dot(g) / (rho[j] * (r2 + eps_h2));
-                            visc += (ui - u[j]) * f;
-                        }
-                        // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
-                        VISC_LAPLACIAN => visc += (u[j] - ui) * (mj * kernel.laplacian(r) / rho[j]),
-                        _ => {}
+                    _ => {}
+                }
+            };
+            match list.get(i) {
+                Some((js, grads)) => {
+                    for (&j, &gr) in js.iter().zip(grads) {
+                        let d = xi - x[j as usize];
+                        pair(j as usize, d, d.length_squared(), gr);
                     }
                 }
-            });
+                None => grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+                    pair(j, d, r2, kernel.grad_over_r(r2.sqrt()))
+                }),
+            }
             *a = acc + visc * (c.nu / rhoi) + c.gravity;
         });
 }

@@ -20,7 +20,7 @@ use crate::boundary::Boundaries;
 use crate::config::{SimConfig, UnstableDt, ViscosityForm};
 use crate::error::SimError;
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
-use crate::neighbors::Grid;
+use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{Particles, Scratch, Terms};
 use crate::passes::{self, Coefficients, VISC_LAPLACIAN, VISC_MORRIS, VISC_NONE};
 use crate::rheology::eta_max;
@@ -94,6 +94,7 @@ pub struct Simulation {
     p: Particles,
     scratch: Scratch,
     grid: Grid,
+    neighbors: NeighborList,
     time: f64,
     step: u64,
     max_speed: f64,
@@ -208,6 +209,7 @@ impl Simulation {
             }
         }
         let grid = Grid::new(boundaries.min, boundaries.max, 2.0 * h as Real, n);
+        let config_h_ratio = config.particles.smoothing_ratio;
         let mut sim = Simulation {
             config,
             terms,
@@ -219,6 +221,7 @@ impl Simulation {
             p,
             scratch: Scratch::default(),
             grid,
+            neighbors: NeighborList::new(n, neighbor_capacity(config_h_ratio)),
             time: 0.0,
             step: 0,
             max_speed: 0.0,
@@ -273,7 +276,9 @@ impl Simulation {
     }
     /// Bytes held by the particle arrays and the grid.
     pub fn memory_bytes(&self) -> usize {
-        Particles::bytes_per_particle(self.terms) * self.len() + self.grid.bytes()
+        Particles::bytes_per_particle(self.terms) * self.len()
+            + self.grid.bytes()
+            + self.neighbors.bytes()
     }
 
     /// The dt the next step would take (ignoring frame landing), and its bound.
@@ -394,12 +399,19 @@ impl Simulation {
         let n = self.p.len();
         let perm = self.grid.permutation(n);
         self.p.permute(perm, &mut self.scratch);
+        self.grid.store_positions(&self.p.x);
         Ok(())
     }
 
     /// Pass 1, the constitutive update with step `dt`, pass 2.
     fn evaluate(&mut self, dt: Real) {
-        let (p, grid, c, terms) = (&mut self.p, &self.grid, &self.coef, self.terms);
+        let (p, grid, list, c, terms) = (
+            &mut self.p,
+            &self.grid,
+            &mut self.neighbors,
+            &self.coef,
+            self.terms,
+        );
         let visc = match (terms.viscous, self.config.material.viscosity_form) {
             (false, _) => VISC_NONE,
             (true, ViscosityForm::Morris) => VISC_MORRIS,
@@ -407,24 +419,28 @@ impl Simulation {
         };
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if terms.elastic {
-                passes::rates::<K, true>(p, grid, k);
+                passes::rates::<K, true>(p, grid, list, k);
                 if terms.plastic {
                     passes::update_elastic::<true>(p, c, dt);
                 } else {
                     passes::update_elastic::<false>(p, c, dt);
                 }
                 match visc {
-                    VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS>(p, grid, k, c),
-                    VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN>(p, grid, k, c),
-                    _ => passes::momentum::<K, true, VISC_NONE>(p, grid, k, c),
+                    VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS>(p, grid, list, k, c),
+                    VISC_LAPLACIAN => {
+                        passes::momentum::<K, true, VISC_LAPLACIAN>(p, grid, list, k, c)
+                    }
+                    _ => passes::momentum::<K, true, VISC_NONE>(p, grid, list, k, c),
                 }
             } else {
-                passes::rates::<K, false>(p, grid, k);
+                passes::rates::<K, false>(p, grid, list, k);
                 passes::update_fluid(p, c, dt);
                 match visc {
-                    VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS>(p, grid, k, c),
-                    VISC_LAPLACIAN => passes::momentum::<K, false, VISC_LAPLACIAN>(p, grid, k, c),
-                    _ => passes::momentum::<K, false, VISC_NONE>(p, grid, k, c),
+                    VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS>(p, grid, list, k, c),
+                    VISC_LAPLACIAN => {
+                        passes::momentum::<K, false, VISC_LAPLACIAN>(p, grid, list, k, c)
+                    }
+                    _ => passes::momentum::<K, false, VISC_NONE>(p, grid, list, k, c),
                 }
             }
         });
@@ -562,6 +578,13 @@ impl Simulation {
         }
         s
     }
+}
+
+/// Neighbour slots per particle: 1.5 times the count in a regular lattice at this h / dx
+/// (compression rarely exceeds it; a particle that does is scanned from the grid).
+pub fn neighbor_capacity(h_ratio: f64) -> usize {
+    let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
+    (1.5 * lattice).ceil().max(16.0) as usize
 }
 
 /// The state in original particle order, for output.

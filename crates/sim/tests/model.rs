@@ -97,8 +97,9 @@ fn velocity_gradient_of_a_linear_field_is_exact_in_the_lattice_interior() {
     let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let mut checked = 0;
     for i in 0..p.len() {
-        // Interior: farther than the support (2h = 0.26) from the box faces.
-        if p.x[i].abs().max_element() > 0.8 - 0.3 {
+        // The correction makes it exact up to the surface, bar corner particles whose
+        // neighbourhood is too thin; check everything beyond one spacing of the faces.
+        if p.x[i].abs().max_element() > 0.8 - 0.1 {
             continue;
         }
         let r = p.strain_rate[i];
@@ -176,8 +177,14 @@ fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
     let mut cfg = config(100.0, k, 0.0);
     cfg.material.yield_strain = d;
     cfg.time.dt = Some(dt);
-    // Particles 1 m apart: no neighbours, so grad u = 0 and nothing moves.
-    let positions: Vec<DVec3> = (0..3).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
+    // h = 1.3 m keeps the viscoplastic time-step bound above dt; particles 4 m apart have
+    // no neighbours, so grad u = 0 and nothing moves.
+    cfg.particles.spacing = 1.0;
+    cfg.domain.min = [-20.0; 3];
+    cfg.domain.max = [20.0; 3];
+    let positions: Vec<DVec3> = (0..3)
+        .map(|i| DVec3::new(4.0 * i as f64, 0.0, 0.0))
+        .collect();
     let strain = vec![
         Sym3 {
             xx: 0.2,

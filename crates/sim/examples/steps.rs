@@ -1,0 +1,31 @@
+//! Runs N steps of the built-in sphere drop and prints the wall time per step; for
+//! profiling under `perf` or `valgrind --tool=callgrind`, where criterion's repetition
+//! is in the way. `cargo run --release -p ooze-sim --example steps -- [steps] [resolution] [mu] [k]`
+
+fn main() {
+    let arg = |i: usize, default: f64| {
+        std::env::args()
+            .nth(i)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(default)
+    };
+    let (steps, res, mu, k) = (
+        arg(1, 300.0) as usize,
+        arg(2, 1.0),
+        arg(3, 100.0),
+        arg(4, 1.0),
+    );
+    let (cfg, initial) = ooze_sim::presets::sphere_drop(mu, k, res);
+    let mut sim = ooze_sim::Simulation::new(cfg, initial).expect("preset scene");
+    let start = std::time::Instant::now();
+    for _ in 0..steps {
+        let (dt, _) = sim.next_dt();
+        sim.step_by(dt).expect("step");
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "{} particles, {steps} steps, {:.3} ms/step",
+        sim.len(),
+        1e3 * wall / steps as f64
+    );
+}
