@@ -1,1 +1,120 @@
-//! placeholder
+//! The paper's claims as scenario tests (issue 2's acceptance): the three sphere drops
+//! and the two bunnies, run end to end through `ooze run` on the shipped scenes.
+//!
+//! Heights are vertical extents of the particle cloud (top minus bottom), so the drop
+//! height does not enter: "final over initial" compares the resting blob with the
+//! undeformed body, "recovery" the resting blob with its flattest moment.
+
+use crate::util::{root, temp_dir};
+use ooze_cli::commands::run::{frame_path, run, RunArgs};
+use ooze_cli::report::RunReport;
+use ooze_io::read_frame_file;
+use std::path::PathBuf;
+
+fn run_scene(name: &str) -> (PathBuf, RunReport) {
+    let out = temp_dir(name);
+    let args = RunArgs {
+        scene: Some(root().join(format!("scenes/{name}.toml"))),
+        out: Some(out.clone()),
+        quiet: true,
+        no_mesh: true,
+        no_render: true,
+        ..Default::default()
+    };
+    let outcome = run(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    (out, outcome.report)
+}
+
+struct Shape {
+    final_over_initial: f64,
+    recovery: f64,
+}
+
+/// Checks the invariants every paper run must hold, and returns its height ratios.
+fn check_run(name: &str, report: &RunReport) -> Shape {
+    assert!(report.error.is_none(), "{name}: {:?}", report.error);
+    let frames = &report.frames;
+    assert!(frames.len() > 10);
+    let height = |f: &ooze_sim::FrameStats| f.bbox_max[1] - f.bbox_min[1];
+    let peak_ke = frames.iter().map(|f| f.kinetic).fold(0.0, f64::max);
+    for f in frames {
+        assert!(f.bbox_min[1] >= 0.0, "{name}: a particle below the floor at t = {}", f.time);
+        assert!(f.kinetic.is_finite() && f.potential.is_finite());
+    }
+    let last = frames.last().unwrap();
+    assert!(last.kinetic < 0.01 * peak_ke, "{name}: final kinetic energy {} is not below 1% of its peak {peak_ke}", last.kinetic);
+    let min_height = frames.iter().map(height).fold(f64::INFINITY, f64::min);
+    Shape { final_over_initial: height(last) / height(&frames[0]), recovery: height(last) / min_height }
+}
+
+#[test]
+fn sphere_drops_rank_as_the_paper_says() {
+    let shapes: Vec<Shape> = ["sphere_drop_a", "sphere_drop_b", "sphere_drop_c"]
+        .iter()
+        .map(|name| {
+            let (out, report) = run_scene(name);
+            let _ = std::fs::remove_dir_all(out);
+            check_run(name, &report)
+        })
+        .collect();
+    let (a, b, c) = (&shapes[0], &shapes[1], &shapes[2]);
+    // Same k: the larger mu (b) is more elastic and keeps more height than a.
+    // Same mu: the smaller k (c) flows less plastically and keeps more height than b.
+    assert!(
+        c.final_over_initial > b.final_over_initial && b.final_over_initial > a.final_over_initial,
+        "final/initial heights a {:.3}, b {:.3}, c {:.3}",
+        a.final_over_initial,
+        b.final_over_initial,
+        c.final_over_initial
+    );
+    // ... and recovers its shape better after the impact.
+    assert!(c.recovery > b.recovery, "recovery b {:.3}, c {:.3}", b.recovery, c.recovery);
+}
+
+/// Mean distance from each initial particle, moved by the mean displacement, to the
+/// nearest final particle (brute force).
+fn shape_distance(out: &std::path::Path, last: u32) -> f64 {
+    let first = read_frame_file(&frame_path(out, 0)).unwrap();
+    let end = read_frame_file(&frame_path(out, last)).unwrap();
+    let mean = |v: &[[f32; 3]]| {
+        let mut m = [0.0f64; 3];
+        for p in v {
+            for a in 0..3 {
+                m[a] += p[a] as f64 / v.len() as f64;
+            }
+        }
+        m
+    };
+    let (m0, m1) = (mean(&first.positions), mean(&end.positions));
+    let shift: Vec<f64> = (0..3).map(|a| m1[a] - m0[a]).collect();
+    let total: f64 = first
+        .positions
+        .iter()
+        .map(|p| {
+            let q: Vec<f64> = (0..3).map(|a| p[a] as f64 + shift[a]).collect();
+            end.positions
+                .iter()
+                .map(|r| (0..3).map(|a| (r[a] as f64 - q[a]).powi(2)).sum::<f64>())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        })
+        .sum();
+    total / first.positions.len() as f64
+}
+
+#[test]
+fn bunnies_rank_as_the_paper_says() {
+    let mut results = Vec::new();
+    for name in ["bunny_a", "bunny_b"] {
+        let (out, report) = run_scene(name);
+        let shape = check_run(name, &report);
+        let distance = shape_distance(&out, report.frames.len() as u32 - 1);
+        let _ = std::fs::remove_dir_all(out);
+        results.push((shape, distance));
+    }
+    let ((a, da), (b, db)) = (&results[0], &results[1]);
+    // Larger k and smaller mu (a): more plastic, less elastic, so it sinks more ...
+    assert!(b.final_over_initial > a.final_over_initial, "final/initial a {:.3}, b {:.3}", a.final_over_initial, b.final_over_initial);
+    // ... and b's final cloud stays closer to its initial shape.
+    assert!(db < da, "shape distance a {da:.4} m, b {db:.4} m");
+}

@@ -32,6 +32,12 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Do not mesh the frames, whatever the scene's [mesh] section says.
+    #[arg(long)]
+    pub no_mesh: bool,
+    /// Do not render the frames, whatever the scene's [render] section says.
+    #[arg(long)]
+    pub no_render: bool,
 }
 
 /// What a finished run produced.

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Installs what ooze's tests and scripts use besides the Rust toolchain, where it can:
+#   - POV-Ray (Debian package povray) for `ooze render` and its tests;
+#   - admesh (Debian) and Python trimesh, the independent mesh checkers of the scripts.
+# Idempotent: installs only what is missing. Without root or apt it says what is missing
+# and goes on (tests that need a missing tool say so when they run).
+set -uo pipefail
+
+have() { command -v "$1" >/dev/null 2>&1; }
+
+apt_packages=()
+have povray || apt_packages+=(povray)
+have admesh || apt_packages+=(admesh)
+
+if [ ${#apt_packages[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && have apt-get; then
+    echo "setup: installing ${apt_packages[*]} (apt)"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq >/dev/null 2>&1 || echo "setup: apt-get update failed" >&2
+    apt-get install -y -qq --no-install-recommends "${apt_packages[@]}" >/dev/null 2>&1 \
+      || echo "setup: could not install ${apt_packages[*]}" >&2
+  else
+    echo "setup: missing ${apt_packages[*]}; install with: sudo apt-get install ${apt_packages[*]}" >&2
+  fi
+fi
+
+if have python3 && ! python3 -c "import trimesh" >/dev/null 2>&1; then
+  echo "setup: installing trimesh (pip)"
+  python3 -m pip install -q trimesh numpy >/dev/null 2>&1 || echo "setup: could not install trimesh" >&2
+fi
+exit 0
