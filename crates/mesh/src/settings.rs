@@ -1,0 +1,155 @@
+//! Mesh settings: the `[mesh]` section of a scene file, and what `ooze mesh` overrides.
+//!
+//! Every knob trades speed for accuracy; each field says how. Lengths are relative to the
+//! frame's own particle spacing `dx` or smoothing length `h` (both read from the frame), so one
+//! setting fits every resolution of a scene.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// A mesh file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeshFormat {
+    /// Binary little-endian PLY with per-vertex normals (`nx ny nz`): `frame_NNNN.ply`.
+    Ply,
+    /// Binary STL (facet normals only, unwelded): `frame_NNNN.stl`.
+    Stl,
+}
+
+impl MeshFormat {
+    /// All formats, in the order they are written.
+    pub const ALL: [MeshFormat; 2] = [MeshFormat::Ply, MeshFormat::Stl];
+
+    /// The file extension, which is also the scene-file and command-line spelling.
+    pub fn extension(self) -> &'static str {
+        match self {
+            MeshFormat::Ply => "ply",
+            MeshFormat::Stl => "stl",
+        }
+    }
+
+    /// Parses `ply` or `stl` (case-insensitive).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "ply" => Some(MeshFormat::Ply),
+            "stl" => Some(MeshFormat::Stl),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for MeshFormat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.extension())
+    }
+}
+
+/// How to turn a particle frame into a surface mesh.
+///
+/// The surface is the level set `c(x) = iso` of the colour field
+/// `c(x) = sum_j m_j / rho_j W(x - x_j, h_mesh)` (Müller, Charypar & Gross 2003), sampled on a
+/// grid of cubes of edge `cell_size * dx` and triangulated by marching cubes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MeshSettings {
+    /// Mesh each frame at all (`ooze run` only; `ooze mesh` always meshes). Default `true`.
+    pub enabled: bool,
+    /// Edge of the marching-cubes cells, relative to the frame's particle spacing `dx`
+    /// (dimensionless). Default `0.5`. Halving it gives about 4x the triangles, up to 8x the
+    /// grid points to sample, and a surface that follows the field more closely; at `1.0` and
+    /// above the mesh gets visibly faceted and small features (single droplets) may vanish.
+    pub cell_size: f32,
+    /// Iso level of the colour field (dimensionless: `c` is the local volume fraction of fluid,
+    /// about 1 deep inside and 0 far outside). Default `0.5`, which places the surface about
+    /// half a particle spacing outside the outermost particle centres, so the enclosed volume
+    /// matches the particles' volume `sum m/rho`. Lower values inflate the surface and merge
+    /// nearby droplets; higher values shrink it and break thin sheets apart.
+    pub iso: f32,
+    /// Smoothing length used for the field, relative to the frame's own `h` (dimensionless);
+    /// the kernel support is `2 * support_scale * h`. Default `1.0` (the simulation's kernel
+    /// exactly). Larger values give a smoother, blobbier surface and cost about
+    /// `support_scale^3` times more to sample; smaller ones show the particles as bumps and,
+    /// below about `0.7 dx / h`, break the surface into separate blobs.
+    pub support_scale: f32,
+    /// Which files to write per frame. Default both `["ply", "stl"]`.
+    pub formats: Vec<MeshFormat>,
+}
+
+impl Default for MeshSettings {
+    fn default() -> Self {
+        MeshSettings { enabled: true, cell_size: 0.5, iso: 0.5, support_scale: 1.0, formats: MeshFormat::ALL.to_vec() }
+    }
+}
+
+impl MeshSettings {
+    /// Checks every value; the message names the key and the value, e.g.
+    /// `mesh.cell_size = -1: must be positive and finite`.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |key: &str, v: f32| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("mesh.{key} = {v}: must be positive and finite"))
+            }
+        };
+        positive("cell_size", self.cell_size)?;
+        positive("iso", self.iso)?;
+        positive("support_scale", self.support_scale)?;
+        if self.cell_size > 10.0 {
+            return Err(format!(
+                "mesh.cell_size = {}: must be at most 10 (particle spacings); the surface would lose all detail",
+                self.cell_size
+            ));
+        }
+        if self.support_scale > 8.0 {
+            return Err(format!("mesh.support_scale = {}: must be at most 8", self.support_scale));
+        }
+        if self.formats.is_empty() {
+            return Err("mesh.formats = []: must name at least one of \"ply\", \"stl\"".to_string());
+        }
+        Ok(())
+    }
+
+    /// The formats to write, each once, in [`MeshFormat::ALL`] order.
+    pub fn unique_formats(&self) -> Vec<MeshFormat> {
+        MeshFormat::ALL.into_iter().filter(|f| self.formats.contains(f)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_documented_values() {
+        let s = MeshSettings::default();
+        assert!(s.validate().is_ok());
+        assert_eq!((s.enabled, s.cell_size, s.iso, s.support_scale), (true, 0.5, 0.5, 1.0));
+        assert_eq!(s.formats, vec![MeshFormat::Ply, MeshFormat::Stl]);
+    }
+
+    #[test]
+    fn bad_values_name_key_and_value() {
+        let s = MeshSettings { cell_size: -1.0, ..Default::default() };
+        assert_eq!(s.validate().unwrap_err(), "mesh.cell_size = -1: must be positive and finite");
+        let s = MeshSettings { iso: f32::NAN, ..Default::default() };
+        assert!(s.validate().unwrap_err().starts_with("mesh.iso = NaN"));
+        let s = MeshSettings { support_scale: 0.0, ..Default::default() };
+        assert!(s.validate().unwrap_err().starts_with("mesh.support_scale = 0"));
+        let s = MeshSettings { formats: vec![], ..Default::default() };
+        assert!(s.validate().unwrap_err().starts_with("mesh.formats = []"));
+    }
+
+    #[test]
+    fn json_round_trip_defaults_and_unknown_keys() {
+        let s: MeshSettings = serde_json::from_str(r#"{"cell_size": 0.25, "formats": ["stl"]}"#).unwrap();
+        assert_eq!(s, MeshSettings { cell_size: 0.25, formats: vec![MeshFormat::Stl], ..Default::default() });
+        let back: MeshSettings = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+        let err = serde_json::from_str::<MeshSettings>(r#"{"cellsize": 0.25}"#).unwrap_err();
+        assert!(err.to_string().contains("cellsize"), "{err}");
+        let err = serde_json::from_str::<MeshSettings>(r#"{"formats": ["obj"]}"#).unwrap_err();
+        assert!(err.to_string().contains("obj"), "{err}");
+    }
+}
