@@ -1,0 +1,372 @@
+//! The colour field c(x) = sum_j m_j / rho_j W(x - x_j, h) (Müller, Charypar & Gross 2003;
+//! model.md, "The paper's experiments"), sampled on a block-sparse grid.
+//!
+//! The grid is aligned to the world origin: point `(i, j, k)` sits at `(i, j, k) * cell`. Points
+//! are grouped in cubic blocks of [`BLOCK`]^3; only blocks within the kernel support of some
+//! particle (plus one cell below, so that every marching cube with a non-zero corner has its
+//! lowest corner in a stored block) are stored, densely. Points outside stored blocks have
+//! c = 0. Blocks are filled in parallel, each by gathering the particles of the neighbouring
+//! blocks and splatting each one onto the block's points inside its support, so no two threads
+//! write the same memory and the result does not depend on the thread count.
+
+use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Points per block edge.
+pub const BLOCK: usize = 16;
+const B: i64 = BLOCK as i64;
+const BLOCK_POINTS: usize = BLOCK * BLOCK * BLOCK;
+/// Block coordinates must stay within +-2^20 (packed in 21 bits each).
+const KEY_LIMIT: i64 = 1 << 20;
+
+/// Why a field could not be sampled.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FieldError {
+    #[error("cell size {0} is not positive and finite")]
+    BadCellSize(f32),
+    #[error("smoothing length {0} is not positive and finite")]
+    BadSmoothingLength(f32),
+    #[error("particle {index} has volume m/rho = {volume}: must be positive and finite")]
+    BadVolume { index: usize, volume: f32 },
+    #[error("particle {index} at {position:?} is too far from the origin for a grid of cell {cell}")]
+    OutOfRange { index: usize, position: [f32; 3], cell: f32 },
+    #[error("the particles, the cell size and the arrays disagree: {0}")]
+    Inconsistent(String),
+}
+
+/// What to sample: particle positions (m) and volumes m/rho (m^3), the kernel and its
+/// smoothing length h (m; support 2h), and the grid cell (m).
+#[derive(Clone, Copy, Debug)]
+pub struct FieldInput<'a> {
+    pub positions: &'a [[f32; 3]],
+    pub volumes: &'a [f32],
+    pub kernel: KernelKind,
+    pub h: f32,
+    pub cell: f32,
+}
+
+/// Packs block coordinates into one sortable key.
+#[inline]
+pub(crate) fn pack(b: [i64; 3]) -> u64 {
+    let f = |v: i64| (v + KEY_LIMIT) as u64;
+    (f(b[0]) << 42) | (f(b[1]) << 21) | f(b[2])
+}
+
+#[inline]
+pub(crate) fn unpack(key: u64) -> [i64; 3] {
+    let m = (1u64 << 21) - 1;
+    [((key >> 42) & m) as i64 - KEY_LIMIT, ((key >> 21) & m) as i64 - KEY_LIMIT, (key & m) as i64 - KEY_LIMIT]
+}
+
+/// Index of point `(x, y, z)` (each in `0..BLOCK`) inside a block: x fastest... z slowest.
+#[inline]
+pub(crate) fn local(x: usize, y: usize, z: usize) -> usize {
+    x + BLOCK * (y + BLOCK * z)
+}
+
+/// One stored block: its coordinates (the block holds points `coord * BLOCK + 0..BLOCK`),
+/// the field values, and their range.
+#[derive(Clone, Debug)]
+pub struct Block {
+    pub coord: [i64; 3],
+    pub values: Box<[f32]>,
+    pub min: f32,
+    pub max: f32,
+}
+
+/// The sampled colour field.
+#[derive(Debug)]
+pub struct SparseField {
+    /// Grid cell edge (m).
+    pub cell: f32,
+    /// Stored blocks, sorted by key (so the order is independent of the thread count).
+    pub blocks: Vec<Block>,
+    /// Block key -> index into `blocks`.
+    pub index: HashMap<u64, u32>,
+}
+
+impl SparseField {
+    /// An empty field (c = 0 everywhere).
+    pub fn empty(cell: f32) -> Self {
+        SparseField { cell, blocks: Vec::new(), index: HashMap::new() }
+    }
+
+    /// The block with coordinates `b`, if stored.
+    #[inline]
+    pub fn block(&self, b: [i64; 3]) -> Option<&Block> {
+        self.index.get(&pack(b)).map(|&i| &self.blocks[i as usize])
+    }
+
+    /// c at global point `p` (0 outside stored blocks).
+    pub fn value(&self, p: [i64; 3]) -> f32 {
+        let b = [p[0].div_euclid(B), p[1].div_euclid(B), p[2].div_euclid(B)];
+        match self.block(b) {
+            Some(block) => {
+                let l = |a: usize| (p[a] - b[a] * B) as usize;
+                block.values[local(l(0), l(1), l(2))]
+            }
+            None => 0.0,
+        }
+    }
+
+    /// Bytes held by the field values.
+    pub fn bytes(&self) -> usize {
+        self.blocks.len() * BLOCK_POINTS * std::mem::size_of::<f32>()
+    }
+}
+
+/// Samples the colour field of the particles onto the sparse grid.
+pub fn sample(input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
+    match input.kernel {
+        KernelKind::CubicSpline => sample_with(CubicSpline::new(input.h), input),
+        KernelKind::WendlandC2 => sample_with(WendlandC2::new(input.h), input),
+    }
+}
+
+/// Particles sorted by the block that holds them.
+struct Binned {
+    pos: Vec<[f32; 3]>,
+    vol: Vec<f32>,
+    /// Particle-block key -> range into `pos`/`vol`.
+    ranges: HashMap<u64, (u32, u32)>,
+    /// (key, start, end) of each particle block, sorted by key.
+    list: Vec<(u64, u32, u32)>,
+}
+
+fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
+    let n = input.positions.len();
+    let mut keyed: Vec<(u64, u32)> = input
+        .positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let b = [0, 1, 2].map(|a| (p[a] / block_len).floor() as i64);
+            if b.iter().any(|v| v.abs() >= KEY_LIMIT - 4) || p.iter().any(|v| !v.is_finite()) {
+                return Err(FieldError::OutOfRange { index: i, position: *p, cell: input.cell });
+            }
+            let v = input.volumes[i];
+            if !(v.is_finite() && v > 0.0) {
+                return Err(FieldError::BadVolume { index: i, volume: v });
+            }
+            Ok((pack(b), i as u32))
+        })
+        .collect::<Result<_, _>>()?;
+    keyed.par_sort_unstable();
+    let pos: Vec<[f32; 3]> = keyed.par_iter().map(|&(_, i)| input.positions[i as usize]).collect();
+    let vol: Vec<f32> = keyed.par_iter().map(|&(_, i)| input.volumes[i as usize]).collect();
+    let mut list = Vec::new();
+    let mut start = 0usize;
+    for i in 1..=n {
+        if i == n || keyed[i].0 != keyed[start].0 {
+            list.push((keyed[start].0, start as u32, i as u32));
+            start = i;
+        }
+    }
+    let ranges = list.iter().map(|&(k, s, e)| (k, (s, e))).collect();
+    Ok(Binned { pos, vol, ranges, list })
+}
+
+fn sample_with<K: Kernel>(kernel: K, input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
+    let cell = input.cell;
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(FieldError::BadCellSize(cell));
+    }
+    if !(input.h.is_finite() && input.h > 0.0) {
+        return Err(FieldError::BadSmoothingLength(input.h));
+    }
+    if input.positions.len() != input.volumes.len() {
+        return Err(FieldError::Inconsistent(format!(
+            "{} positions but {} volumes",
+            input.positions.len(),
+            input.volumes.len()
+        )));
+    }
+    if input.positions.is_empty() {
+        return Ok(SparseField::empty(cell));
+    }
+    let block_len = cell * BLOCK as f32;
+    let support = kernel.support();
+    let binned = bin(input, block_len)?;
+
+    // Stored blocks: those overlapping the support box of some particle block's particles,
+    // grown by one cell downwards (see the module doc).
+    let mut active: Vec<u64> = binned
+        .list
+        .par_iter()
+        .flat_map_iter(|&(_, s, e)| {
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for p in &binned.pos[s as usize..e as usize] {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            let b0 = [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
+            let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
+            let mut keys = Vec::new();
+            for x in b0[0]..=b1[0] {
+                for y in b0[1]..=b1[1] {
+                    for z in b0[2]..=b1[2] {
+                        keys.push(pack([x, y, z]));
+                    }
+                }
+            }
+            keys
+        })
+        .collect();
+    active.par_sort_unstable();
+    active.dedup();
+
+    // How many particle blocks away a particle can still reach a block.
+    let reach = (support / block_len).ceil() as i64;
+    let blocks: Vec<Block> = active
+        .par_iter()
+        .map(|&key| {
+            let coord = unpack(key);
+            let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
+            let origin = [0, 1, 2].map(|a| coord[a] * B);
+            for dx in -reach..=reach {
+                for dy in -reach..=reach {
+                    for dz in -reach..=reach {
+                        let nb = [coord[0] + dx, coord[1] + dy, coord[2] + dz];
+                        if let Some(&(s, e)) = binned.ranges.get(&pack(nb)) {
+                            for i in s as usize..e as usize {
+                                splat(&kernel, &mut values, origin, cell, support, binned.pos[i], binned.vol[i]);
+                            }
+                        }
+                    }
+                }
+            }
+            let (min, max) = values.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            Block { coord, values, min, max }
+        })
+        .collect();
+    let index = active.iter().enumerate().map(|(i, &k)| (k, i as u32)).collect();
+    Ok(SparseField { cell, blocks, index })
+}
+
+/// Adds `vol * W(|x - p|)` to every point x of the block (lowest point `origin`) with
+/// |x - p| < support. The z range of each row is solved exactly, so no point outside the
+/// support is visited.
+#[inline]
+fn splat<K: Kernel>(kernel: &K, values: &mut [f32], origin: [i64; 3], cell: f32, support: f32, p: [f32; 3], vol: f32) {
+    let inv = 1.0 / cell;
+    let r2max = support * support;
+    // Point range along an axis within `half` of coordinate c, clipped to the block.
+    let range = |c: f32, half: f32, a: usize| -> (i64, i64) {
+        let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
+        let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
+        (lo, hi)
+    };
+    let (x0, x1) = range(p[0], support, 0);
+    for x in x0..=x1 {
+        let dx = x as f32 * cell - p[0];
+        let rx = r2max - dx * dx;
+        if rx <= 0.0 {
+            continue;
+        }
+        let (y0, y1) = range(p[1], rx.sqrt(), 1);
+        for y in y0..=y1 {
+            let dy = y as f32 * cell - p[1];
+            let ry = rx - dy * dy;
+            if ry <= 0.0 {
+                continue;
+            }
+            let (z0, z1) = range(p[2], ry.sqrt(), 2);
+            if z0 > z1 {
+                continue;
+            }
+            let dxy = dx * dx + dy * dy;
+            let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
+            for z in z0..=z1 {
+                let dz = z as f32 * cell - p[2];
+                let r = (dxy + dz * dz).sqrt();
+                values[row + BLOCK * BLOCK * (z - origin[2]) as usize] += vol * kernel.w(r);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute(input: &FieldInput<'_>, x: [f32; 3]) -> f64 {
+        input
+            .positions
+            .iter()
+            .zip(input.volumes)
+            .map(|(p, &v)| {
+                let r = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+                v as f64 * input.kernel.w(r, input.h) as f64
+            })
+            .sum()
+    }
+
+    #[test]
+    fn sparse_field_matches_brute_force_everywhere() {
+        // A scattered cloud, crossing block borders and negative coordinates.
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let positions: Vec<[f32; 3]> = (0..300).map(|_| [rnd() * 3.0 - 1.5, rnd() * 2.0 - 0.3, rnd() - 0.5]).collect();
+        let volumes: Vec<f32> = (0..300).map(|_| 0.001 + 0.002 * rnd()).collect();
+        for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
+            let input = FieldInput { positions: &positions, volumes: &volumes, kernel, h: 0.13, cell: 0.05 };
+            let field = sample(&input).unwrap();
+            let mut nonzero = 0;
+            // Every point of a box enclosing the cloud and its support, stored or not.
+            for i in -40..=40 {
+                for j in -16..=36 {
+                    for k in -16..=16 {
+                        let x = [i as f32 * 0.05, j as f32 * 0.05, k as f32 * 0.05];
+                        let want = brute(&input, x);
+                        let got = field.value([i, j, k]) as f64;
+                        assert!((got - want).abs() < 1e-5 * (1.0 + want.abs()), "{kernel:?} at {x:?}: {got} vs {want}");
+                        nonzero += (want > 0.0) as usize;
+                    }
+                }
+            }
+            assert!(nonzero > 10_000, "test box too empty: {nonzero}");
+        }
+    }
+
+    #[test]
+    fn lattice_interior_is_one() {
+        // On a lattice, sum V W ~ 1 inside (the kernels integrate to 1).
+        let dx = 0.1f32;
+        let mut positions = Vec::new();
+        for i in -8..=8 {
+            for j in -8..=8 {
+                for k in -8..=8 {
+                    positions.push([i as f32 * dx, j as f32 * dx, k as f32 * dx]);
+                }
+            }
+        }
+        let volumes = vec![dx * dx * dx; positions.len()];
+        let input = FieldInput {
+            positions: &positions,
+            volumes: &volumes,
+            kernel: KernelKind::CubicSpline,
+            h: 1.3 * dx,
+            cell: 0.05,
+        };
+        let field = sample(&input).unwrap();
+        let c = field.value([1, 3, -2]);
+        assert!((c - 1.0).abs() < 0.01, "c = {c}");
+        assert_eq!(field.value([100, 0, 0]), 0.0);
+    }
+
+    #[test]
+    fn empty_input_and_bad_values() {
+        let none = FieldInput { positions: &[], volumes: &[], kernel: KernelKind::CubicSpline, h: 0.1, cell: 0.05 };
+        assert!(sample(&none).unwrap().blocks.is_empty());
+        let bad = FieldInput { cell: -1.0, ..none };
+        assert_eq!(sample(&bad).unwrap_err(), FieldError::BadCellSize(-1.0));
+        let far = FieldInput { positions: &[[1e9, 0.0, 0.0]], volumes: &[1.0], ..none };
+        assert!(matches!(sample(&far).unwrap_err(), FieldError::OutOfRange { index: 0, .. }));
+    }
+}
