@@ -4,12 +4,82 @@
 //! around the particles ([`field`]) and triangulated by marching cubes into a closed, welded
 //! mesh ([`marching`]); meshes are written as PLY and STL ([`io`]) and compared
 //! ([`compare`]: Hausdorff and mean surface distance, area, volume).
+//!
+//! The whole pipeline for one frame is [`mesh_frame`]; the CLI (`ooze mesh`, `ooze run`)
+//! calls exactly that.
 
+pub mod compare;
 pub mod field;
+pub mod io;
 pub mod marching;
 pub mod mesh;
 pub mod settings;
 pub mod table;
 
+pub use compare::{compare, Comparison, SurfaceStats};
+pub use field::FieldError;
+pub use io::{read_mesh_file, write_mesh_file, MeshIoError};
 pub use mesh::{Mesh, Topology};
 pub use settings::{MeshFormat, MeshSettings};
+
+use ooze_io::ParticleFrame;
+
+/// Why a frame could not be meshed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MeshError {
+    #[error("invalid mesh settings: {0}")]
+    Settings(String),
+    #[error("frame {frame}: {message}")]
+    BadFrame { frame: u32, message: String },
+    #[error(transparent)]
+    Field(#[from] FieldError),
+}
+
+/// The particle volumes m_j / rho_j of a frame, checked.
+pub fn particle_volumes(frame: &ParticleFrame) -> Result<Vec<f32>, MeshError> {
+    let bad = |message: String| MeshError::BadFrame { frame: frame.meta.frame, message };
+    if frame.masses.len() != frame.len() || frame.densities.len() != frame.len() {
+        return Err(bad("masses, densities and positions have different lengths".into()));
+    }
+    frame
+        .masses
+        .iter()
+        .zip(&frame.densities)
+        .enumerate()
+        .map(|(i, (&m, &rho))| {
+            let v = m / rho;
+            if m > 0.0 && rho > 0.0 && v.is_finite() {
+                Ok(v)
+            } else {
+                Err(bad(format!("particle {i} has mass {m} and density {rho}: both must be positive")))
+            }
+        })
+        .collect()
+}
+
+/// Meshes one particle frame: the level set `c = settings.iso` of its colour field, with
+/// the frame's own kernel, smoothing length (times `settings.support_scale`), masses and
+/// densities, on cells of `settings.cell_size` particle spacings. An empty frame gives an
+/// empty mesh.
+pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh, MeshError> {
+    settings.validate().map_err(MeshError::Settings)?;
+    let meta = &frame.meta;
+    let bad = |message: String| MeshError::BadFrame { frame: meta.frame, message };
+    if !(meta.spacing.is_finite() && meta.spacing > 0.0) {
+        return Err(bad(format!("particle spacing {} is not positive and finite", meta.spacing)));
+    }
+    if !(meta.h.is_finite() && meta.h > 0.0) {
+        return Err(bad(format!("smoothing length h = {} is not positive and finite", meta.h)));
+    }
+    let volumes = particle_volumes(frame)?;
+    let input = field::FieldInput {
+        positions: &frame.positions,
+        volumes: &volumes,
+        kernel: meta.kernel,
+        h: meta.h * settings.support_scale,
+        cell: settings.cell_size * meta.spacing,
+    };
+    let field = field::sample(&input)?;
+    Ok(marching::extract(&field, settings.iso))
+}
