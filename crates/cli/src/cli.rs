@@ -17,4 +17,8 @@ pub struct Cli {
 pub enum Command {
     /// Simulate a scene and write particle frames (then meshes and pictures, as the scene says).
     Run(commands::run::RunArgs),
+    /// Extract surface meshes (PLY, STL) from a run's particle frames.
+    Mesh(commands::mesh::MeshArgs),
+    /// Compare two surfaces: Hausdorff and mean distance, area, volume, centroid.
+    Compare(commands::compare::CompareArgs),
 }

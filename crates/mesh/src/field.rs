@@ -9,7 +9,7 @@
 //! blocks and splatting each one onto the block's points inside its support, so no two threads
 //! write the same memory and the result does not depend on the thread count.
 
-use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+use ooze_sim::kernel::KernelKind;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -17,6 +17,8 @@ use std::collections::HashMap;
 pub const BLOCK: usize = 16;
 const B: i64 = BLOCK as i64;
 const BLOCK_POINTS: usize = BLOCK * BLOCK * BLOCK;
+/// Points per vectorised chunk of a row (AVX2 holds 8 f32).
+const LANES: usize = 8;
 /// Block coordinates must stay within +-2^20 (packed in 21 bits each).
 const KEY_LIMIT: i64 = 1 << 20;
 
@@ -59,20 +61,39 @@ pub(crate) fn unpack(key: u64) -> [i64; 3] {
     [((key >> 42) & m) as i64 - KEY_LIMIT, ((key >> 21) & m) as i64 - KEY_LIMIT, (key & m) as i64 - KEY_LIMIT]
 }
 
-/// Index of point `(x, y, z)` (each in `0..BLOCK`) inside a block: x fastest... z slowest.
+/// Index of point `(x, y, z)` (each in `0..BLOCK`) inside a block: z fastest, x slowest, so
+/// that the splat's inner loop (along z) runs over contiguous memory and vectorises.
 #[inline]
 pub(crate) fn local(x: usize, y: usize, z: usize) -> usize {
-    x + BLOCK * (y + BLOCK * z)
+    z + BLOCK * (y + BLOCK * x)
 }
 
 /// One stored block: its coordinates (the block holds points `coord * BLOCK + 0..BLOCK`),
-/// the field values, and their range.
+/// the field values, and their range. A *deep* block (see [`sample`]) stores no values: every
+/// point reads `min` (= `max`).
 #[derive(Clone, Debug)]
 pub struct Block {
     pub coord: [i64; 3],
     pub values: Box<[f32]>,
     pub min: f32,
     pub max: f32,
+}
+
+impl Block {
+    /// The value at local index `l` (see `local`).
+    #[inline]
+    pub fn get(&self, l: usize) -> f32 {
+        if self.values.is_empty() {
+            self.min
+        } else {
+            self.values[l]
+        }
+    }
+
+    /// True when the block is deep inside and holds no values.
+    pub fn is_deep(&self) -> bool {
+        self.values.is_empty()
+    }
 }
 
 /// The sampled colour field.
@@ -104,7 +125,7 @@ impl SparseField {
         match self.block(b) {
             Some(block) => {
                 let l = |a: usize| (p[a] - b[a] * B) as usize;
-                block.values[local(l(0), l(1), l(2))]
+                block.get(local(l(0), l(1), l(2)))
             }
             None => 0.0,
         }
@@ -112,15 +133,97 @@ impl SparseField {
 
     /// Bytes held by the field values.
     pub fn bytes(&self) -> usize {
-        self.blocks.len() * BLOCK_POINTS * std::mem::size_of::<f32>()
+        self.blocks.iter().map(|b| b.values.len() * std::mem::size_of::<f32>()).sum()
     }
 }
 
 /// Samples the colour field of the particles onto the sparse grid.
-pub fn sample(input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
+///
+/// `deep_above`: when `Some(t)`, blocks lying deep inside the fluid are not sampled point by
+/// point. The field is first sampled on a coarse sub-grid (every `S`-th point, `S` the largest
+/// power of two with `S * cell <= h`, at least 2); a block whose coarse values, and those of
+/// its 26 neighbours, all exceed `t` is stored as deep: one constant (its smallest coarse
+/// value) instead of its points. Marching cubes only reads such a block as "inside", since no
+/// cell next to it crosses the level. The sampling cost then scales with the surface instead
+/// of the volume. A hole in the fluid would have to be narrower than about `2h` and fall
+/// between coarse points to be missed; at `iso <= t - 0.25` the colour field cannot dip that
+/// far within such a gap (model.md's kernels put 53% of their weight within 0.9h).
+pub fn sample_with_deep(input: &FieldInput<'_>, deep_above: Option<f32>) -> Result<SparseField, FieldError> {
     match input.kernel {
-        KernelKind::CubicSpline => sample_with(CubicSpline::new(input.h), input),
-        KernelKind::WendlandC2 => sample_with(WendlandC2::new(input.h), input),
+        KernelKind::CubicSpline => sample_with(RowCubic::new(input.h), input, deep_above),
+        KernelKind::WendlandC2 => sample_with(RowWendland::new(input.h), input, deep_above),
+    }
+}
+
+/// Samples every stored point exactly (no deep blocks); see [`sample_with_deep`].
+pub fn sample(input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
+    sample_with_deep(input, None)
+}
+
+/// A kernel evaluated without branches, so the splat's rows vectorise. Each one is the same
+/// formula as its `ooze_sim::kernel` counterpart (the tests compare them to 1e-6).
+trait RowKernel: Copy + Send + Sync {
+    fn support(&self) -> f32;
+    fn h(&self) -> f32 {
+        0.5 * self.support()
+    }
+    fn w(&self, r: f32) -> f32;
+}
+
+/// The cubic spline of model.md: sigma (1 - 1.5 q^2 + 0.75 q^3) for q < 1,
+/// sigma 0.25 (2 - q)^3 for 1 <= q < 2, sigma = 1/(pi h^3).
+#[derive(Clone, Copy)]
+struct RowCubic {
+    inv_h: f32,
+    sigma: f32,
+    support: f32,
+}
+
+impl RowCubic {
+    fn new(h: f32) -> Self {
+        RowCubic { inv_h: 1.0 / h, sigma: 1.0 / (std::f32::consts::PI * h * h * h), support: 2.0 * h }
+    }
+}
+
+impl RowKernel for RowCubic {
+    fn support(&self) -> f32 {
+        self.support
+    }
+    /// Written as sigma (0.25 (2 - q)+^3 - (1 - q)+^3), which equals both branches above
+    /// and needs no select.
+    #[inline(always)]
+    fn w(&self, r: f32) -> f32 {
+        let q = r * self.inv_h;
+        let a = (2.0 - q).max(0.0);
+        let b = (1.0 - q).max(0.0);
+        self.sigma * (0.25 * a * a * a - b * b * b)
+    }
+}
+
+/// Wendland C2 of model.md: 21/(16 pi h^3) (1 - q/2)^4 (1 + 2q) for q < 2.
+#[derive(Clone, Copy)]
+struct RowWendland {
+    inv_h: f32,
+    alpha: f32,
+    support: f32,
+}
+
+impl RowWendland {
+    fn new(h: f32) -> Self {
+        RowWendland { inv_h: 1.0 / h, alpha: 21.0 / (16.0 * std::f32::consts::PI * h * h * h), support: 2.0 * h }
+    }
+}
+
+impl RowKernel for RowWendland {
+    fn support(&self) -> f32 {
+        self.support
+    }
+    #[inline(always)]
+    fn w(&self, r: f32) -> f32 {
+        let q = r * self.inv_h;
+        let t = (1.0 - 0.5 * q).max(0.0);
+        let t2 = t * t;
+        self.alpha * t2 * t2 * (1.0 + 2.0 * q)
     }
 }
 
@@ -167,7 +270,11 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
     Ok(Binned { pos, vol, ranges, list })
 }
 
-fn sample_with<K: Kernel>(kernel: K, input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
+fn sample_with<K: RowKernel>(
+    kernel: K,
+    input: &FieldInput<'_>,
+    deep_above: Option<f32>,
+) -> Result<SparseField, FieldError> {
     let cell = input.cell;
     if !(cell.is_finite() && cell > 0.0) {
         return Err(FieldError::BadCellSize(cell));
@@ -220,37 +327,165 @@ fn sample_with<K: Kernel>(kernel: K, input: &FieldInput<'_>) -> Result<SparseFie
 
     // How many particle blocks away a particle can still reach a block.
     let reach = (support / block_len).ceil() as i64;
-    let blocks: Vec<Block> = active
-        .par_iter()
-        .map(|&key| {
-            let coord = unpack(key);
-            let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
-            let origin = [0, 1, 2].map(|a| coord[a] * B);
-            for dx in -reach..=reach {
-                for dy in -reach..=reach {
-                    for dz in -reach..=reach {
-                        let nb = [coord[0] + dx, coord[1] + dy, coord[2] + dz];
-                        if let Some(&(s, e)) = binned.ranges.get(&pack(nb)) {
-                            for i in s as usize..e as usize {
-                                splat(&kernel, &mut values, origin, cell, support, binned.pos[i], binned.vol[i]);
-                            }
-                        }
+    let sources_of = |coord: [i64; 3]| {
+        let mut sources = Vec::with_capacity(27);
+        for dx in -reach..=reach {
+            for dy in -reach..=reach {
+                for dz in -reach..=reach {
+                    let nb = [coord[0] + dx, coord[1] + dy, coord[2] + dz];
+                    if let Some(&(s, e)) = binned.ranges.get(&pack(nb)) {
+                        sources.push((s as usize, e as usize));
                     }
                 }
             }
+        }
+        sources
+    };
+    let index: HashMap<u64, u32> = active.iter().enumerate().map(|(i, &k)| (k, i as u32)).collect();
+
+    // Deep blocks: coarse minimum of the block and its neighbours above the threshold.
+    let mut stride = BLOCK;
+    while stride > 1 && stride as f32 * cell > kernel.h() {
+        stride /= 2;
+    }
+    let deep: Vec<Option<f32>> = match deep_above {
+        Some(threshold) if stride >= 2 => {
+            let coarse_min: Vec<f32> = active
+                .par_iter()
+                .map(|&key| {
+                    let coord = unpack(key);
+                    let origin = [0, 1, 2].map(|a| coord[a] * B);
+                    coarse_minimum(&kernel, origin, cell, stride, &sources_of(coord), &binned)
+                })
+                .collect();
+            active
+                .par_iter()
+                .enumerate()
+                .map(|(i, &key)| {
+                    let c = unpack(key);
+                    let mut lo = coarse_min[i];
+                    for o in 0..27 {
+                        let n = [c[0] + o % 3 - 1, c[1] + (o / 3) % 3 - 1, c[2] + o / 9 - 1];
+                        lo = lo.min(index.get(&pack(n)).map_or(f32::NEG_INFINITY, |&j| coarse_min[j as usize]));
+                    }
+                    (lo > threshold).then_some(coarse_min[i])
+                })
+                .collect()
+        }
+        _ => vec![None; active.len()],
+    };
+
+    let blocks: Vec<Block> = active
+        .par_iter()
+        .zip(&deep)
+        .map(|(&key, deep)| {
+            let coord = unpack(key);
+            if let Some(v) = *deep {
+                return Block { coord, values: Box::new([]), min: v, max: v };
+            }
+            let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
+            let origin = [0, 1, 2].map(|a| coord[a] * B);
+            let sources = sources_of(coord);
+            let job = Fill { kernel, origin, cell, support, pos: &binned.pos, vol: &binned.vol, sources: &sources };
+            fill(&job, &mut values);
             let (min, max) = values.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
             Block { coord, values, min, max }
         })
         .collect();
-    let index = active.iter().enumerate().map(|(i, &k)| (k, i as u32)).collect();
     Ok(SparseField { cell, blocks, index })
+}
+
+/// The smallest field value on the block's points `origin + stride * (i, j, k)`.
+fn coarse_minimum<K: RowKernel>(
+    kernel: &K,
+    origin: [i64; 3],
+    cell: f32,
+    stride: usize,
+    sources: &[(usize, usize)],
+    binned: &Binned,
+) -> f32 {
+    let n = BLOCK / stride;
+    let mut values = vec![0.0f32; n * n * n];
+    let support = kernel.support();
+    let step = stride as f32 * cell;
+    for &(s, e) in sources {
+        for i in s..e {
+            let (p, v) = (binned.pos[i], binned.vol[i]);
+            let range = |a: usize| {
+                let base = origin[a] as f32 * cell;
+                let lo = (((p[a] - support - base) / step).ceil().max(0.0)) as usize;
+                let hi = (((p[a] + support - base) / step).floor()).min(n as f32 - 1.0);
+                (lo, if hi < 0.0 { None } else { Some(hi as usize) })
+            };
+            let (rx, ry, rz) = (range(0), range(1), range(2));
+            let (Some(x1), Some(y1), Some(z1)) = (rx.1, ry.1, rz.1) else { continue };
+            for x in rx.0..=x1 {
+                let dx = (origin[0] + (x * stride) as i64) as f32 * cell - p[0];
+                for y in ry.0..=y1 {
+                    let dy = (origin[1] + (y * stride) as i64) as f32 * cell - p[1];
+                    for z in rz.0..=z1 {
+                        let dz = (origin[2] + (z * stride) as i64) as f32 * cell - p[2];
+                        values[(x * n + y) * n + z] += v * kernel.w((dx * dx + dy * dy + dz * dz).sqrt());
+                    }
+                }
+            }
+        }
+    }
+    values.into_iter().fold(f32::INFINITY, f32::min)
+}
+
+/// One block's splat: the particles in `sources` (ranges into `pos`/`vol`).
+struct Fill<'a, K> {
+    kernel: K,
+    origin: [i64; 3],
+    cell: f32,
+    support: f32,
+    pos: &'a [[f32; 3]],
+    vol: &'a [f32],
+    sources: &'a [(usize, usize)],
+}
+
+/// Fills a block, with AVX2 where the CPU has it (same arithmetic, wider registers: the
+/// values do not change, as no operation is fused).
+fn fill<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { fill_avx2(job, values) };
+        }
+    }
+    fill_generic(job, values)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fill_avx2<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+    fill_generic(job, values)
+}
+
+#[inline(always)]
+fn fill_generic<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+    for &(s, e) in job.sources {
+        for i in s..e {
+            splat(&job.kernel, values, job.origin, job.cell, job.support, job.pos[i], job.vol[i]);
+        }
+    }
 }
 
 /// Adds `vol * W(|x - p|)` to every point x of the block (lowest point `origin`) with
 /// |x - p| < support. The z range of each row is solved exactly, so no point outside the
-/// support is visited.
-#[inline]
-fn splat<K: Kernel>(kernel: &K, values: &mut [f32], origin: [i64; 3], cell: f32, support: f32, p: [f32; 3], vol: f32) {
+/// support is visited; the row itself is contiguous and branch-free.
+#[inline(always)]
+fn splat<K: RowKernel>(
+    kernel: &K,
+    values: &mut [f32],
+    origin: [i64; 3],
+    cell: f32,
+    support: f32,
+    p: [f32; 3],
+    vol: f32,
+) {
     let inv = 1.0 / cell;
     let r2max = support * support;
     // Point range along an axis within `half` of coordinate c, clipped to the block.
@@ -279,10 +514,19 @@ fn splat<K: Kernel>(kernel: &K, values: &mut [f32], origin: [i64; 3], cell: f32,
             }
             let dxy = dx * dx + dy * dy;
             let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
-            for z in z0..=z1 {
-                let dz = z as f32 * cell - p[2];
-                let r = (dxy + dz * dz).sqrt();
-                values[row + BLOCK * BLOCK * (z - origin[2]) as usize] += vol * kernel.w(r);
+            // Whole aligned chunks of LANES points covering z0..=z1: fixed-length loops that
+            // vectorise without a scalar remainder. Points of a chunk beyond the support get
+            // W = 0 exactly (the row kernels clamp at q = 2).
+            let (a, b) = ((z0 - origin[2]) as usize / LANES, (z1 - origin[2]) as usize / LANES);
+            for c in a..=b {
+                let chunk: &mut [f32; LANES] =
+                    (&mut values[row + c * LANES..row + (c + 1) * LANES]).try_into().expect("LANES divides BLOCK");
+                let zbase = (origin[2] + (c * LANES) as i64) as f32;
+                for (l, v) in chunk.iter_mut().enumerate() {
+                    let dz = (zbase + l as f32) * cell - p[2];
+                    let r = (dxy + dz * dz).sqrt();
+                    *v += vol * kernel.w(r);
+                }
             }
         }
     }

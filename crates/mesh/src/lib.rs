@@ -24,6 +24,10 @@ pub use settings::{MeshFormat, MeshSettings};
 
 use ooze_io::ParticleFrame;
 
+/// Blocks whose coarse colour field stays this far above the iso level all around are not
+/// sampled point by point (see [`field::sample_with_deep`]); the mesh is the same.
+pub const DEEP_MARGIN: f32 = 0.25;
+
 /// Why a frame could not be meshed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -80,6 +84,6 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         h: meta.h * settings.support_scale,
         cell: settings.cell_size * meta.spacing,
     };
-    let field = field::sample(&input)?;
+    let field = field::sample_with_deep(&input, Some(settings.iso + DEEP_MARGIN))?;
     Ok(marching::extract(&field, settings.iso))
 }

@@ -45,7 +45,7 @@ fn padded(field: &SparseField, coord: [i64; 3], pad: &mut [f32]) {
                     for y in sy.0..=sy.1 {
                         for x in sx.0..=sx.1 {
                             let l = local((x - ox * B) as usize, (y - oy * B) as usize, (z - oz * B) as usize);
-                            pad[pidx(x, y, z)] = nb.values[l];
+                            pad[pidx(x, y, z)] = nb.get(l);
                         }
                     }
                 }
@@ -113,9 +113,10 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                         pad[pidx(x, y, z + 1)] - pad[pidx(x, y, z - 1)],
                     ]
                 };
-                for z in 0..B {
+                // x, y, z order: keys come out sorted (z is fastest in `local`).
+                for x in 0..B {
                     for y in 0..B {
-                        for x in 0..B {
+                        for z in 0..B {
                             let v0 = pad[pidx(x, y, z)];
                             for a in 0..3 {
                                 let q = [x + (a == 0) as i64, y + (a == 1) as i64, z + (a == 2) as i64];

@@ -142,3 +142,27 @@ fn result_does_not_depend_on_the_thread_count() {
     let b = two.install(|| mesh_frame(&f, &MeshSettings::default()).unwrap());
     assert_eq!(a, b);
 }
+
+#[test]
+fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
+    // A ball big enough to have deep blocks, at a cell small enough to use them.
+    let f = frame(ball([0.1, 0.0, -0.2], 1.2, 0.15, 5), KernelKind::CubicSpline);
+    let settings = MeshSettings { cell_size: 0.25, ..Default::default() };
+    let volumes = ooze_mesh::particle_volumes(&f).unwrap();
+    let input = ooze_mesh::field::FieldInput {
+        positions: &f.positions,
+        volumes: &volumes,
+        kernel: f.meta.kernel,
+        h: f.meta.h,
+        cell: settings.cell_size * DX,
+    };
+    let exact = ooze_mesh::field::sample(&input).unwrap();
+    let skipping = ooze_mesh::field::sample_with_deep(&input, Some(settings.iso + ooze_mesh::DEEP_MARGIN)).unwrap();
+    let deep = skipping.blocks.iter().filter(|b| b.is_deep()).count();
+    assert!(deep > 0, "no deep blocks: the test checks nothing");
+    assert!(skipping.bytes() < exact.bytes());
+    let a = ooze_mesh::marching::extract(&exact, settings.iso);
+    let b = ooze_mesh::marching::extract(&skipping, settings.iso);
+    assert_eq!(a, b);
+    assert_eq!(b, mesh_frame(&f, &settings).unwrap());
+}

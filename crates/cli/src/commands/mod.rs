@@ -1,5 +1,7 @@
 //! The subcommands, one module each.
 
+pub mod compare;
+pub mod mesh;
 pub mod run;
 
 use crate::cli::{Cli, Command};
@@ -8,5 +10,7 @@ use crate::cli::{Cli, Command};
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => run::run(&args).map(|_| ()),
+        Command::Mesh(args) => mesh::run(&args).map(|_| ()),
+        Command::Compare(args) => compare::run(&args).map(|_| ()),
     }
 }
