@@ -38,13 +38,24 @@ fn check_run(name: &str, report: &RunReport) -> Shape {
     let height = |f: &ooze_sim::FrameStats| f.bbox_max[1] - f.bbox_min[1];
     let peak_ke = frames.iter().map(|f| f.kinetic).fold(0.0, f64::max);
     for f in frames {
-        assert!(f.bbox_min[1] >= 0.0, "{name}: a particle below the floor at t = {}", f.time);
+        assert!(
+            f.bbox_min[1] >= 0.0,
+            "{name}: a particle below the floor at t = {}",
+            f.time
+        );
         assert!(f.kinetic.is_finite() && f.potential.is_finite());
     }
     let last = frames.last().unwrap();
-    assert!(last.kinetic < 0.01 * peak_ke, "{name}: final kinetic energy {} is not below 1% of its peak {peak_ke}", last.kinetic);
+    assert!(
+        last.kinetic < 0.01 * peak_ke,
+        "{name}: final kinetic energy {} is not below 1% of its peak {peak_ke}",
+        last.kinetic
+    );
     let min_height = frames.iter().map(height).fold(f64::INFINITY, f64::min);
-    Shape { final_over_initial: height(last) / height(&frames[0]), recovery: height(last) / min_height }
+    Shape {
+        final_over_initial: height(last) / height(&frames[0]),
+        recovery: height(last) / min_height,
+    }
 }
 
 #[test]
@@ -68,7 +79,12 @@ fn sphere_drops_rank_as_the_paper_says() {
         c.final_over_initial
     );
     // ... and recovers its shape better after the impact.
-    assert!(c.recovery > b.recovery, "recovery b {:.3}, c {:.3}", b.recovery, c.recovery);
+    assert!(
+        c.recovery > b.recovery,
+        "recovery b {:.3}, c {:.3}",
+        b.recovery,
+        c.recovery
+    );
 }
 
 /// Mean distance from each initial particle, moved by the mean displacement, to the
@@ -114,7 +130,12 @@ fn bunnies_rank_as_the_paper_says() {
     }
     let ((a, da), (b, db)) = (&results[0], &results[1]);
     // Larger k and smaller mu (a): more plastic, less elastic, so it sinks more ...
-    assert!(b.final_over_initial > a.final_over_initial, "final/initial a {:.3}, b {:.3}", a.final_over_initial, b.final_over_initial);
+    assert!(
+        b.final_over_initial > a.final_over_initial,
+        "final/initial a {:.3}, b {:.3}",
+        a.final_over_initial,
+        b.final_over_initial
+    );
     // ... and b's final cloud stays closer to its initial shape.
     assert!(db < da, "shape distance a {da:.4} m, b {db:.4} m");
 }

@@ -32,6 +32,9 @@ pub struct SceneFile {
     /// The bodies of material (`[[body]]`), at least one.
     #[serde(rename = "body")]
     pub bodies: Vec<Body>,
+    /// `[mesh]`: surface extraction after the run.
+    #[serde(default)]
+    pub mesh: ooze_mesh::MeshSettings,
 }
 
 impl SceneFile {

@@ -29,11 +29,13 @@ fn main() {
 fn run() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut pos = Vec::new();
-    let (mut dx, mut ratio, mut jitter, mut summation, mut rho0) = (0.01f32, 1.2f32, 0.0f32, true, 1000.0f32);
+    let (mut dx, mut ratio, mut jitter, mut summation, mut rho0) =
+        (0.01f32, 1.2f32, 0.0f32, true, 1000.0f32);
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        let mut val =
-            |name: &str| -> Result<String, String> { it.next().cloned().ok_or(format!("{name} needs a value")) };
+        let mut val = |name: &str| -> Result<String, String> {
+            it.next().cloned().ok_or(format!("{name} needs a value"))
+        };
         let num = |s: String| s.parse::<f32>().map_err(|_| format!("bad number {s}"));
         match a.as_str() {
             "--spacing" => dx = num(val(a)?)?,
@@ -50,14 +52,18 @@ fn run() -> Result<(), String> {
             _ => pos.push(a.clone()),
         }
     }
-    let [out, n] = &pos[..] else { return Err("usage: ball_frame OUT_DIR PARTICLES [options]".into()) };
+    let [out, n] = &pos[..] else {
+        return Err("usage: ball_frame OUT_DIR PARTICLES [options]".into());
+    };
     let n: usize = n.parse().map_err(|_| format!("bad particle count {n}"))?;
     let out = PathBuf::from(out);
     let radius = (3.0 * n as f64 / (4.0 * std::f64::consts::PI)).cbrt() as f32 * dx;
     let m = (radius / dx).ceil() as i32 + 1;
     let mut s = 0x9e3779b97f4a7c15u64;
     let mut rnd = move || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     };
     let mut positions = Vec::with_capacity(n + n / 10);
@@ -73,10 +79,21 @@ fn run() -> Result<(), String> {
     }
     let h = ratio * dx;
     let mass = rho0 * dx * dx * dx;
-    let densities = if summation { summation_density(&positions, h, mass) } else { vec![rho0; positions.len()] };
+    let densities = if summation {
+        summation_density(&positions, h, mass)
+    } else {
+        vec![rho0; positions.len()]
+    };
     let count = positions.len();
     let frame = ParticleFrame {
-        meta: FrameMeta { frame: 0, time: 0.0, kernel: KernelKind::CubicSpline, h, spacing: dx, rho0 },
+        meta: FrameMeta {
+            frame: 0,
+            time: 0.0,
+            kernel: KernelKind::CubicSpline,
+            h,
+            spacing: dx,
+            rho0,
+        },
         velocities: vec![[0.0; 3]; count],
         masses: vec![mass; count],
         strain: vec![0.0; count],
@@ -88,7 +105,10 @@ fn run() -> Result<(), String> {
     let path = dir.join("frame_0000.ply");
     ooze_io::write_atomic(&path, |w| ooze_io::write_frame(w, &frame))
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    println!("{}: {count} particles, radius {radius} m, spacing {dx} m, h {h} m", path.display());
+    println!(
+        "{}: {count} particles, radius {radius} m, spacing {dx} m, h {h} m",
+        path.display()
+    );
     Ok(())
 }
 
@@ -112,7 +132,10 @@ fn summation_density(positions: &[[f32; 3]], h: f32, mass: f32) -> Vec<f32> {
                         if let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
                             for &j in list {
                                 let q = positions[j as usize];
-                                let r = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                                let r = ((p[0] - q[0]).powi(2)
+                                    + (p[1] - q[1]).powi(2)
+                                    + (p[2] - q[2]).powi(2))
+                                .sqrt();
                                 rho += kernel.w(r);
                             }
                         }

@@ -16,7 +16,11 @@ fn main() {
     }
     let t = Instant::now();
     let frame = ooze_io::read_frame_file(path).unwrap();
-    println!("read      {:7.3} s  ({} particles)", t.elapsed().as_secs_f64(), frame.len());
+    println!(
+        "read      {:7.3} s  ({} particles)",
+        t.elapsed().as_secs_f64(),
+        frame.len()
+    );
     let t = Instant::now();
     let volumes = ooze_mesh::particle_volumes(&frame).unwrap();
     let input = field::FieldInput {
@@ -27,16 +31,33 @@ fn main() {
         cell: s.cell_size * frame.meta.spacing,
     };
     let f = field::sample_with_deep(&input, Some(s.iso + ooze_mesh::DEEP_MARGIN)).unwrap();
-    println!("field     {:7.3} s  ({} blocks, {} MB)", t.elapsed().as_secs_f64(), f.blocks.len(), f.bytes() >> 20);
+    println!(
+        "field     {:7.3} s  ({} blocks, {} MB)",
+        t.elapsed().as_secs_f64(),
+        f.blocks.len(),
+        f.bytes() >> 20
+    );
     let t = Instant::now();
     let mesh = marching::extract(&f, s.iso);
-    println!("marching  {:7.3} s  ({} triangles)", t.elapsed().as_secs_f64(), mesh.triangles.len());
+    println!(
+        "marching  {:7.3} s  ({} triangles)",
+        t.elapsed().as_secs_f64(),
+        mesh.triangles.len()
+    );
     let t = Instant::now();
     let mut buf = Vec::new();
     ooze_mesh::io::write_ply(&mut buf, &mesh).unwrap();
-    println!("ply       {:7.3} s  ({} MB, in memory)", t.elapsed().as_secs_f64(), buf.len() >> 20);
+    println!(
+        "ply       {:7.3} s  ({} MB, in memory)",
+        t.elapsed().as_secs_f64(),
+        buf.len() >> 20
+    );
     let t = Instant::now();
     let mut buf = Vec::new();
     ooze_mesh::io::write_stl(&mut buf, &mesh).unwrap();
-    println!("stl       {:7.3} s  ({} MB, in memory)", t.elapsed().as_secs_f64(), buf.len() >> 20);
+    println!(
+        "stl       {:7.3} s  ({} MB, in memory)",
+        t.elapsed().as_secs_f64(),
+        buf.len() >> 20
+    );
 }

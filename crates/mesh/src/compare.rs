@@ -67,9 +67,14 @@ pub fn stats(mesh: &Mesh, which: &'static str) -> Result<SurfaceStats, CompareEr
     }
     let t = mesh.topology();
     if t.boundary_or_nonmanifold_edges + t.misoriented_edges > 0 {
-        return Err(CompareError::NotClosed { which, edges: t.boundary_or_nonmanifold_edges + t.misoriented_edges });
+        return Err(CompareError::NotClosed {
+            which,
+            edges: t.boundary_or_nonmanifold_edges + t.misoriented_edges,
+        });
     }
-    let (lo, hi) = mesh.bounding_box().expect("a mesh with triangles has vertices");
+    let (lo, hi) = mesh
+        .bounding_box()
+        .expect("a mesh with triangles has vertices");
     Ok(SurfaceStats {
         vertices: mesh.vertices.len(),
         triangles: mesh.triangles.len(),
@@ -110,7 +115,11 @@ pub fn compare(a: &Mesh, b: &Mesh) -> Result<Comparison, CompareError> {
 
 /// (max, area-weighted mean) distance from the samples of `from` to the surface in `to`.
 fn one_way(from: &Mesh, to: &TriangleGrid<'_>) -> (f64, f64) {
-    let dv: Vec<f64> = from.vertices.par_iter().map(|v| to.distance(v.map(f64::from))).collect();
+    let dv: Vec<f64> = from
+        .vertices
+        .par_iter()
+        .map(|v| to.distance(v.map(f64::from)))
+        .collect();
     let (max, sum, area) = from
         .triangles
         .par_iter()
@@ -120,9 +129,16 @@ fn one_way(from: &Mesh, to: &TriangleGrid<'_>) -> (f64, f64) {
             let dc = to.distance(c);
             let s = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
             let d = t.map(|i| dv[i as usize]);
-            (dc.max(d[0]).max(d[1]).max(d[2]), s * (d[0] + d[1] + d[2] + 3.0 * dc) / 6.0, s)
+            (
+                dc.max(d[0]).max(d[1]).max(d[2]),
+                s * (d[0] + d[1] + d[2] + 3.0 * dc) / 6.0,
+                s,
+            )
         })
-        .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0.max(y.0), x.1 + y.1, x.2 + y.2));
+        .reduce(
+            || (0.0, 0.0, 0.0),
+            |x, y| (x.0.max(y.0), x.1 + y.1, x.2 + y.2),
+        );
     (max, if area > 0.0 { sum / area } else { 0.0 })
 }
 
@@ -133,7 +149,11 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
@@ -149,7 +169,11 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
         dot(d, d)
     };
     let lerp = |x: [f64; 3], y: [f64; 3], t: f64| {
-        [x[0] + t * (y[0] - x[0]), x[1] + t * (y[1] - x[1]), x[2] + t * (y[2] - x[2])]
+        [
+            x[0] + t * (y[0] - x[0]),
+            x[1] + t * (y[1] - x[1]),
+            x[2] + t * (y[2] - x[2]),
+        ]
     };
     if d1 <= 0.0 && d2 <= 0.0 {
         return at(a);
@@ -178,7 +202,11 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
     }
     let denom = 1.0 / (va + vb + vc);
     let (v, w) = (vb * denom, vc * denom);
-    at([a[0] + ab[0] * v + ac[0] * w, a[1] + ab[1] * v + ac[1] * w, a[2] + ab[2] * v + ac[2] * w])
+    at([
+        a[0] + ab[0] * v + ac[0] * w,
+        a[1] + ab[1] * v + ac[1] * w,
+        a[2] + ab[2] * v + ac[2] * w,
+    ])
 }
 
 /// Triangles bucketed in a uniform grid over their bounding box (compressed rows).
@@ -204,10 +232,18 @@ impl<'a> TriangleGrid<'a> {
         let mean_edge = if mesh.triangles.is_empty() {
             1.0
         } else {
-            mesh.triangles.iter().map(|t| norm(sub(vert(t[1]), vert(t[0])))).sum::<f64>() / mesh.triangles.len() as f64
+            mesh.triangles
+                .iter()
+                .map(|t| norm(sub(vert(t[1]), vert(t[0]))))
+                .sum::<f64>()
+                / mesh.triangles.len() as f64
         };
         let mut cell = (2.0 * mean_edge).max(1e-9 * (1.0 + norm(ext)));
-        let count = |cell: f64| ext.iter().map(|e| (e / cell).floor() + 1.0).product::<f64>();
+        let count = |cell: f64| {
+            ext.iter()
+                .map(|e| (e / cell).floor() + 1.0)
+                .product::<f64>()
+        };
         while count(cell) > MAX_CELLS {
             cell *= 1.25;
         }
@@ -251,7 +287,14 @@ impl<'a> TriangleGrid<'a> {
                 fill[c] += 1;
             });
         }
-        TriangleGrid { mesh, origin: lo, cell, dims, starts, items }
+        TriangleGrid {
+            mesh,
+            origin: lo,
+            cell,
+            dims,
+            starts,
+            items,
+        }
     }
 
     /// Distance from `p` to the nearest triangle (infinite for a mesh with none).
@@ -259,7 +302,9 @@ impl<'a> TriangleGrid<'a> {
         if self.mesh.triangles.is_empty() {
             return f64::INFINITY;
         }
-        let c = [0, 1, 2].map(|k| (((p[k] - self.origin[k]) / self.cell).floor() as i64).clamp(0, self.dims[k] - 1));
+        let c = [0, 1, 2].map(|k| {
+            (((p[k] - self.origin[k]) / self.cell).floor() as i64).clamp(0, self.dims[k] - 1)
+        });
         let vert = |i: u32| self.mesh.vertices[i as usize].map(f64::from);
         let mut best = f64::INFINITY;
         let max_ring = self.dims.iter().copied().max().unwrap_or(1);
@@ -272,13 +317,23 @@ impl<'a> TriangleGrid<'a> {
                     let xs: Box<dyn Iterator<Item = i64>> = if on_shell_yz {
                         Box::new(lo[0].max(0)..=hi[0].min(self.dims[0] - 1))
                     } else {
-                        Box::new([lo[0], hi[0]].into_iter().filter(|&x| x >= 0 && x < self.dims[0]))
+                        Box::new(
+                            [lo[0], hi[0]]
+                                .into_iter()
+                                .filter(|&x| x >= 0 && x < self.dims[0]),
+                        )
                     };
                     for x in xs {
                         let f = (x + self.dims[0] * (y + self.dims[1] * z)) as usize;
-                        for &t in &self.items[self.starts[f] as usize..self.starts[f + 1] as usize] {
+                        for &t in &self.items[self.starts[f] as usize..self.starts[f + 1] as usize]
+                        {
                             let tri = self.mesh.triangles[t as usize];
-                            best = best.min(point_triangle_distance2(p, vert(tri[0]), vert(tri[1]), vert(tri[2])));
+                            best = best.min(point_triangle_distance2(
+                                p,
+                                vert(tri[0]),
+                                vert(tri[1]),
+                                vert(tri[2]),
+                            ));
                         }
                     }
                 }
@@ -341,7 +396,11 @@ pub(crate) mod tests {
             let mut m = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| {
                 *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
                     let (p, q) = (v[a as usize], v[b as usize]);
-                    v.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]);
+                    v.push([
+                        (p[0] + q[0]) / 2.0,
+                        (p[1] + q[1]) / 2.0,
+                        (p[2] + q[2]) / 2.0,
+                    ]);
                     v.len() as u32 - 1
                 })
             };
@@ -358,7 +417,11 @@ pub(crate) mod tests {
                 [0, 1, 2].map(|k| (c[k] + r * p[k] / l) as f32)
             })
             .collect();
-        Mesh { vertices, normals: vec![], triangles: f }
+        Mesh {
+            vertices,
+            normals: vec![],
+            triangles: f,
+        }
     }
 
     #[test]
@@ -368,7 +431,9 @@ pub(crate) mod tests {
         let vert = |i: u32| mesh.vertices[i as usize].map(f64::from);
         let mut s = 7u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..500 {
@@ -379,7 +444,11 @@ pub(crate) mod tests {
                 .map(|t| point_triangle_distance2(p, vert(t[0]), vert(t[1]), vert(t[2])))
                 .fold(f64::INFINITY, f64::min)
                 .sqrt();
-            assert!((grid.distance(p) - brute).abs() < 1e-12, "{p:?}: {} vs {brute}", grid.distance(p));
+            assert!(
+                (grid.distance(p) - brute).abs() < 1e-12,
+                "{p:?}: {} vs {brute}",
+                grid.distance(p)
+            );
         }
     }
 
@@ -398,7 +467,10 @@ pub(crate) mod tests {
         let m = icosphere(1.0, [0.0; 3], 3);
         let c = compare(&m, &m).unwrap();
         // Centroid samples lie on their own triangle up to round-off.
-        assert!(c.hausdorff < 1e-12 && c.mean_a_to_b < 1e-12 && c.mean_b_to_a < 1e-12, "{c:#?}");
+        assert!(
+            c.hausdorff < 1e-12 && c.mean_a_to_b < 1e-12 && c.mean_b_to_a < 1e-12,
+            "{c:#?}"
+        );
         assert_eq!(c.volume_difference, 0.0);
         assert!((c.a.volume - 4.0 / 3.0 * std::f64::consts::PI).abs() < 0.05);
     }
@@ -420,7 +492,16 @@ pub(crate) mod tests {
         let m = icosphere(1.0, [0.0; 3], 1);
         let mut open = m.clone();
         open.triangles.pop();
-        assert_eq!(compare(&m, &open).unwrap_err(), CompareError::NotClosed { which: "B", edges: 3 });
-        assert_eq!(compare(&Mesh::default(), &m).unwrap_err(), CompareError::Empty { which: "A" });
+        assert_eq!(
+            compare(&m, &open).unwrap_err(),
+            CompareError::NotClosed {
+                which: "B",
+                edges: 3
+            }
+        );
+        assert_eq!(
+            compare(&Mesh::default(), &m).unwrap_err(),
+            CompareError::Empty { which: "A" }
+        );
     }
 }

@@ -31,8 +31,14 @@ pub enum FieldError {
     BadSmoothingLength(f32),
     #[error("particle {index} has volume m/rho = {volume}: must be positive and finite")]
     BadVolume { index: usize, volume: f32 },
-    #[error("particle {index} at {position:?} is too far from the origin for a grid of cell {cell}")]
-    OutOfRange { index: usize, position: [f32; 3], cell: f32 },
+    #[error(
+        "particle {index} at {position:?} is too far from the origin for a grid of cell {cell}"
+    )]
+    OutOfRange {
+        index: usize,
+        position: [f32; 3],
+        cell: f32,
+    },
     #[error("the particles, the cell size and the arrays disagree: {0}")]
     Inconsistent(String),
 }
@@ -58,7 +64,11 @@ pub(crate) fn pack(b: [i64; 3]) -> u64 {
 #[inline]
 pub(crate) fn unpack(key: u64) -> [i64; 3] {
     let m = (1u64 << 21) - 1;
-    [((key >> 42) & m) as i64 - KEY_LIMIT, ((key >> 21) & m) as i64 - KEY_LIMIT, (key & m) as i64 - KEY_LIMIT]
+    [
+        ((key >> 42) & m) as i64 - KEY_LIMIT,
+        ((key >> 21) & m) as i64 - KEY_LIMIT,
+        (key & m) as i64 - KEY_LIMIT,
+    ]
 }
 
 /// Index of point `(x, y, z)` (each in `0..BLOCK`) inside a block: z fastest, x slowest, so
@@ -110,7 +120,11 @@ pub struct SparseField {
 impl SparseField {
     /// An empty field (c = 0 everywhere).
     pub fn empty(cell: f32) -> Self {
-        SparseField { cell, blocks: Vec::new(), index: HashMap::new() }
+        SparseField {
+            cell,
+            blocks: Vec::new(),
+            index: HashMap::new(),
+        }
     }
 
     /// The block with coordinates `b`, if stored.
@@ -133,7 +147,10 @@ impl SparseField {
 
     /// Bytes held by the field values.
     pub fn bytes(&self) -> usize {
-        self.blocks.iter().map(|b| b.values.len() * std::mem::size_of::<f32>()).sum()
+        self.blocks
+            .iter()
+            .map(|b| b.values.len() * std::mem::size_of::<f32>())
+            .sum()
     }
 }
 
@@ -148,7 +165,10 @@ impl SparseField {
 /// of the volume. A hole in the fluid would have to be narrower than about `2h` and fall
 /// between coarse points to be missed; at `iso <= t - 0.25` the colour field cannot dip that
 /// far within such a gap (model.md's kernels put 53% of their weight within 0.9h).
-pub fn sample_with_deep(input: &FieldInput<'_>, deep_above: Option<f32>) -> Result<SparseField, FieldError> {
+pub fn sample_with_deep(
+    input: &FieldInput<'_>,
+    deep_above: Option<f32>,
+) -> Result<SparseField, FieldError> {
     match input.kernel {
         KernelKind::CubicSpline => sample_with(RowCubic::new(input.h), input, deep_above),
         KernelKind::WendlandC2 => sample_with(RowWendland::new(input.h), input, deep_above),
@@ -181,7 +201,11 @@ struct RowCubic {
 
 impl RowCubic {
     fn new(h: f32) -> Self {
-        RowCubic { inv_h: 1.0 / h, sigma: 1.0 / (std::f32::consts::PI * h * h * h), support: 2.0 * h }
+        RowCubic {
+            inv_h: 1.0 / h,
+            sigma: 1.0 / (std::f32::consts::PI * h * h * h),
+            support: 2.0 * h,
+        }
     }
 }
 
@@ -210,7 +234,11 @@ struct RowWendland {
 
 impl RowWendland {
     fn new(h: f32) -> Self {
-        RowWendland { inv_h: 1.0 / h, alpha: 21.0 / (16.0 * std::f32::consts::PI * h * h * h), support: 2.0 * h }
+        RowWendland {
+            inv_h: 1.0 / h,
+            alpha: 21.0 / (16.0 * std::f32::consts::PI * h * h * h),
+            support: 2.0 * h,
+        }
     }
 }
 
@@ -246,18 +274,31 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
         .map(|(i, p)| {
             let b = [0, 1, 2].map(|a| (p[a] / block_len).floor() as i64);
             if b.iter().any(|v| v.abs() >= KEY_LIMIT - 4) || p.iter().any(|v| !v.is_finite()) {
-                return Err(FieldError::OutOfRange { index: i, position: *p, cell: input.cell });
+                return Err(FieldError::OutOfRange {
+                    index: i,
+                    position: *p,
+                    cell: input.cell,
+                });
             }
             let v = input.volumes[i];
             if !(v.is_finite() && v > 0.0) {
-                return Err(FieldError::BadVolume { index: i, volume: v });
+                return Err(FieldError::BadVolume {
+                    index: i,
+                    volume: v,
+                });
             }
             Ok((pack(b), i as u32))
         })
         .collect::<Result<_, _>>()?;
     keyed.par_sort_unstable();
-    let pos: Vec<[f32; 3]> = keyed.par_iter().map(|&(_, i)| input.positions[i as usize]).collect();
-    let vol: Vec<f32> = keyed.par_iter().map(|&(_, i)| input.volumes[i as usize]).collect();
+    let pos: Vec<[f32; 3]> = keyed
+        .par_iter()
+        .map(|&(_, i)| input.positions[i as usize])
+        .collect();
+    let vol: Vec<f32> = keyed
+        .par_iter()
+        .map(|&(_, i)| input.volumes[i as usize])
+        .collect();
     let mut list = Vec::new();
     let mut start = 0usize;
     for i in 1..=n {
@@ -267,7 +308,12 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
         }
     }
     let ranges = list.iter().map(|&(k, s, e)| (k, (s, e))).collect();
-    Ok(Binned { pos, vol, ranges, list })
+    Ok(Binned {
+        pos,
+        vol,
+        ranges,
+        list,
+    })
 }
 
 fn sample_with<K: RowKernel>(
@@ -309,7 +355,8 @@ fn sample_with<K: RowKernel>(
                     hi[a] = hi[a].max(p[a]);
                 }
             }
-            let b0 = [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
+            let b0 =
+                [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
             let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
             let mut keys = Vec::new();
             for x in b0[0]..=b1[0] {
@@ -341,7 +388,11 @@ fn sample_with<K: RowKernel>(
         }
         sources
     };
-    let index: HashMap<u64, u32> = active.iter().enumerate().map(|(i, &k)| (k, i as u32)).collect();
+    let index: HashMap<u64, u32> = active
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| (k, i as u32))
+        .collect();
 
     // Deep blocks: coarse minimum of the block and its neighbours above the threshold.
     let mut stride = BLOCK;
@@ -366,7 +417,11 @@ fn sample_with<K: RowKernel>(
                     let mut lo = coarse_min[i];
                     for o in 0..27 {
                         let n = [c[0] + o % 3 - 1, c[1] + (o / 3) % 3 - 1, c[2] + o / 9 - 1];
-                        lo = lo.min(index.get(&pack(n)).map_or(f32::NEG_INFINITY, |&j| coarse_min[j as usize]));
+                        lo = lo.min(
+                            index
+                                .get(&pack(n))
+                                .map_or(f32::NEG_INFINITY, |&j| coarse_min[j as usize]),
+                        );
                     }
                     (lo > threshold).then_some(coarse_min[i])
                 })
@@ -381,18 +436,44 @@ fn sample_with<K: RowKernel>(
         .map(|(&key, deep)| {
             let coord = unpack(key);
             if let Some(v) = *deep {
-                return Block { coord, values: Box::new([]), min: v, max: v };
+                return Block {
+                    coord,
+                    values: Box::new([]),
+                    min: v,
+                    max: v,
+                };
             }
             let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
             let origin = [0, 1, 2].map(|a| coord[a] * B);
             let sources = sources_of(coord);
-            let job = Fill { kernel, origin, cell, support, pos: &binned.pos, vol: &binned.vol, sources: &sources };
+            let job = Fill {
+                kernel,
+                origin,
+                cell,
+                support,
+                pos: &binned.pos,
+                vol: &binned.vol,
+                sources: &sources,
+            };
             fill(&job, &mut values);
-            let (min, max) = values.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-            Block { coord, values, min, max }
+            let (min, max) = values
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            Block {
+                coord,
+                values,
+                min,
+                max,
+            }
         })
         .collect();
-    Ok(SparseField { cell, blocks, index })
+    Ok(SparseField {
+        cell,
+        blocks,
+        index,
+    })
 }
 
 /// The smallest field value on the block's points `origin + stride * (i, j, k)`.
@@ -418,14 +499,17 @@ fn coarse_minimum<K: RowKernel>(
                 (lo, if hi < 0.0 { None } else { Some(hi as usize) })
             };
             let (rx, ry, rz) = (range(0), range(1), range(2));
-            let (Some(x1), Some(y1), Some(z1)) = (rx.1, ry.1, rz.1) else { continue };
+            let (Some(x1), Some(y1), Some(z1)) = (rx.1, ry.1, rz.1) else {
+                continue;
+            };
             for x in rx.0..=x1 {
                 let dx = (origin[0] + (x * stride) as i64) as f32 * cell - p[0];
                 for y in ry.0..=y1 {
                     let dy = (origin[1] + (y * stride) as i64) as f32 * cell - p[1];
                     for z in rz.0..=z1 {
                         let dz = (origin[2] + (z * stride) as i64) as f32 * cell - p[2];
-                        values[(x * n + y) * n + z] += v * kernel.w((dx * dx + dy * dy + dz * dz).sqrt());
+                        values[(x * n + y) * n + z] +=
+                            v * kernel.w((dx * dx + dy * dy + dz * dz).sqrt());
                     }
                 }
             }
@@ -468,7 +552,15 @@ unsafe fn fill_avx2<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
 fn fill_generic<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
     for &(s, e) in job.sources {
         for i in s..e {
-            splat(&job.kernel, values, job.origin, job.cell, job.support, job.pos[i], job.vol[i]);
+            splat(
+                &job.kernel,
+                values,
+                job.origin,
+                job.cell,
+                job.support,
+                job.pos[i],
+                job.vol[i],
+            );
         }
     }
 }
@@ -517,10 +609,15 @@ fn splat<K: RowKernel>(
             // Whole aligned chunks of LANES points covering z0..=z1: fixed-length loops that
             // vectorise without a scalar remainder. Points of a chunk beyond the support get
             // W = 0 exactly (the row kernels clamp at q = 2).
-            let (a, b) = ((z0 - origin[2]) as usize / LANES, (z1 - origin[2]) as usize / LANES);
+            let (a, b) = (
+                (z0 - origin[2]) as usize / LANES,
+                (z1 - origin[2]) as usize / LANES,
+            );
             for c in a..=b {
-                let chunk: &mut [f32; LANES] =
-                    (&mut values[row + c * LANES..row + (c + 1) * LANES]).try_into().expect("LANES divides BLOCK");
+                let chunk: &mut [f32; LANES] = (&mut values
+                    [row + c * LANES..row + (c + 1) * LANES])
+                    .try_into()
+                    .expect("LANES divides BLOCK");
                 let zbase = (origin[2] + (c * LANES) as i64) as f32;
                 for (l, v) in chunk.iter_mut().enumerate() {
                     let dz = (zbase + l as f32) * cell - p[2];
@@ -542,7 +639,8 @@ mod tests {
             .iter()
             .zip(input.volumes)
             .map(|(p, &v)| {
-                let r = ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
+                let r =
+                    ((x[0] - p[0]).powi(2) + (x[1] - p[1]).powi(2) + (x[2] - p[2]).powi(2)).sqrt();
                 v as f64 * input.kernel.w(r, input.h) as f64
             })
             .sum()
@@ -553,13 +651,23 @@ mod tests {
         // A scattered cloud, crossing block borders and negative coordinates.
         let mut s = 12345u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 40) as f32 / (1u64 << 24) as f32
         };
-        let positions: Vec<[f32; 3]> = (0..300).map(|_| [rnd() * 3.0 - 1.5, rnd() * 2.0 - 0.3, rnd() - 0.5]).collect();
+        let positions: Vec<[f32; 3]> = (0..300)
+            .map(|_| [rnd() * 3.0 - 1.5, rnd() * 2.0 - 0.3, rnd() - 0.5])
+            .collect();
         let volumes: Vec<f32> = (0..300).map(|_| 0.001 + 0.002 * rnd()).collect();
         for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
-            let input = FieldInput { positions: &positions, volumes: &volumes, kernel, h: 0.13, cell: 0.05 };
+            let input = FieldInput {
+                positions: &positions,
+                volumes: &volumes,
+                kernel,
+                h: 0.13,
+                cell: 0.05,
+            };
             let field = sample(&input).unwrap();
             let mut nonzero = 0;
             // Every point of a box enclosing the cloud and its support, stored or not.
@@ -569,7 +677,10 @@ mod tests {
                         let x = [i as f32 * 0.05, j as f32 * 0.05, k as f32 * 0.05];
                         let want = brute(&input, x);
                         let got = field.value([i, j, k]) as f64;
-                        assert!((got - want).abs() < 1e-5 * (1.0 + want.abs()), "{kernel:?} at {x:?}: {got} vs {want}");
+                        assert!(
+                            (got - want).abs() < 1e-5 * (1.0 + want.abs()),
+                            "{kernel:?} at {x:?}: {got} vs {want}"
+                        );
                         nonzero += (want > 0.0) as usize;
                     }
                 }
@@ -606,11 +717,24 @@ mod tests {
 
     #[test]
     fn empty_input_and_bad_values() {
-        let none = FieldInput { positions: &[], volumes: &[], kernel: KernelKind::CubicSpline, h: 0.1, cell: 0.05 };
+        let none = FieldInput {
+            positions: &[],
+            volumes: &[],
+            kernel: KernelKind::CubicSpline,
+            h: 0.1,
+            cell: 0.05,
+        };
         assert!(sample(&none).unwrap().blocks.is_empty());
         let bad = FieldInput { cell: -1.0, ..none };
         assert_eq!(sample(&bad).unwrap_err(), FieldError::BadCellSize(-1.0));
-        let far = FieldInput { positions: &[[1e9, 0.0, 0.0]], volumes: &[1.0], ..none };
-        assert!(matches!(sample(&far).unwrap_err(), FieldError::OutOfRange { index: 0, .. }));
+        let far = FieldInput {
+            positions: &[[1e9, 0.0, 0.0]],
+            volumes: &[1.0],
+            ..none
+        };
+        assert!(matches!(
+            sample(&far).unwrap_err(),
+            FieldError::OutOfRange { index: 0, .. }
+        ));
     }
 }

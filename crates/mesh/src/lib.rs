@@ -42,9 +42,14 @@ pub enum MeshError {
 
 /// The particle volumes m_j / rho_j of a frame, checked.
 pub fn particle_volumes(frame: &ParticleFrame) -> Result<Vec<f32>, MeshError> {
-    let bad = |message: String| MeshError::BadFrame { frame: frame.meta.frame, message };
+    let bad = |message: String| MeshError::BadFrame {
+        frame: frame.meta.frame,
+        message,
+    };
     if frame.masses.len() != frame.len() || frame.densities.len() != frame.len() {
-        return Err(bad("masses, densities and positions have different lengths".into()));
+        return Err(bad(
+            "masses, densities and positions have different lengths".into(),
+        ));
     }
     frame
         .masses
@@ -56,7 +61,9 @@ pub fn particle_volumes(frame: &ParticleFrame) -> Result<Vec<f32>, MeshError> {
             if m > 0.0 && rho > 0.0 && v.is_finite() {
                 Ok(v)
             } else {
-                Err(bad(format!("particle {i} has mass {m} and density {rho}: both must be positive")))
+                Err(bad(format!(
+                    "particle {i} has mass {m} and density {rho}: both must be positive"
+                )))
             }
         })
         .collect()
@@ -69,12 +76,21 @@ pub fn particle_volumes(frame: &ParticleFrame) -> Result<Vec<f32>, MeshError> {
 pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh, MeshError> {
     settings.validate().map_err(MeshError::Settings)?;
     let meta = &frame.meta;
-    let bad = |message: String| MeshError::BadFrame { frame: meta.frame, message };
+    let bad = |message: String| MeshError::BadFrame {
+        frame: meta.frame,
+        message,
+    };
     if !(meta.spacing.is_finite() && meta.spacing > 0.0) {
-        return Err(bad(format!("particle spacing {} is not positive and finite", meta.spacing)));
+        return Err(bad(format!(
+            "particle spacing {} is not positive and finite",
+            meta.spacing
+        )));
     }
     if !(meta.h.is_finite() && meta.h > 0.0) {
-        return Err(bad(format!("smoothing length h = {} is not positive and finite", meta.h)));
+        return Err(bad(format!(
+            "smoothing length h = {} is not positive and finite",
+            meta.h
+        )));
     }
     let volumes = particle_volumes(frame)?;
     let input = field::FieldInput {

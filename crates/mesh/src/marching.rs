@@ -33,7 +33,9 @@ fn padded(field: &SparseField, coord: [i64; 3], pad: &mut [f32]) {
     for ox in -1..=1i64 {
         for oy in -1..=1i64 {
             for oz in -1..=1i64 {
-                let Some(nb) = field.block([coord[0] + ox, coord[1] + oy, coord[2] + oz]) else { continue };
+                let Some(nb) = field.block([coord[0] + ox, coord[1] + oy, coord[2] + oz]) else {
+                    continue;
+                };
                 // The range of local coordinates (of the centre block) this neighbour covers.
                 let span = |o: i64| match o {
                     -1 => (-1, -1),
@@ -44,7 +46,11 @@ fn padded(field: &SparseField, coord: [i64; 3], pad: &mut [f32]) {
                 for z in sz.0..=sz.1 {
                     for y in sy.0..=sy.1 {
                         for x in sx.0..=sx.1 {
-                            let l = local((x - ox * B) as usize, (y - oy * B) as usize, (z - oz * B) as usize);
+                            let l = local(
+                                (x - ox * B) as usize,
+                                (y - oy * B) as usize,
+                                (z - oz * B) as usize,
+                            );
                             pad[pidx(x, y, z)] = nb.get(l);
                         }
                     }
@@ -119,14 +125,21 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                         for z in 0..B {
                             let v0 = pad[pidx(x, y, z)];
                             for a in 0..3 {
-                                let q = [x + (a == 0) as i64, y + (a == 1) as i64, z + (a == 2) as i64];
+                                let q = [
+                                    x + (a == 0) as i64,
+                                    y + (a == 1) as i64,
+                                    z + (a == 2) as i64,
+                                ];
                                 let v1 = pad[pidx(q[0], q[1], q[2])];
                                 if (v0 > iso) == (v1 > iso) {
                                     continue;
                                 }
                                 let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
-                                let mut p =
-                                    [(coord[0] * B + x) as f32, (coord[1] * B + y) as f32, (coord[2] * B + z) as f32];
+                                let mut p = [
+                                    (coord[0] * B + x) as f32,
+                                    (coord[1] * B + y) as f32,
+                                    (coord[2] * B + z) as f32,
+                                ];
                                 p[a] += t;
                                 let (g0, g1) = (grad(pad, x, y, z), grad(pad, q[0], q[1], q[2]));
                                 let g = [0, 1, 2].map(|k| -(g0[k] + t * (g1[k] - g0[k])));
@@ -138,7 +151,9 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                                     n[a] = if v0 > iso { 1.0 } else { -1.0 };
                                     n
                                 };
-                                out.keys.push(local(x as usize, y as usize, z as usize) as u32 * 3 + a as u32);
+                                out.keys.push(
+                                    local(x as usize, y as usize, z as usize) as u32 * 3 + a as u32,
+                                );
                                 out.positions.push(p.map(|v| v * cell));
                                 out.normals.push(n);
                             }
@@ -166,18 +181,30 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                 padded(field, coord, pad);
                 // Slot of the block at offset (ox, oy, oz) in {0, 1}^3.
                 let nb_slot: [u32; 8] = std::array::from_fn(|o| {
-                    let n =
-                        [coord[0] + (o & 1) as i64, coord[1] + ((o >> 1) & 1) as i64, coord[2] + ((o >> 2) & 1) as i64];
-                    field.index.get(&crate::field::pack(n)).map_or(u32::MAX, |&i| slot[i as usize])
+                    let n = [
+                        coord[0] + (o & 1) as i64,
+                        coord[1] + ((o >> 1) & 1) as i64,
+                        coord[2] + ((o >> 2) & 1) as i64,
+                    ];
+                    field
+                        .index
+                        .get(&crate::field::pack(n))
+                        .map_or(u32::MAX, |&i| slot[i as usize])
                 });
                 let vertex = |p: [i64; 3], axis: usize| -> u32 {
-                    let o = (p[0] >= B) as usize | ((p[1] >= B) as usize) << 1 | ((p[2] >= B) as usize) << 2;
+                    let o = (p[0] >= B) as usize
+                        | ((p[1] >= B) as usize) << 1
+                        | ((p[2] >= B) as usize) << 2;
                     let l = [0, 1, 2].map(|k| (p[k] - if p[k] >= B { B } else { 0 }) as usize);
                     let s = nb_slot[o];
                     let key = local(l[0], l[1], l[2]) as u32 * 3 + axis as u32;
-                    let found = (s != u32::MAX).then(|| owned[s as usize].find(key)).flatten();
+                    let found = (s != u32::MAX)
+                        .then(|| owned[s as usize].find(key))
+                        .flatten();
                     offsets[s as usize]
-                        + found.expect("marching cubes: a crossing edge has no vertex (invariant broken)")
+                        + found.expect(
+                            "marching cubes: a crossing edge has no vertex (invariant broken)",
+                        )
                 };
                 let mut tris = Vec::new();
                 for z in 0..B {
@@ -185,7 +212,9 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                         for x in 0..B {
                             let mut case = 0usize;
                             for (v, c) in CORNERS.iter().enumerate() {
-                                if pad[pidx(x + c[0] as i64, y + c[1] as i64, z + c[2] as i64)] > iso {
+                                if pad[pidx(x + c[0] as i64, y + c[1] as i64, z + c[2] as i64)]
+                                    > iso
+                                {
                                     case |= 1 << v;
                                 }
                             }
@@ -195,7 +224,10 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
                             for t in TRIANGLES[case].chunks_exact(3).take_while(|t| t[0] >= 0) {
                                 let id = |e: i8| {
                                     let (o, axis) = EDGES[e as usize];
-                                    vertex([x + o[0] as i64, y + o[1] as i64, z + o[2] as i64], axis)
+                                    vertex(
+                                        [x + o[0] as i64, y + o[1] as i64, z + o[2] as i64],
+                                        axis,
+                                    )
                                 };
                                 // The table winds clockwise seen from outside: reverse.
                                 tris.push([id(t[2]), id(t[1]), id(t[0])]);
@@ -262,8 +294,16 @@ mod tests {
                 b
             })
             .collect();
-        let index = blocks.iter().enumerate().map(|(i, b)| (pack(b.coord), i as u32)).collect();
-        SparseField { cell: 1.0, blocks, index }
+        let index = blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| (pack(b.coord), i as u32))
+            .collect();
+        SparseField {
+            cell: 1.0,
+            blocks,
+            index,
+        }
     }
 
     #[test]
@@ -277,7 +317,14 @@ mod tests {
                 .enumerate()
                 .filter(|(v, _)| case & (1 << v) != 0)
                 .map(|(v, c)| {
-                    ([base[0] + c[0] as i64, base[1] + c[1] as i64, base[2] + c[2] as i64], 0.3 + 0.05 * v as f32)
+                    (
+                        [
+                            base[0] + c[0] as i64,
+                            base[1] + c[1] as i64,
+                            base[2] + c[2] as i64,
+                        ],
+                        0.3 + 0.05 * v as f32,
+                    )
                 })
                 .collect();
             let mesh = extract(&field_from(&points), 0.2);
@@ -289,9 +336,16 @@ mod tests {
             assert!(report.is_closed_manifold(), "case {case}: {report:?}");
             assert_eq!(report.degenerate, 0, "case {case}");
             // Each inside corner is isolated or joined to others: volume enclosed is positive.
-            assert!(mesh.signed_volume() > 0.0, "case {case}: volume {}", mesh.signed_volume());
+            assert!(
+                mesh.signed_volume() > 0.0,
+                "case {case}: volume {}",
+                mesh.signed_volume()
+            );
             // One component per face-connected group of inside corners.
-            assert!(report.components >= 1 && report.components <= 4, "case {case}: {report:?}");
+            assert!(
+                report.components >= 1 && report.components <= 4,
+                "case {case}: {report:?}"
+            );
         }
     }
 
@@ -303,10 +357,17 @@ mod tests {
         assert!(report.is_closed_manifold());
         assert_eq!(report.euler, 2);
         // Vertices at t = 0.5 on the six edges: an octahedron of "radius" 0.5, volume 1/6.
-        assert!((mesh.signed_volume() - 1.0 / 6.0).abs() < 1e-6, "{}", mesh.signed_volume());
+        assert!(
+            (mesh.signed_volume() - 1.0 / 6.0).abs() < 1e-6,
+            "{}",
+            mesh.signed_volume()
+        );
         for (v, n) in mesh.vertices.iter().zip(&mesh.normals) {
             let d = [v[0] - 3.0, v[1] - 4.0, v[2] - 5.0];
-            assert!(d[0] * n[0] + d[1] * n[1] + d[2] * n[2] > 0.49, "normal {n:?} at {v:?}");
+            assert!(
+                d[0] * n[0] + d[1] * n[1] + d[2] * n[2] > 0.49,
+                "normal {n:?} at {v:?}"
+            );
         }
     }
 }

@@ -36,7 +36,9 @@ pub struct Topology {
 impl Topology {
     /// Every edge shared by exactly two triangles, consistently wound, none degenerate.
     pub fn is_closed_manifold(&self) -> bool {
-        self.boundary_or_nonmanifold_edges == 0 && self.misoriented_edges == 0 && self.degenerate == 0
+        self.boundary_or_nonmanifold_edges == 0
+            && self.misoriented_edges == 0
+            && self.degenerate == 0
     }
 }
 
@@ -44,7 +46,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -74,11 +80,17 @@ impl Mesh {
     /// Signed enclosed volume (m^3) by the divergence theorem: positive for a closed mesh
     /// wound outward. Computed relative to the first vertex, to limit round-off.
     pub fn signed_volume(&self) -> f64 {
-        let Some(o) = self.vertices.first().map(|v| v.map(f64::from)) else { return 0.0 };
+        let Some(o) = self.vertices.first().map(|v| v.map(f64::from)) else {
+            return 0.0;
+        };
         self.triangles
             .iter()
             .map(|t| {
-                let (a, b, c) = (sub(self.corner(t, 0), o), sub(self.corner(t, 1), o), sub(self.corner(t, 2), o));
+                let (a, b, c) = (
+                    sub(self.corner(t, 0), o),
+                    sub(self.corner(t, 1), o),
+                    sub(self.corner(t, 2), o),
+                );
                 dot(a, cross(b, c)) / 6.0
             })
             .sum()
@@ -91,7 +103,11 @@ impl Mesh {
         let (mut vol, mut mv) = (0.0, [0.0; 3]);
         let (mut area, mut ma) = (0.0, [0.0; 3]);
         for t in &self.triangles {
-            let (a, b, c) = (sub(self.corner(t, 0), o), sub(self.corner(t, 1), o), sub(self.corner(t, 2), o));
+            let (a, b, c) = (
+                sub(self.corner(t, 0), o),
+                sub(self.corner(t, 1), o),
+                sub(self.corner(t, 2), o),
+            );
             let v = dot(a, cross(b, c)) / 6.0;
             let s = 0.5 * dot(cross(sub(b, a), sub(c, a)), cross(sub(b, a), sub(c, a))).sqrt();
             vol += v;
@@ -102,7 +118,11 @@ impl Mesh {
             }
         }
         let closed = self.topology().is_closed_manifold();
-        let (w, m) = if closed && vol.abs() > 0.0 { (vol, mv) } else { (area, ma) };
+        let (w, m) = if closed && vol.abs() > 0.0 {
+            (vol, mv)
+        } else {
+            (area, ma)
+        };
         if w == 0.0 {
             return Some(o);
         }
@@ -113,14 +133,18 @@ impl Mesh {
     pub fn bounding_box(&self) -> Option<([f32; 3], [f32; 3])> {
         let first = *self.vertices.first()?;
         Some(self.vertices.iter().fold((first, first), |(lo, hi), v| {
-            ([lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])], [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])])
+            (
+                [lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])],
+                [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])],
+            )
         }))
     }
 
     /// Counts edges, checks closedness and winding, and finds components.
     pub fn topology(&self) -> Topology {
         // Undirected edge -> (uses, uses in the direction min -> max).
-        let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(self.triangles.len() * 3 / 2);
+        let mut edges: HashMap<(u32, u32), (u32, u32)> =
+            HashMap::with_capacity(self.triangles.len() * 3 / 2);
         let mut degenerate = 0;
         for t in &self.triangles {
             let (a, b, c) = (self.corner(t, 0), self.corner(t, 1), self.corner(t, 2));
@@ -154,8 +178,9 @@ impl Mesh {
                 parent[a as usize] = b;
             }
         }
-        let components =
-            (0..self.vertices.len() as u32).filter(|&v| used[v as usize] && root(&mut parent, v) == v).count();
+        let components = (0..self.vertices.len() as u32)
+            .filter(|&v| used[v as usize] && root(&mut parent, v) == v)
+            .count();
         let nv = used.iter().filter(|&&u| u).count();
         Topology {
             vertices: nv,
@@ -193,7 +218,9 @@ mod tests {
 
     /// The unit cube [0,1]^3 as 12 outward triangles.
     pub(crate) fn cube() -> Mesh {
-        let vertices = (0..8).map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]).collect();
+        let vertices = (0..8)
+            .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
+            .collect();
         let triangles = vec![
             [0, 2, 1],
             [1, 2, 3],
@@ -208,7 +235,11 @@ mod tests {
             [1, 3, 5],
             [3, 7, 5],
         ];
-        Mesh { vertices, normals: vec![], triangles }
+        Mesh {
+            vertices,
+            normals: vec![],
+            triangles,
+        }
     }
 
     #[test]

@@ -78,7 +78,13 @@ pub struct MeshSettings {
 
 impl Default for MeshSettings {
     fn default() -> Self {
-        MeshSettings { enabled: true, cell_size: 0.5, iso: 0.5, support_scale: 1.0, formats: MeshFormat::ALL.to_vec() }
+        MeshSettings {
+            enabled: true,
+            cell_size: 0.5,
+            iso: 0.5,
+            support_scale: 1.0,
+            formats: MeshFormat::ALL.to_vec(),
+        }
     }
 }
 
@@ -103,17 +109,25 @@ impl MeshSettings {
             ));
         }
         if self.support_scale > 8.0 {
-            return Err(format!("mesh.support_scale = {}: must be at most 8", self.support_scale));
+            return Err(format!(
+                "mesh.support_scale = {}: must be at most 8",
+                self.support_scale
+            ));
         }
         if self.formats.is_empty() {
-            return Err("mesh.formats = []: must name at least one of \"ply\", \"stl\"".to_string());
+            return Err(
+                "mesh.formats = []: must name at least one of \"ply\", \"stl\"".to_string(),
+            );
         }
         Ok(())
     }
 
     /// The formats to write, each once, in [`MeshFormat::ALL`] order.
     pub fn unique_formats(&self) -> Vec<MeshFormat> {
-        MeshFormat::ALL.into_iter().filter(|f| self.formats.contains(f)).collect()
+        MeshFormat::ALL
+            .into_iter()
+            .filter(|f| self.formats.contains(f))
+            .collect()
     }
 }
 
@@ -125,26 +139,55 @@ mod tests {
     fn defaults_are_valid_and_documented_values() {
         let s = MeshSettings::default();
         assert!(s.validate().is_ok());
-        assert_eq!((s.enabled, s.cell_size, s.iso, s.support_scale), (true, 0.5, 0.5, 1.0));
+        assert_eq!(
+            (s.enabled, s.cell_size, s.iso, s.support_scale),
+            (true, 0.5, 0.5, 1.0)
+        );
         assert_eq!(s.formats, vec![MeshFormat::Ply, MeshFormat::Stl]);
     }
 
     #[test]
     fn bad_values_name_key_and_value() {
-        let s = MeshSettings { cell_size: -1.0, ..Default::default() };
-        assert_eq!(s.validate().unwrap_err(), "mesh.cell_size = -1: must be positive and finite");
-        let s = MeshSettings { iso: f32::NAN, ..Default::default() };
+        let s = MeshSettings {
+            cell_size: -1.0,
+            ..Default::default()
+        };
+        assert_eq!(
+            s.validate().unwrap_err(),
+            "mesh.cell_size = -1: must be positive and finite"
+        );
+        let s = MeshSettings {
+            iso: f32::NAN,
+            ..Default::default()
+        };
         assert!(s.validate().unwrap_err().starts_with("mesh.iso = NaN"));
-        let s = MeshSettings { support_scale: 0.0, ..Default::default() };
-        assert!(s.validate().unwrap_err().starts_with("mesh.support_scale = 0"));
-        let s = MeshSettings { formats: vec![], ..Default::default() };
+        let s = MeshSettings {
+            support_scale: 0.0,
+            ..Default::default()
+        };
+        assert!(s
+            .validate()
+            .unwrap_err()
+            .starts_with("mesh.support_scale = 0"));
+        let s = MeshSettings {
+            formats: vec![],
+            ..Default::default()
+        };
         assert!(s.validate().unwrap_err().starts_with("mesh.formats = []"));
     }
 
     #[test]
     fn json_round_trip_defaults_and_unknown_keys() {
-        let s: MeshSettings = serde_json::from_str(r#"{"cell_size": 0.25, "formats": ["stl"]}"#).unwrap();
-        assert_eq!(s, MeshSettings { cell_size: 0.25, formats: vec![MeshFormat::Stl], ..Default::default() });
+        let s: MeshSettings =
+            serde_json::from_str(r#"{"cell_size": 0.25, "formats": ["stl"]}"#).unwrap();
+        assert_eq!(
+            s,
+            MeshSettings {
+                cell_size: 0.25,
+                formats: vec![MeshFormat::Stl],
+                ..Default::default()
+            }
+        );
         let back: MeshSettings = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
         assert_eq!(back, s);
         let err = serde_json::from_str::<MeshSettings>(r#"{"cellsize": 0.25}"#).unwrap_err();

@@ -21,8 +21,16 @@
 //! ```
 
 /// Corner `v` of a cell at offset `CORNERS[v]` (x, y, z) from its lowest corner.
-pub const CORNERS: [[usize; 3]; 8] =
-    [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]];
+pub const CORNERS: [[usize; 3]; 8] = [
+    [0, 0, 0],
+    [1, 0, 0],
+    [1, 1, 0],
+    [0, 1, 0],
+    [0, 0, 1],
+    [1, 0, 1],
+    [1, 1, 1],
+    [0, 1, 1],
+];
 
 /// Edge `e` starts at corner offset `EDGES[e].0` and runs along axis `EDGES[e].1` (0 = x).
 pub const EDGES: [([usize; 3], usize); 12] = [

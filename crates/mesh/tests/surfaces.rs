@@ -10,7 +10,14 @@ const RHO0: f32 = 1000.0;
 fn frame(positions: Vec<[f32; 3]>, kernel: KernelKind) -> ParticleFrame {
     let n = positions.len();
     ParticleFrame {
-        meta: FrameMeta { frame: 7, time: 0.0, kernel, h: 1.3 * DX, spacing: DX, rho0: RHO0 },
+        meta: FrameMeta {
+            frame: 7,
+            time: 0.0,
+            kernel,
+            h: 1.3 * DX,
+            spacing: DX,
+            rho0: RHO0,
+        },
         velocities: vec![[0.0; 3]; n],
         densities: vec![RHO0; n],
         masses: vec![RHO0 * DX * DX * DX; n],
@@ -24,7 +31,9 @@ fn frame(positions: Vec<[f32; 3]>, kernel: KernelKind) -> ParticleFrame {
 fn ball(centre: [f32; 3], radius: f32, jitter: f32, seed: u64) -> Vec<[f32; 3]> {
     let mut s = seed;
     let mut rnd = move || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     };
     let n = (radius / DX).ceil() as i32;
@@ -60,7 +69,10 @@ fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
             t.triangles,
             v / particles
         );
-        assert!(v > 0.0 && (v - particles).abs() < 0.02 * particles, "{kernel:?}: volume {v} vs particles {particles}");
+        assert!(
+            v > 0.0 && (v - particles).abs() < 0.02 * particles,
+            "{kernel:?}: volume {v} vs particles {particles}"
+        );
         // Normals point away from the centre and agree with the winding.
         let faces = mesh.face_normals();
         let mut dots = vec![0.0f32; mesh.vertices.len()];
@@ -73,15 +85,26 @@ fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
         for (i, (v, n)) in mesh.vertices.iter().zip(&mesh.normals).enumerate() {
             let d = [v[0] - centre[0], v[1] - centre[1], v[2] - centre[2]];
             let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            assert!((d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) / r > 0.5, "{kernel:?}: normal {n:?} at {v:?}");
-            assert!(dots[i] > 0.0, "{kernel:?}: vertex normal against its faces at {v:?}");
+            assert!(
+                (d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) / r > 0.5,
+                "{kernel:?}: normal {n:?} at {v:?}"
+            );
+            assert!(
+                dots[i] > 0.0,
+                "{kernel:?}: vertex normal against its faces at {v:?}"
+            );
         }
         // The surface is a sphere of the particles' radius, up to the lattice's roughness.
         let r_eq = (3.0 * particles / (4.0 * std::f64::consts::PI)).cbrt();
         for v in &mesh.vertices {
-            let r =
-                ((v[0] - centre[0]).powi(2) + (v[1] - centre[1]).powi(2) + (v[2] - centre[2]).powi(2)).sqrt() as f64;
-            assert!((r - r_eq).abs() < 0.6 * DX as f64, "{kernel:?}: vertex at radius {r}, sphere {r_eq}");
+            let r = ((v[0] - centre[0]).powi(2)
+                + (v[1] - centre[1]).powi(2)
+                + (v[2] - centre[2]).powi(2))
+            .sqrt() as f64;
+            assert!(
+                (r - r_eq).abs() < 0.6 * DX as f64,
+                "{kernel:?}: vertex at radius {r}, sphere {r_eq}"
+            );
         }
     }
 }
@@ -98,7 +121,11 @@ fn two_balls_far_apart_are_two_closed_components() {
 
 #[test]
 fn empty_frame_gives_an_empty_mesh() {
-    let mesh = mesh_frame(&frame(vec![], KernelKind::CubicSpline), &MeshSettings::default()).unwrap();
+    let mesh = mesh_frame(
+        &frame(vec![], KernelKind::CubicSpline),
+        &MeshSettings::default(),
+    )
+    .unwrap();
     assert!(mesh.is_empty() && mesh.vertices.is_empty());
 }
 
@@ -108,7 +135,11 @@ fn one_particle_is_one_small_closed_blob() {
     // lower iso level to show at all; at the default it vanishes.
     let f = frame(vec![[0.05, 0.02, -0.3]], KernelKind::CubicSpline);
     assert!(mesh_frame(&f, &MeshSettings::default()).unwrap().is_empty());
-    let settings = MeshSettings { iso: 0.05, cell_size: 0.25, ..Default::default() };
+    let settings = MeshSettings {
+        iso: 0.05,
+        cell_size: 0.25,
+        ..Default::default()
+    };
     let mesh = mesh_frame(&f, &settings).unwrap();
     let t = mesh.topology();
     assert!(t.is_closed_manifold(), "{t:?}");
@@ -119,25 +150,47 @@ fn one_particle_is_one_small_closed_blob() {
     let r = q * 1.3 * DX as f64;
     let v = mesh.signed_volume();
     let want = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
-    assert!((v - want).abs() < 0.05 * want, "volume {v} vs sphere {want}");
+    assert!(
+        (v - want).abs() < 0.05 * want,
+        "volume {v} vs sphere {want}"
+    );
 }
 
 #[test]
 fn bad_frames_are_errors() {
     let mut f = frame(vec![[0.0; 3]], KernelKind::CubicSpline);
     f.densities[0] = 0.0;
-    let e = mesh_frame(&f, &MeshSettings::default()).unwrap_err().to_string();
-    assert!(e.contains("frame 7") && e.contains("particle 0") && e.contains("density 0"), "{e}");
+    let e = mesh_frame(&f, &MeshSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("frame 7") && e.contains("particle 0") && e.contains("density 0"),
+        "{e}"
+    );
     let f = frame(vec![[0.0; 3]], KernelKind::CubicSpline);
-    let e = mesh_frame(&f, &MeshSettings { cell_size: -1.0, ..Default::default() }).unwrap_err().to_string();
+    let e = mesh_frame(
+        &f,
+        &MeshSettings {
+            cell_size: -1.0,
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("mesh.cell_size = -1"), "{e}");
 }
 
 #[test]
 fn result_does_not_depend_on_the_thread_count() {
     let f = frame(ball([0.0; 3], 0.6, 0.2, 9), KernelKind::WendlandC2);
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    let two = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap();
     let a = one.install(|| mesh_frame(&f, &MeshSettings::default()).unwrap());
     let b = two.install(|| mesh_frame(&f, &MeshSettings::default()).unwrap());
     assert_eq!(a, b);
@@ -146,8 +199,14 @@ fn result_does_not_depend_on_the_thread_count() {
 #[test]
 fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
     // A ball big enough to have deep blocks, at a cell small enough to use them.
-    let f = frame(ball([0.1, 0.0, -0.2], 1.2, 0.15, 5), KernelKind::CubicSpline);
-    let settings = MeshSettings { cell_size: 0.25, ..Default::default() };
+    let f = frame(
+        ball([0.1, 0.0, -0.2], 1.2, 0.15, 5),
+        KernelKind::CubicSpline,
+    );
+    let settings = MeshSettings {
+        cell_size: 0.25,
+        ..Default::default()
+    };
     let volumes = ooze_mesh::particle_volumes(&f).unwrap();
     let input = ooze_mesh::field::FieldInput {
         positions: &f.positions,
@@ -157,7 +216,9 @@ fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
         cell: settings.cell_size * DX,
     };
     let exact = ooze_mesh::field::sample(&input).unwrap();
-    let skipping = ooze_mesh::field::sample_with_deep(&input, Some(settings.iso + ooze_mesh::DEEP_MARGIN)).unwrap();
+    let skipping =
+        ooze_mesh::field::sample_with_deep(&input, Some(settings.iso + ooze_mesh::DEEP_MARGIN))
+            .unwrap();
     let deep = skipping.blocks.iter().filter(|b| b.is_deep()).count();
     assert!(deep > 0, "no deep blocks: the test checks nothing");
     assert!(skipping.bytes() < exact.bytes());

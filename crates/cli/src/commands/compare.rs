@@ -31,15 +31,27 @@ pub fn resolve(arg: &Path, frame: Option<u32>) -> anyhow::Result<PathBuf> {
     if !arg.is_dir() {
         return Ok(arg.to_path_buf());
     }
-    let Some(n) = frame else { bail!("{}: is a run directory; say which frame with --frame N", arg.display()) };
-    let meshes = if arg.join("meshes").is_dir() { arg.join("meshes") } else { arg.to_path_buf() };
+    let Some(n) = frame else {
+        bail!(
+            "{}: is a run directory; say which frame with --frame N",
+            arg.display()
+        )
+    };
+    let meshes = if arg.join("meshes").is_dir() {
+        arg.join("meshes")
+    } else {
+        arg.to_path_buf()
+    };
     for ext in ["ply", "stl"] {
         let p = meshes.join(super::mesh::frame_file_name(n, ext));
         if p.is_file() {
             return Ok(p);
         }
     }
-    bail!("{}: no mesh for frame {n} (frame_{n:04}.ply or .stl); run `ooze mesh` first", meshes.display())
+    bail!(
+        "{}: no mesh for frame {n} (frame_{n:04}.ply or .stl); run `ooze mesh` first",
+        meshes.display()
+    )
 }
 
 /// Reads both meshes and compares them; errors name the file at fault.
@@ -69,9 +81,19 @@ pub fn report(a: &Path, b: &Path, c: &Comparison) -> String {
     let mut s = String::new();
     let side = |s: &mut String, name: &str, path: &Path, st: &SurfaceStats| {
         s.push_str(&format!("{name}: {}\n", path.display()));
-        s.push_str(&format!("  vertices {}  triangles {}  components {}\n", st.vertices, st.triangles, st.components));
-        s.push_str(&format!("  area {:.6e}  volume {:.6e}\n", st.area, st.volume));
-        s.push_str(&format!("  bbox {} .. {}\n", fmt3(st.bbox_min), fmt3(st.bbox_max)));
+        s.push_str(&format!(
+            "  vertices {}  triangles {}  components {}\n",
+            st.vertices, st.triangles, st.components
+        ));
+        s.push_str(&format!(
+            "  area {:.6e}  volume {:.6e}\n",
+            st.area, st.volume
+        ));
+        s.push_str(&format!(
+            "  bbox {} .. {}\n",
+            fmt3(st.bbox_min),
+            fmt3(st.bbox_max)
+        ));
         s.push_str(&format!("  centroid {}\n", fmt3(st.centroid)));
     };
     side(&mut s, "A", a, &c.a);
@@ -80,7 +102,10 @@ pub fn report(a: &Path, b: &Path, c: &Comparison) -> String {
         "symmetric Hausdorff distance {:.6e}  (A->B max {:.6e}, B->A max {:.6e})\n",
         c.hausdorff, c.max_a_to_b, c.max_b_to_a
     ));
-    s.push_str(&format!("mean surface distance A->B {:.6e}  B->A {:.6e}\n", c.mean_a_to_b, c.mean_b_to_a));
+    s.push_str(&format!(
+        "mean surface distance A->B {:.6e}  B->A {:.6e}\n",
+        c.mean_a_to_b, c.mean_b_to_a
+    ));
     s.push_str(&format!(
         "B - A: area {:+.6e}  volume {:+.6e} ({:+.3}%)  centroid {} (distance {:.6e})\n",
         c.area_difference,
@@ -89,7 +114,11 @@ pub fn report(a: &Path, b: &Path, c: &Comparison) -> String {
         fmt3(c.centroid_difference),
         c.centroid_distance
     ));
-    s.push_str(&format!("       bbox min {}  bbox max {}\n", fmt3(c.bbox_min_difference), fmt3(c.bbox_max_difference)));
+    s.push_str(&format!(
+        "       bbox min {}  bbox max {}\n",
+        fmt3(c.bbox_min_difference),
+        fmt3(c.bbox_max_difference)
+    ));
     s
 }
 
@@ -100,7 +129,10 @@ pub fn run(args: &CompareArgs) -> anyhow::Result<Comparison> {
     let c = compare_files(&a, &b)?;
     if args.json {
         let out = serde_json::json!({ "a_path": a, "b_path": b, "comparison": &c });
-        println!("{}", serde_json::to_string_pretty(&out).context("cannot format JSON")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).context("cannot format JSON")?
+        );
     } else {
         print!("{}", report(&a, &b, &c));
     }

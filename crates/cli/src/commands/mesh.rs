@@ -49,7 +49,8 @@ pub struct FrameSpan {
 }
 
 fn parse_format(s: &str) -> Result<MeshFormat, String> {
-    MeshFormat::from_name(s).ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
+    MeshFormat::from_name(s)
+        .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
 }
 
 /// Parses `A..B`, `A..=B`, `A..`, `..B` or `N`.
@@ -59,14 +60,22 @@ pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
         if t.is_empty() {
             Ok(None)
         } else {
-            t.parse().map(Some).map_err(|_| format!("bad frame number `{t}` in `{s}`"))
+            t.parse()
+                .map(Some)
+                .map_err(|_| format!("bad frame number `{t}` in `{s}`"))
         }
     };
     let span = match s.split_once("..") {
-        Some((a, b)) => FrameSpan { first: num(a)?, last: num(b.strip_prefix('=').unwrap_or(b))? },
+        Some((a, b)) => FrameSpan {
+            first: num(a)?,
+            last: num(b.strip_prefix('=').unwrap_or(b))?,
+        },
         None => {
             let n = num(s)?.ok_or_else(|| "empty frame range".to_string())?;
-            FrameSpan { first: Some(n), last: Some(n) }
+            FrameSpan {
+                first: Some(n),
+                last: Some(n),
+            }
         }
     };
     if let (Some(a), Some(b)) = (span.first, span.last) {
@@ -104,13 +113,17 @@ pub struct MeshSummary {
 /// The frame files of a run, sorted by frame number.
 pub fn particle_frames(run_dir: &Path) -> anyhow::Result<Vec<(u32, PathBuf)>> {
     let dir = run_dir.join("particles");
-    let entries = std::fs::read_dir(&dir).with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
+    let entries = std::fs::read_dir(&dir)
+        .with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
     let mut frames = Vec::new();
     for entry in entries {
-        let entry = entry.with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
+        let entry =
+            entry.with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
         let name = entry.file_name();
         let Some(name) = name.to_str() else { continue };
-        let number = name.strip_prefix("frame_").and_then(|n| n.strip_suffix(".ply"));
+        let number = name
+            .strip_prefix("frame_")
+            .and_then(|n| n.strip_suffix(".ply"));
         if let Some(n) = number.filter(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit())) {
             frames.push((n.parse::<u32>()?, entry.path()));
         }
@@ -133,8 +146,8 @@ pub fn run_mesh_settings(run_dir: &Path) -> anyhow::Result<MeshSettings> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(MeshSettings::default()),
         Err(e) => return Err(e).with_context(|| format!("{}: cannot read", path.display())),
     };
-    let json: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not valid JSON", path.display()))?;
     match json.get("scene").and_then(|s| s.get("mesh")) {
         None => Ok(MeshSettings::default()),
         Some(mesh) => serde_json::from_value(mesh.clone())
@@ -151,7 +164,10 @@ pub fn mesh_run(
     quiet: bool,
 ) -> anyhow::Result<MeshSummary> {
     let start = Instant::now();
-    settings.validate().map_err(anyhow::Error::msg).context("invalid mesh settings")?;
+    settings
+        .validate()
+        .map_err(anyhow::Error::msg)
+        .context("invalid mesh settings")?;
     let available = particle_frames(run_dir)?;
     let todo: Vec<(u32, PathBuf)> = match &frames {
         None => available,
@@ -163,7 +179,10 @@ pub fn mesh_run(
                     Some(p) => todo.push((n, p.clone())),
                     None => bail!(
                         "{}: frame {n} is missing (asked for frames {}..{})",
-                        run_dir.join("particles").join(frame_file_name(n, "ply")).display(),
+                        run_dir
+                            .join("particles")
+                            .join(frame_file_name(n, "ply"))
+                            .display(),
                         range.start(),
                         range.end()
                     ),
@@ -173,22 +192,33 @@ pub fn mesh_run(
         }
     };
     if todo.is_empty() {
-        bail!("{}: no particle frames (frame_NNNN.ply) to mesh", run_dir.join("particles").display());
+        bail!(
+            "{}: no particle frames (frame_NNNN.ply) to mesh",
+            run_dir.join("particles").display()
+        );
     }
     let out_dir = run_dir.join("meshes");
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("{}: cannot create", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("{}: cannot create", out_dir.display()))?;
     let formats = settings.unique_formats();
-    let bar = if quiet { ProgressBar::hidden() } else { ProgressBar::new(todo.len() as u64) };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(todo.len() as u64)
+    };
     bar.set_style(
-        ProgressStyle::with_template("meshing {bar:40} {pos}/{len} frames [{elapsed_precise}, eta {eta}]")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "meshing {bar:40} {pos}/{len} frames [{elapsed_precise}, eta {eta}]",
+        )
+        .expect("valid template"),
     );
     let results: Vec<anyhow::Result<FrameMeshStats>> = todo
         .par_iter()
         .map(|(n, path)| {
             let t0 = Instant::now();
             let frame = ooze_io::read_frame_file(path)?;
-            let mesh = ooze_mesh::mesh_frame(&frame, settings).with_context(|| format!("{}", path.display()))?;
+            let mesh = ooze_mesh::mesh_frame(&frame, settings)
+                .with_context(|| format!("{}", path.display()))?;
             for &format in &formats {
                 let out = out_dir.join(frame_file_name(*n, format.extension()));
                 ooze_mesh::write_mesh_file(&out, &mesh, format)
@@ -264,11 +294,41 @@ mod tests {
 
     #[test]
     fn frame_spans_parse() {
-        assert_eq!(parse_frames("3..7"), Ok(FrameSpan { first: Some(3), last: Some(7) }));
-        assert_eq!(parse_frames("3..=7"), Ok(FrameSpan { first: Some(3), last: Some(7) }));
-        assert_eq!(parse_frames("5"), Ok(FrameSpan { first: Some(5), last: Some(5) }));
-        assert_eq!(parse_frames("..4"), Ok(FrameSpan { first: None, last: Some(4) }));
-        assert_eq!(parse_frames("4.."), Ok(FrameSpan { first: Some(4), last: None }));
+        assert_eq!(
+            parse_frames("3..7"),
+            Ok(FrameSpan {
+                first: Some(3),
+                last: Some(7)
+            })
+        );
+        assert_eq!(
+            parse_frames("3..=7"),
+            Ok(FrameSpan {
+                first: Some(3),
+                last: Some(7)
+            })
+        );
+        assert_eq!(
+            parse_frames("5"),
+            Ok(FrameSpan {
+                first: Some(5),
+                last: Some(5)
+            })
+        );
+        assert_eq!(
+            parse_frames("..4"),
+            Ok(FrameSpan {
+                first: None,
+                last: Some(4)
+            })
+        );
+        assert_eq!(
+            parse_frames("4.."),
+            Ok(FrameSpan {
+                first: Some(4),
+                last: None
+            })
+        );
         assert!(parse_frames("7..3").unwrap_err().contains("empty"));
         assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
     }

@@ -9,7 +9,23 @@ use crate::cli::{Cli, Command};
 /// Runs the parsed command.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Run(args) => run::run(&args).map(|_| ()),
+        Command::Run(args) => {
+            let outcome = run::run(&args)?;
+            if !args.quiet {
+                let r = &outcome.report;
+                println!(
+                    "ooze run: {} particles, {} frames, {} steps ({:.0} steps/s, {:.2} frames/s) in {:.1} s -> {}",
+                    r.particles,
+                    r.frames.len(),
+                    r.steps,
+                    r.steps_per_s,
+                    r.frames_per_s,
+                    r.wall_time_s,
+                    outcome.out_dir.display()
+                );
+            }
+            Ok(())
+        }
         Command::Mesh(args) => mesh::run(&args).map(|_| ()),
         Command::Compare(args) => compare::run(&args).map(|_| ()),
     }

@@ -119,6 +119,9 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     report.finish(&sim, started.elapsed().as_secs_f64(), error);
     report.write(&out_dir)?;
     result?;
+    if scene.file.mesh.enabled && !args.no_mesh {
+        crate::commands::mesh::mesh_run(&out_dir, &scene.file.mesh, None, args.quiet)?;
+    }
     Ok(RunOutcome { out_dir, report })
 }
 
