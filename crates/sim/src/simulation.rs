@@ -471,59 +471,54 @@ impl Simulation {
         Ok(())
     }
 
-    /// The lowest-id particle with a non-finite or impossible quantity.
+    /// The first bad quantity, in the order of the state (position, velocity, density,
+    /// elastic strain, then the derived acceleration), at the lowest particle id with it:
+    /// a NaN spreads to the neighbours' accelerations within one evaluation, so this order
+    /// names where it started.
     fn find_bad_particle(&self) -> SimError {
         let p = &self.p;
         let (step, time) = (self.step, self.time);
-        let mut worst: Option<SimError> = None;
-        let mut worst_id = u32::MAX;
-        for i in 0..p.len() {
-            let id = p.id[i];
-            if id >= worst_id {
-                continue;
-            }
-            let non_finite = |quantity: &'static str, value: String| SimError::NonFinite {
-                step,
-                time,
-                particle: id,
-                quantity,
-                value,
-            };
-            let found = if !p.x[i].is_finite() {
-                Some(non_finite("position", format!("{:?}", p.x[i].to_array())))
-            } else if !p.u[i].is_finite() {
-                Some(non_finite("velocity", format!("{:?}", p.u[i].to_array())))
-            } else if !p.rho[i].is_finite() {
-                Some(non_finite("density", p.rho[i].to_string()))
-            } else if p.rho[i] <= 0.0 {
-                Some(SimError::NonPositiveDensity {
-                    step,
-                    time,
-                    particle: id,
-                    value: p.rho[i],
-                })
-            } else if self.terms.elastic && !p.eps_e[i].is_finite() {
-                Some(non_finite("elastic strain", format!("{:?}", p.eps_e[i])))
-            } else if !p.a[i].is_finite() {
-                Some(non_finite(
-                    "acceleration",
-                    format!("{:?}", p.a[i].to_array()),
-                ))
-            } else {
-                None
-            };
-            if let Some(e) = found {
-                worst = Some(e);
-                worst_id = id;
-            }
-        }
-        worst.unwrap_or(SimError::NonFinite {
+        let lowest =
+            |bad: &dyn Fn(usize) -> bool| (0..p.len()).filter(|&i| bad(i)).min_by_key(|&i| p.id[i]);
+        let non_finite = |i: usize, quantity: &'static str, value: String| SimError::NonFinite {
             step,
             time,
-            particle: 0,
-            quantity: "state",
-            value: "unknown".into(),
-        })
+            particle: p.id[i],
+            quantity,
+            value,
+        };
+        if let Some(i) = lowest(&|i| !p.x[i].is_finite()) {
+            return non_finite(i, "position", format!("{:?}", p.x[i].to_array()));
+        }
+        if let Some(i) = lowest(&|i| !p.u[i].is_finite()) {
+            return non_finite(i, "velocity", format!("{:?}", p.u[i].to_array()));
+        }
+        if let Some(i) = lowest(&|i| !p.rho[i].is_finite()) {
+            return non_finite(i, "density", p.rho[i].to_string());
+        }
+        if let Some(i) = lowest(&|i| p.rho[i] <= 0.0) {
+            return SimError::NonPositiveDensity {
+                step,
+                time,
+                particle: p.id[i],
+                value: p.rho[i],
+            };
+        }
+        if self.terms.elastic {
+            if let Some(i) = lowest(&|i| !p.eps_e[i].is_finite()) {
+                return non_finite(i, "elastic strain", format!("{:?}", p.eps_e[i]));
+            }
+        }
+        match lowest(&|i| !p.a[i].is_finite()) {
+            Some(i) => non_finite(i, "acceleration", format!("{:?}", p.a[i].to_array())),
+            None => SimError::NonFinite {
+                step,
+                time,
+                particle: 0,
+                quantity: "state",
+                value: "unknown".into(),
+            },
+        }
     }
 
     /// Energies and extents of the current state, in f64, summed in id-independent but

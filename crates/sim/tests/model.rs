@@ -289,3 +289,51 @@ fn zero_coefficients_store_nothing() {
             && elastic.memory_bytes() < unified.memory_bytes()
     );
 }
+
+#[test]
+fn a_non_finite_state_stops_with_the_step_particle_and_quantity() {
+    let positions = lattice_box(0.3, 0.1);
+    let mut velocities = vec![DVec3::ZERO; positions.len()];
+    velocities[5] = DVec3::new(0.0, f64::NAN, 0.0);
+    let err = Simulation::new(
+        config(10.0, 1.0, 1.0),
+        InitialState {
+            positions,
+            velocities,
+            ..Default::default()
+        },
+    )
+    .err()
+    .expect("a NaN velocity must stop the run");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("step 0") && msg.contains("particle 5") && msg.contains("velocity"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_particle_leaving_the_domain_stops_the_run_naming_it() {
+    let mut cfg = config(0.0, 0.0, 0.0);
+    cfg.domain.min = [-1.0; 3];
+    cfg.domain.max = [1.0; 3];
+    let positions = lattice_box(0.2, 0.1);
+    let mut velocities = vec![DVec3::ZERO; positions.len()];
+    velocities[3] = DVec3::new(500.0, 0.0, 0.0);
+    let mut sim = Simulation::new(
+        cfg,
+        InitialState {
+            positions,
+            velocities,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let err = sim.advance_to(1.0, |_| {}).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("particle 3 left the domain"), "{msg}");
+    assert!(matches!(
+        err,
+        ooze_sim::SimError::LeftDomain { particle: 3, .. }
+    ));
+}
