@@ -8,7 +8,10 @@ use std::path::{Path, PathBuf};
 /// The temp-file name used for `path`: same folder (so the rename stays on one file
 /// system), hidden, and marked with the process id so concurrent writers do not collide.
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 

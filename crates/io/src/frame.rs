@@ -71,13 +71,28 @@ pub enum FrameError {
     #[error("{path}: no `vertex` element")]
     NoVertexElement { path: PathBuf },
     #[error("{path}: vertex property `{property}` is missing or not `float`")]
-    MissingProperty { path: PathBuf, property: &'static str },
+    MissingProperty {
+        path: PathBuf,
+        property: &'static str,
+    },
     #[error("{path}: header comment `ooze_{key}` is missing or has a bad value {value:?}")]
-    BadMeta { path: PathBuf, key: &'static str, value: String },
+    BadMeta {
+        path: PathBuf,
+        key: &'static str,
+        value: String,
+    },
     #[error("{path}: truncated: header promises {expected} particles, file holds {found}")]
-    Truncated { path: PathBuf, expected: usize, found: usize },
+    Truncated {
+        path: PathBuf,
+        expected: usize,
+        found: usize,
+    },
     #[error("{path}: particle {index} has a non-finite {property}")]
-    NonFinite { path: PathBuf, index: usize, property: &'static str },
+    NonFinite {
+        path: PathBuf,
+        index: usize,
+        property: &'static str,
+    },
 }
 
 #[derive(Default)]
@@ -88,7 +103,9 @@ impl PropertyAccess for Row {
         Row::default()
     }
     fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
-        if let (Some(i), Property::Float(v)) = (PROPERTIES.iter().position(|p| *p == name), property) {
+        if let (Some(i), Property::Float(v)) =
+            (PROPERTIES.iter().position(|p| *p == name), property)
+        {
             self.0[i] = v;
             PropertyAccessResult::Set
         } else {
@@ -96,7 +113,10 @@ impl PropertyAccess for Row {
         }
     }
     fn get_float(&self, name: &str) -> Option<f32> {
-        PROPERTIES.iter().position(|p| *p == name).map(|i| self.0[i])
+        PROPERTIES
+            .iter()
+            .position(|p| *p == name)
+            .map(|i| self.0[i])
     }
 }
 
@@ -119,14 +139,27 @@ pub fn write_frame<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Result<(
     ply.header.comments = meta_comments(&frame.meta);
     let mut vertex = ElementDef::new("vertex".to_string());
     for p in PROPERTIES {
-        vertex.properties.add(PropertyDef::new(p.to_string(), PropertyType::Scalar(ScalarType::Float)));
+        vertex.properties.add(PropertyDef::new(
+            p.to_string(),
+            PropertyType::Scalar(ScalarType::Float),
+        ));
     }
     vertex.count = frame.len();
     ply.header.elements.add(vertex);
     let rows = (0..frame.len())
         .map(|i| {
             let (x, v) = (frame.positions[i], frame.velocities[i]);
-            Row([x[0], x[1], x[2], v[0], v[1], v[2], frame.densities[i], frame.masses[i], frame.strain[i]])
+            Row([
+                x[0],
+                x[1],
+                x[2],
+                v[0],
+                v[1],
+                v[2],
+                frame.densities[i],
+                frame.masses[i],
+                frame.strain[i],
+            ])
         })
         .collect();
     ply.payload.insert("vertex".to_string(), rows);
@@ -134,27 +167,49 @@ pub fn write_frame<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Result<(
     Ok(())
 }
 
-fn parse_meta<T: std::str::FromStr>(comments: &[String], key: &'static str, path: &Path) -> Result<T, FrameError> {
+fn parse_meta<T: std::str::FromStr>(
+    comments: &[String],
+    key: &'static str,
+    path: &Path,
+) -> Result<T, FrameError> {
     let prefix = format!("ooze_{key} ");
-    let value = comments.iter().find_map(|c| c.strip_prefix(&prefix)).map(str::trim);
-    value.and_then(|v| v.parse().ok()).ok_or_else(|| FrameError::BadMeta {
-        path: path.to_path_buf(),
-        key,
-        value: value.unwrap_or("").to_string(),
-    })
+    let value = comments
+        .iter()
+        .find_map(|c| c.strip_prefix(&prefix))
+        .map(str::trim);
+    value
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| FrameError::BadMeta {
+            path: path.to_path_buf(),
+            key,
+            value: value.unwrap_or("").to_string(),
+        })
 }
 
 /// Reads a frame written by [`write_frame`]; `path` names the source in errors.
 pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, FrameError> {
-    let ply_err = |e: &dyn std::fmt::Display| FrameError::Ply { path: path.to_path_buf(), message: e.to_string() };
+    let ply_err = |e: &dyn std::fmt::Display| FrameError::Ply {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let mut reader = Reader::new(source);
     let parser = Parser::<Row>::new();
     let header = parser.read_header(&mut reader).map_err(|e| ply_err(&e))?;
-    let vertex = header.elements.get("vertex").ok_or(FrameError::NoVertexElement { path: path.to_path_buf() })?;
+    let vertex = header
+        .elements
+        .get("vertex")
+        .ok_or(FrameError::NoVertexElement {
+            path: path.to_path_buf(),
+        })?;
     for property in PROPERTIES {
         match vertex.properties.get(property).map(|p| &p.data_type) {
             Some(PropertyType::Scalar(ScalarType::Float)) => {}
-            _ => return Err(FrameError::MissingProperty { path: path.to_path_buf(), property }),
+            _ => {
+                return Err(FrameError::MissingProperty {
+                    path: path.to_path_buf(),
+                    property,
+                })
+            }
         }
     }
     let c = &header.comments;
@@ -172,13 +227,23 @@ pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, F
         rho0: parse_meta(c, "rho0", path)?,
     };
     let expected = vertex.count;
-    let rows = parser.read_payload_for_element(&mut reader, vertex, &header).map_err(|e| {
-        // A short binary payload surfaces as an unexpected end of file.
-        let _ = &e;
-        FrameError::Truncated { path: path.to_path_buf(), expected, found: 0 }
-    })?;
+    let rows = parser
+        .read_payload_for_element(&mut reader, vertex, &header)
+        .map_err(|e| {
+            // A short binary payload surfaces as an unexpected end of file.
+            let _ = &e;
+            FrameError::Truncated {
+                path: path.to_path_buf(),
+                expected,
+                found: 0,
+            }
+        })?;
     if rows.len() != expected {
-        return Err(FrameError::Truncated { path: path.to_path_buf(), expected, found: rows.len() });
+        return Err(FrameError::Truncated {
+            path: path.to_path_buf(),
+            expected,
+            found: rows.len(),
+        });
     }
     let mut frame = ParticleFrame {
         meta,
@@ -190,7 +255,11 @@ pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, F
     };
     for (index, Row(r)) in rows.into_iter().enumerate() {
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
-            return Err(FrameError::NonFinite { path: path.to_path_buf(), index, property: PROPERTIES[k] });
+            return Err(FrameError::NonFinite {
+                path: path.to_path_buf(),
+                index,
+                property: PROPERTIES[k],
+            });
         }
         frame.positions.push([r[0], r[1], r[2]]);
         frame.velocities.push([r[3], r[4], r[5]]);
@@ -203,7 +272,10 @@ pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, F
 
 /// Reads the frame at `path`.
 pub fn read_frame_file(path: &Path) -> Result<ParticleFrame, FrameError> {
-    let file = std::fs::File::open(path).map_err(|source| FrameError::Io { path: path.to_path_buf(), source })?;
+    let file = std::fs::File::open(path).map_err(|source| FrameError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     read_frame(BufReader::new(file), path)
 }
 
@@ -214,7 +286,14 @@ mod tests {
     fn sample(n: usize) -> ParticleFrame {
         let f = |i: usize, k: usize| (i * 7 + k) as f32 * 0.125 - 3.0;
         ParticleFrame {
-            meta: FrameMeta { frame: 12, time: 0.48, kernel: KernelKind::WendlandC2, h: 0.15, spacing: 0.117, rho0: 1.0 },
+            meta: FrameMeta {
+                frame: 12,
+                time: 0.48,
+                kernel: KernelKind::WendlandC2,
+                h: 0.15,
+                spacing: 0.117,
+                rho0: 1.0,
+            },
             positions: (0..n).map(|i| [f(i, 0), f(i, 1), f(i, 2)]).collect(),
             velocities: (0..n).map(|i| [f(i, 3), f(i, 4), f(i, 5)]).collect(),
             densities: (0..n).map(|i| f(i, 6)).collect(),
@@ -247,7 +326,10 @@ mod tests {
         buf.truncate(buf.len() - 5);
         let err = read_frame(&buf[..], Path::new("cut.ply")).unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("cut.ply") && msg.contains("truncated"), "{msg}");
+        assert!(
+            msg.contains("cut.ply") && msg.contains("truncated"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -18,13 +18,20 @@ pub struct TriMesh {
 #[derive(Debug, thiserror::Error)]
 pub enum TriMeshError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a valid PLY file: {message}")]
     Ply { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
     #[error("{path}: mesh is not closed: {open} edges are not shared by exactly two triangles (first: vertices {first:?})")]
-    NotClosed { path: PathBuf, open: usize, first: [u32; 2] },
+    NotClosed {
+        path: PathBuf,
+        open: usize,
+        first: [u32; 2],
+    },
 }
 
 #[derive(Default)]
@@ -77,46 +84,88 @@ impl PropertyAccess for Face {
 /// Reads a closed triangle mesh from the PLY file at `path`.
 pub fn read_trimesh_file(path: &Path) -> Result<TriMesh, TriMeshError> {
     let p = || path.to_path_buf();
-    let file = std::fs::File::open(path).map_err(|source| TriMeshError::Io { path: p(), source })?;
+    let file =
+        std::fs::File::open(path).map_err(|source| TriMeshError::Io { path: p(), source })?;
     let mut reader = ply_rs_bw::parser::Reader::new(BufReader::new(file));
     let vparser = Parser::<Vertex>::new();
     let fparser = Parser::<Face>::new();
-    let header = vparser.read_header(&mut reader).map_err(|e| TriMeshError::Ply { path: p(), message: e.to_string() })?;
+    let header = vparser
+        .read_header(&mut reader)
+        .map_err(|e| TriMeshError::Ply {
+            path: p(),
+            message: e.to_string(),
+        })?;
     let (mut vertices, mut faces) = (Vec::new(), Vec::new());
     for (_, element) in &header.elements {
-        let bad = |e: ply_rs_bw::parser::ParseError| TriMeshError::Ply { path: p(), message: e.to_string() };
+        let bad = |e: ply_rs_bw::parser::ParseError| TriMeshError::Ply {
+            path: p(),
+            message: e.to_string(),
+        };
         match element.name.as_str() {
-            "vertex" => vertices = vparser.read_payload_for_element(&mut reader, element, &header).map_err(bad)?,
-            "face" => faces = fparser.read_payload_for_element(&mut reader, element, &header).map_err(bad)?,
+            "vertex" => {
+                vertices = vparser
+                    .read_payload_for_element(&mut reader, element, &header)
+                    .map_err(bad)?
+            }
+            "face" => {
+                faces = fparser
+                    .read_payload_for_element(&mut reader, element, &header)
+                    .map_err(bad)?
+            }
             other => {
-                return Err(TriMeshError::Invalid { path: p(), message: format!("unexpected element `{other}`") })
+                return Err(TriMeshError::Invalid {
+                    path: p(),
+                    message: format!("unexpected element `{other}`"),
+                })
             }
         }
     }
     let mesh = TriMesh {
-        vertices: vertices.iter().map(|v| [v.0[0] as f32, v.0[1] as f32, v.0[2] as f32]).collect(),
+        vertices: vertices
+            .iter()
+            .map(|v| [v.0[0] as f32, v.0[1] as f32, v.0[2] as f32])
+            .collect(),
         triangles: faces
             .iter()
             .enumerate()
             .map(|(i, f)| {
                 let n = vertices.len() as i64;
                 match f.0[..] {
-                    [a, b, c] if [a, b, c].iter().all(|&v| (0..n).contains(&v)) => Ok([a as u32, b as u32, c as u32]),
+                    [a, b, c] if [a, b, c].iter().all(|&v| (0..n).contains(&v)) => {
+                        Ok([a as u32, b as u32, c as u32])
+                    }
                     _ => Err(TriMeshError::Invalid {
                         path: p(),
-                        message: format!("face {i} is not a triangle of valid vertex indices: {:?}", f.0),
+                        message: format!(
+                            "face {i} is not a triangle of valid vertex indices: {:?}",
+                            f.0
+                        ),
                     }),
                 }
             })
             .collect::<Result<_, _>>()?,
     };
     if mesh.triangles.is_empty() {
-        return Err(TriMeshError::Invalid { path: p(), message: "mesh has no triangles".into() });
+        return Err(TriMeshError::Invalid {
+            path: p(),
+            message: "mesh has no triangles".into(),
+        });
     }
-    if let Some(v) = mesh.vertices.iter().position(|v| v.iter().any(|c| !c.is_finite())) {
-        return Err(TriMeshError::Invalid { path: p(), message: format!("vertex {v} is not finite") });
+    if let Some(v) = mesh
+        .vertices
+        .iter()
+        .position(|v| v.iter().any(|c| !c.is_finite()))
+    {
+        return Err(TriMeshError::Invalid {
+            path: p(),
+            message: format!("vertex {v} is not finite"),
+        });
     }
-    check_closed(&mesh).map_err(|(open, first)| TriMeshError::NotClosed { path: p(), open, first })?;
+    check_closed(&mesh).map_err(|(open, first)| TriMeshError::NotClosed {
+        path: p(),
+        open,
+        first,
+    })?;
     Ok(mesh)
 }
 

@@ -78,7 +78,12 @@ pub struct CubicSpline {
 
 impl Kernel for CubicSpline {
     fn new(h: Real) -> Self {
-        CubicSpline { h, inv_h: 1.0 / h, sigma: 1.0 / (PI * h * h * h), sigma5: 1.0 / (PI * h.powi(5)) }
+        CubicSpline {
+            h,
+            inv_h: 1.0 / h,
+            sigma: 1.0 / (PI * h * h * h),
+            sigma5: 1.0 / (PI * h.powi(5)),
+        }
     }
     #[inline]
     fn h(&self) -> Real {
@@ -134,7 +139,12 @@ pub struct WendlandC2 {
 impl Kernel for WendlandC2 {
     fn new(h: Real) -> Self {
         let alpha = 21.0 / (16.0 * PI * h * h * h);
-        WendlandC2 { h, inv_h: 1.0 / h, alpha, alpha2: alpha / (h * h) }
+        WendlandC2 {
+            h,
+            inv_h: 1.0 / h,
+            alpha,
+            alpha2: alpha / (h * h),
+        }
     }
     #[inline]
     fn h(&self) -> Real {
@@ -193,7 +203,10 @@ mod tests {
         for h in [0.01, 0.37, 2.0] {
             let k = K::new(h);
             let integral = radial_integral(|r| k.w(r), h);
-            assert!((integral - 1.0).abs() < 1e-5, "integral of W = {integral} at h = {h}");
+            assert!(
+                (integral - 1.0).abs() < 1e-5,
+                "integral of W = {integral} at h = {h}"
+            );
             assert_eq!(k.w(2.0 * h), 0.0);
             assert_eq!(k.w(2.5 * h), 0.0);
             assert!(k.grad_over_r(0.0).is_finite());
@@ -206,12 +219,18 @@ mod tests {
                 let dwdr = (w(r + e) - w(r - e)) / (2.0 * e);
                 let g = k.grad_over_r(r as Real) as f64 * r;
                 let scale = (k.grad_over_r(0.0) as f64 * h as f64).abs();
-                assert!((g - dwdr).abs() < 2e-3 * scale, "dW/dr at r = {r}: {g} vs {dwdr}");
+                assert!(
+                    (g - dwdr).abs() < 2e-3 * scale,
+                    "dW/dr at r = {r}: {g} vs {dwdr}"
+                );
                 let flux = |r: f64| r * r * k.grad_over_r(r as Real) as f64 * r;
                 let lap = (flux(r + e) - flux(r - e)) / (2.0 * e) / (r * r);
                 let got = k.laplacian(r as Real) as f64;
                 let lscale = scale / h as f64;
-                assert!((got - lap).abs() < 5e-3 * lscale, "lap W at r = {r}: {got} vs {lap}");
+                assert!(
+                    (got - lap).abs() < 5e-3 * lscale,
+                    "lap W at r = {r}: {got} vs {lap}"
+                );
             }
         }
     }
