@@ -17,4 +17,8 @@ pub struct Cli {
 pub enum Command {
     /// Simulate a scene and write particle frames (then meshes and pictures, as the scene says).
     Run(commands::run::RunArgs),
+    /// Render a run's surface meshes with POV-Ray: scenes, frames, contact sheet, GIF.
+    Render(commands::render::RenderArgs),
+    /// Lay several rendered runs out as one labelled figure (runs x initial/middle/final).
+    Figure(commands::figure::FigureArgs),
 }

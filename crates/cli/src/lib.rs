@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod commands;
+pub mod surface;
 
 use clap::Parser;
 use std::ffi::OsString;

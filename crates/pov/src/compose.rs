@@ -218,28 +218,30 @@ pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, ComposeError> {
     Ok(out.into_inner())
 }
 
-/// Writes an endlessly looping animated GIF of `frames`, scaled to `width` pixels wide
-/// (never enlarged), each shown for `frame_ms` milliseconds.
-pub fn write_gif<W: Write>(
-    w: W,
-    frames: &[RgbImage],
-    width: u32,
-    frame_ms: u32,
-) -> Result<(), ComposeError> {
+/// Writes an endlessly looping animated GIF of `frames` (read one at a time, so a long
+/// run is never all in memory), scaled to `width` pixels wide (never enlarged; all frames
+/// to the first one's size), each shown for `frame_ms` milliseconds.
+pub fn write_gif<W, I>(w: W, frames: I, width: u32, frame_ms: u32) -> Result<(), ComposeError>
+where
+    W: Write,
+    I: IntoIterator<Item = Result<RgbImage, ComposeError>>,
+{
     use image::codecs::gif::{GifEncoder, Repeat};
     let enc_err = |e: image::ImageError| ComposeError::Encode {
         what: "GIF".into(),
         message: e.to_string(),
     };
-    let Some(first) = frames.first() else {
+    let mut frames = frames.into_iter();
+    let Some(first) = frames.next() else {
         return Err(ComposeError::Empty("no frames for the GIF".into()));
     };
+    let first = first?;
     let w_px = width.min(first.width()).max(1);
     let h_px = ((first.height() as u64 * w_px as u64) / first.width() as u64).max(1) as u32;
     let mut enc = GifEncoder::new_with_speed(w, 10);
     enc.set_repeat(Repeat::Infinite).map_err(enc_err)?;
-    for img in frames {
-        let small = fit(img, w_px, h_px);
+    for img in std::iter::once(Ok(first)).chain(frames) {
+        let small = fit(&img?, w_px, h_px);
         let rgba = image::DynamicImage::ImageRgb8(small).to_rgba8();
         let delay = image::Delay::from_numer_denom_ms(frame_ms, 1);
         enc.encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
@@ -322,7 +324,7 @@ mod tests {
             .map(|i| solid(64, 48, [i * 60, 100, 255 - i * 60]))
             .collect();
         let mut bytes = Vec::new();
-        write_gif(&mut bytes, &frames, 32, 80).unwrap();
+        write_gif(&mut bytes, frames.into_iter().map(Ok), 32, 80).unwrap();
         use image::AnimationDecoder;
         let dec = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(bytes)).unwrap();
         let got = dec.into_frames().collect_frames().unwrap();

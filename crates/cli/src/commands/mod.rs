@@ -1,5 +1,7 @@
 //! The subcommands, one module each.
 
+pub mod figure;
+pub mod render;
 pub mod run;
 
 use crate::cli::{Cli, Command};
@@ -8,5 +10,11 @@ use crate::cli::{Cli, Command};
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Run(args) => run::run(&args).map(|_| ()),
+        Command::Render(args) => render::render(&args).map(|_| ()),
+        Command::Figure(args) => {
+            let out = figure::figure_cmd(&args)?;
+            println!("figure: {}", out.display());
+            Ok(())
+        }
     }
 }

@@ -1,0 +1,105 @@
+//! `ooze figure`: several rendered runs as one picture, like the paper's Figures 1 and 2:
+//! one row per run (labelled with its name and its mu, k, nu), one column per stage
+//! (initial, middle, final frame).
+
+use super::render::{numbered_files, read_run_json, stages};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use ooze_io::write_atomic;
+use ooze_pov::compose::{encode_png, figure, load_rgb, FigureRow};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Args)]
+pub struct FigureArgs {
+    /// Rendered run directories, one row each, top to bottom.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Output PNG file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tile width in pixels (default: the first run's frame width; height keeps its aspect).
+    #[arg(long)]
+    pub tile_width: Option<u32>,
+}
+
+/// A run's row label: its scene name (or the folder name), then `mu=.. k=.. nu=..`
+/// from `run.json` → `scene` → `material` (keys that are absent are left out).
+pub fn run_label(run_dir: &Path) -> Result<Vec<String>> {
+    let json = read_run_json(&run_dir.join("run.json"))?;
+    let scene = json.as_ref().and_then(|j| j.get("scene"));
+    let dir_name = run_dir
+        .canonicalize()
+        .ok()
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| run_dir.display().to_string());
+    let name = scene
+        .and_then(|s| s.get("name"))
+        .and_then(|n| n.as_str())
+        .map(str::to_string)
+        .unwrap_or(dir_name);
+    let mut params = Vec::new();
+    if let Some(m) = scene.and_then(|s| s.get("material")) {
+        for key in ["mu", "k", "nu"] {
+            if let Some(v) = m.get(key).and_then(|v| v.as_f64()) {
+                params.push(format!("{key}={v}"));
+            }
+        }
+    }
+    let mut label = vec![name];
+    if !params.is_empty() {
+        label.push(params.join("  "));
+    }
+    Ok(label)
+}
+
+/// `ooze figure`: writes `args.out`; returns its path.
+pub fn figure_cmd(args: &FigureArgs) -> Result<PathBuf> {
+    match args.out.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("png") => {}
+        _ => bail!(
+            "{}: the figure is written as PNG; name it FILE.png",
+            args.out.display()
+        ),
+    }
+    let mut rows = Vec::new();
+    for (i, run) in args.runs.iter().enumerate() {
+        let frames_dir = run.join("frames");
+        let pictures = numbered_files(&frames_dir, "png").with_context(|| {
+            format!(
+                "{}: not a rendered run (run `ooze render {}` first)",
+                run.display(),
+                run.display()
+            )
+        })?;
+        if pictures.is_empty() {
+            bail!(
+                "{}: no rendered frames (run `ooze render {}` first)",
+                frames_dir.display(),
+                run.display()
+            );
+        }
+        let mut label = run_label(run)?;
+        label[0] = format!("({}) {}", (b'a' + (i % 26) as u8) as char, label[0]);
+        let mut images = Vec::new();
+        for (_, (_, p)) in stages(&pictures) {
+            images.push(load_rgb(p)?);
+        }
+        rows.push(FigureRow { label, images });
+    }
+    let tile = args.tile_width.map(|w| {
+        let (fw, fh) = rows[0].images[0].dimensions();
+        (
+            w.max(16),
+            ((fh as u64 * w.max(16) as u64) / fw as u64).max(1) as u32,
+        )
+    });
+    let img = figure(&rows, &["initial", "middle", "final"], tile)?;
+    let png = encode_png(&img)?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create the folder", dir.display()))?;
+    }
+    write_atomic(&args.out, |w| std::io::Write::write_all(w, &png))
+        .with_context(|| format!("{}: cannot write", args.out.display()))?;
+    Ok(args.out.clone())
+}
