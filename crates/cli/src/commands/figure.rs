@@ -22,7 +22,7 @@ pub struct FigureArgs {
     pub tile_width: Option<u32>,
 }
 
-/// A run's row label: its scene name (or the folder name), then `mu=.. k=.. nu=..`
+/// A run's row label: its scene name (or the folder name), then `μ = .., k = .., ν = ..`
 /// from `run.json` → `scene` → `material` (keys that are absent are left out).
 pub fn run_label(run_dir: &Path) -> Result<Vec<String>> {
     let json = read_run_json(&run_dir.join("run.json"))?;
@@ -39,15 +39,15 @@ pub fn run_label(run_dir: &Path) -> Result<Vec<String>> {
         .unwrap_or(dir_name);
     let mut params = Vec::new();
     if let Some(m) = scene.and_then(|s| s.get("material")) {
-        for key in ["mu", "k", "nu"] {
+        for (key, symbol) in [("mu", "\u{3bc}"), ("k", "k"), ("nu", "\u{3bd}")] {
             if let Some(v) = m.get(key).and_then(|v| v.as_f64()) {
-                params.push(format!("{key}={v}"));
+                params.push(format!("{symbol} = {v}"));
             }
         }
     }
     let mut label = vec![name];
     if !params.is_empty() {
-        label.push(params.join("  "));
+        label.push(params.join(", "));
     }
     Ok(label)
 }
