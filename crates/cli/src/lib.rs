@@ -3,6 +3,9 @@
 
 pub mod cli;
 pub mod commands;
+pub mod progress;
+pub mod report;
+pub mod scene;
 pub mod surface;
 
 use clap::Parser;
