@@ -180,6 +180,19 @@ mod tests {
     }
 
     #[test]
+    fn bunny_frames_a_two_metre_bunny_on_the_floor() {
+        let c = Camera::from_preset(CameraPreset::Bunny, None, 4.0 / 3.0);
+        for x in [-1.0, 1.0] {
+            for z in [-1.0, 1.0] {
+                for y in [0.0, 2.0] {
+                    let (u, v) = c.project([x, y, z], 4.0 / 3.0).unwrap();
+                    assert!(u.abs() < 0.95 && v.abs() < 0.95, "({x},{y},{z}) at ({u}, {v})");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn auto_fits_every_corner_of_the_box() {
         let b = Bounds {
             min: [-2.0, 0.3, -1.0],
