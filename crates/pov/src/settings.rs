@@ -9,10 +9,10 @@ use std::fmt;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Material {
-    /// Opaque terracotta modelling clay: matte, a faint broad highlight. Cheapest to render.
+    /// Opaque terracotta modelling clay: matte, a faint broad highlight.
     Clay,
     /// Translucent red jelly: filtered light (`rgbf`, filter 0.6), refraction with `ior 1.35`,
-    /// a sharp highlight and a little reflection. About 2-4x slower to render than clay.
+    /// a sharp highlight and a little reflection. Refracted rays cost extra render time.
     Jelly,
     /// Opaque glossy mint toothpaste: bright, smooth, a tight specular highlight.
     Toothpaste,
