@@ -261,7 +261,10 @@ fn figure_lays_runs_out_as_labelled_rows() {
     }
     assert_eq!(
         ooze_cli::commands::figure::run_label(&b.0).unwrap(),
-        vec!["fig_b".to_string(), "\u{3bc} = 100, k = 0.2, \u{3bd} = 1".to_string()]
+        vec![
+            "fig_b".to_string(),
+            "\u{3bc} = 100, k = 0.2, \u{3bd} = 1".to_string()
+        ]
     );
     let out = a.0.join("figure.png");
     let o = ooze(&[

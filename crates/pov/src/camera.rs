@@ -186,7 +186,10 @@ mod tests {
             for z in [-1.0, 1.0] {
                 for y in [0.0, 2.0] {
                     let (u, v) = c.project([x, y, z], 4.0 / 3.0).unwrap();
-                    assert!(u.abs() < 0.95 && v.abs() < 0.95, "({x},{y},{z}) at ({u}, {v})");
+                    assert!(
+                        u.abs() < 0.95 && v.abs() < 0.95,
+                        "({x},{y},{z}) at ({u}, {v})"
+                    );
                 }
             }
         }
