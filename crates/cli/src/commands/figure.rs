@@ -103,3 +103,23 @@ pub fn figure_cmd(args: &FigureArgs) -> Result<PathBuf> {
         .with_context(|| format!("{}: cannot write", args.out.display()))?;
     Ok(args.out.clone())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn label_without_run_json_is_the_folder_name() {
+        let dir = std::env::temp_dir().join(format!("ooze-label-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let want = dir.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(run_label(&dir).unwrap(), vec![want]);
+        std::fs::write(dir.join("run.json"), "{not json").unwrap();
+        let e = format!("{:#}", run_label(&dir).unwrap_err());
+        assert!(
+            e.contains("run.json") && e.contains("not valid JSON"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -408,9 +408,14 @@ pub fn render_run(
         .collect();
     if settings.sheet && !pictures.is_empty() {
         let path = run_dir.join("sheet.png");
+        let json = read_run_json(&run_dir.join("run.json"))?;
         let mut tiles = Vec::new();
         for (label, (n, p)) in stages(&pictures) {
-            tiles.push((format!("{label} (frame {n})"), load_rgb(p)?));
+            let text = match json.as_ref().and_then(|j| frame_time(j, *n)) {
+                Some(t) => format!("{label}: t = {t:.2} s (frame {n})"),
+                None => format!("{label} (frame {n})"),
+            };
+            tiles.push((text, load_rgb(p)?));
         }
         let png = encode_png(&contact_sheet(&tiles)?)?;
         write_atomic(&path, |w| std::io::Write::write_all(w, &png))
@@ -428,6 +433,15 @@ pub fn render_run(
         summary.gif = Some(path);
     }
     Ok(summary)
+}
+
+/// The simulated time (s) of frame `n` from `run.json` (`frames[n].time`), if recorded.
+pub fn frame_time(run_json: &serde_json::Value, n: u32) -> Option<f64> {
+    run_json
+        .get("frames")?
+        .get(n as usize)?
+        .get("time")?
+        .as_f64()
 }
 
 /// The initial, middle and final of `items` (fewer when there are fewer than three).
@@ -457,6 +471,14 @@ mod tests {
         assert_eq!(parse_frames("9..").unwrap(), 9..=u32::MAX);
         assert!(parse_frames("7..3").unwrap_err().contains("after"));
         assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
+    }
+
+    #[test]
+    fn frame_times_come_from_run_json() {
+        let j = serde_json::json!({"frames": [{"time": 0.0}, {"time": 0.0333}]});
+        assert_eq!(frame_time(&j, 1), Some(0.0333));
+        assert_eq!(frame_time(&j, 2), None);
+        assert_eq!(frame_time(&serde_json::json!({}), 0), None);
     }
 
     #[test]
