@@ -21,4 +21,8 @@ pub enum Command {
     Mesh(commands::mesh::MeshArgs),
     /// Compare two surfaces: Hausdorff and mean distance, area, volume, centroid.
     Compare(commands::compare::CompareArgs),
+    /// Render a run's surface meshes with POV-Ray: scenes, frames, contact sheet, GIF.
+    Render(commands::render::RenderArgs),
+    /// Lay several rendered runs out as one labelled figure (runs x initial/middle/final).
+    Figure(commands::figure::FigureArgs),
 }

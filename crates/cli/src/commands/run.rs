@@ -119,8 +119,22 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     report.finish(&sim, started.elapsed().as_secs_f64(), error);
     report.write(&out_dir)?;
     result?;
-    if scene.file.mesh.enabled && !args.no_mesh {
+    let meshed = scene.file.mesh.enabled && !args.no_mesh;
+    if meshed {
         crate::commands::mesh::mesh_run(&out_dir, &scene.file.mesh, None, args.quiet)?;
+    }
+    if scene.file.render.enabled && !args.no_render {
+        if !meshed {
+            eprintln!("note: not rendering: rendering needs the meshes, and meshing is off");
+        } else if !ooze_pov::povray_available() {
+            eprintln!(
+                "note: povray is not installed, so no pictures were rendered (Debian/Ubuntu: apt-get install povray); \
+                 the meshes are in {}",
+                out_dir.join("meshes").display()
+            );
+        } else {
+            crate::commands::render::render_run(&out_dir, &scene.file.render, None, args.quiet)?;
+        }
     }
     Ok(RunOutcome { out_dir, report })
 }
