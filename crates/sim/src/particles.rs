@@ -2,7 +2,7 @@
 //! (no elastic strain when mu = 0, no plastic rate when k = 0).
 
 use crate::neighbors::apply_permutation;
-use crate::tensor::Sym3;
+use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::Vec3A;
 
@@ -42,7 +42,7 @@ pub struct Particles {
     pub plastic_rate: Vec<Sym3>,
     /// The whole stress over rho^2, (-p I + mu epsE + epsP) / rho^2, for the fused
     /// momentum sum (eq. 14). Empty unless elastic.
-    pub stress_over_rho2: Vec<Sym3>,
+    pub stress_over_rho2: Vec<Sym3A>,
 }
 
 /// Scratch buffers for reordering, one per element type, allocated once.
@@ -74,7 +74,11 @@ impl Particles {
             eps_e: sym(terms.elastic),
             strain_rate: sym(terms.elastic),
             plastic_rate: sym(terms.plastic),
-            stress_over_rho2: sym(terms.elastic),
+            stress_over_rho2: if terms.elastic {
+                vec![Sym3A::ZERO; n]
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -92,7 +96,7 @@ impl Particles {
         let t = std::mem::size_of::<Sym3>();
         let mut b = 4 + 3 * v + 3 * 4 + v + 4 + 4;
         if terms.elastic {
-            b += 3 * t + t;
+            b += 3 * t + std::mem::size_of::<Sym3A>();
         } else {
             b += 4;
         }

@@ -18,7 +18,7 @@ use crate::kernel::Kernel;
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_stress};
-use crate::tensor::Sym3;
+use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
 use rayon::prelude::*;
@@ -156,7 +156,7 @@ pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, 
                   eps: &mut Sym3,
                   rate: Sym3,
                   prate: Option<&mut Sym3>,
-                  s: &mut Sym3| {
+                  s: &mut Sym3A| {
         *rho += dt * drho;
         let pressure = c.c2 * (*rho - c.rho0);
         let visco = match prate {
@@ -170,7 +170,7 @@ pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, 
                 Sym3::ZERO
             }
         };
-        *s = (*eps * c.mu + visco + Sym3::diagonal(-pressure)) * (1.0 / (*rho * *rho));
+        *s = Sym3A::from((*eps * c.mu + visco + Sym3::diagonal(-pressure)) * (1.0 / (*rho * *rho)));
     };
     if PLASTIC {
         state

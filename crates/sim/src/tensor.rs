@@ -104,6 +104,49 @@ impl Sym3 {
     }
 }
 
+/// A symmetric tensor as two SIMD vectors, `diag = (xx, yy, zz)` and `off = (xy, xz, yz)`,
+/// for the momentum pass, where `(S_i + S_j) . g` runs once per pair.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sym3A {
+    pub diag: Vec3A,
+    pub off: Vec3A,
+}
+
+impl Sym3A {
+    pub const ZERO: Sym3A = Sym3A {
+        diag: Vec3A::ZERO,
+        off: Vec3A::ZERO,
+    };
+
+    /// `A . v` with swizzles: row x is xx vx + xy vy + xz vz, and so on.
+    #[inline]
+    pub fn dot(&self, v: Vec3A) -> Vec3A {
+        use glam::Vec3Swizzles;
+        self.diag * v + self.off.xxy() * v.yxx() + self.off.yzz() * v.zzy()
+    }
+}
+
+impl From<Sym3> for Sym3A {
+    #[inline]
+    fn from(s: Sym3) -> Sym3A {
+        Sym3A {
+            diag: Vec3A::new(s.xx, s.yy, s.zz),
+            off: Vec3A::new(s.xy, s.xz, s.yz),
+        }
+    }
+}
+
+impl Add for Sym3A {
+    type Output = Sym3A;
+    #[inline]
+    fn add(self, o: Sym3A) -> Sym3A {
+        Sym3A {
+            diag: self.diag + o.diag,
+            off: self.off + o.off,
+        }
+    }
+}
+
 impl Add for Sym3 {
     type Output = Sym3;
     #[inline]
@@ -170,6 +213,7 @@ mod tests {
         let v = Vec3A::new(0.3, -0.7, 1.1);
         let mv = Mat3::from_cols_array_2d(&full) * glam::Vec3::from(v);
         assert!((a.dot(v) - Vec3A::from(mv)).length() < 1e-6);
+        assert!((Sym3A::from(a).dot(v) - Vec3A::from(mv)).length() < 1e-6);
     }
 
     #[test]
