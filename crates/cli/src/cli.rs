@@ -25,4 +25,7 @@ pub enum Command {
     Render(commands::render::RenderArgs),
     /// Lay several rendered runs out as one labelled figure (runs x initial/middle/final).
     Figure(commands::figure::FigureArgs),
+    /// Measure the speed/accuracy trade: run every combination of the varied scene keys,
+    /// compare each with a reference run, and write a CSV, a table and a plot.
+    Study(commands::study::StudyArgs),
 }

@@ -3,7 +3,9 @@
 
 pub mod cli;
 pub mod commands;
+pub mod plot;
 pub mod progress;
+pub mod quality;
 pub mod report;
 pub mod scene;
 pub mod surface;

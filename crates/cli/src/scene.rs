@@ -75,10 +75,45 @@ impl Scene {
     /// Reads, parses and checks the scene at `path`. `resolution` overrides
     /// `particles.resolution`.
     pub fn load(path: &Path, resolution: Option<f64>) -> Result<Scene> {
+        Scene::load_with_overrides(path, resolution, &[])
+    }
+
+    /// As [`Scene::load`], with scene keys set first: each `(key, value)` replaces (or adds)
+    /// the value at a dotted key path such as `material.mu`, `time.cfl` or `body.0.radius`
+    /// (an array element by index) in the parsed file, before it is checked. An error names
+    /// the key and the value: a key outside the schema, a value of the wrong type, or one out
+    /// of range. `resolution`, when given, is applied after the overrides.
+    pub fn load_with_overrides(
+        path: &Path,
+        resolution: Option<f64>,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Scene> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read scene file {}", path.display()))?;
-        let mut file: SceneFile =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut file: SceneFile = if overrides.is_empty() {
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        } else {
+            let mut table: toml::Table =
+                toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            // The file as the schema sees it, defaults filled in: it says which keys hold
+            // floats, so that `--vary time.cfl=1` means 1.0.
+            let parsed: SceneFile = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let schema = serde_json::to_value(&parsed)?;
+            for (key, value) in overrides {
+                set_key(&mut table, &schema, key, value.clone())
+                    .map_err(|e| anyhow::anyhow!("{}: {key} = {value}: {e}", path.display()))?;
+                let check: std::result::Result<SceneFile, _> =
+                    toml::Value::Table(table.clone()).try_into();
+                if let Err(e) = check {
+                    bail!("{}: {key} = {value}: {e}", path.display());
+                }
+            }
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+        };
         if file.version != SCENE_VERSION {
             bail!(
                 "{}: version = {}: this ooze reads scene version {SCENE_VERSION}",
@@ -187,6 +222,105 @@ impl Scene {
             s.positions.extend(pts);
         }
         s
+    }
+}
+
+/// Parses `KEY=VALUE`: the value is read as a TOML value (`0.1`, `2`, `true`, `[1, 2, 3]`,
+/// `"text"`), and taken as a bare string where it is not one (`wendland_c2`).
+pub fn parse_assignment(s: &str) -> std::result::Result<(String, toml::Value), String> {
+    let (key, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}` is not KEY=VALUE"))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(format!("`{s}` has no key before `=`"));
+    }
+    Ok((key.to_string(), parse_value(value)?))
+}
+
+/// A command-line value as TOML, or as a bare string where it does not parse as TOML.
+pub fn parse_value(s: &str) -> std::result::Result<toml::Value, String> {
+    let s = s.trim();
+    if s.is_empty() {
+        return Err("empty value".into());
+    }
+    match toml::from_str::<toml::Table>(&format!("v = {s}")) {
+        Ok(mut t) => Ok(t.remove("v").expect("the key just parsed")),
+        Err(_) => Ok(toml::Value::String(s.to_string())),
+    }
+}
+
+/// Sets `key` (dotted path; numbers index arrays) in `table` to `value`. `schema` is the
+/// parsed scene as JSON, used to tell a float key from an integer one.
+fn set_key(
+    table: &mut toml::Table,
+    schema: &serde_json::Value,
+    key: &str,
+    mut value: toml::Value,
+) -> std::result::Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err("not a key path (expected names joined by dots, e.g. material.mu)".into());
+    }
+    // Where the schema holds a float, an integer means that float.
+    let mut node = Some(schema);
+    for p in &parts {
+        node = node.and_then(|n| match n {
+            serde_json::Value::Object(m) => m.get(*p),
+            serde_json::Value::Array(a) => p.parse::<usize>().ok().and_then(|i| a.get(i)),
+            _ => None,
+        });
+    }
+    if let (Some(serde_json::Value::Number(n)), toml::Value::Integer(i)) = (node, &value) {
+        if n.is_f64() {
+            value = toml::Value::Float(*i as f64);
+        }
+    }
+    set_in(table, &parts, 0, value)
+}
+
+/// Sets `parts[depth..]` below `table`, creating tables for absent sections (the schema
+/// check that follows rejects a section that does not exist).
+fn set_in(
+    table: &mut toml::Table,
+    parts: &[&str],
+    depth: usize,
+    value: toml::Value,
+) -> std::result::Result<(), String> {
+    let p = parts[depth];
+    if depth + 1 == parts.len() {
+        table.insert(p.to_string(), value);
+        return Ok(());
+    }
+    let child = table
+        .entry(p.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    set_value(child, parts, depth + 1, value)
+}
+
+fn set_value(
+    node: &mut toml::Value,
+    parts: &[&str],
+    depth: usize,
+    value: toml::Value,
+) -> std::result::Result<(), String> {
+    let above = parts[..depth].join(".");
+    match node {
+        toml::Value::Table(t) => set_in(t, parts, depth, value),
+        toml::Value::Array(a) => {
+            let len = a.len();
+            let p = parts[depth];
+            let i = p.parse::<usize>().ok().filter(|i| *i < len).ok_or_else(|| {
+                format!("`{above}` is a list of {len}: `{p}` is not an index below {len}")
+            })?;
+            if depth + 1 == parts.len() {
+                a[i] = value;
+                Ok(())
+            } else {
+                set_value(&mut a[i], parts, depth + 1, value)
+            }
+        }
+        _ => Err(format!("`{above}` is a value, not a section")),
     }
 }
 

@@ -11,7 +11,9 @@ use image::{Rgb, RgbImage};
 use std::io::Write;
 use std::path::Path;
 
-static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// DejaVu Sans (TrueType), the font of every label; shared with other crates that draw text
+/// (`ooze study` plots) so the repository ships one copy.
+pub static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 fn font() -> FontRef<'static> {
     FontRef::try_from_slice(FONT_BYTES).expect("the shipped DejaVu Sans parses")

@@ -5,6 +5,7 @@ pub mod figure;
 pub mod mesh;
 pub mod render;
 pub mod run;
+pub mod study;
 
 use crate::cli::{Cli, Command};
 
@@ -31,6 +32,17 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Mesh(args) => mesh::run(&args).map(|_| ()),
         Command::Compare(args) => compare::run(&args).map(|_| ()),
         Command::Render(args) => render::render(&args).map(|_| ()),
+        Command::Study(args) => {
+            let out = study::study(&args)?;
+            if !args.quiet {
+                println!(
+                    "ooze study: {} runs -> {}",
+                    out.rows.len(),
+                    out.out_dir.join("study.md").display()
+                );
+            }
+            Ok(())
+        }
         Command::Figure(args) => {
             let out = figure::figure_cmd(&args)?;
             println!("figure: {}", out.display());

@@ -1,6 +1,7 @@
 //! `ooze run`: simulate a scene, writing particle frames and `run.json`.
 
 use crate::progress::Progress;
+pub use crate::quality::Quality;
 use crate::report::{RunReport, REPORT_FILE};
 use crate::scene::Scene;
 use anyhow::{Context, Result};
@@ -38,6 +39,30 @@ pub struct RunArgs {
     /// Do not render the frames, whatever the scene's [render] section says.
     #[arg(long)]
     pub no_render: bool,
+    /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
+    /// `--set` and `--resolution` override its values.
+    #[arg(long, value_enum)]
+    pub quality: Option<Quality>,
+    /// Set a scene key for this run, e.g. `--set time.cfl=0.1 --set particles.kernel=wendland_c2`
+    /// (dotted key path; repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Scene keys set by a caller (`ooze study`), after `--quality` and `--set`.
+    #[arg(skip)]
+    pub overrides: Vec<(String, toml::Value)>,
+}
+
+impl RunArgs {
+    /// The scene keys this run sets, in the order they apply: the preset, `--set`, then
+    /// [`RunArgs::overrides`].
+    pub fn scene_overrides(&self) -> Result<Vec<(String, toml::Value)>> {
+        let mut out = self.quality.map(Quality::overrides).unwrap_or_default();
+        for s in &self.set {
+            out.push(crate::scene::parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
+        }
+        out.extend(self.overrides.iter().cloned());
+        Ok(out)
+    }
 }
 
 /// What a finished run produced.
@@ -70,7 +95,8 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
         .scene
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
-    let scene = Scene::load(&scene_path, args.resolution)?;
+    let overrides = args.scene_overrides()?;
+    let scene = Scene::load_with_overrides(&scene_path, args.resolution, &overrides)?;
     if let Some(t) = args.until {
         anyhow::ensure!(
             t.is_finite() && t >= 0.0,
