@@ -63,7 +63,11 @@ fn draw<DB: DrawingBackend>(
     let shown: Vec<&Point> = points
         .iter()
         .filter(|p| {
-            !p.reference && p.cost > 0.0 && p.error > 0.0 && p.cost.is_finite() && p.error.is_finite()
+            !p.reference
+                && p.cost > 0.0
+                && p.error > 0.0
+                && p.cost.is_finite()
+                && p.error.is_finite()
         })
         .collect();
     let hidden = points.len() - shown.len();
@@ -109,7 +113,9 @@ fn draw<DB: DrawingBackend>(
             red.stroke_width(2),
         ))?
         .label("Pareto front")
-        .legend(move |(x, y)| PathElement::new(vec![(x - 10, y), (x + 10, y)], red.stroke_width(2)));
+        .legend(move |(x, y)| {
+            PathElement::new(vec![(x - 10, y), (x + 10, y)], red.stroke_width(2))
+        });
     chart.draw_series(
         front
             .iter()

@@ -21,9 +21,15 @@ impl Quality {
     pub fn overrides(self) -> Vec<(String, toml::Value)> {
         let (resolution, cfl, kernel) = self.knobs();
         vec![
-            ("particles.resolution".into(), toml::Value::Float(resolution)),
+            (
+                "particles.resolution".into(),
+                toml::Value::Float(resolution),
+            ),
             ("time.cfl".into(), toml::Value::Float(cfl)),
-            ("particles.kernel".into(), toml::Value::String(kernel.into())),
+            (
+                "particles.kernel".into(),
+                toml::Value::String(kernel.into()),
+            ),
         ]
     }
 

@@ -310,9 +310,13 @@ fn set_value(
         toml::Value::Array(a) => {
             let len = a.len();
             let p = parts[depth];
-            let i = p.parse::<usize>().ok().filter(|i| *i < len).ok_or_else(|| {
-                format!("`{above}` is a list of {len}: `{p}` is not an index below {len}")
-            })?;
+            let i = p
+                .parse::<usize>()
+                .ok()
+                .filter(|i| *i < len)
+                .ok_or_else(|| {
+                    format!("`{above}` is a list of {len}: `{p}` is not an index below {len}")
+                })?;
             if depth + 1 == parts.len() {
                 a[i] = value;
                 Ok(())

@@ -58,7 +58,9 @@ impl RunArgs {
     pub fn scene_overrides(&self) -> Result<Vec<(String, toml::Value)>> {
         let mut out = self.quality.map(Quality::overrides).unwrap_or_default();
         for s in &self.set {
-            out.push(crate::scene::parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
+            out.push(
+                crate::scene::parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?,
+            );
         }
         out.extend(self.overrides.iter().cloned());
         Ok(out)

@@ -195,7 +195,8 @@ pub fn parse_reference(spec: &str) -> Result<Vec<(String, toml::Value)>> {
     split_top(spec)
         .iter()
         .map(|a| {
-            crate::scene::parse_assignment(a).map_err(|e| anyhow::anyhow!("--reference {spec}: {e}"))
+            crate::scene::parse_assignment(a)
+                .map_err(|e| anyhow::anyhow!("--reference {spec}: {e}"))
         })
         .collect()
 }
@@ -366,7 +367,12 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
     }
     let plan = |values: &[toml::Value], extra: &[(String, toml::Value)]| -> Result<Plan> {
         let mut overrides = fixed.clone();
-        overrides.extend(knobs.iter().map(|k| k.key.clone()).zip(values.iter().cloned()));
+        overrides.extend(
+            knobs
+                .iter()
+                .map(|k| k.key.clone())
+                .zip(values.iter().cloned()),
+        );
         overrides.extend(extra.iter().cloned());
         let scene = Scene::load_with_overrides(&args.scene, None, &overrides)?;
         scene
@@ -406,9 +412,11 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         ProgressBar::new(plans.len() as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template("study [{bar:30}] run {pos}/{len} {msg} (elapsed {elapsed}, ETA {eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "study [{bar:30}] run {pos}/{len} {msg} (elapsed {elapsed}, ETA {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     bar.enable_steady_tick(std::time::Duration::from_millis(500));
     let mut order: Vec<usize> = vec![reference_index];
@@ -444,7 +452,11 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         crate::commands::mesh::mesh_run(&run_dir, &mesh, Some(last..=last), true)
             .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
         let mesh_s = t.elapsed().as_secs_f64();
-        let rss = if have_reset { peak_rss().unwrap_or(0) } else { 0 };
+        let rss = if have_reset {
+            peak_rss().unwrap_or(0)
+        } else {
+            0
+        };
         measured[i] = Some((outcome.report, mesh_s, rss, run_dir));
         bar.inc(1);
     }
@@ -452,10 +464,11 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
 
     // ---- Errors against the reference.
     let final_mesh = |dir: &Path, report: &RunReport| {
-        dir.join("meshes").join(crate::commands::mesh::frame_file_name(
-            report.frames.len().saturating_sub(1) as u32,
-            "ply",
-        ))
+        dir.join("meshes")
+            .join(crate::commands::mesh::frame_file_name(
+                report.frames.len().saturating_sub(1) as u32,
+                "ply",
+            ))
     };
     let (ref_report, _, _, ref_dir) = measured[reference_index]
         .clone()
@@ -523,7 +536,12 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
     write_atomic(&md, |w| w.write_all(text.as_bytes()))
         .with_context(|| format!("cannot write {}", md.display()))?;
     let title = format!("{scene_name}: error against cost");
-    crate::plot::write_plots(&out_dir.join("study"), &title, &plot_points(&outcome, args.metric), args.metric.label())?;
+    crate::plot::write_plots(
+        &out_dir.join("study"),
+        &title,
+        &plot_points(&outcome, args.metric),
+        args.metric.label(),
+    )?;
     Ok(outcome)
 }
 
