@@ -89,7 +89,7 @@ fn tiny_two_by_two_study_writes_csv_table_and_plot() {
         for (name, cell) in header.iter().zip(row) {
             if matches!(
                 *name,
-                "run" | "particles.kernel" | "reference" | "pareto" | "run_dir"
+                "run" | "particles.kernel" | "reference" | "pareto" | "failed" | "run_dir"
             ) {
                 continue;
             }
@@ -270,4 +270,27 @@ fn quality_presets_set_their_knobs() {
     let (d, _, _) = Quality::Draft.knobs();
     let (h, _, _) = Quality::High.knobs();
     assert!(d < h);
+}
+
+#[test]
+fn a_failing_run_is_recorded_not_fatal() {
+    let dir = scratch("fails");
+    // Thrown sideways at 100 m/s, the sphere leaves the 2 m domain: that run fails.
+    let out = study(&args(
+        &["body.0.velocity=[0.0, 0.0, 0.0],[100.0, 0.0, 0.0]"],
+        &dir.0,
+    ))
+    .expect("the study goes on past a failed run");
+    assert_eq!(out.rows.len(), 2);
+    let failed = &out.rows[1];
+    assert!(failed.failure.is_some(), "{:?}", failed.failure);
+    assert!(failed.hausdorff.is_nan() && !failed.pareto);
+    assert!(out.rows[0].is_reference && out.rows[0].failure.is_none());
+    let csv = std::fs::read_to_string(dir.0.join("study.csv")).unwrap();
+    assert!(csv.lines().nth(2).unwrap().contains(",true,"), "{csv}");
+    let md = std::fs::read_to_string(dir.0.join("study.md")).unwrap();
+    assert!(
+        md.contains("run_01 (velocity=[100.0, 0.0, 0.0]) failed:"),
+        "{md}"
+    );
 }

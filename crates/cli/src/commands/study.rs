@@ -138,6 +138,8 @@ pub struct StudyRow {
     pub height_error: f64,
     pub energy_distance: f64,
     pub run_dir: PathBuf,
+    /// Why the run stopped early, where it did (its errors are then NaN).
+    pub failure: Option<String>,
 }
 
 /// What a study produced.
@@ -421,7 +423,9 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
     bar.enable_steady_tick(std::time::Duration::from_millis(500));
     let mut order: Vec<usize> = vec![reference_index];
     order.extend((0..plans.len()).filter(|&i| i != reference_index));
-    let mut measured: Vec<Option<(RunReport, f64, u64, PathBuf)>> = vec![None; plans.len()];
+    // (report, mesh seconds, peak RSS, run folder, why it failed)
+    type Measured = (RunReport, f64, u64, PathBuf, Option<String>);
+    let mut measured: Vec<Option<Measured>> = vec![None; plans.len()];
     for i in order {
         let p = &plans[i];
         let label = if i == reference_index && !reference_is_combo {
@@ -443,7 +447,20 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             overrides: p.overrides.clone(),
             ..RunArgs::default()
         };
-        let outcome = run(&run_args).with_context(|| format!("study run {i} ({label})"))?;
+        // A run that fails (a NaN, a particle leaving the domain) is a result, not the end of
+        // the study: it is recorded with its error and no accuracy. The reference must run.
+        let outcome = match run(&run_args) {
+            Ok(o) => o,
+            Err(e) if i != reference_index => {
+                let report = RunReport::read(&run_dir)
+                    .with_context(|| format!("study run {i} ({label}) failed: {e:#}"))?;
+                measured[i] = Some((report, 0.0, 0, run_dir, Some(format!("{e:#}"))));
+                bar.println(format!("study run {i} ({label}) failed: {e:#}"));
+                bar.inc(1);
+                continue;
+            }
+            Err(e) => return Err(e.context(format!("study: the reference run ({label})"))),
+        };
         let last = outcome.report.frames.len().saturating_sub(1) as u32;
         let mut mesh = p.scene.file.mesh.clone();
         mesh.enabled = true;
@@ -457,7 +474,7 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         } else {
             0
         };
-        measured[i] = Some((outcome.report, mesh_s, rss, run_dir));
+        measured[i] = Some((outcome.report, mesh_s, rss, run_dir, None));
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -470,15 +487,21 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
                 "ply",
             ))
     };
-    let (ref_report, _, _, ref_dir) = measured[reference_index]
+    let (ref_report, _, _, ref_dir, _) = measured[reference_index]
         .clone()
         .expect("the reference ran");
     let ref_mesh = final_mesh(&ref_dir, &ref_report);
     let mut rows = Vec::new();
     for (i, (p, m)) in plans.iter().zip(&measured).enumerate() {
-        let (report, mesh_s, rss, run_dir) = m.clone().expect("every run ran");
-        let c = compare_files(&final_mesh(&run_dir, &report), &ref_mesh)
-            .with_context(|| format!("study run {i}: comparing with the reference"))?;
+        let (report, mesh_s, rss, run_dir, failure) = m.clone().expect("every run ran");
+        let (hausdorff, mean_distance) = if failure.is_some() {
+            (f64::NAN, f64::NAN)
+        } else {
+            let c = compare_files(&final_mesh(&run_dir, &report), &ref_mesh)
+                .with_context(|| format!("study run {i}: comparing with the reference"))?;
+            (c.hausdorff, 0.5 * (c.mean_a_to_b + c.mean_b_to_a))
+        };
+        let nan_if_failed = |v: f64| if failure.is_some() { f64::NAN } else { v };
         let top = |r: &RunReport| r.frames.last().map(|f| f.bbox_max[1]).unwrap_or(f64::NAN);
         let is_reference = i == reference_index;
         let mut label = label_of(&knobs, &p.values);
@@ -499,11 +522,12 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             wall_s: report.wall_time_s + mesh_s,
             sim_memory_bytes: report.memory_bytes,
             peak_rss_bytes: rss,
-            hausdorff: c.hausdorff,
-            mean_distance: 0.5 * (c.mean_a_to_b + c.mean_b_to_a),
-            height_error: (top(&report) - top(&ref_report)).abs(),
-            energy_distance: energy_distance(&report, &ref_report),
+            hausdorff,
+            mean_distance,
+            height_error: nan_if_failed((top(&report) - top(&ref_report)).abs()),
+            energy_distance: nan_if_failed(energy_distance(&report, &ref_report)),
             run_dir,
+            failure,
         });
     }
     // The front is taken over the candidates, not the yardstick: the reference's zero error
@@ -623,9 +647,10 @@ fn command_line(args: &StudyArgs) -> String {
 }
 
 /// The CSV columns after the varied keys.
-pub const CSV_COLUMNS: [&str; 15] = [
+pub const CSV_COLUMNS: [&str; 16] = [
     "reference",
     "pareto",
+    "failed",
     "particles",
     "steps",
     "frames",
@@ -669,9 +694,10 @@ pub fn to_csv(s: &StudyOutcome) -> String {
         }
         let _ = writeln!(
             out,
-            ",{},{},{},{},{},{:.6},{:.6},{:.6},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{}",
+            ",{},{},{},{},{},{},{:.6},{:.6},{:.6},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{}",
             r.is_reference,
             r.pareto,
+            r.failure.is_some(),
             r.particles,
             r.steps,
             r.frames,
@@ -721,10 +747,10 @@ pub fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str)
         for v in &r.values {
             let _ = write!(out, " {} |", value_text(v));
         }
-        let mark = match (r.is_reference, r.pareto) {
-            (true, true) => "R P",
-            (true, false) => "R",
-            (false, true) => "P",
+        let mark = match (r.is_reference, r.pareto, r.failure.is_some()) {
+            (_, _, true) => "failed",
+            (true, _, _) => "R",
+            (false, true, _) => "P",
             _ => "",
         };
         let _ = writeln!(
@@ -741,6 +767,15 @@ pub fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str)
             r.mean_distance,
             r.height_error,
             r.energy_distance
+        );
+    }
+    for r in s.rows.iter().filter(|r| r.failure.is_some()) {
+        let _ = writeln!(
+            out,
+            "\n{} ({}) failed: {}",
+            r.name,
+            r.label,
+            r.failure.as_deref().unwrap_or("")
         );
     }
     out.push_str("\n![error against wall time](study.svg)\n");
