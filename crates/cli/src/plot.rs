@@ -53,6 +53,38 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     }
 }
 
+/// Tick positions for a log axis over `r`: 1-2-5 steps per decade, or 1-1.5-2-3-5-7 where
+/// that gives fewer than four ticks (a range inside one decade).
+fn ticks(r: &std::ops::Range<f64>) -> Vec<f64> {
+    let gen = |mantissas: &[f64]| -> Vec<f64> {
+        let (lo, hi) = (r.start.log10().floor() as i32, r.end.log10().ceil() as i32);
+        (lo..=hi)
+            .flat_map(|e| mantissas.iter().map(move |m| m * 10f64.powi(e)))
+            .filter(|v| *v >= r.start && *v <= r.end)
+            .collect()
+    };
+    let coarse = gen(&[1.0, 2.0, 5.0]);
+    if coarse.len() >= 4 {
+        coarse
+    } else {
+        gen(&[1.0, 1.5, 2.0, 3.0, 5.0, 7.0])
+    }
+}
+
+/// A tick value with three significant digits and no trailing zeros: `0.05`, `1.5`, `20`.
+fn tick_label(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
@@ -84,13 +116,16 @@ fn draw<DB: DrawingBackend>(
         .margin(20)
         .x_label_area_size(50)
         .y_label_area_size(80)
-        .build_cartesian_2d(xr2.log_scale(), yr.log_scale())?;
+        .build_cartesian_2d(
+            xr2.clone().log_scale().with_key_points(ticks(&xr2)),
+            yr.clone().log_scale().with_key_points(ticks(&yr)),
+        )?;
     chart
         .configure_mesh()
         .x_desc("wall time (s): simulation + meshing the final frame")
         .y_desc(error_label)
-        .x_label_formatter(&|v| format!("{v:.3}"))
-        .y_label_formatter(&|v| format!("{v:.2e}"))
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
         .light_line_style(RGBColor(238, 238, 238))
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 17))

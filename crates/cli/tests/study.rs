@@ -25,7 +25,8 @@ fn scratch(name: &str) -> Dir {
 
 fn args(vary: &[&str], out: &Path) -> StudyArgs {
     StudyArgs {
-        scene: PathBuf::from(TINY),
+        scene: Some(PathBuf::from(TINY)),
+        replot: None,
         vary: vary.iter().map(|s| s.to_string()).collect(),
         reference: None,
         set: Vec::new(),

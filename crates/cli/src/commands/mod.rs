@@ -33,6 +33,16 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Compare(args) => compare::run(&args).map(|_| ()),
         Command::Render(args) => render::render(&args).map(|_| ()),
         Command::Study(args) => {
+            if let Some(dir) = &args.replot {
+                let n = study::replot(dir, args.metric)?;
+                if !args.quiet {
+                    println!(
+                        "ooze study: {n} runs -> {}",
+                        dir.join("study.png").display()
+                    );
+                }
+                return Ok(());
+            }
             let out = study::study(&args)?;
             if !args.quiet {
                 println!(

@@ -31,13 +31,22 @@ pub const MAX_RUNS: usize = 64;
 #[derive(Debug, Args, Clone)]
 pub struct StudyArgs {
     /// Scene file (TOML).
-    pub scene: PathBuf,
+    #[arg(required_unless_present = "replot")]
+    pub scene: Option<PathBuf>,
     /// A scene key and the values to try, e.g. `--vary particles.resolution=0.5,1,2`,
     /// `--vary particles.kernel=cubic_spline,wendland_c2`, `--vary time.cfl=0.1,0.25`,
     /// `--vary material.viscosity_form=morris,laplacian`, `--vary mesh.cell_size=0.5,1`.
     /// Repeat for more keys; every combination is run.
-    #[arg(long = "vary", value_name = "KEY=V1,V2,...", required = true)]
+    #[arg(
+        long = "vary",
+        value_name = "KEY=V1,V2,...",
+        required_unless_present = "replot"
+    )]
     pub vary: Vec<String>,
+    /// Run nothing: redraw `DIR/study.png` and `.svg` from `DIR/study.csv` (with `--metric`,
+    /// the front taken anew on that error).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "vary"])]
+    pub replot: Option<PathBuf>,
     /// The reference run's values, e.g. `particles.resolution=4,time.cfl=0.1`. Default: the
     /// finest of each varied key's values (largest `particles.resolution`; smallest
     /// `particles.spacing`, `time.cfl`, `time.dt`, `time.dt_max`, `mesh.cell_size`; the first
@@ -316,6 +325,13 @@ struct Plan {
 
 /// Runs the study.
 pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
+    let Some(scene_path) = args.scene.clone() else {
+        bail!("ooze study: give a SCENE (or --replot DIR)")
+    };
+    let args = &StudyArgs {
+        scene: Some(scene_path.clone()),
+        ..args.clone()
+    };
     // ---- Everything checked before anything runs or is written.
     let mut knobs: Vec<Knob> = Vec::new();
     for spec in &args.vary {
@@ -376,12 +392,12 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
                 .zip(values.iter().cloned()),
         );
         overrides.extend(extra.iter().cloned());
-        let scene = Scene::load_with_overrides(&args.scene, None, &overrides)?;
+        let scene = Scene::load_with_overrides(&scene_path, None, &overrides)?;
         scene
             .file
             .mesh
             .validate()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", args.scene.display()))?;
+            .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
         Ok(Plan {
             values: values.to_vec(),
             overrides,
@@ -437,7 +453,7 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         let run_dir = runs_dir.join(format!("run_{i:02}"));
         let have_reset = reset_peak_rss();
         let run_args = RunArgs {
-            scene: Some(args.scene.clone()),
+            scene: Some(scene_path.clone()),
             out: Some(run_dir.clone()),
             until: args.until,
             threads: args.threads,
@@ -621,7 +637,10 @@ fn plot_points(s: &StudyOutcome, metric: Metric) -> Vec<crate::plot::Point> {
 }
 
 fn command_line(args: &StudyArgs) -> String {
-    let mut s = format!("ooze study {}", args.scene.display());
+    let mut s = format!(
+        "ooze study {}",
+        args.scene.as_deref().unwrap_or(Path::new("")).display()
+    );
     for v in &args.vary {
         s.push_str(&format!(" --vary {v}"));
     }
@@ -780,4 +799,85 @@ pub fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str)
     }
     out.push_str("\n![error against wall time](study.svg)\n");
     out
+}
+
+/// `ooze study --replot DIR`: the plot again from `DIR/study.csv`, the front taken on
+/// `metric`; returns the number of runs drawn from.
+pub fn replot(dir: &Path, metric: Metric) -> Result<usize> {
+    let path = dir.join("study.csv");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let header = split_top(lines.next().unwrap_or(""));
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("{}: no column {name}", path.display()))
+    };
+    let first = col("reference")?;
+    let (wall, reference) = (col("wall_s")?, col("reference")?);
+    let err = col(match metric {
+        Metric::Hausdorff => "hausdorff_m",
+        Metric::Mean => "mean_distance_m",
+        Metric::Height => "height_error_m",
+        Metric::Energy => "energy_distance",
+    })?;
+    let mut points = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let cells: Vec<String> = split_top(line)
+            .into_iter()
+            .map(|c| c.trim_matches('"').to_string())
+            .collect();
+        anyhow::ensure!(
+            cells.len() == header.len(),
+            "{}: row {} has {} cells, the header {}",
+            path.display(),
+            n + 1,
+            cells.len(),
+            header.len()
+        );
+        let num = |i: usize| cells[i].parse::<f64>().unwrap_or(f64::NAN);
+        let label = (1..first)
+            .map(|i| format!("{}={}", short_key(&header[i]), cells[i]))
+            .collect::<Vec<_>>()
+            .join(" ");
+        points.push(crate::plot::Point {
+            cost: num(wall),
+            error: num(err),
+            label,
+            pareto: false,
+            reference: cells[reference] == "true",
+        });
+    }
+    let front = pareto_front(
+        &points
+            .iter()
+            .map(|p| {
+                if p.reference {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    (p.cost, p.error)
+                }
+            })
+            .collect::<Vec<_>>(),
+    );
+    for (p, on) in points.iter_mut().zip(front) {
+        p.pareto = on;
+    }
+    let name = std::fs::read_to_string(dir.join("study.md"))
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .next()
+                .map(|l| l.trim_start_matches("# Study of ").to_string())
+        })
+        .unwrap_or_else(|| "study".into());
+    crate::plot::write_plots(
+        &dir.join("study"),
+        &format!("{name}: error against cost"),
+        &points,
+        metric.label(),
+    )?;
+    Ok(points.len())
 }
