@@ -470,7 +470,12 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             Err(e) if i != reference_index => {
                 let report = RunReport::read(&run_dir)
                     .with_context(|| format!("study run {i} ({label}) failed: {e:#}"))?;
-                measured[i] = Some((report, 0.0, 0, run_dir, Some(format!("{e:#}"))));
+                let rss = if have_reset {
+                    peak_rss().unwrap_or(0)
+                } else {
+                    0
+                };
+                measured[i] = Some((report, 0.0, rss, run_dir, Some(format!("{e:#}"))));
                 bar.println(format!("study run {i} ({label}) failed: {e:#}"));
                 bar.inc(1);
                 continue;
