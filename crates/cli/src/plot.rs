@@ -102,14 +102,29 @@ fn draw<DB: DrawingBackend>(
                 && p.error.is_finite()
         })
         .collect();
-    let hidden = points.len() - shown.len();
+    let refs = points.iter().filter(|p| p.reference).count();
+    let failed = points
+        .iter()
+        .filter(|p| !p.reference && !(p.cost.is_finite() && p.error.is_finite()))
+        .count();
+    let zero = points.len() - shown.len() - refs - failed;
+    let mut hidden = Vec::new();
+    if refs > 0 {
+        hidden.push("the reference".to_string());
+    }
+    if failed > 0 {
+        hidden.push(format!("{failed} failed"));
+    }
+    if zero > 0 {
+        hidden.push(format!("{zero} with zero error"));
+    }
     let xr = log_range(shown.iter().map(|p| p.cost));
     let xr2 = xr.clone();
     let yr = log_range(shown.iter().map(|p| p.error));
-    let caption = if hidden > 0 {
-        format!("{title} (not drawn: the reference and any run with zero error, {hidden} in all)")
-    } else {
+    let caption = if hidden.is_empty() {
         title.to_string()
+    } else {
+        format!("{title} (not drawn: {})", hidden.join(", "))
     };
     let mut chart = ChartBuilder::on(root)
         .caption(caption, ("sans-serif", 22))

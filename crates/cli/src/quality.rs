@@ -8,11 +8,11 @@ use clap::ValueEnum;
 /// A speed/accuracy preset.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Quality {
-    /// Fastest: for checking a scene's set-up.
+    /// A quarter of the particles: about 10x faster than `default`, for checking a set-up.
     Draft,
-    /// The scene as the paper sets it.
+    /// The paper's particle count.
     Default,
-    /// Finest that is still affordable on a workstation.
+    /// Twice the paper's particle count: about 4x the cost of `default`.
     High,
 }
 
@@ -36,9 +36,13 @@ impl Quality {
     /// `(particles.resolution, time.cfl, particles.kernel)`.
     pub fn knobs(self) -> (f64, f64, &'static str) {
         match self {
-            Quality::Draft => (0.25, 0.4, "cubic_spline"),
+            // Sphere drop to 0.6 s against a resolution-4 reference (docs/tradeoff.md):
+            // run_03, 0.9 s, Hausdorff 0.068 m.
+            Quality::Draft => (0.25, 0.25, "wendland_c2"),
+            // run_10, 9.6 s, Hausdorff 0.052 m.
             Quality::Default => (1.0, 0.25, "cubic_spline"),
-            Quality::High => (4.0, 0.25, "cubic_spline"),
+            // run_15, 41 s, Hausdorff 0.042 m.
+            Quality::High => (2.0, 0.25, "wendland_c2"),
         }
     }
 }
