@@ -4,40 +4,38 @@
 use crate::tensor::Sym3;
 use crate::Real;
 
-/// The de Souza Mendes et al. (2007) dimensionless viscosity function of paper eq. 13,
-/// eta(T) = (1 - exp(-(J+1) T)) (T^(n-1) + 1/T), evaluated as model.md prescribes:
-/// `(-expm1(-(J+1) T) / T) (1 + T^n)`, the bracket replaced by its series
-/// `(J+1)(1 - (J+1) T / 2)` where `(J+1) T < 1e-8`, and `J+1` for `T <= 0`. The naive form
-/// is NaN at T = 0 and loses all precision below T ~ 1e-9 in f32.
-#[inline]
-pub fn eta(t: Real, j: Real, n: Real) -> Real {
-    let j1 = j + 1.0;
-    if t <= 0.0 {
-        return j1;
-    }
-    let x = j1 * t;
-    let bracket = if x < 1e-8 {
-        j1 * (1.0 - 0.5 * x)
-    } else {
-        -(-x).exp_m1() / t
+/// Defines the viscosity function for one float type (the hot path's and f64).
+macro_rules! define_eta {
+    ($(#[$doc:meta])* $name:ident, $t:ty) => {
+        $(#[$doc])*
+        #[inline]
+        pub fn $name(t: $t, j: $t, n: $t) -> $t {
+            let j1 = j + 1.0;
+            if t <= 0.0 {
+                return j1;
+            }
+            let x = j1 * t;
+            let bracket = if x < 1e-8 { j1 * (1.0 - 0.5 * x) } else { -(-x).exp_m1() / t };
+            bracket * (1.0 + t.powf(n))
+        }
     };
-    bracket * (1.0 + t.powf(n))
 }
 
-/// `eta` in f64, for the time-step bound and tests.
-pub fn eta_f64(t: f64, j: f64, n: f64) -> f64 {
-    let j1 = j + 1.0;
-    if t <= 0.0 {
-        return j1;
-    }
-    let x = j1 * t;
-    let bracket = if x < 1e-8 {
-        j1 * (1.0 - 0.5 * x)
-    } else {
-        -(-x).exp_m1() / t
-    };
-    bracket * (1.0 + t.powf(n))
-}
+define_eta!(
+    /// The de Souza Mendes et al. (2007) dimensionless viscosity function of paper eq. 13,
+    /// eta(T) = (1 - exp(-(J+1) T)) (T^(n-1) + 1/T), evaluated as model.md prescribes:
+    /// `(-expm1(-(J+1) T) / T) (1 + T^n)`, the bracket replaced by its series
+    /// `(J+1)(1 - (J+1) T / 2)` where `(J+1) T < 1e-8`, and `J+1` for `T <= 0`. The naive form
+    /// is NaN at T = 0 and loses all precision below T ~ 1e-9 in f32.
+    eta,
+    Real
+);
+
+define_eta!(
+    /// `eta` in f64, for the time-step bound and tests.
+    eta_f64,
+    f64
+);
 
 /// The maximum of eta(T) over T >= 0, which the stable time step needs (model.md: 11.4731
 /// at T ~ 0.00721 for J = 10, n = 0.5; for n >= 1 the maximum can be at large T, so the
