@@ -16,18 +16,31 @@ pub struct Boundaries {
     pub min: Vec3A,
     pub max: Vec3A,
     pub friction: Real,
+    /// Axes along which the domain wraps: a particle leaving through one face re-enters
+    /// through the opposite one.
+    pub periodic: [bool; 3],
 }
 
 impl Boundaries {
     /// Applies every boundary to one particle.
     #[inline]
     pub fn apply(&self, x: &mut Vec3A, u: &mut Vec3A) {
+        for axis in 0..3 {
+            if self.periodic[axis] {
+                let l = self.max[axis] - self.min[axis];
+                if x[axis] < self.min[axis] {
+                    x[axis] += l;
+                } else if x[axis] >= self.max[axis] {
+                    x[axis] -= l;
+                }
+            }
+        }
         if self.floor && x.y < 0.0 {
             x.y = 0.0;
             self.contact(u, 1, 1.0);
         }
         if self.walls {
-            for axis in 0..3 {
+            for axis in (0..3).filter(|&a| !self.periodic[a]) {
                 if x[axis] < self.min[axis] {
                     x[axis] = self.min[axis];
                     self.contact(u, axis, 1.0);
@@ -68,6 +81,7 @@ mod tests {
             min: Vec3A::splat(-1.0),
             max: Vec3A::splat(1.0),
             friction: 0.5,
+            periodic: [false; 3],
         };
         let (mut x, mut u) = (Vec3A::new(0.0, -0.01, 0.0), Vec3A::new(2.0, -1.0, 0.0));
         b.apply(&mut x, &mut u);
@@ -89,6 +103,7 @@ mod tests {
             min: Vec3A::ZERO,
             max: Vec3A::ONE,
             friction: 0.0,
+            periodic: [false; 3],
         };
         let (mut x, mut u) = (Vec3A::new(1.2, 0.5, -0.1), Vec3A::new(1.0, 0.3, -1.0));
         b.apply(&mut x, &mut u);

@@ -116,6 +116,10 @@ pub struct Domain {
     /// Axis-aligned walls on the domain's faces (x and z, and the top), same friction.
     #[serde(default)]
     pub walls: bool,
+    /// Periodic axes `[x, y, z]`: the domain wraps along them (no walls there; y periodic
+    /// needs `floor = false`). Each periodic extent must hold at least 3 cells of edge 2h.
+    #[serde(default)]
+    pub periodic: [bool; 3],
 }
 
 fn default_gravity() -> [f64; 3] {
@@ -257,6 +261,23 @@ impl SimConfig {
                     "domain.max",
                     format!("{:?}", d.max),
                     "must exceed domain.min on every axis",
+                ));
+            }
+        }
+        if d.floor && d.periodic[1] {
+            return Err(ConfigError::new(
+                "domain.periodic",
+                format!("{:?}", d.periodic),
+                "y cannot be periodic with a floor (set domain.floor = false)",
+            ));
+        }
+        for a in 0..3 {
+            let cells = (d.max[a] - d.min[a]) / (2.0 * p.h());
+            if d.periodic[a] && cells < 3.0 {
+                return Err(ConfigError::new(
+                    "domain.periodic",
+                    format!("{:?}", d.periodic),
+                    format!("axis {a} is {:.4} m long: a periodic extent needs at least 3 kernel supports (3 x 2h = {:.4} m)", d.max[a] - d.min[a], 6.0 * p.h()),
                 ));
             }
         }

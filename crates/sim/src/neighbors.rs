@@ -14,8 +14,12 @@ use std::ops::Range;
 #[derive(Clone, Debug)]
 pub struct Grid {
     origin: Vec3A,
-    inv_cell: Real,
+    /// Cells per metre along each axis (1 / cell edge).
+    inv_cell: Vec3A,
     dims: [usize; 3],
+    /// Period along each periodic axis (the domain's extent), 0 along the others.
+    period: Vec3A,
+    periodic: [bool; 3],
     /// `cell_start[c]..cell_start[c + 1]` is the sorted range of cell `c`.
     cell_start: Vec<u32>,
     /// Cell index of each particle (in the order given to `sort`).
@@ -36,14 +40,44 @@ pub struct OutOfDomain {
 impl Grid {
     /// A grid over `[min, max]` with cells of edge `cell`, for up to `capacity` particles.
     pub fn new(min: Vec3A, max: Vec3A, cell: Real, capacity: usize) -> Grid {
+        Grid::with_periodic(min, max, cell, capacity, [false; 3])
+    }
+
+    /// As [`Grid::new`], periodic along the axes marked: there the domain's extent L is
+    /// split into `floor(L / cell)` cells (so each is at least `cell` long; at least 3 are
+    /// needed so that a particle's neighbour cells are distinct), and neighbours are found
+    /// across the faces with their periodic image.
+    pub fn with_periodic(
+        min: Vec3A,
+        max: Vec3A,
+        cell: Real,
+        capacity: usize,
+        periodic: [bool; 3],
+    ) -> Grid {
         let extent = max - min;
-        let dim = |e: Real| ((e / cell).floor() as usize + 1).max(1);
-        let dims = [dim(extent.x), dim(extent.y), dim(extent.z)];
+        let mut dims = [1usize; 3];
+        let mut inv_cell = Vec3A::splat(1.0 / cell);
+        let mut period = Vec3A::ZERO;
+        for a in 0..3 {
+            if periodic[a] {
+                dims[a] = ((extent[a] / cell).floor() as usize).max(1);
+                assert!(
+                    dims[a] >= 3,
+                    "periodic axis {a} needs at least 3 cells of edge {cell}"
+                );
+                inv_cell[a] = dims[a] as Real / extent[a];
+                period[a] = extent[a];
+            } else {
+                dims[a] = ((extent[a] / cell).floor() as usize + 1).max(1);
+            }
+        }
         let cells = dims[0] * dims[1] * dims[2];
         Grid {
             origin: min,
-            inv_cell: 1.0 / cell,
+            inv_cell,
             dims,
+            period,
+            periodic,
             cell_start: vec![0; cells + 1],
             cell_of: vec![0; capacity],
             perm: vec![0; capacity],
@@ -80,6 +114,11 @@ impl Grid {
         for a in 0..3 {
             // NaN fails this comparison too.
             if !(f[a] >= 0.0 && (f[a] as usize) < self.dims[a]) {
+                // A periodic coordinate exactly at the upper face rounds into range.
+                if self.periodic[a] && f[a] >= 0.0 && (f[a] as usize) == self.dims[a] {
+                    out[a] = self.dims[a] - 1;
+                    continue;
+                }
                 return None;
             }
             out[a] = f[a] as usize;
@@ -130,20 +169,104 @@ impl Grid {
         &self.perm[..n]
     }
 
-    /// Calls `f` with each of the (up to 9) contiguous sorted-index ranges that hold every
-    /// particle within one cell edge of `x`. `x` must lie in the domain (it does for every
-    /// sorted particle).
+    /// The 9 contiguous rows (3 cells along x each) around `x` in a grid without periodic
+    /// axes.
     #[inline]
-    pub fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>)) {
+    fn for_each_row(&self, x: Vec3A, mut f: impl FnMut(Range<usize>)) {
         let Some(c) = self.coords(x) else { return };
         let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
         for z in c[2].saturating_sub(1)..=(c[2] + 1).min(self.dims[2] - 1) {
             for y in c[1].saturating_sub(1)..=(c[1] + 1).min(self.dims[1] - 1) {
-                let first = self.index([x0, y, z]);
-                let last = self.index([x1, y, z]);
+                let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
                 let range = self.cell_start[first] as usize..self.cell_start[last + 1] as usize;
                 if !range.is_empty() {
                     f(range);
+                }
+            }
+        }
+    }
+
+    /// True when some axis is periodic.
+    #[inline]
+    pub fn is_periodic(&self) -> bool {
+        self.periodic.iter().any(|&p| p)
+    }
+
+    /// The minimum-image form of a separation `d = x_i - x_j` (identity along
+    /// non-periodic axes).
+    #[inline]
+    pub fn min_image(&self, mut d: Vec3A) -> Vec3A {
+        for a in 0..3 {
+            if self.periodic[a] {
+                let l = self.period[a];
+                d[a] -= l * (d[a] / l).round();
+            }
+        }
+        d
+    }
+
+    /// Neighbour cell coordinate `c + o` along axis `a`, and the image shift of that
+    /// cell's particles (+-period where it wrapped), or None outside a non-periodic grid.
+    #[inline]
+    fn neighbor_cell(&self, a: usize, c: usize, o: isize) -> Option<(usize, Real)> {
+        let n = self.dims[a] as isize;
+        let k = c as isize + o;
+        if (0..n).contains(&k) {
+            Some((k as usize, 0.0))
+        } else if self.periodic[a] {
+            Some((
+                k.rem_euclid(n) as usize,
+                if k < 0 {
+                    -self.period[a]
+                } else {
+                    self.period[a]
+                },
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// Calls `f(range, shift)` for each contiguous sorted-index range of particles that
+    /// may lie within one cell edge of `x`; a particle `j` of the range is seen at
+    /// `x_j + shift` (its periodic image). Without periodic axes these are the 9 rows of 3
+    /// cells along x, each contiguous; a row that wraps along x is split per cell.
+    #[inline]
+    pub fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>, Vec3A)) {
+        if !self.is_periodic() {
+            self.for_each_row(x, |range| f(range, Vec3A::ZERO));
+            return;
+        }
+        let Some(c) = self.coords(x) else { return };
+        let mut emit = |first: usize, last: usize, shift: Vec3A| {
+            let range = self.cell_start[first] as usize..self.cell_start[last + 1] as usize;
+            if !range.is_empty() {
+                f(range, shift);
+            }
+        };
+        for oz in -1..=1 {
+            let Some((z, sz)) = self.neighbor_cell(2, c[2], oz) else {
+                continue;
+            };
+            for oy in -1..=1 {
+                let Some((y, sy)) = self.neighbor_cell(1, c[1], oy) else {
+                    continue;
+                };
+                let wraps_x = self.periodic[0] && (c[0] == 0 || c[0] + 1 == self.dims[0]);
+                if wraps_x {
+                    for ox in -1..=1 {
+                        if let Some((xc, sx)) = self.neighbor_cell(0, c[0], ox) {
+                            let i = self.index([xc, y, z]);
+                            emit(i, i, Vec3A::new(sx, sy, sz));
+                        }
+                    }
+                } else {
+                    let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
+                    emit(
+                        self.index([x0, y, z]),
+                        self.index([x1, y, z]),
+                        Vec3A::new(0.0, sy, sz),
+                    );
                 }
             }
         }
@@ -170,7 +293,7 @@ impl Grid {
     /// branch-free distance test over the coordinate arrays that the compiler vectorises,
     /// then a branch-free compaction of the indices in range.
     #[inline]
-    pub fn for_each_neighbor(
+    pub fn for_each_neighbor<const PERIODIC: bool>(
         &self,
         positions: &[Vec3A],
         xi: Vec3A,
@@ -181,7 +304,8 @@ impl Grid {
         let mut inside = [0u8; CHUNK];
         let mut buf = [0u32; CHUNK];
         let [xs, ys, zs] = &self.soa;
-        self.for_each_neighbor_range(xi, |range| {
+        // Particle j of a range is seen at x_j + shift: test x_i - shift against x_j.
+        let mut scan = |range: Range<usize>, xs_i: Vec3A| {
             let mut start = range.start;
             while start < range.end {
                 let end = (start + CHUNK).min(range.end);
@@ -192,7 +316,7 @@ impl Grid {
                     .zip(&ys[start..end])
                     .zip(&zs[start..end]);
                 for (m, ((&x, &y), &z)) in mask.iter_mut().zip(coords) {
-                    let (dx, dy, dz) = (xi.x - x, xi.y - y, xi.z - z);
+                    let (dx, dy, dz) = (xs_i.x - x, xs_i.y - y, xs_i.z - z);
                     *m = (dx * dx + dy * dy + dz * dz < radius2) as u8;
                 }
                 let mut n = 0;
@@ -201,12 +325,22 @@ impl Grid {
                     n += m as usize;
                 }
                 for &j in &buf[..n] {
-                    let d = xi - positions[j as usize];
+                    let d = xs_i - positions[j as usize];
                     f(j as usize, d, d.length_squared());
                 }
                 start = end;
             }
-        });
+        };
+        // `PERIODIC` is a const so that only one of these is compiled per caller and
+        // the scan inlines into it (measured: a runtime switch here cost 20% more
+        // instructions per step on the non-periodic sphere drop).
+        if PERIODIC {
+            debug_assert!(self.is_periodic());
+            self.for_each_neighbor_range(xi, |range, shift| scan(range, xi - shift));
+        } else {
+            debug_assert!(!self.is_periodic());
+            self.for_each_row(xi, |range| scan(range, xi));
+        }
     }
 }
 
@@ -303,13 +437,37 @@ mod tests {
         grid.store_positions(&sorted);
         let mut pairs = Vec::new();
         for (k, &x) in sorted.iter().enumerate() {
-            grid.for_each_neighbor(&sorted, x, radius * radius, |j, _, _| {
+            grid.for_each_neighbor::<false>(&sorted, x, radius * radius, |j, _, _| {
                 if j != k {
                     pairs.push((perm[k], perm[j]));
                 }
             });
         }
         pairs.sort_unstable();
+        pairs
+    }
+
+    /// Brute force with the minimum image along periodic axes of extent `l`.
+    fn brute_pairs_periodic(
+        points: &[Vec3A],
+        radius: Real,
+        l: Real,
+        periodic: [bool; 3],
+    ) -> Vec<(u32, u32)> {
+        let mut pairs = Vec::new();
+        for (i, &a) in points.iter().enumerate() {
+            for (j, &b) in points.iter().enumerate() {
+                let mut d = a - b;
+                for k in 0..3 {
+                    if periodic[k] {
+                        d[k] -= l * (d[k] / l).round();
+                    }
+                }
+                if i != j && d.length_squared() < radius * radius {
+                    pairs.push((i as u32, j as u32));
+                }
+            }
+        }
         pairs
     }
 
@@ -345,6 +503,39 @@ mod tests {
                 }
             }
             prop_assert_eq!(grid_pairs(&points, radius, min, max), brute_pairs(&points, radius));
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// Periodic axes: pairs across the faces are found, with the right image.
+        #[test]
+        fn periodic_grid_equals_minimum_image_brute_force(
+            raw in prop::collection::vec((0u32..40, 0u32..40, 0u32..40), 1..250),
+            periodic in prop::array::uniform3(any::<bool>()),
+        ) {
+            // A radius that is no lattice distance, so no pair sits on the cutoff (where the
+            // two rounding paths may disagree by an ulp).
+            let (l, radius) = (4.0f32, 0.87f32);
+            let points: Vec<Vec3A> = raw.iter().map(|&(x, y, z)| Vec3A::new(x as f32, y as f32, z as f32) * 0.1).collect();
+            let mut grid = Grid::with_periodic(Vec3A::ZERO, Vec3A::splat(l), radius, points.len(), periodic);
+            grid.sort(&points).unwrap();
+            let perm = grid.permutation(points.len()).to_vec();
+            let sorted: Vec<Vec3A> = perm.iter().map(|&p| points[p as usize]).collect();
+            grid.store_positions(&sorted);
+            let mut pairs = Vec::new();
+            for (k, &x) in sorted.iter().enumerate() {
+                grid.for_each_neighbor::<true>(&sorted, x, radius * radius, |j, d, _| {
+                    // The separation handed over is the minimum image.
+                    assert!((grid.min_image(d) - d).length() < 1e-4);
+                    if j != k {
+                        pairs.push((perm[k], perm[j]));
+                    }
+                });
+            }
+            pairs.sort_unstable();
+            prop_assert_eq!(pairs, brute_pairs_periodic(&points, radius, l, periodic));
         }
     }
 

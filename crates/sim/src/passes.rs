@@ -51,7 +51,7 @@ const MIN_LEN: usize = 256;
 /// free surface, where it would create spurious elastic strain; the corrected sum is
 /// exact for linear fields. Where the moment matrix is near-singular (fewer than a
 /// plane's worth of neighbours) the plain sum is used.
-pub fn rates<K: Kernel, const ELASTIC: bool>(
+pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &mut NeighborList,
@@ -68,7 +68,7 @@ pub fn rates<K: Kernel, const ELASTIC: bool>(
             let mut grad_u = [Vec3A::ZERO; 3];
             let mut moment = [Vec3A::ZERO; 3];
             let mut n = 0usize;
-            grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+            grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
                 let gr = kernel.grad_over_r(r2.sqrt());
                 if n < slot.len() {
                     slot[n] = j as u32;
@@ -195,7 +195,7 @@ pub const VISC_LAPLACIAN: u8 = 2;
 
 /// Pass 2, eq. 14: du/dt into `p.a`. `ELASTIC` selects the tensor stress sum (pressure,
 /// elastic and viscoplastic together) over the scalar pressure sum; `VISC` the viscous form.
-pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
+pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &NeighborList,
@@ -237,11 +237,14 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
             match list.get(i) {
                 Some((js, grads)) => {
                     for (&j, &gr) in js.iter().zip(grads) {
-                        let d = xi - x[j as usize];
+                        let mut d = xi - x[j as usize];
+                        if PERIODIC {
+                            d = grid.min_image(d);
+                        }
                         pair(j as usize, d, d.length_squared(), gr);
                     }
                 }
-                None => grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+                None => grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
                     pair(j, d, r2, kernel.grad_over_r(r2.sqrt()))
                 }),
             }

@@ -36,6 +36,7 @@ pub fn sphere_drop(mu: f64, k: f64, resolution: f64) -> (SimConfig, InitialState
             floor: true,
             friction: 0.5,
             walls: false,
+            periodic: [false; 3],
         },
         time: TimeSettings {
             end: 4.0,

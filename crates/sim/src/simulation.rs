@@ -173,6 +173,7 @@ impl Simulation {
             min: min.as_vec3().into(),
             max: max.as_vec3().into(),
             friction: d.friction as Real,
+            periodic: d.periodic,
         };
         let mut p = Particles::with_terms(n, terms);
         let mass = (m.rho0 * spacing.powi(3)) as Real;
@@ -208,7 +209,13 @@ impl Simulation {
                 p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
             }
         }
-        let grid = Grid::new(boundaries.min, boundaries.max, 2.0 * h as Real, n);
+        let grid = Grid::with_periodic(
+            boundaries.min,
+            boundaries.max,
+            2.0 * h as Real,
+            n,
+            d.periodic,
+        );
         let config_h_ratio = config.particles.smoothing_ratio;
         let mut sim = Simulation {
             config,
@@ -417,31 +424,12 @@ impl Simulation {
             (true, ViscosityForm::Morris) => VISC_MORRIS,
             (true, ViscosityForm::Laplacian) => VISC_LAPLACIAN,
         };
+        let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
-            if terms.elastic {
-                passes::rates::<K, true>(p, grid, list, k);
-                if terms.plastic {
-                    passes::update_elastic::<true>(p, c, dt);
-                } else {
-                    passes::update_elastic::<false>(p, c, dt);
-                }
-                match visc {
-                    VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS>(p, grid, list, k, c),
-                    VISC_LAPLACIAN => {
-                        passes::momentum::<K, true, VISC_LAPLACIAN>(p, grid, list, k, c)
-                    }
-                    _ => passes::momentum::<K, true, VISC_NONE>(p, grid, list, k, c),
-                }
+            if periodic {
+                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, dt);
             } else {
-                passes::rates::<K, false>(p, grid, list, k);
-                passes::update_fluid(p, c, dt);
-                match visc {
-                    VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS>(p, grid, list, k, c),
-                    VISC_LAPLACIAN => {
-                        passes::momentum::<K, false, VISC_LAPLACIAN>(p, grid, list, k, c)
-                    }
-                    _ => passes::momentum::<K, false, VISC_NONE>(p, grid, list, k, c),
-                }
+                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, dt);
             }
         });
     }
@@ -540,9 +528,13 @@ impl Simulation {
             .into_par_iter()
             .map(|i| {
                 let mut n = 0;
-                self.grid.for_each_neighbor_range(x[i], |r| {
-                    n += r.filter(|&j| (x[j] - x[i]).length_squared() < s2).count()
-                });
+                if self.grid.is_periodic() {
+                    self.grid
+                        .for_each_neighbor::<true>(x, x[i], s2 as Real, |_, _, _| n += 1);
+                } else {
+                    self.grid
+                        .for_each_neighbor::<false>(x, x[i], s2 as Real, |_, _, _| n += 1);
+                }
                 n
             })
             .sum();
@@ -580,6 +572,42 @@ impl Simulation {
 pub fn neighbor_capacity(h_ratio: f64) -> usize {
     let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
     (1.5 * lattice).ceil().max(16.0) as usize
+}
+
+/// Pass 1, the update, pass 2, for one kernel and periodicity (const generics, so each
+/// combination of terms compiles to its own loops).
+#[allow(clippy::too_many_arguments)]
+fn evaluate_with<K: Kernel, const P: bool>(
+    p: &mut Particles,
+    grid: &Grid,
+    list: &mut NeighborList,
+    k: K,
+    c: &Coefficients,
+    terms: Terms,
+    visc: u8,
+    dt: Real,
+) {
+    if terms.elastic {
+        passes::rates::<K, true, P>(p, grid, list, k);
+        if terms.plastic {
+            passes::update_elastic::<true>(p, c, dt);
+        } else {
+            passes::update_elastic::<false>(p, c, dt);
+        }
+        match visc {
+            VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
+            VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN, P>(p, grid, list, k, c),
+            _ => passes::momentum::<K, true, VISC_NONE, P>(p, grid, list, k, c),
+        }
+    } else {
+        passes::rates::<K, false, P>(p, grid, list, k);
+        passes::update_fluid(p, c, dt);
+        match visc {
+            VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS, P>(p, grid, list, k, c),
+            VISC_LAPLACIAN => passes::momentum::<K, false, VISC_LAPLACIAN, P>(p, grid, list, k, c),
+            _ => passes::momentum::<K, false, VISC_NONE, P>(p, grid, list, k, c),
+        }
+    }
 }
 
 /// The state in original particle order, for output.

@@ -34,6 +34,7 @@ fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
             floor: false,
             friction: 0.0,
             walls: false,
+            periodic: [false; 3],
         },
         time: TimeSettings {
             end: 1.0,
@@ -336,4 +337,162 @@ fn a_particle_leaving_the_domain_stops_the_run_naming_it() {
         err,
         ooze_sim::SimError::LeftDomain { particle: 3, .. }
     ));
+}
+
+/// A box periodic along every axis, `nx x ny x nz` lattice cells of spacing `dx`, with
+/// u_x = amp sin(2 pi y / L), L = ny dx (one wavelength along y).
+fn periodic_shear_wave(
+    mu: f64,
+    nu: f64,
+    c: f64,
+    per_wavelength: usize,
+    amp: f64,
+    form: ViscosityForm,
+) -> (Simulation, f64) {
+    let l = 1.0;
+    let dx = l / per_wavelength as f64;
+    let side = 8.0 * dx; // 3 kernel supports at h = 1.3 dx
+    let mut cfg = config(mu, 0.0, nu);
+    cfg.material.sound_speed = c;
+    cfg.material.viscosity_form = form;
+    cfg.particles.spacing = dx;
+    cfg.domain = Domain {
+        min: [0.0; 3],
+        max: [side, l, side],
+        gravity: [0.0; 3],
+        floor: false,
+        friction: 0.0,
+        walls: false,
+        periodic: [true; 3],
+    };
+    let positions = shapes::sample(
+        &Body::Box {
+            min: [0.0; 3],
+            max: [side, l, side],
+            velocity: [0.0; 3],
+        },
+        dx,
+        None,
+    );
+    let k = 2.0 * std::f64::consts::PI / l;
+    let velocities = positions
+        .iter()
+        .map(|p| DVec3::new(amp * (k * p.y).sin(), 0.0, 0.0))
+        .collect();
+    (
+        Simulation::new(
+            cfg,
+            InitialState {
+                positions,
+                velocities,
+                ..Default::default()
+            },
+        )
+        .unwrap(),
+        k,
+    )
+}
+
+/// The wave's amplitude: the projection of u_x on sin(k y).
+fn shear_amplitude(sim: &Simulation, k: f64) -> f64 {
+    let p = sim.particles();
+    let sum: f64 =
+        p.x.iter()
+            .zip(&p.u)
+            .map(|(x, u)| u.x as f64 * (k * x.y as f64).sin())
+            .sum();
+    2.0 * sum / p.len() as f64
+}
+
+/// Issue 5: u_x = A sin(2 pi y / L) decays as exp(-(nu / rho0) (2 pi / L)^2 t); within 5% at
+/// 20 particles per wavelength with the default (Morris) viscosity.
+#[test]
+fn viscous_shear_wave_decays_at_the_analytic_rate() {
+    let (nu, amp) = (0.05, 0.01);
+    let decay = |form| {
+        let (mut sim, k) = periodic_shear_wave(0.0, nu, 1.0, 20, amp, form);
+        let a0 = shear_amplitude(&sim, k);
+        let want = nu / 1.0 * k * k;
+        let t = 1.0 / want; // one e-folding
+        sim.advance_to(t, |_| {}).unwrap();
+        (-(shear_amplitude(&sim, k) / a0).ln() / t, want)
+    };
+    let (rate, want) = decay(ViscosityForm::Morris);
+    eprintln!(
+        "shear wave decay (morris): {rate:.5} 1/s, analytic {want:.5} 1/s, error {:+.2}%",
+        100.0 * (rate / want - 1.0)
+    );
+    // Reported, not asserted (issue 5): the paper's literal lap W form.
+    let (literal, _) = decay(ViscosityForm::Laplacian);
+    eprintln!(
+        "shear wave decay (laplacian): {literal:.5} 1/s, error {:+.2}%",
+        100.0 * (literal / want - 1.0)
+    );
+    assert!(
+        (rate / want - 1.0).abs() < 0.05,
+        "decay rate {rate:.4} 1/s, analytic {want:.4} 1/s"
+    );
+}
+
+/// Issue 5: a standing elastic shear wave (nu = k = 0) oscillates with period L / c_s,
+/// c_s = sqrt(mu / (2 rho0)), within 5%; its amplitude does not grow and the particles do
+/// not clump.
+#[test]
+fn elastic_shear_wave_oscillates_with_the_shear_wave_period() {
+    let (mu, amp) = (2.0, 0.01);
+    let (mut sim, k) = periodic_shear_wave(mu, 0.0, 10.0, 20, amp, ViscosityForm::Morris);
+    let c_s = (mu / 2.0f64).sqrt();
+    let period = 1.0 / c_s;
+    let a0 = shear_amplitude(&sim, k);
+    let (mut samples, mut max_late) = (vec![(0.0, a0)], 0.0f64);
+    while sim.time() < 1.3 * period {
+        let (dt, _) = sim.next_dt();
+        sim.step_by(dt).unwrap();
+        let a = shear_amplitude(&sim, k);
+        samples.push((sim.time(), a));
+        if sim.time() > 0.5 * period {
+            max_late = max_late.max(a.abs());
+        }
+    }
+    // A0 cos(2 pi t / T) crosses zero at T/4 (down) and 3T/4 (up).
+    let crossing = |down: bool| {
+        samples.windows(2).find_map(|w| {
+            let ((t0, a), (t1, b)) = (w[0], w[1]);
+            let hit = if down {
+                a > 0.0 && b <= 0.0
+            } else {
+                a < 0.0 && b >= 0.0
+            };
+            hit.then(|| t0 + (t1 - t0) * a / (a - b))
+        })
+    };
+    let (t1, t2) = (
+        crossing(true).expect("no downward crossing"),
+        crossing(false).expect("no upward crossing"),
+    );
+    let measured = 2.0 * (t2 - t1);
+    eprintln!("elastic shear wave: period {measured:.4} s, analytic {period:.4} s, error {:+.2}%, late max amplitude {:.3} A0", 100.0 * (measured / period - 1.0), max_late / a0);
+    assert!(
+        (measured / period - 1.0).abs() < 0.05,
+        "period {measured:.4} s, analytic {period:.4} s"
+    );
+    assert!(max_late <= 1.02 * a0, "amplitude grew: {max_late} > {a0}");
+    // No clumping: the closest pair stays above half the spacing.
+    let p = sim.particles();
+    let dx = sim.spacing() as f32;
+    let mut closest = f32::INFINITY;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let mut d = p.x[i] - p.x[j];
+            for a in 0..3 {
+                let l = if a == 1 { 1.0 } else { 8.0 * dx };
+                d[a] -= l * (d[a] / l).round();
+            }
+            closest = closest.min(d.length());
+        }
+    }
+    assert!(
+        closest > 0.5 * dx,
+        "closest pair {closest} < half the spacing {dx}"
+    );
 }
