@@ -1,10 +1,12 @@
 //! Comparing two closed surfaces: symmetric Hausdorff distance, mean surface distance both
 //! ways, and the area, enclosed volume, bounding box and centroid of each, with differences.
 //!
-//! Distances are from sample points of one surface (every vertex and every triangle centroid)
-//! to the nearest point of the other surface's triangles, found through a uniform grid of
-//! triangles searched in growing shells, so each query touches only nearby triangles. The
-//! mean is area-weighted (per triangle, (d(v0) + d(v1) + d(v2) + 3 d(centroid)) / 6).
+//! Distances are from the vertices of one surface to the nearest point of the other surface's
+//! triangles, found through a bounding-volume hierarchy searched nearest-box-first, so each
+//! query touches only nearby triangles. The mean is area-weighted (each vertex carries a
+//! third of the area of its triangles). Sampled at vertices, the Hausdorff distance may fall
+//! short of the exact one by at most the distance from a surface point to its nearest vertex
+//! (under one edge length; for marching-cubes meshes, under one cell).
 
 use crate::mesh::Mesh;
 use rayon::prelude::*;
@@ -78,14 +80,14 @@ pub fn stats(mesh: &Mesh, which: &'static str) -> Result<SurfaceStats, CompareEr
         volume: mesh.signed_volume(),
         bbox_min: lo.map(f64::from),
         bbox_max: hi.map(f64::from),
-        centroid: mesh.centroid().expect("non-empty"),
+        centroid: mesh.centroid_with(true).expect("non-empty"),
     })
 }
 
 /// Compares two closed meshes.
 pub fn compare(a: &Mesh, b: &Mesh) -> Result<Comparison, CompareError> {
     let (sa, sb) = (stats(a, "A")?, stats(b, "B")?);
-    let (ia, ib) = (TriangleGrid::new(a), TriangleGrid::new(b));
+    let (ia, ib) = (TriangleIndex::new(a), TriangleIndex::new(b));
     let (max_ab, mean_ab) = one_way(a, &ib);
     let (max_ba, mean_ba) = one_way(b, &ia);
     let d3 = |x: [f64; 3], y: [f64; 3]| [y[0] - x[0], y[1] - x[1], y[2] - x[2]];
@@ -108,21 +110,22 @@ pub fn compare(a: &Mesh, b: &Mesh) -> Result<Comparison, CompareError> {
     })
 }
 
-/// (max, area-weighted mean) distance from the samples of `from` to the surface in `to`.
-fn one_way(from: &Mesh, to: &TriangleGrid<'_>) -> (f64, f64) {
+/// (max, area-weighted mean) distance from the vertices of `from` to the surface in `to`;
+/// each vertex weighs a third of the area of its triangles.
+fn one_way(from: &Mesh, to: &TriangleIndex<'_>) -> (f64, f64) {
     let dv: Vec<f64> = from.vertices.par_iter().map(|v| to.distance(v.map(f64::from))).collect();
-    let (max, sum, area) = from
-        .triangles
-        .par_iter()
-        .map(|t| {
-            let p = t.map(|i| from.vertices[i as usize].map(f64::from));
-            let c = [0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0);
-            let dc = to.distance(c);
-            let s = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
-            let d = t.map(|i| dv[i as usize]);
-            (dc.max(d[0]).max(d[1]).max(d[2]), s * (d[0] + d[1] + d[2] + 3.0 * dc) / 6.0, s)
-        })
-        .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0.max(y.0), x.1 + y.1, x.2 + y.2));
+    let mut weight = vec![0.0f64; from.vertices.len()];
+    for t in &from.triangles {
+        let p = t.map(|i| from.vertices[i as usize].map(f64::from));
+        let s = 0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])));
+        for &i in t {
+            weight[i as usize] += s / 3.0;
+        }
+    }
+    let area: f64 = weight.iter().sum();
+    let sum: f64 = dv.iter().zip(&weight).map(|(d, w)| d * w).sum();
+    // Vertices that no triangle uses do not count.
+    let max = dv.iter().zip(&weight).filter(|(_, &w)| w > 0.0).map(|(d, _)| *d).fold(0.0, f64::max);
     (max, if area > 0.0 { sum / area } else { 0.0 })
 }
 
@@ -181,111 +184,119 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
     at([a[0] + ab[0] * v + ac[0] * w, a[1] + ab[1] * v + ac[1] * w, a[2] + ab[2] * v + ac[2] * w])
 }
 
-/// Triangles bucketed in a uniform grid over their bounding box (compressed rows).
-pub struct TriangleGrid<'a> {
+/// A bounding-volume hierarchy over a mesh's triangles (median splits along the longest
+/// axis, leaves of at most [`LEAF`] triangles), searched nearest-box-first, so a query costs
+/// about log(n) box tests however far the point is from the surface.
+pub struct TriangleIndex<'a> {
     mesh: &'a Mesh,
-    origin: [f64; 3],
-    cell: f64,
-    dims: [i64; 3],
-    starts: Vec<u32>,
-    items: Vec<u32>,
+    nodes: Vec<Node>,
+    /// Triangle ids in leaf order.
+    order: Vec<u32>,
 }
 
-/// At most this many grid cells.
-const MAX_CELLS: f64 = 8.0e6;
+const LEAF: usize = 4;
 
-impl<'a> TriangleGrid<'a> {
-    /// Builds the grid, cells about twice the mean edge length.
+#[derive(Clone, Copy)]
+struct Node {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// Leaf: first index into `order`; inner node: index of the left child (right = left + 1).
+    start: u32,
+    /// Leaf: number of triangles; inner node: 0.
+    count: u32,
+}
+
+fn box_distance2(p: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> f64 {
+    let mut d = 0.0;
+    for k in 0..3 {
+        let e = (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0);
+        d += e * e;
+    }
+    d
+}
+
+impl<'a> TriangleIndex<'a> {
     pub fn new(mesh: &'a Mesh) -> Self {
-        let (lo, hi) = mesh.bounding_box().unwrap_or(([0.0; 3], [0.0; 3]));
-        let (lo, hi) = (lo.map(f64::from), hi.map(f64::from));
-        let ext = sub(hi, lo);
         let vert = |i: u32| mesh.vertices[i as usize].map(f64::from);
-        let mean_edge = if mesh.triangles.is_empty() {
-            1.0
-        } else {
-            mesh.triangles.iter().map(|t| norm(sub(vert(t[1]), vert(t[0])))).sum::<f64>() / mesh.triangles.len() as f64
-        };
-        let mut cell = (2.0 * mean_edge).max(1e-9 * (1.0 + norm(ext)));
-        let count = |cell: f64| ext.iter().map(|e| (e / cell).floor() + 1.0).product::<f64>();
-        while count(cell) > MAX_CELLS {
-            cell *= 1.25;
-        }
-        let dims = ext.map(|e| (e / cell).floor() as i64 + 1);
-        let cell_of = |p: [f64; 3]| -> [i64; 3] {
-            [0, 1, 2].map(|k| (((p[k] - lo[k]) / cell).floor() as i64).clamp(0, dims[k] - 1))
-        };
-        let flat = |c: [i64; 3]| (c[0] + dims[0] * (c[1] + dims[1] * c[2])) as usize;
-        let ncells = (dims[0] * dims[1] * dims[2]) as usize;
-        let ranges: Vec<([i64; 3], [i64; 3])> = mesh
+        let boxes: Vec<([f64; 3], [f64; 3], [f64; 3])> = mesh
             .triangles
-            .iter()
+            .par_iter()
             .map(|t| {
                 let p = t.map(vert);
-                let tlo = [0, 1, 2].map(|k| p[0][k].min(p[1][k]).min(p[2][k]));
-                let thi = [0, 1, 2].map(|k| p[0][k].max(p[1][k]).max(p[2][k]));
-                (cell_of(tlo), cell_of(thi))
+                let lo = [0, 1, 2].map(|k| p[0][k].min(p[1][k]).min(p[2][k]));
+                let hi = [0, 1, 2].map(|k| p[0][k].max(p[1][k]).max(p[2][k]));
+                (lo, hi, [0, 1, 2].map(|k| lo[k] + hi[k]))
             })
             .collect();
-        let mut starts = vec![0u32; ncells + 1];
-        let each = |r: &([i64; 3], [i64; 3]), f: &mut dyn FnMut(usize)| {
-            for z in r.0[2]..=r.1[2] {
-                for y in r.0[1]..=r.1[1] {
-                    for x in r.0[0]..=r.1[0] {
-                        f(flat([x, y, z]));
+        let mut order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+        let mut nodes = Vec::with_capacity(2 * mesh.triangles.len() / LEAF + 1);
+        if !order.is_empty() {
+            nodes.push(Node { lo: [0.0; 3], hi: [0.0; 3], start: 0, count: 0 });
+            // (node, range) still to split.
+            let mut stack = vec![(0usize, 0usize, order.len())];
+            while let Some((node, a, b)) = stack.pop() {
+                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for &t in &order[a..b] {
+                    let (tl, th, _) = boxes[t as usize];
+                    for k in 0..3 {
+                        lo[k] = lo[k].min(tl[k]);
+                        hi[k] = hi[k].max(th[k]);
                     }
                 }
+                nodes[node].lo = lo;
+                nodes[node].hi = hi;
+                if b - a <= LEAF {
+                    nodes[node].start = a as u32;
+                    nodes[node].count = (b - a) as u32;
+                    continue;
+                }
+                let axis = (0..3).max_by(|&i, &j| (hi[i] - lo[i]).total_cmp(&(hi[j] - lo[j]))).unwrap_or(0);
+                let mid = (a + b) / 2;
+                order[a..b].select_nth_unstable_by(mid - a, |&x, &y| {
+                    boxes[x as usize].2[axis].total_cmp(&boxes[y as usize].2[axis])
+                });
+                let left = nodes.len();
+                nodes.push(Node { lo, hi, start: 0, count: 0 });
+                nodes.push(Node { lo, hi, start: 0, count: 0 });
+                nodes[node].start = left as u32;
+                stack.push((left, a, mid));
+                stack.push((left + 1, mid, b));
             }
-        };
-        for r in &ranges {
-            each(r, &mut |c| starts[c + 1] += 1);
         }
-        for i in 0..ncells {
-            starts[i + 1] += starts[i];
-        }
-        let mut fill = starts.clone();
-        let mut items = vec![0u32; starts[ncells] as usize];
-        for (t, r) in ranges.iter().enumerate() {
-            each(r, &mut |c| {
-                items[fill[c] as usize] = t as u32;
-                fill[c] += 1;
-            });
-        }
-        TriangleGrid { mesh, origin: lo, cell, dims, starts, items }
+        TriangleIndex { mesh, nodes, order }
     }
 
     /// Distance from `p` to the nearest triangle (infinite for a mesh with none).
     pub fn distance(&self, p: [f64; 3]) -> f64 {
-        if self.mesh.triangles.is_empty() {
+        if self.nodes.is_empty() {
             return f64::INFINITY;
         }
-        let c = [0, 1, 2].map(|k| (((p[k] - self.origin[k]) / self.cell).floor() as i64).clamp(0, self.dims[k] - 1));
         let vert = |i: u32| self.mesh.vertices[i as usize].map(f64::from);
         let mut best = f64::INFINITY;
-        let max_ring = self.dims.iter().copied().max().unwrap_or(1);
-        for ring in 0..=max_ring {
-            let lo = c.map(|v| v - ring);
-            let hi = c.map(|v| v + ring);
-            for z in lo[2].max(0)..=hi[2].min(self.dims[2] - 1) {
-                for y in lo[1].max(0)..=hi[1].min(self.dims[1] - 1) {
-                    let on_shell_yz = z == lo[2] || z == hi[2] || y == lo[1] || y == hi[1];
-                    let xs: Box<dyn Iterator<Item = i64>> = if on_shell_yz {
-                        Box::new(lo[0].max(0)..=hi[0].min(self.dims[0] - 1))
-                    } else {
-                        Box::new([lo[0], hi[0]].into_iter().filter(|&x| x >= 0 && x < self.dims[0]))
-                    };
-                    for x in xs {
-                        let f = (x + self.dims[0] * (y + self.dims[1] * z)) as usize;
-                        for &t in &self.items[self.starts[f] as usize..self.starts[f + 1] as usize] {
-                            let tri = self.mesh.triangles[t as usize];
-                            best = best.min(point_triangle_distance2(p, vert(tri[0]), vert(tri[1]), vert(tri[2])));
-                        }
-                    }
-                }
+        let mut stack: Vec<(f64, u32)> = Vec::with_capacity(64);
+        stack.push((box_distance2(p, self.nodes[0].lo, self.nodes[0].hi), 0));
+        while let Some((d, n)) = stack.pop() {
+            if d >= best {
+                continue;
             }
-            // Cells on later shells are at least `ring * cell` from p.
-            if best.is_finite() && best.sqrt() <= ring as f64 * self.cell {
-                break;
+            let node = self.nodes[n as usize];
+            if node.count > 0 {
+                for &t in &self.order[node.start as usize..(node.start + node.count) as usize] {
+                    let tri = self.mesh.triangles[t as usize];
+                    best = best.min(point_triangle_distance2(p, vert(tri[0]), vert(tri[1]), vert(tri[2])));
+                }
+            } else {
+                let (l, r) = (node.start, node.start + 1);
+                let dl = box_distance2(p, self.nodes[l as usize].lo, self.nodes[l as usize].hi);
+                let dr = box_distance2(p, self.nodes[r as usize].lo, self.nodes[r as usize].hi);
+                // Nearer child on top of the stack, so it is searched first.
+                if dl < dr {
+                    stack.push((dr, r));
+                    stack.push((dl, l));
+                } else {
+                    stack.push((dl, l));
+                    stack.push((dr, r));
+                }
             }
         }
         best.sqrt()
@@ -362,9 +373,9 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn grid_distance_matches_brute_force() {
+    fn index_distance_matches_brute_force() {
         let mesh = icosphere(1.0, [0.3, -0.2, 0.1], 3);
-        let grid = TriangleGrid::new(&mesh);
+        let index = TriangleIndex::new(&mesh);
         let vert = |i: u32| mesh.vertices[i as usize].map(f64::from);
         let mut s = 7u64;
         let mut rnd = || {
@@ -379,7 +390,7 @@ pub(crate) mod tests {
                 .map(|t| point_triangle_distance2(p, vert(t[0]), vert(t[1]), vert(t[2])))
                 .fold(f64::INFINITY, f64::min)
                 .sqrt();
-            assert!((grid.distance(p) - brute).abs() < 1e-12, "{p:?}: {} vs {brute}", grid.distance(p));
+            assert!((index.distance(p) - brute).abs() < 1e-12, "{p:?}: {} vs {brute}", index.distance(p));
         }
     }
 

@@ -2,7 +2,7 @@
 //! topology report (closed, manifold, oriented, Euler characteristic, components).
 //! Sums are kept in f64.
 
-use std::collections::HashMap;
+use rayon::prelude::*;
 
 /// An indexed triangle mesh. Triangles wind counter-clockwise seen from outside, so their
 /// normals (and `normals`, when present) point out of the enclosed volume.
@@ -87,6 +87,11 @@ impl Mesh {
     /// Centroid of the enclosed volume (m), for a closed mesh with non-zero volume; else the
     /// area-weighted centroid of the surface; `None` for an empty mesh.
     pub fn centroid(&self) -> Option<[f64; 3]> {
+        self.centroid_with(self.topology().is_closed_manifold())
+    }
+
+    /// [`Mesh::centroid`] when closedness is already known.
+    pub fn centroid_with(&self, closed: bool) -> Option<[f64; 3]> {
         let o = self.vertices.first()?.map(f64::from);
         let (mut vol, mut mv) = (0.0, [0.0; 3]);
         let (mut area, mut ma) = (0.0, [0.0; 3]);
@@ -101,7 +106,6 @@ impl Mesh {
                 ma[k] += s * (a[k] + b[k] + c[k]) / 3.0;
             }
         }
-        let closed = self.topology().is_closed_manifold();
         let (w, m) = if closed && vol.abs() > 0.0 { (vol, mv) } else { (area, ma) };
         if w == 0.0 {
             return Some(o);
@@ -119,24 +123,44 @@ impl Mesh {
 
     /// Counts edges, checks closedness and winding, and finds components.
     pub fn topology(&self) -> Topology {
-        // Undirected edge -> (uses, uses in the direction min -> max).
-        let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(self.triangles.len() * 3 / 2);
-        let mut degenerate = 0;
-        for t in &self.triangles {
-            let (a, b, c) = (self.corner(t, 0), self.corner(t, 1), self.corner(t, 2));
-            let n = cross(sub(b, a), sub(c, a));
-            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || dot(n, n) == 0.0 {
-                degenerate += 1;
+        // Every directed edge as (min << 32 | max) << 1 | (runs min -> max), sorted, so each
+        // undirected edge is one run.
+        let degenerate = self
+            .triangles
+            .par_iter()
+            .filter(|t| {
+                let (a, b, c) = (self.corner(t, 0), self.corner(t, 1), self.corner(t, 2));
+                let n = cross(sub(b, a), sub(c, a));
+                t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || dot(n, n) == 0.0
+            })
+            .count();
+        let mut directed: Vec<u64> = self
+            .triangles
+            .par_iter()
+            .flat_map_iter(|t| {
+                (0..3).map(move |k| {
+                    let (u, v) = (t[k], t[(k + 1) % 3]);
+                    ((u.min(v) as u64) << 32 | u.max(v) as u64) << 1 | (u < v) as u64
+                })
+            })
+            .collect();
+        directed.par_sort_unstable();
+        let (mut edges, mut boundary, mut misoriented) = (0usize, 0usize, 0usize);
+        let mut i = 0;
+        while i < directed.len() {
+            let mut j = i;
+            while j < directed.len() && directed[j] >> 1 == directed[i] >> 1 {
+                j += 1;
             }
-            for k in 0..3 {
-                let (u, v) = (t[k], t[(k + 1) % 3]);
-                let e = edges.entry((u.min(v), u.max(v))).or_insert((0, 0));
-                e.0 += 1;
-                e.1 += (u < v) as u32;
+            let forward = directed[i..j].iter().filter(|&&d| d & 1 == 1).count();
+            edges += 1;
+            if j - i != 2 {
+                boundary += 1;
+            } else if forward != 1 {
+                misoriented += 1;
             }
+            i = j;
         }
-        let boundary = edges.values().filter(|&&(n, _)| n != 2).count();
-        let misoriented = edges.values().filter(|&&(n, f)| n == 2 && f != 1).count();
         // Union-find over vertices used by triangles.
         let mut parent: Vec<u32> = (0..self.vertices.len() as u32).collect();
         fn root(parent: &mut [u32], mut x: u32) -> u32 {
@@ -159,12 +183,12 @@ impl Mesh {
         let nv = used.iter().filter(|&&u| u).count();
         Topology {
             vertices: nv,
-            edges: edges.len(),
+            edges,
             triangles: self.triangles.len(),
             boundary_or_nonmanifold_edges: boundary,
             misoriented_edges: misoriented,
             degenerate,
-            euler: nv as i64 - edges.len() as i64 + self.triangles.len() as i64,
+            euler: nv as i64 - edges as i64 + self.triangles.len() as i64,
             components,
         }
     }
