@@ -3,6 +3,9 @@
 
 pub mod cli;
 pub mod commands;
+pub mod progress;
+pub mod report;
+pub mod scene;
 
 use clap::Parser;
 use std::ffi::OsString;
@@ -15,7 +18,11 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> ExitCode {
         Ok(cli) => cli,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     match commands::dispatch(cli) {

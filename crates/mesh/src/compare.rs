@@ -69,9 +69,14 @@ pub fn stats(mesh: &Mesh, which: &'static str) -> Result<SurfaceStats, CompareEr
     }
     let t = mesh.topology();
     if t.boundary_or_nonmanifold_edges + t.misoriented_edges > 0 {
-        return Err(CompareError::NotClosed { which, edges: t.boundary_or_nonmanifold_edges + t.misoriented_edges });
+        return Err(CompareError::NotClosed {
+            which,
+            edges: t.boundary_or_nonmanifold_edges + t.misoriented_edges,
+        });
     }
-    let (lo, hi) = mesh.bounding_box().expect("a mesh with triangles has vertices");
+    let (lo, hi) = mesh
+        .bounding_box()
+        .expect("a mesh with triangles has vertices");
     Ok(SurfaceStats {
         vertices: mesh.vertices.len(),
         triangles: mesh.triangles.len(),
@@ -113,7 +118,11 @@ pub fn compare(a: &Mesh, b: &Mesh) -> Result<Comparison, CompareError> {
 /// (max, area-weighted mean) distance from the vertices of `from` to the surface in `to`;
 /// each vertex weighs a third of the area of its triangles.
 fn one_way(from: &Mesh, to: &TriangleIndex<'_>) -> (f64, f64) {
-    let dv: Vec<f64> = from.vertices.par_iter().map(|v| to.distance(v.map(f64::from))).collect();
+    let dv: Vec<f64> = from
+        .vertices
+        .par_iter()
+        .map(|v| to.distance(v.map(f64::from)))
+        .collect();
     let mut weight = vec![0.0f64; from.vertices.len()];
     for t in &from.triangles {
         let p = t.map(|i| from.vertices[i as usize].map(f64::from));
@@ -125,7 +134,12 @@ fn one_way(from: &Mesh, to: &TriangleIndex<'_>) -> (f64, f64) {
     let area: f64 = weight.iter().sum();
     let sum: f64 = dv.iter().zip(&weight).map(|(d, w)| d * w).sum();
     // Vertices that no triangle uses do not count.
-    let max = dv.iter().zip(&weight).filter(|(_, &w)| w > 0.0).map(|(d, _)| *d).fold(0.0, f64::max);
+    let max = dv
+        .iter()
+        .zip(&weight)
+        .filter(|(_, &w)| w > 0.0)
+        .map(|(d, _)| *d)
+        .fold(0.0, f64::max);
     (max, if area > 0.0 { sum / area } else { 0.0 })
 }
 
@@ -136,7 +150,11 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
@@ -152,7 +170,11 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
         dot(d, d)
     };
     let lerp = |x: [f64; 3], y: [f64; 3], t: f64| {
-        [x[0] + t * (y[0] - x[0]), x[1] + t * (y[1] - x[1]), x[2] + t * (y[2] - x[2])]
+        [
+            x[0] + t * (y[0] - x[0]),
+            x[1] + t * (y[1] - x[1]),
+            x[2] + t * (y[2] - x[2]),
+        ]
     };
     if d1 <= 0.0 && d2 <= 0.0 {
         return at(a);
@@ -181,7 +203,11 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
     }
     let denom = 1.0 / (va + vb + vc);
     let (v, w) = (vb * denom, vc * denom);
-    at([a[0] + ab[0] * v + ac[0] * w, a[1] + ab[1] * v + ac[1] * w, a[2] + ab[2] * v + ac[2] * w])
+    at([
+        a[0] + ab[0] * v + ac[0] * w,
+        a[1] + ab[1] * v + ac[1] * w,
+        a[2] + ab[2] * v + ac[2] * w,
+    ])
 }
 
 /// A bounding-volume hierarchy over a mesh's triangles (median splits along the longest
@@ -231,7 +257,12 @@ impl<'a> TriangleIndex<'a> {
         let mut order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
         let mut nodes = Vec::with_capacity(2 * mesh.triangles.len() / LEAF + 1);
         if !order.is_empty() {
-            nodes.push(Node { lo: [0.0; 3], hi: [0.0; 3], start: 0, count: 0 });
+            nodes.push(Node {
+                lo: [0.0; 3],
+                hi: [0.0; 3],
+                start: 0,
+                count: 0,
+            });
             // (node, range) still to split.
             let mut stack = vec![(0usize, 0usize, order.len())];
             while let Some((node, a, b)) = stack.pop() {
@@ -250,14 +281,26 @@ impl<'a> TriangleIndex<'a> {
                     nodes[node].count = (b - a) as u32;
                     continue;
                 }
-                let axis = (0..3).max_by(|&i, &j| (hi[i] - lo[i]).total_cmp(&(hi[j] - lo[j]))).unwrap_or(0);
+                let axis = (0..3)
+                    .max_by(|&i, &j| (hi[i] - lo[i]).total_cmp(&(hi[j] - lo[j])))
+                    .unwrap_or(0);
                 let mid = (a + b) / 2;
                 order[a..b].select_nth_unstable_by(mid - a, |&x, &y| {
                     boxes[x as usize].2[axis].total_cmp(&boxes[y as usize].2[axis])
                 });
                 let left = nodes.len();
-                nodes.push(Node { lo, hi, start: 0, count: 0 });
-                nodes.push(Node { lo, hi, start: 0, count: 0 });
+                nodes.push(Node {
+                    lo,
+                    hi,
+                    start: 0,
+                    count: 0,
+                });
+                nodes.push(Node {
+                    lo,
+                    hi,
+                    start: 0,
+                    count: 0,
+                });
                 nodes[node].start = left as u32;
                 stack.push((left, a, mid));
                 stack.push((left + 1, mid, b));
@@ -283,7 +326,12 @@ impl<'a> TriangleIndex<'a> {
             if node.count > 0 {
                 for &t in &self.order[node.start as usize..(node.start + node.count) as usize] {
                     let tri = self.mesh.triangles[t as usize];
-                    best = best.min(point_triangle_distance2(p, vert(tri[0]), vert(tri[1]), vert(tri[2])));
+                    best = best.min(point_triangle_distance2(
+                        p,
+                        vert(tri[0]),
+                        vert(tri[1]),
+                        vert(tri[2]),
+                    ));
                 }
             } else {
                 let (l, r) = (node.start, node.start + 1);
@@ -352,7 +400,11 @@ pub(crate) mod tests {
             let mut m = |a: u32, b: u32, v: &mut Vec<[f64; 3]>| {
                 *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
                     let (p, q) = (v[a as usize], v[b as usize]);
-                    v.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]);
+                    v.push([
+                        (p[0] + q[0]) / 2.0,
+                        (p[1] + q[1]) / 2.0,
+                        (p[2] + q[2]) / 2.0,
+                    ]);
                     v.len() as u32 - 1
                 })
             };
@@ -369,7 +421,11 @@ pub(crate) mod tests {
                 [0, 1, 2].map(|k| (c[k] + r * p[k] / l) as f32)
             })
             .collect();
-        Mesh { vertices, normals: vec![], triangles: f }
+        Mesh {
+            vertices,
+            normals: vec![],
+            triangles: f,
+        }
     }
 
     #[test]
@@ -379,7 +435,9 @@ pub(crate) mod tests {
         let vert = |i: u32| mesh.vertices[i as usize].map(f64::from);
         let mut s = 7u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..500 {
@@ -390,7 +448,11 @@ pub(crate) mod tests {
                 .map(|t| point_triangle_distance2(p, vert(t[0]), vert(t[1]), vert(t[2])))
                 .fold(f64::INFINITY, f64::min)
                 .sqrt();
-            assert!((index.distance(p) - brute).abs() < 1e-12, "{p:?}: {} vs {brute}", index.distance(p));
+            assert!(
+                (index.distance(p) - brute).abs() < 1e-12,
+                "{p:?}: {} vs {brute}",
+                index.distance(p)
+            );
         }
     }
 
@@ -409,7 +471,10 @@ pub(crate) mod tests {
         let m = icosphere(1.0, [0.0; 3], 3);
         let c = compare(&m, &m).unwrap();
         // Centroid samples lie on their own triangle up to round-off.
-        assert!(c.hausdorff < 1e-12 && c.mean_a_to_b < 1e-12 && c.mean_b_to_a < 1e-12, "{c:#?}");
+        assert!(
+            c.hausdorff < 1e-12 && c.mean_a_to_b < 1e-12 && c.mean_b_to_a < 1e-12,
+            "{c:#?}"
+        );
         assert_eq!(c.volume_difference, 0.0);
         assert!((c.a.volume - 4.0 / 3.0 * std::f64::consts::PI).abs() < 0.05);
     }
@@ -431,7 +496,16 @@ pub(crate) mod tests {
         let m = icosphere(1.0, [0.0; 3], 1);
         let mut open = m.clone();
         open.triangles.pop();
-        assert_eq!(compare(&m, &open).unwrap_err(), CompareError::NotClosed { which: "B", edges: 3 });
-        assert_eq!(compare(&Mesh::default(), &m).unwrap_err(), CompareError::Empty { which: "A" });
+        assert_eq!(
+            compare(&m, &open).unwrap_err(),
+            CompareError::NotClosed {
+                which: "B",
+                edges: 3
+            }
+        );
+        assert_eq!(
+            compare(&Mesh::default(), &m).unwrap_err(),
+            CompareError::Empty { which: "A" }
+        );
     }
 }

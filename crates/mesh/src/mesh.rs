@@ -36,7 +36,9 @@ pub struct Topology {
 impl Topology {
     /// Every edge shared by exactly two triangles, consistently wound, none degenerate.
     pub fn is_closed_manifold(&self) -> bool {
-        self.boundary_or_nonmanifold_edges == 0 && self.misoriented_edges == 0 && self.degenerate == 0
+        self.boundary_or_nonmanifold_edges == 0
+            && self.misoriented_edges == 0
+            && self.degenerate == 0
     }
 }
 
@@ -44,7 +46,11 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -74,11 +80,17 @@ impl Mesh {
     /// Signed enclosed volume (m^3) by the divergence theorem: positive for a closed mesh
     /// wound outward. Computed relative to the first vertex, to limit round-off.
     pub fn signed_volume(&self) -> f64 {
-        let Some(o) = self.vertices.first().map(|v| v.map(f64::from)) else { return 0.0 };
+        let Some(o) = self.vertices.first().map(|v| v.map(f64::from)) else {
+            return 0.0;
+        };
         self.triangles
             .iter()
             .map(|t| {
-                let (a, b, c) = (sub(self.corner(t, 0), o), sub(self.corner(t, 1), o), sub(self.corner(t, 2), o));
+                let (a, b, c) = (
+                    sub(self.corner(t, 0), o),
+                    sub(self.corner(t, 1), o),
+                    sub(self.corner(t, 2), o),
+                );
                 dot(a, cross(b, c)) / 6.0
             })
             .sum()
@@ -96,7 +108,11 @@ impl Mesh {
         let (mut vol, mut mv) = (0.0, [0.0; 3]);
         let (mut area, mut ma) = (0.0, [0.0; 3]);
         for t in &self.triangles {
-            let (a, b, c) = (sub(self.corner(t, 0), o), sub(self.corner(t, 1), o), sub(self.corner(t, 2), o));
+            let (a, b, c) = (
+                sub(self.corner(t, 0), o),
+                sub(self.corner(t, 1), o),
+                sub(self.corner(t, 2), o),
+            );
             let v = dot(a, cross(b, c)) / 6.0;
             let s = 0.5 * dot(cross(sub(b, a), sub(c, a)), cross(sub(b, a), sub(c, a))).sqrt();
             vol += v;
@@ -106,7 +122,11 @@ impl Mesh {
                 ma[k] += s * (a[k] + b[k] + c[k]) / 3.0;
             }
         }
-        let (w, m) = if closed && vol.abs() > 0.0 { (vol, mv) } else { (area, ma) };
+        let (w, m) = if closed && vol.abs() > 0.0 {
+            (vol, mv)
+        } else {
+            (area, ma)
+        };
         if w == 0.0 {
             return Some(o);
         }
@@ -117,7 +137,10 @@ impl Mesh {
     pub fn bounding_box(&self) -> Option<([f32; 3], [f32; 3])> {
         let first = *self.vertices.first()?;
         Some(self.vertices.iter().fold((first, first), |(lo, hi), v| {
-            ([lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])], [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])])
+            (
+                [lo[0].min(v[0]), lo[1].min(v[1]), lo[2].min(v[2])],
+                [hi[0].max(v[0]), hi[1].max(v[1]), hi[2].max(v[2])],
+            )
         }))
     }
 
@@ -178,8 +201,9 @@ impl Mesh {
                 parent[a as usize] = b;
             }
         }
-        let components =
-            (0..self.vertices.len() as u32).filter(|&v| used[v as usize] && root(&mut parent, v) == v).count();
+        let components = (0..self.vertices.len() as u32)
+            .filter(|&v| used[v as usize] && root(&mut parent, v) == v)
+            .count();
         let nv = used.iter().filter(|&&u| u).count();
         Topology {
             vertices: nv,
@@ -217,7 +241,9 @@ mod tests {
 
     /// The unit cube [0,1]^3 as 12 outward triangles.
     pub(crate) fn cube() -> Mesh {
-        let vertices = (0..8).map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]).collect();
+        let vertices = (0..8)
+            .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
+            .collect();
         let triangles = vec![
             [0, 2, 1],
             [1, 2, 3],
@@ -232,7 +258,11 @@ mod tests {
             [1, 3, 5],
             [3, 7, 5],
         ];
-        Mesh { vertices, normals: vec![], triangles }
+        Mesh {
+            vertices,
+            normals: vec![],
+            triangles,
+        }
     }
 
     #[test]
