@@ -2,5 +2,6 @@
 
 mod bad_input;
 mod claims;
+mod mesh;
 mod scenes;
 mod util;
