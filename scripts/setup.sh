@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what ooze's tests and scripts use besides the Rust toolchain, where it can:
 #   - POV-Ray (Debian package povray) for `ooze render` and its tests;
-#   - admesh (Debian) and Python trimesh, the independent mesh checkers of the scripts.
+#   - admesh (Debian) and Python trimesh, the independent mesh checkers of the scripts;
+#   - with --bench: splashsurf 0.14.1 (cargo), the peer of scripts/bench_mesh.py.
 # Idempotent: installs only what is missing. Without root or apt it says what is missing
 # and goes on (tests that need a missing tool say so when they run).
 set -uo pipefail
@@ -27,5 +28,15 @@ fi
 if have python3 && ! python3 -c "import trimesh" >/dev/null 2>&1; then
   echo "setup: installing trimesh (pip)"
   python3 -m pip install -q trimesh numpy >/dev/null 2>&1 || echo "setup: could not install trimesh" >&2
+fi
+# The peer for scripts/bench_mesh.py, only when asked (it builds for a few minutes):
+#   scripts/setup.sh --bench
+if [ "${1:-}" = "--bench" ] && ! have splashsurf; then
+  if have cargo; then
+    echo "setup: installing splashsurf 0.14.1 (cargo)"
+    cargo install splashsurf --version 0.14.1 --locked >/dev/null 2>&1 || echo "setup: could not install splashsurf" >&2
+  else
+    echo "setup: missing splashsurf; install with: cargo install splashsurf --version 0.14.1 --locked" >&2
+  fi
 fi
 exit 0

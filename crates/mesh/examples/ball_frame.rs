@@ -12,6 +12,9 @@
 //! the simulator writes at frame 0) or the SPH sum sum_j m_j W_ij with the cubic spline
 //! (`summation`, default; what splashsurf computes from the positions, so both tools see the
 //! same colour field). Output: OUT_DIR/particles/frame_0000.ply.
+//!
+//! `ball_frame OUT_DIR --resum FRAME.ply` instead copies an existing (cubic-spline) frame
+//! with its densities replaced by the SPH sum.
 
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind};
@@ -42,6 +45,7 @@ fn run() -> Result<(), String> {
             "--smoothing-ratio" => ratio = num(val(a)?)?,
             "--jitter" => jitter = num(val(a)?)?,
             "--rho0" => rho0 = num(val(a)?)?,
+            "--resum" => return resum(&pos, &val(a)?),
             "--density" => {
                 summation = match val(a)?.as_str() {
                     "summation" => true,
@@ -108,6 +112,34 @@ fn run() -> Result<(), String> {
     println!(
         "{}: {count} particles, radius {radius} m, spacing {dx} m, h {h} m",
         path.display()
+    );
+    Ok(())
+}
+
+/// Copies the frame at `input` into `pos[0]/particles/` with summation densities.
+fn resum(pos: &[String], input: &str) -> Result<(), String> {
+    let [out] = pos else {
+        return Err("usage: ball_frame OUT_DIR --resum FRAME.ply".into());
+    };
+    let mut frame =
+        ooze_io::read_frame_file(std::path::Path::new(input)).map_err(|e| e.to_string())?;
+    if frame.meta.kernel != KernelKind::CubicSpline
+        || frame.masses.iter().any(|&m| m != frame.masses[0])
+    {
+        return Err(format!(
+            "{input}: --resum needs a cubic-spline frame of equal masses"
+        ));
+    }
+    frame.densities = summation_density(&frame.positions, frame.meta.h, frame.masses[0]);
+    let dir = PathBuf::from(out).join("particles");
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let path = dir.join("frame_0000.ply");
+    ooze_io::write_atomic(&path, |w| ooze_io::write_frame(w, &frame))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    println!(
+        "{}: {} particles, summation densities",
+        path.display(),
+        frame.len()
     );
     Ok(())
 }

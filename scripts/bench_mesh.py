@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""Meshes the same particle frames with ooze and with splashsurf 0.14.1, side by side.
+
+usage: scripts/bench_mesh.py [--out DIR] [--repeat N] [--cases a,b,...] [--threads 2]
+
+Both tools get the same particle file, particle radius r = spacing / 2, smoothing length
+(splashsurf's `-l` = h / r), cube size (splashsurf's `-c` in r, ooze's `--cell-size` in
+spacings = c / 2), iso threshold and rest density, and the same number of threads. Each
+run reads the frame and writes a PLY. Reported per tool: wall time (best of --repeat runs),
+CPU time, peak resident memory, triangles and enclosed volume (from `ooze compare`, which
+also checks that both meshes are closed and gives the Hausdorff distance between them).
+
+Cases (frames are generated under --out once and reused):
+  ball50k      50k-particle lattice ball, summation densities, h = 1.2 dx, cube 0.5 r
+  ball1m       1M-particle lattice ball, same, cube 0.5 r
+  ball1m_c1    the same frame, cube 1.0 r
+  drop400      frame 0 of `ooze run scenes/sphere_drop_b.toml --resolution 400` (1.05M
+               particles, the simulator's rest densities, h = 1.3 dx), cube 0.5 r
+  drop400_sum  the same positions with summation densities (what splashsurf computes)
+
+splashsurf recomputes densities from the positions (SPH sum); ooze uses the frame's. For
+the balls and drop400_sum the frame carries the SPH sum, so both see the same colour field;
+for drop400 it carries rho0, so the surfaces differ by design (see docs/mesh.md).
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OOZE = ROOT / "target/release/ooze"
+BALL = ROOT / "target/release/examples/ball_frame"
+
+
+def sh(cmd, **kw):
+    print("+", " ".join(str(c) for c in cmd), file=sys.stderr)
+    subprocess.run([str(c) for c in cmd], check=True, **kw)
+
+
+def timed(cmd, env=None):
+    """Runs cmd; returns (wall s, cpu s, peak RSS MiB)."""
+    print("+", " ".join(str(c) for c in cmd), file=sys.stderr)
+    t0 = time.perf_counter()
+    p = subprocess.Popen([str(c) for c in cmd], env=env, stdout=subprocess.DEVNULL)
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"failed: {' '.join(str(c) for c in cmd)}")
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+
+
+def frame_meta(path):
+    meta = {}
+    with open(path, "rb") as f:
+        for line in f:
+            line = line.decode("ascii", "replace").strip()
+            if line.startswith("comment ooze_"):
+                k, v = line[len("comment ooze_"):].split(" ", 1)
+                meta[k] = v
+            if line.startswith("element vertex"):
+                meta["particles"] = int(line.split()[2])
+            if line == "end_header":
+                break
+    return meta
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--out", default=str(ROOT / "out/bench_mesh"))
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--cases", default="ball50k,ball1m,ball1m_c1,drop400,drop400_sum")
+    ap.add_argument("--iso", type=float, default=0.5)
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    splashsurf = shutil.which("splashsurf")
+    if not splashsurf:
+        sh(["cargo", "install", "splashsurf", "--version", "0.14.1", "--locked"])
+        splashsurf = shutil.which("splashsurf") or str(Path.home() / ".cargo/bin/splashsurf")
+    sh(["cargo", "build", "--release", "-p", "ooze-cli"], cwd=ROOT)
+    sh(["cargo", "build", "--release", "-p", "ooze-mesh", "--example", "ball_frame"], cwd=ROOT)
+
+    frames = {
+        "ball50k": lambda d: sh([BALL, d, 50000, "--spacing", 0.01, "--smoothing-ratio", 1.2]),
+        "ball1m": lambda d: sh([BALL, d, 1000000, "--spacing", 0.01, "--smoothing-ratio", 1.2]),
+        "drop400": lambda d: sh([OOZE, "run", ROOT / "scenes/sphere_drop_b.toml", "--resolution", 400,
+                                 "--until", 0, "--no-mesh", "--no-render", "--quiet", "--out", d]),
+        "drop400_sum": lambda d: (frames["drop400"](out / "drop400")
+                                  if not (out / "drop400/particles/frame_0000.ply").exists() else None,
+                                  sh([BALL, d, "--resum", out / "drop400/particles/frame_0000.ply"])),
+    }
+    cases = {"ball50k": ("ball50k", 0.5), "ball1m": ("ball1m", 0.5), "ball1m_c1": ("ball1m", 1.0),
+             "drop400": ("drop400", 0.5), "drop400_sum": ("drop400_sum", 0.5)}
+    env = dict(os.environ, RAYON_NUM_THREADS=str(a.threads))
+    rows = []
+    for name in a.cases.split(","):
+        src, cube = cases[name]
+        d = out / src
+        frame = d / "particles/frame_0000.ply"
+        if not frame.exists():
+            frames[src](d)
+        meta = frame_meta(frame)
+        dx, h, rho0 = float(meta["spacing"]), float(meta["h"]), float(meta["rho0"])
+        r = dx / 2
+        ss_out = out / f"{name}_splashsurf.ply"
+        ooze_cmd = [OOZE, "mesh", d, "--cell-size", cube / 2, "--iso", a.iso, "--format", "ply", "--quiet"]
+        ss_cmd = [splashsurf, "reconstruct", frame, "-r", r, "-l", h / r, "-c", cube, "-t", a.iso,
+                  "--rest-density", rho0, "-n", a.threads, "-q", "-o", ss_out]
+        best = {"ooze": None, "splashsurf": None}
+        for _ in range(a.repeat):
+            for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
+                m = timed(cmd, env)
+                if best[tool] is None or m[0] < best[tool][0]:
+                    best[tool] = m
+        ooze_mesh = d / "meshes/frame_0000.ply"
+        ooze_named = out / f"{name}_ooze.ply"
+        shutil.copyfile(ooze_mesh, ooze_named)
+        cmp = subprocess.run([str(OOZE), "compare", str(ooze_named), str(ss_out), "--json"],
+                             check=True, capture_output=True, text=True)
+        c = json.loads(cmp.stdout)["comparison"]
+        rows.append({
+            "case": name, "particles": meta["particles"], "h_over_r": h / r, "cube_over_r": cube,
+            "ooze": {"wall_s": best["ooze"][0], "cpu_s": best["ooze"][1], "peak_mib": best["ooze"][2],
+                     "triangles": c["a"]["triangles"], "volume": c["a"]["volume"]},
+            "splashsurf": {"wall_s": best["splashsurf"][0], "cpu_s": best["splashsurf"][1],
+                           "peak_mib": best["splashsurf"][2], "triangles": c["b"]["triangles"],
+                           "volume": c["b"]["volume"]},
+            "volume_rel_diff": c["volume_relative_difference"], "hausdorff_over_dx": c["hausdorff"] / dx,
+            "commands": {"ooze": " ".join(map(str, ooze_cmd)), "splashsurf": " ".join(map(str, ss_cmd))},
+        })
+    (out / "bench_mesh.json").write_text(json.dumps(rows, indent=2))
+    print(f"\n{a.threads} threads, best of {a.repeat}; times include reading the frame and writing the PLY.\n")
+    print("| case | particles | cube | tool | wall (s) | CPU (s) | peak RSS (MiB) | triangles | volume | "
+          "speed-up | vol. diff | Hausdorff |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        o, s = r["ooze"], r["splashsurf"]
+        for tool, m in (("ooze", o), ("splashsurf", s)):
+            extra = (f"{s['wall_s'] / o['wall_s']:.2f}x | {100 * r['volume_rel_diff']:+.3f}% | "
+                     f"{r['hausdorff_over_dx']:.3f} dx") if tool == "ooze" else " | | "
+            print(f"| {r['case']} | {r['particles']} | {r['cube_over_r']} r | {tool} | {m['wall_s']:.2f} | "
+                  f"{m['cpu_s']:.2f} | {m['peak_mib']:.0f} | {m['triangles']} | {m['volume']:.6g} | {extra} |")
+    print(f"\nraw numbers and commands: {out / 'bench_mesh.json'}")
+
+
+if __name__ == "__main__":
+    main()
