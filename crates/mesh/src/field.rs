@@ -158,13 +158,18 @@ impl SparseField {
 ///
 /// `deep_above`: when `Some(t)`, blocks lying deep inside the fluid are not sampled point by
 /// point. The field is first sampled on a coarse sub-grid (every `S`-th point, `S` the largest
-/// power of two with `S * cell <= h`, at least 2); a block whose coarse values, and those of
-/// its 26 neighbours, all exceed `t` is stored as deep: one constant (its smallest coarse
-/// value) instead of its points. Marching cubes only reads such a block as "inside", since no
-/// cell next to it crosses the level. The sampling cost then scales with the surface instead
-/// of the volume. A hole in the fluid would have to be narrower than about `2h` and fall
-/// between coarse points to be missed; at `iso <= t - 0.25` the colour field cannot dip that
-/// far within such a gap (model.md's kernels put 53% of their weight within 0.9h).
+/// power of two with `S * cell <= h`; when that is below 4 the coarse pass would cost more
+/// than it saves, and no block is deep). A block whose coarse values, and those of its 26
+/// neighbours, all exceed `t` is stored as deep: one constant (its smallest coarse value)
+/// instead of its points. Marching cubes reads such a block only as "inside": no crossing
+/// cell touches it, since its neighbours are all sampled exactly. The sampling cost then
+/// scales with the surface instead of the volume.
+///
+/// A cavity would be missed only if c dipped below the iso level between coarse points at
+/// most `h` apart while staying above `t` at every one of them. With `t = iso + 0.25`
+/// ([`crate::DEEP_MARGIN`]) and `iso = 0.5`, the cavity must be empty out to about 0.9h to
+/// bring c down to 0.5 at its centre (model.md's kernels put 53% of their weight within
+/// 0.9h), and c is then below 0.75 at the nearest coarse point.
 pub fn sample_with_deep(
     input: &FieldInput<'_>,
     deep_above: Option<f32>,
@@ -400,7 +405,7 @@ fn sample_with<K: RowKernel>(
         stride /= 2;
     }
     let deep: Vec<Option<f32>> = match deep_above {
-        Some(threshold) if stride >= 2 => {
+        Some(threshold) if stride >= 4 => {
             let coarse_min: Vec<f32> = active
                 .par_iter()
                 .map(|&key| {
