@@ -35,6 +35,9 @@ pub struct SceneFile {
     /// `[mesh]`: surface extraction after the run.
     #[serde(default)]
     pub mesh: ooze_mesh::MeshSettings,
+    /// `[render]`: POV-Ray scenes and pictures after meshing.
+    #[serde(default)]
+    pub render: ooze_pov::RenderSettings,
 }
 
 impl SceneFile {

@@ -1,7 +1,9 @@
 //! The subcommands, one module each.
 
 pub mod compare;
+pub mod figure;
 pub mod mesh;
+pub mod render;
 pub mod run;
 
 use crate::cli::{Cli, Command};
@@ -28,5 +30,11 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Mesh(args) => mesh::run(&args).map(|_| ()),
         Command::Compare(args) => compare::run(&args).map(|_| ()),
+        Command::Render(args) => render::render(&args).map(|_| ()),
+        Command::Figure(args) => {
+            let out = figure::figure_cmd(&args)?;
+            println!("figure: {}", out.display());
+            Ok(())
+        }
     }
 }
