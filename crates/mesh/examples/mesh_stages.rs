@@ -1,5 +1,5 @@
 //! Times the stages of meshing one particle frame (read, field, marching cubes, write):
-//! `cargo run --release -p ooze-mesh --example mesh_stages -- FRAME.ply [CELL_SIZE] [ISO]`.
+//! `cargo run --release -p ooze-mesh --example mesh_stages -- FRAME.ply [CELL_SIZE] [ISO] [exact]`.
 
 use ooze_mesh::{field, marching, MeshSettings};
 use std::time::Instant;
@@ -30,7 +30,10 @@ fn main() {
         h: frame.meta.h * s.support_scale,
         cell: s.cell_size * frame.meta.spacing,
     };
-    let f = field::sample_with_deep(&input, Some(s.iso + ooze_mesh::DEEP_MARGIN)).unwrap();
+    // A fourth argument `exact` samples every stored point (no deep blocks).
+    let deep = (args.get(3).map(String::as_str) != Some("exact"))
+        .then_some(s.iso + ooze_mesh::DEEP_MARGIN);
+    let f = field::sample_with_deep(&input, deep).unwrap();
     println!(
         "field     {:7.3} s  ({} blocks, {} MB)",
         t.elapsed().as_secs_f64(),
