@@ -376,6 +376,22 @@ mod tests {
     }
 
     #[test]
+    fn empty_mesh_round_trips_in_both_formats() {
+        let mut ply = Vec::new();
+        write_ply(&mut ply, &Mesh::default()).unwrap();
+        assert_eq!(
+            read_ply(&ply[..], Path::new("e.ply")).unwrap(),
+            Mesh::default()
+        );
+        let mut stl = Vec::new();
+        write_stl(&mut stl, &Mesh::default()).unwrap();
+        assert_eq!(stl.len(), 84);
+        assert!(read_stl(&mut io::Cursor::new(stl), Path::new("e.stl"))
+            .unwrap()
+            .is_empty());
+    }
+
+    #[test]
     fn stl_round_trip_welds_back() {
         let mesh = tetra();
         let mut buf = Vec::new();
