@@ -34,9 +34,9 @@ impl Bounds {
             max: first,
         };
         for p in it {
-            for k in 0..3 {
-                b.min[k] = b.min[k].min(p[k] as f64);
-                b.max[k] = b.max[k].max(p[k] as f64);
+            for (k, &c) in p.iter().enumerate() {
+                b.min[k] = b.min[k].min(c as f64);
+                b.max[k] = b.max[k].max(c as f64);
             }
         }
         Some(b)

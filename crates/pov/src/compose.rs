@@ -268,7 +268,10 @@ mod tests {
         for (x, y, p) in img.enumerate_pixels() {
             if p.0[0] < 128 {
                 inked += 1;
-                assert!(x >= 9 && x <= 11 + w && y >= 4 && y < 35, "ink at {x},{y}");
+                assert!(
+                    (9..=11 + w).contains(&x) && (4..35).contains(&y),
+                    "ink at {x},{y}"
+                );
             }
         }
         assert!(inked > 50, "{inked}");

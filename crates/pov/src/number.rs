@@ -103,7 +103,7 @@ mod tests {
                 let tol = 0.5 / 10f64.powi(d as i32) + 1e-9 * x.abs();
                 assert!((back - x).abs() <= tol, "{i}: {x} -> {s}");
                 assert!(
-                    !s.ends_with('.') && !(s.contains('.') && s.ends_with('0')),
+                    !(s.ends_with('.') || s.contains('.') && s.ends_with('0')),
                     "{s}"
                 );
                 assert!(

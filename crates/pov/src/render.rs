@@ -146,9 +146,7 @@ pub fn error_text(text: &str) -> String {
         let lower = l.to_ascii_lowercase();
         if lower.contains("error") || lower.starts_with("file ") || lower.contains("failed") {
             keep[i] = true;
-            for k in i.saturating_sub(3)..i {
-                keep[k] = true;
-            }
+            keep[i.saturating_sub(3)..i].fill(true);
         }
     }
     let picked: Vec<&str> = lines

@@ -7,7 +7,9 @@ use ooze_pov::{Camera, CameraPreset, Material, RenderSettings};
 use std::path::Path;
 
 /// A tetrahedron (sim coordinates, counter-clockwise outward), numbers with many digits.
-fn tetra() -> (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>) {
+type Tri = (Vec<[f32; 3]>, Vec<[f32; 3]>, Vec<[u32; 3]>);
+
+fn tetra() -> Tri {
     let v = vec![
         [0.0, 0.0, 0.0],
         [1.0, 0.0, 0.0],
@@ -72,7 +74,9 @@ fn golden_scene_pov_and_ini() {
 }
 
 /// Parses the `vertex_vectors`, `normal_vectors` and `face_indices` of an emitted `.inc`.
-fn parse_inc(text: &str) -> (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<[usize; 3]>) {
+type Parsed = (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<[usize; 3]>);
+
+fn parse_inc(text: &str) -> Parsed {
     fn block<'a>(text: &'a str, name: &str) -> Vec<&'a str> {
         let start = text.find(name).unwrap_or_else(|| panic!("no {name}"));
         let body = &text[start..];
