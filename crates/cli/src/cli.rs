@@ -17,6 +17,10 @@ pub struct Cli {
 pub enum Command {
     /// Simulate a scene and write particle frames (then meshes and pictures, as the scene says).
     Run(commands::run::RunArgs),
+    /// Extract surface meshes (PLY, STL) from a run's particle frames.
+    Mesh(commands::mesh::MeshArgs),
+    /// Compare two surfaces: Hausdorff and mean distance, area, volume, centroid.
+    Compare(commands::compare::CompareArgs),
     /// Render a run's surface meshes with POV-Ray: scenes, frames, contact sheet, GIF.
     Render(commands::render::RenderArgs),
     /// Lay several rendered runs out as one labelled figure (runs x initial/middle/final).
