@@ -63,6 +63,15 @@ fn run_dir(name: &str, mu: f64, k: f64) -> Dir {
         if f == 3 {
             m = Mesh::default();
         }
+        if f == 1 {
+            // A sliver as marching cubes makes them: zero area once rounded to 0.1 mm.
+            let p = m.vertices[5];
+            let base = m.vertices.len() as u32;
+            m.vertices
+                .extend([[p[0] + 1e-5, p[1], p[2]], [p[0], p[1] + 2e-5, p[2]]]);
+            m.normals.extend([[0.0, 1.0, 0.0]; 2]);
+            m.triangles.push([5, base, base + 1]);
+        }
         write_ply(&dir.join(format!("meshes/frame_{f:04}.ply")), &m);
     }
     let json = serde_json::json!({
@@ -102,6 +111,13 @@ fn render_run_writes_scenes_frames_sheet_and_gif() {
         .warnings
         .iter()
         .any(|w| w.contains("frame 3") && w.contains("no surface")));
+    assert!(
+        sum.warnings
+            .iter()
+            .any(|w| w.starts_with("left out 1 triangles that have zero area")),
+        "{:?}",
+        sum.warnings
+    );
     for f in 0..5 {
         assert!(run.0.join(format!("pov/frame_{f:04}.inc")).is_file());
         assert_eq!(

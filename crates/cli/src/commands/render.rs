@@ -263,6 +263,8 @@ fn write_scenes(
     let auto = settings.camera == CameraPreset::Auto;
     let bar = progress(quiet, all.len() as u64, "scenes");
     let mut bounds: Option<Bounds> = None;
+    // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
+    let mut dropped = (0usize, 0usize, 0usize);
     for (n, path) in &all {
         let wanted = frames.as_ref().is_none_or(|r| r.contains(n));
         if !wanted && !auto {
@@ -302,21 +304,33 @@ fn write_scenes(
                     ),
                 );
             } else if stats.dropped_degenerate > 0 {
-                warn(
-                    &mut summary,
-                    &bar,
-                    format!(
-                        "frame {n}: left out {} zero-area triangles of {}",
-                        stats.dropped_degenerate,
-                        path.display()
-                    ),
-                );
+                dropped.0 += 1;
+                dropped.1 += stats.dropped_degenerate;
+                dropped.2 = dropped
+                    .2
+                    .max(stats.dropped_degenerate * 1000 / mesh.triangles.len());
             }
             summary.scenes.push(*n);
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if dropped.0 > 0 {
+        // Marching cubes makes slivers; once rounded to render.decimals some have no area,
+        // and POV-Ray would warn about each. One line for the whole run.
+        warn(
+            &mut summary,
+            &bar,
+            format!(
+                "left out {} triangles that have zero area at render.decimals = {} \
+                 ({} frames; at most {:.1}% of a frame's triangles)",
+                dropped.1,
+                settings.decimals,
+                dropped.0,
+                dropped.2 as f64 / 10.0
+            ),
+        );
+    }
     let aspect = settings.width as f64 / settings.height as f64;
     let camera = Camera::from_preset(settings.camera, bounds, aspect);
     let pov = pov_dir.join("scene.pov");
