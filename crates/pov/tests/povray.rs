@@ -81,6 +81,28 @@ fn sphere_renders_fluid_colour_at_centre_and_background_at_corners() {
     let camera = Camera::from_preset(CameraPreset::SphereDrop, None, 64.0 / 48.0);
     let dir = scene("sphere", &mesh, &s, &camera);
     let img = render(&povray, &dir, &s);
+    // Independently of `render_frame`'s filter: POV-Ray's whole verbose output mentions no
+    // warning except the missing per-user configuration file and its option banner.
+    let mut args = ooze_pov::render::povray_args(&s, 0, "check.png");
+    args.retain(|a| a != "-V");
+    let out = std::process::Command::new(&povray)
+        .args(&args)
+        .current_dir(dir.0.join("frames"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    let bad: Vec<&str> = text
+        .lines()
+        .filter(|l| l.to_ascii_lowercase().contains("warning"))
+        .filter(|l| !l.contains("Warning Stream to console"))
+        .collect();
+    assert!(bad.is_empty(), "POV-Ray warned: {bad:#?}");
+    let user_conf = text
+        .lines()
+        .filter(|l| l.contains("cannot open the user configuration file"));
+    assert!(user_conf.count() <= 1);
     // POV-Ray 3.7 computes in linear light (assumed_gamma 1) and writes PNGs gamma-encoded
     // for display gamma 2.2.
     let bg = ooze_pov::emit::BACKGROUND.map(|v| (encode(v) * 255.0).round() as i32);
