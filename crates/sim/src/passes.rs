@@ -17,7 +17,7 @@
 use crate::kernel::Kernel;
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::Particles;
-use crate::rheology::{plastic_rate, viscoplastic_stress};
+use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
@@ -140,8 +140,9 @@ pub fn update_fluid(p: &mut Particles, c: &Coefficients, dt: Real) {
 /// the current strain: epsE_{n+1} = epsE_n + dt (sym(grad u) - R_n) (eqs. 7, 12); then
 /// R_{n+1} from epsE_{n+1} (eq. 11), the viscoplastic stress eta(T) R_{n+1} (eq. 13), and
 /// the stress tensor S = (-p I + mu epsE + epsP) / rho^2 for the momentum pass. With no
-/// flow this makes |dev epsE| - D decay exactly as (1 - k dt)^n (model.md).
-pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, dt: Real) {
+/// flow this makes |dev epsE| - D decay exactly as (1 - k dt)^n (model.md). Returns the
+/// largest viscoplastic viscosity eta1 eta(T) of the update (0 without plasticity).
+pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, dt: Real) -> Real {
     let state = p
         .rho
         .par_iter_mut()
@@ -156,35 +157,40 @@ pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, 
                   eps: &mut Sym3,
                   rate: Sym3,
                   prate: Option<&mut Sym3>,
-                  s: &mut Sym3A| {
+                  s: &mut Sym3A|
+     -> Real {
         *rho += dt * drho;
         let pressure = c.c2 * (*rho - c.rho0);
-        let visco = match prate {
+        let (visco, eta) = match prate {
             Some(r) => {
                 *eps += (rate - *r) * dt;
                 *r = plastic_rate(eps, c.k, c.yield_strain);
-                viscoplastic_stress(r, c.j, c.n, c.eta1, c.rate1)
+                let eta = viscoplastic_viscosity(r, c.j, c.n, c.eta1, c.rate1);
+                (*r * eta, eta)
             }
             None => {
                 *eps += rate * dt;
-                Sym3::ZERO
+                (Sym3::ZERO, 0.0)
             }
         };
         *s = Sym3A::from((*eps * c.mu + visco + Sym3::diagonal(-pressure)) * (1.0 / (*rho * *rho)));
+        eta
     };
     if PLASTIC {
         state
             .zip(out)
             .zip(p.plastic_rate.par_iter_mut())
             .with_min_len(MIN_LEN)
-            .for_each(|((((rho, &drho), eps), (&rate, s)), r)| {
-                finish(rho, drho, eps, rate, Some(r), s)
-            });
+            .map(|((((rho, &drho), eps), (&rate, s)), r)| finish(rho, drho, eps, rate, Some(r), s))
+            .reduce(|| 0.0, Real::max)
     } else {
         state
             .zip(out)
             .with_min_len(MIN_LEN)
-            .for_each(|(((rho, &drho), eps), (&rate, s))| finish(rho, drho, eps, rate, None, s));
+            .for_each(|(((rho, &drho), eps), (&rate, s))| {
+                finish(rho, drho, eps, rate, None, s);
+            });
+        0.0
     }
 }
 

@@ -77,13 +77,26 @@ pub fn plastic_rate(eps_e: &Sym3, k: Real, d: Real) -> Sym3 {
     }
 }
 
+/// The viscoplastic viscosity `eta1 eta(T / rate1)` of a plastic strain rate, with
+/// `T = sqrt(2 tr(epsP_rate^2))` (paper eq. 13; model.md's dimensional form, eta1 = rate1 = 1
+/// reproducing the paper).
+#[inline]
+pub fn viscoplastic_viscosity(
+    plastic_rate: &Sym3,
+    j: Real,
+    n: Real,
+    eta1: Real,
+    rate1: Real,
+) -> Real {
+    let t = (2.0 * plastic_rate.double_dot_self()).sqrt();
+    eta1 * eta(t / rate1, j, n)
+}
+
 /// The viscoplastic stress of paper eq. 13 ("plastic strain" epsP there):
-/// `eta1 eta(T / rate1) epsP_rate` with `T = sqrt(2 tr(epsP_rate^2))` (model.md's
-/// dimensional form; eta1 = rate1 = 1 reproduces the paper).
+/// `eta1 eta(T / rate1) epsP_rate`.
 #[inline]
 pub fn viscoplastic_stress(plastic_rate: &Sym3, j: Real, n: Real, eta1: Real, rate1: Real) -> Sym3 {
-    let t = (2.0 * plastic_rate.double_dot_self()).sqrt();
-    *plastic_rate * (eta1 * eta(t / rate1, j, n))
+    *plastic_rate * viscoplastic_viscosity(plastic_rate, j, n, eta1, rate1)
 }
 
 #[cfg(test)]

@@ -99,6 +99,8 @@ pub struct Simulation {
     step: u64,
     max_speed: f64,
     max_accel: f64,
+    /// Largest eta1 eta(T) of the last update (the viscoplastic viscosity present).
+    eta_present: f64,
     dt_stats: DtStats,
 }
 
@@ -137,20 +139,19 @@ impl Simulation {
         };
         let spacing = config.particles.effective_spacing();
         let h = config.particles.h();
-        let eta_max_eta1 = eta_max(m.jump_number, m.power_index) * m.eta1;
         let t = &config.time;
-        let bounds = StepBounds::new(
+        let bounds = StepBounds {
             h,
-            t.cfl,
-            m.sound_speed,
-            m.rho0,
-            m.nu,
-            m.mu,
-            m.k,
-            eta_max_eta1,
-            terms.plastic,
-            t.dt_max,
-        );
+            cfl: t.cfl,
+            c: m.sound_speed,
+            rho0: m.rho0,
+            nu: m.nu,
+            mu: m.mu,
+            k: m.k,
+            plastic: terms.plastic,
+            eta_sup: (m.power_index <= 1.0).then(|| eta_max(m.jump_number, m.power_index) * m.eta1),
+            cap: t.dt_max.unwrap_or(f64::INFINITY),
+        };
         let g = config.domain.gravity;
         let coef = Coefficients {
             rho0: m.rho0 as Real,
@@ -233,6 +234,7 @@ impl Simulation {
             step: 0,
             max_speed: 0.0,
             max_accel: 0.0,
+            eta_present: 0.0,
             dt_stats: DtStats::default(),
         };
         sim.sort()?;
@@ -288,9 +290,18 @@ impl Simulation {
             + self.neighbors.bytes()
     }
 
+    /// The viscoplastic viscosity the time-step bounds use now.
+    pub fn eta_bound(&self) -> f64 {
+        let m = &self.config.material;
+        self.bounds
+            .eta_bound(self.eta_present, (m.jump_number + 1.0) * m.eta1)
+    }
+
     /// The dt the next step would take (ignoring frame landing), and its bound.
     pub fn next_dt(&self) -> (f64, DtLimit) {
-        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        let (stable, limit) = self
+            .bounds
+            .stable(self.max_speed, self.max_accel, self.eta_bound());
         match (self.config.time.dt, self.config.time.on_unstable_dt) {
             (Some(dt), UnstableDt::Error) => (dt, DtLimit::Fixed),
             (Some(dt), UnstableDt::Adapt) if dt <= stable => (dt, DtLimit::Fixed),
@@ -299,7 +310,9 @@ impl Simulation {
     }
 
     fn check_fixed_dt(&self, dt: f64) -> Result<(), SimError> {
-        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        let (stable, limit) = self
+            .bounds
+            .stable(self.max_speed, self.max_accel, self.eta_bound());
         if dt > stable && self.config.time.on_unstable_dt == UnstableDt::Error {
             return Err(SimError::UnstableDt {
                 step: self.step,
@@ -412,6 +425,11 @@ impl Simulation {
 
     /// Pass 1, the constitutive update with step `dt`, pass 2.
     fn evaluate(&mut self, dt: Real) {
+        self.eta_present = self.evaluate_passes(dt) as f64;
+    }
+
+    /// Runs the passes; returns the largest eta1 eta(T) of the update (0 without plasticity).
+    fn evaluate_passes(&mut self, dt: Real) -> Real {
         let (p, grid, list, c, terms) = (
             &mut self.p,
             &self.grid,
@@ -427,11 +445,11 @@ impl Simulation {
         let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, dt);
+                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, dt)
             } else {
-                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, dt);
+                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, dt)
             }
-        });
+        })
     }
 
     /// Maximum speed and acceleration for the next dt; stops on non-finite state.
@@ -586,14 +604,15 @@ fn evaluate_with<K: Kernel, const P: bool>(
     terms: Terms,
     visc: u8,
     dt: Real,
-) {
+) -> Real {
+    let mut eta = 0.0;
     if terms.elastic {
         passes::rates::<K, true, P>(p, grid, list, k);
-        if terms.plastic {
-            passes::update_elastic::<true>(p, c, dt);
+        eta = if terms.plastic {
+            passes::update_elastic::<true>(p, c, dt)
         } else {
-            passes::update_elastic::<false>(p, c, dt);
-        }
+            passes::update_elastic::<false>(p, c, dt)
+        };
         match visc {
             VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
             VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN, P>(p, grid, list, k, c),
@@ -608,6 +627,7 @@ fn evaluate_with<K: Kernel, const P: bool>(
             _ => passes::momentum::<K, false, VISC_NONE, P>(p, grid, list, k, c),
         }
     }
+    eta
 }
 
 /// The state in original particle order, for output.

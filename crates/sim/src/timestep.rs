@@ -36,69 +36,75 @@ impl DtLimit {
     }
 }
 
-/// The state-independent parts of the bounds, computed once per scene.
+/// The parts of the bounds fixed by the scene; [`StepBounds::stable`] adds the state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepBounds {
     pub h: f64,
     pub cfl: f64,
-    /// c_eff = sqrt(c^2 + (mu + eta_max k eta1) / rho0) (m/s).
-    pub c_eff: f64,
-    /// The viscous bound (s), infinite without viscosity or plasticity.
-    pub viscous: f64,
-    /// 1/k (s), infinite without plasticity.
-    pub plastic: f64,
+    pub c: f64,
+    pub rho0: f64,
+    pub nu: f64,
+    pub mu: f64,
+    pub k: f64,
+    /// Whether the viscoplastic term is on.
+    pub plastic: bool,
+    /// sup over T of eta1 eta(T), where it is finite (n <= 1; model.md: 11.4731 eta1 for
+    /// J = 10, n = 0.5). None for n > 1, where eta grows without bound: then the bound uses
+    /// the largest eta1 eta(T) present in the state (see [`StepBounds::stable`]).
+    pub eta_sup: Option<f64>,
     pub cap: f64,
 }
 
 impl StepBounds {
-    /// The bounds for the given constants. `eta_max` enters only where plasticity is on.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        h: f64,
-        cfl: f64,
-        c: f64,
-        rho0: f64,
-        nu: f64,
-        mu: f64,
-        k: f64,
-        eta_max_eta1: f64,
-        plastic: bool,
-        cap: Option<f64>,
-    ) -> Self {
-        let vp = if plastic { eta_max_eta1 } else { 0.0 };
-        let stiff = mu + vp * k;
-        let visc = nu + vp;
-        StepBounds {
-            h,
-            cfl,
-            c_eff: (c * c + stiff / rho0).sqrt(),
-            viscous: if visc > 0.0 {
-                0.125 * rho0 * h * h / visc
-            } else {
-                f64::INFINITY
-            },
-            plastic: if plastic && k > 0.0 {
-                1.0 / k
-            } else {
-                f64::INFINITY
-            },
-            cap: cap.unwrap_or(f64::INFINITY),
+    /// c_eff = sqrt(c^2 + (mu + eta k) / rho0) (m/s), with `eta` the viscoplastic
+    /// viscosity bound in force (0 without plasticity).
+    pub fn c_eff(&self, eta: f64) -> f64 {
+        (self.c * self.c + (self.mu + eta * self.k) / self.rho0).sqrt()
+    }
+
+    /// The viscous bound 0.125 rho0 h^2 / (nu + eta) (s), infinite with neither.
+    pub fn viscous(&self, eta: f64) -> f64 {
+        let v = self.nu + eta;
+        if v > 0.0 {
+            0.125 * self.rho0 * self.h * self.h / v
+        } else {
+            f64::INFINITY
         }
     }
 
-    /// The largest stable dt for the current maximum speed and acceleration, and which
-    /// bound set it.
-    pub fn stable(&self, max_speed: f64, max_accel: f64) -> (f64, DtLimit) {
+    /// The viscoplastic viscosity that enters the bounds: model.md's eta_max eta1 where
+    /// it is finite; for n > 1 twice the largest eta1 eta(T) of the current state, and at
+    /// least eta1 (J + 1) = eta1 eta(0) (departure from model.md, whose bound is infinite
+    /// there; the factor 2 leaves room for the rate to grow within a step).
+    pub fn eta_bound(&self, eta_present: f64, eta_at_zero: f64) -> f64 {
+        if !self.plastic {
+            return 0.0;
+        }
+        self.eta_sup
+            .unwrap_or_else(|| (2.0 * eta_present).max(eta_at_zero))
+    }
+
+    /// The largest stable dt for the current maximum speed and acceleration and the
+    /// viscoplastic viscosity bound `eta` ([`StepBounds::eta_bound`]), and which bound set it.
+    pub fn stable(&self, max_speed: f64, max_accel: f64, eta: f64) -> (f64, DtLimit) {
         let force = if max_accel > 0.0 {
             0.25 * (self.h / max_accel).sqrt()
         } else {
             f64::INFINITY
         };
+        let plastic = if self.plastic && self.k > 0.0 {
+            1.0 / self.k
+        } else {
+            f64::INFINITY
+        };
         let candidates = [
-            (self.cfl * self.h / (self.c_eff + max_speed), DtLimit::Cfl),
-            (self.viscous, DtLimit::Viscous),
+            (
+                self.cfl * self.h / (self.c_eff(eta) + max_speed),
+                DtLimit::Cfl,
+            ),
+            (self.viscous(eta), DtLimit::Viscous),
             (force, DtLimit::Force),
-            (self.plastic, DtLimit::Plastic),
+            (plastic, DtLimit::Plastic),
             (self.cap, DtLimit::Cap),
         ];
         candidates
@@ -117,20 +123,48 @@ impl StepBounds {
 mod tests {
     use super::*;
 
+    fn bounds(
+        nu: f64,
+        mu: f64,
+        k: f64,
+        plastic: bool,
+        eta_sup: Option<f64>,
+        cap: Option<f64>,
+    ) -> StepBounds {
+        StepBounds {
+            h: 0.1,
+            cfl: 0.25,
+            c: 10.0,
+            rho0: 1.0,
+            nu,
+            mu,
+            k,
+            plastic,
+            eta_sup,
+            cap: cap.unwrap_or(f64::INFINITY),
+        }
+    }
+
     #[test]
     fn bounds_follow_model_md() {
-        let b = StepBounds::new(0.1, 0.25, 10.0, 1.0, 1.0, 100.0, 1.0, 11.4731, true, None);
-        assert!((b.c_eff - (100.0f64 + 111.4731).sqrt()).abs() < 1e-12);
-        assert!((b.viscous - 0.125 * 0.01 / 12.4731).abs() < 1e-15);
-        let (dt, limit) = b.stable(0.0, 9.81);
+        let b = bounds(1.0, 100.0, 1.0, true, Some(11.4731), None);
+        let eta = b.eta_bound(0.0, 11.0);
+        assert_eq!(eta, 11.4731);
+        assert!((b.c_eff(eta) - (100.0f64 + 111.4731).sqrt()).abs() < 1e-12);
+        assert!((b.viscous(eta) - 0.125 * 0.01 / 12.4731).abs() < 1e-15);
+        let (dt, limit) = b.stable(0.0, 9.81, eta);
         assert_eq!(limit, DtLimit::Viscous);
-        assert_eq!(dt, b.viscous);
-        let (dt, limit) = b.stable(1e4, 9.81);
+        assert_eq!(dt, b.viscous(eta));
+        let (dt, limit) = b.stable(1e4, 9.81, eta);
         assert_eq!(limit, DtLimit::Cfl);
-        assert!((dt - 0.25 * 0.1 / (b.c_eff + 1e4)).abs() < 1e-15);
-        let inviscid =
-            StepBounds::new(0.1, 0.25, 10.0, 1.0, 0.0, 0.0, 0.0, 11.0, false, Some(1e-3));
-        assert_eq!(inviscid.viscous, f64::INFINITY);
-        assert_eq!(inviscid.stable(0.0, 0.0), (1e-3, DtLimit::Cap));
+        assert!((dt - 0.25 * 0.1 / (b.c_eff(eta) + 1e4)).abs() < 1e-15);
+        let inviscid = bounds(0.0, 0.0, 0.0, false, Some(11.0), Some(1e-3));
+        assert_eq!(inviscid.eta_bound(5.0, 11.0), 0.0);
+        assert_eq!(inviscid.viscous(0.0), f64::INFINITY);
+        assert_eq!(inviscid.stable(0.0, 0.0, 0.0), (1e-3, DtLimit::Cap));
+        // n > 1: twice the present maximum, at least eta(0).
+        let thickening = bounds(1.0, 100.0, 1.0, true, None, None);
+        assert_eq!(thickening.eta_bound(3.0, 11.0), 11.0);
+        assert_eq!(thickening.eta_bound(30.0, 11.0), 60.0);
     }
 }

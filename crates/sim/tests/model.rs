@@ -496,3 +496,48 @@ fn elastic_shear_wave_oscillates_with_the_shear_wave_period() {
         "closest pair {closest} < half the spacing {dx}"
     );
 }
+
+/// Shear thickening (n > 1) has no finite sup of eta(T): the time step must follow the
+/// viscosity actually present instead of collapsing, and the run stays finite.
+#[test]
+fn shear_thickening_runs_with_a_bounded_time_step() {
+    let mut steps = Vec::new();
+    for n in [0.5, 2.0] {
+        let mut cfg = config(100.0, 1.0, 1.0);
+        cfg.material.power_index = n;
+        cfg.material.yield_strain = 0.01;
+        cfg.domain.gravity = [0.0, -9.81, 0.0];
+        cfg.domain.floor = true;
+        cfg.domain.min[1] = 0.0;
+        let positions = shapes::sample(
+            &Body::Sphere {
+                center: [0.0, 0.6, 0.0],
+                radius: 0.5,
+                velocity: [0.0; 3],
+            },
+            0.1,
+            None,
+        );
+        let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
+        let mut sim = Simulation::new(
+            cfg,
+            InitialState {
+                positions,
+                velocities,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        sim.advance_to(0.2, |_| {}).unwrap();
+        assert!(sim.stats().kinetic.is_finite());
+        steps.push(sim.steps());
+    }
+    // The bound for n = 2 starts from eta(0) = J + 1 and follows the state: no more than a
+    // few times the steps of n = 0.5, whose bound is model.md's fixed eta_max.
+    assert!(
+        steps[1] < 4 * steps[0],
+        "steps n = 0.5: {}, n = 2: {}",
+        steps[0],
+        steps[1]
+    );
+}
