@@ -4,4 +4,5 @@ mod bad_input;
 mod claims;
 mod mesh;
 mod scenes;
+mod stability;
 mod util;

@@ -35,16 +35,18 @@ impl Boundaries {
                 }
             }
         }
-        if self.floor && x.y < 0.0 {
+        // On the plane counts as contact too, so a resting particle keeps no velocity
+        // into it after the second half kick.
+        if self.floor && x.y <= 0.0 {
             x.y = 0.0;
             self.contact(u, 1, 1.0);
         }
         if self.walls {
             for axis in (0..3).filter(|&a| !self.periodic[a]) {
-                if x[axis] < self.min[axis] {
+                if x[axis] <= self.min[axis] {
                     x[axis] = self.min[axis];
                     self.contact(u, axis, 1.0);
-                } else if x[axis] > self.max[axis] {
+                } else if x[axis] >= self.max[axis] {
                     x[axis] = self.max[axis];
                     self.contact(u, axis, -1.0);
                 }

@@ -1,0 +1,151 @@
+//! Stability at extreme parameters (issue 5's matrix, from issue 2's scene machinery):
+//! short sphere drops with each extreme alone, plus the all-stiff and all-soft corners, at
+//! a tenth of the paper's particles. Each run must complete with no NaN, no particle below
+//! the floor, and kinetic + gravitational energy never above 1.01 times its initial value.
+//! And the degenerate particle sets: one, two, two at the same place, one on the floor.
+
+use crate::util::root;
+use glam::DVec3;
+use ooze_cli::scene::Scene;
+use ooze_sim::{InitialState, SimConfig, Simulation, UnstableDt};
+
+/// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second.
+fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) {
+    let mut sim = Simulation::new(cfg, initial).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let energy = |s: &Simulation| {
+        let st = s.stats();
+        st.kinetic + st.potential
+    };
+    let e0 = energy(&sim);
+    let frames = (end * 30.0).round() as u32;
+    for f in 1..=frames {
+        sim.advance_to(f as f64 / 30.0, |_| {})
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let st = sim.stats();
+        assert!(
+            st.bbox_min[1] >= 0.0,
+            "{name}: particle below the floor at t = {}",
+            sim.time()
+        );
+        let e = energy(&sim);
+        assert!(
+            e.is_finite() && e <= e0 + 0.01 * e0.abs().max(1e-12),
+            "{name}: energy {e} above 1.01 x {e0} at t = {}",
+            sim.time()
+        );
+    }
+}
+
+fn sphere_drop(edit: impl Fn(&mut SimConfig)) -> (SimConfig, InitialState) {
+    let scene = Scene::load(&root().join("scenes/sphere_drop_b.toml"), Some(0.1)).unwrap();
+    let mut cfg = scene.file.sim_config();
+    edit(&mut cfg);
+    (cfg, scene.initial_state())
+}
+
+type Edit = fn(&mut SimConfig);
+
+fn run_cases(cases: &[(&str, Edit)]) {
+    for (name, edit) in cases {
+        let (cfg, initial) = sphere_drop(edit);
+        check_stable(name, cfg, initial, 0.5);
+    }
+}
+
+#[test]
+fn extreme_material_parameters_stay_stable() {
+    run_cases(&[
+        ("mu = 0", |c| c.material.mu = 0.0),
+        ("mu = 1e4", |c| c.material.mu = 1e4),
+        ("k = 0", |c| c.material.k = 0.0),
+        ("k = 1e3", |c| c.material.k = 1e3),
+        ("D = 0", |c| c.material.yield_strain = 0.0),
+        ("D = 1e3", |c| c.material.yield_strain = 1e3),
+        ("nu = 0", |c| c.material.nu = 0.0),
+        ("n = 0.1", |c| c.material.power_index = 0.1),
+        ("n = 1", |c| c.material.power_index = 1.0),
+        ("n = 2", |c| c.material.power_index = 2.0),
+        ("J = 0", |c| c.material.jump_number = 0.0),
+    ]);
+}
+
+#[test]
+fn extreme_viscosity_and_jump_number_stay_stable() {
+    run_cases(&[
+        ("nu = 1e3", |c| c.material.nu = 1e3),
+        ("J = 1e3", |c| c.material.jump_number = 1e3),
+    ]);
+}
+
+#[test]
+fn extreme_discretisation_and_corners_stay_stable() {
+    // The impact speed is 4.43 m/s (scenes/README.md).
+    run_cases(&[
+        ("c = 5 x impact", |c| c.material.sound_speed = 5.0 * 4.43),
+        ("c = 100 x impact", |c| {
+            c.material.sound_speed = 100.0 * 4.43
+        }),
+        ("h = 1.0 dx", |c| c.particles.smoothing_ratio = 1.0),
+        ("h = 2.0 dx", |c| c.particles.smoothing_ratio = 2.0),
+        ("all soft", |c| {
+            c.material.mu = 0.0;
+            c.material.nu = 0.0;
+            c.material.k = 1e3;
+        }),
+        ("all stiff", |c| {
+            c.material.mu = 1e4;
+            c.material.k = 0.0;
+            c.material.yield_strain = 1e3;
+            c.material.nu = 1e3;
+        }),
+    ]);
+}
+
+fn at(points: &[[f64; 3]]) -> InitialState {
+    let positions: Vec<DVec3> = points.iter().map(|&p| DVec3::from(p)).collect();
+    InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn degenerate_particle_sets_stay_stable() {
+    let (cfg, _) = sphere_drop(|_| {});
+    check_stable("one particle", cfg.clone(), at(&[[0.0, 1.0, 0.0]]), 1.0);
+    check_stable(
+        "two particles",
+        cfg.clone(),
+        at(&[[0.0, 1.0, 0.0], [0.1, 1.05, 0.0]]),
+        1.0,
+    );
+    check_stable(
+        "two at the same place",
+        cfg.clone(),
+        at(&[[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]),
+        1.0,
+    );
+    check_stable("one exactly on the floor", cfg, at(&[[0.0, 0.0, 0.0]]), 0.5);
+}
+
+#[test]
+fn a_fixed_step_above_the_stable_limit_is_an_error_or_adapts() {
+    let (mut cfg, initial) = sphere_drop(|_| {});
+    cfg.time.dt = Some(0.01);
+    let err = Simulation::new(cfg.clone(), initial.clone())
+        .err()
+        .expect("dt = 0.01 s is unstable");
+    assert!(
+        err.to_string().contains("time.dt = 0.01 s exceeds the"),
+        "{err}"
+    );
+    cfg.time.on_unstable_dt = UnstableDt::Adapt;
+    let mut sim = Simulation::new(cfg, initial).unwrap();
+    sim.advance_to(0.05, |_| {}).unwrap();
+    assert!(
+        sim.dt_stats().max < 0.01,
+        "the adaptive step took over: max dt {}",
+        sim.dt_stats().max
+    );
+}
