@@ -129,6 +129,7 @@ fn bunnies_rank_as_the_paper_says() {
         results.push((shape, distance));
     }
     let ((a, da), (b, db)) = (&results[0], &results[1]);
+    eprintln!("bunny shape distance (mean, after removing the mean translation): a {da:.4} m, b {db:.4} m");
     // Larger k and smaller mu (a): more plastic, less elastic, so it sinks more ...
     assert!(
         b.final_over_initial > a.final_over_initial,

@@ -183,7 +183,7 @@ impl Scene {
         for (body, surface) in self.file.bodies.iter().zip(&self.surfaces) {
             let pts = shapes::sample(body, dx, surface.as_ref());
             let v = glam::DVec3::from(body.velocity());
-            s.velocities.extend(std::iter::repeat(v).take(pts.len()));
+            s.velocities.extend(std::iter::repeat_n(v, pts.len()));
             s.positions.extend(pts);
         }
         s
