@@ -110,6 +110,9 @@ pub struct MeshSummary {
     pub wall_seconds: f64,
 }
 
+/// Frames larger than this (about 230k particles) are meshed one at a time.
+const LARGE_FRAME_BYTES: u64 = 8 << 20;
+
 /// The frame files of a run, sorted by frame number.
 pub fn particle_frames(run_dir: &Path) -> anyhow::Result<Vec<(u32, PathBuf)>> {
     let dir = run_dir.join("particles");
@@ -212,29 +215,38 @@ pub fn mesh_run(
         )
         .expect("valid template"),
     );
-    let results: Vec<anyhow::Result<FrameMeshStats>> = todo
-        .par_iter()
-        .map(|(n, path)| {
-            let t0 = Instant::now();
-            let frame = ooze_io::read_frame_file(path)?;
-            let mesh = ooze_mesh::mesh_frame(&frame, settings)
-                .with_context(|| format!("{}", path.display()))?;
-            for &format in &formats {
-                let out = out_dir.join(frame_file_name(*n, format.extension()));
-                ooze_mesh::write_mesh_file(&out, &mesh, format)
-                    .with_context(|| format!("{}: cannot write", out.display()))?;
-            }
-            bar.inc(1);
-            Ok(FrameMeshStats {
-                frame: *n,
-                particles: frame.len(),
-                vertices: mesh.vertices.len(),
-                triangles: mesh.triangles.len(),
-                volume: mesh.signed_volume(),
-                seconds: t0.elapsed().as_secs_f64(),
-            })
+    let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
+        let t0 = Instant::now();
+        let frame = ooze_io::read_frame_file(path)?;
+        let mesh = ooze_mesh::mesh_frame(&frame, settings)
+            .with_context(|| format!("{}", path.display()))?;
+        for &format in &formats {
+            let out = out_dir.join(frame_file_name(*n, format.extension()));
+            ooze_mesh::write_mesh_file(&out, &mesh, format)
+                .with_context(|| format!("{}: cannot write", out.display()))?;
+        }
+        bar.inc(1);
+        Ok(FrameMeshStats {
+            frame: *n,
+            particles: frame.len(),
+            vertices: mesh.vertices.len(),
+            triangles: mesh.triangles.len(),
+            volume: mesh.signed_volume(),
+            seconds: t0.elapsed().as_secs_f64(),
         })
-        .collect();
+    };
+    // Small frames are meshed several at a time; large ones (each already meshed by all
+    // threads) one after the other, so memory stays at one large frame's worth.
+    let largest = todo
+        .iter()
+        .filter_map(|(_, p)| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .max();
+    let results: Vec<anyhow::Result<FrameMeshStats>> = if largest.unwrap_or(0) > LARGE_FRAME_BYTES {
+        todo.iter().map(one).collect()
+    } else {
+        todo.par_iter().map(one).collect()
+    };
     bar.finish_and_clear();
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     Ok(MeshSummary {
