@@ -2,5 +2,7 @@
 
 mod bad_input;
 mod claims;
+mod mesh;
 mod scenes;
+mod stability;
 mod util;

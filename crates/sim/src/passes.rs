@@ -17,7 +17,7 @@
 use crate::kernel::Kernel;
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::Particles;
-use crate::rheology::{plastic_rate, viscoplastic_stress};
+use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
@@ -51,7 +51,7 @@ const MIN_LEN: usize = 256;
 /// free surface, where it would create spurious elastic strain; the corrected sum is
 /// exact for linear fields. Where the moment matrix is near-singular (fewer than a
 /// plane's worth of neighbours) the plain sum is used.
-pub fn rates<K: Kernel, const ELASTIC: bool>(
+pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &mut NeighborList,
@@ -68,7 +68,7 @@ pub fn rates<K: Kernel, const ELASTIC: bool>(
             let mut grad_u = [Vec3A::ZERO; 3];
             let mut moment = [Vec3A::ZERO; 3];
             let mut n = 0usize;
-            grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+            grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
                 let gr = kernel.grad_over_r(r2.sqrt());
                 if n < slot.len() {
                     slot[n] = j as u32;
@@ -140,8 +140,9 @@ pub fn update_fluid(p: &mut Particles, c: &Coefficients, dt: Real) {
 /// the current strain: epsE_{n+1} = epsE_n + dt (sym(grad u) - R_n) (eqs. 7, 12); then
 /// R_{n+1} from epsE_{n+1} (eq. 11), the viscoplastic stress eta(T) R_{n+1} (eq. 13), and
 /// the stress tensor S = (-p I + mu epsE + epsP) / rho^2 for the momentum pass. With no
-/// flow this makes |dev epsE| - D decay exactly as (1 - k dt)^n (model.md).
-pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, dt: Real) {
+/// flow this makes |dev epsE| - D decay exactly as (1 - k dt)^n (model.md). Returns the
+/// largest viscoplastic viscosity eta1 eta(T) of the update (0 without plasticity).
+pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, dt: Real) -> Real {
     let state = p
         .rho
         .par_iter_mut()
@@ -156,35 +157,40 @@ pub fn update_elastic<const PLASTIC: bool>(p: &mut Particles, c: &Coefficients, 
                   eps: &mut Sym3,
                   rate: Sym3,
                   prate: Option<&mut Sym3>,
-                  s: &mut Sym3A| {
+                  s: &mut Sym3A|
+     -> Real {
         *rho += dt * drho;
         let pressure = c.c2 * (*rho - c.rho0);
-        let visco = match prate {
+        let (visco, eta) = match prate {
             Some(r) => {
                 *eps += (rate - *r) * dt;
                 *r = plastic_rate(eps, c.k, c.yield_strain);
-                viscoplastic_stress(r, c.j, c.n, c.eta1, c.rate1)
+                let eta = viscoplastic_viscosity(r, c.j, c.n, c.eta1, c.rate1);
+                (*r * eta, eta)
             }
             None => {
                 *eps += rate * dt;
-                Sym3::ZERO
+                (Sym3::ZERO, 0.0)
             }
         };
         *s = Sym3A::from((*eps * c.mu + visco + Sym3::diagonal(-pressure)) * (1.0 / (*rho * *rho)));
+        eta
     };
     if PLASTIC {
         state
             .zip(out)
             .zip(p.plastic_rate.par_iter_mut())
             .with_min_len(MIN_LEN)
-            .for_each(|((((rho, &drho), eps), (&rate, s)), r)| {
-                finish(rho, drho, eps, rate, Some(r), s)
-            });
+            .map(|((((rho, &drho), eps), (&rate, s)), r)| finish(rho, drho, eps, rate, Some(r), s))
+            .reduce(|| 0.0, Real::max)
     } else {
         state
             .zip(out)
             .with_min_len(MIN_LEN)
-            .for_each(|(((rho, &drho), eps), (&rate, s))| finish(rho, drho, eps, rate, None, s));
+            .for_each(|(((rho, &drho), eps), (&rate, s))| {
+                finish(rho, drho, eps, rate, None, s);
+            });
+        0.0
     }
 }
 
@@ -195,7 +201,7 @@ pub const VISC_LAPLACIAN: u8 = 2;
 
 /// Pass 2, eq. 14: du/dt into `p.a`. `ELASTIC` selects the tensor stress sum (pressure,
 /// elastic and viscoplastic together) over the scalar pressure sum; `VISC` the viscous form.
-pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
+pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &NeighborList,
@@ -237,11 +243,14 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8>(
             match list.get(i) {
                 Some((js, grads)) => {
                     for (&j, &gr) in js.iter().zip(grads) {
-                        let d = xi - x[j as usize];
+                        let mut d = xi - x[j as usize];
+                        if PERIODIC {
+                            d = grid.min_image(d);
+                        }
                         pair(j as usize, d, d.length_squared(), gr);
                     }
                 }
-                None => grid.for_each_neighbor(x, xi, support2, |j, d, r2| {
+                None => grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
                     pair(j, d, r2, kernel.grad_over_r(r2.sqrt()))
                 }),
             }

@@ -4,40 +4,38 @@
 use crate::tensor::Sym3;
 use crate::Real;
 
-/// The de Souza Mendes et al. (2007) dimensionless viscosity function of paper eq. 13,
-/// eta(T) = (1 - exp(-(J+1) T)) (T^(n-1) + 1/T), evaluated as model.md prescribes:
-/// `(-expm1(-(J+1) T) / T) (1 + T^n)`, the bracket replaced by its series
-/// `(J+1)(1 - (J+1) T / 2)` where `(J+1) T < 1e-8`, and `J+1` for `T <= 0`. The naive form
-/// is NaN at T = 0 and loses all precision below T ~ 1e-9 in f32.
-#[inline]
-pub fn eta(t: Real, j: Real, n: Real) -> Real {
-    let j1 = j + 1.0;
-    if t <= 0.0 {
-        return j1;
-    }
-    let x = j1 * t;
-    let bracket = if x < 1e-8 {
-        j1 * (1.0 - 0.5 * x)
-    } else {
-        -(-x).exp_m1() / t
+/// Defines the viscosity function for one float type (the hot path's and f64).
+macro_rules! define_eta {
+    ($(#[$doc:meta])* $name:ident, $t:ty) => {
+        $(#[$doc])*
+        #[inline]
+        pub fn $name(t: $t, j: $t, n: $t) -> $t {
+            let j1 = j + 1.0;
+            if t <= 0.0 {
+                return j1;
+            }
+            let x = j1 * t;
+            let bracket = if x < 1e-8 { j1 * (1.0 - 0.5 * x) } else { -(-x).exp_m1() / t };
+            bracket * (1.0 + t.powf(n))
+        }
     };
-    bracket * (1.0 + t.powf(n))
 }
 
-/// `eta` in f64, for the time-step bound and tests.
-pub fn eta_f64(t: f64, j: f64, n: f64) -> f64 {
-    let j1 = j + 1.0;
-    if t <= 0.0 {
-        return j1;
-    }
-    let x = j1 * t;
-    let bracket = if x < 1e-8 {
-        j1 * (1.0 - 0.5 * x)
-    } else {
-        -(-x).exp_m1() / t
-    };
-    bracket * (1.0 + t.powf(n))
-}
+define_eta!(
+    /// The de Souza Mendes et al. (2007) dimensionless viscosity function of paper eq. 13,
+    /// eta(T) = (1 - exp(-(J+1) T)) (T^(n-1) + 1/T), evaluated as model.md prescribes:
+    /// `(-expm1(-(J+1) T) / T) (1 + T^n)`, the bracket replaced by its series
+    /// `(J+1)(1 - (J+1) T / 2)` where `(J+1) T < 1e-8`, and `J+1` for `T <= 0`. The naive form
+    /// is NaN at T = 0 and loses all precision below T ~ 1e-9 in f32.
+    eta,
+    Real
+);
+
+define_eta!(
+    /// `eta` in f64, for the time-step bound and tests.
+    eta_f64,
+    f64
+);
 
 /// The maximum of eta(T) over T >= 0, which the stable time step needs (model.md: 11.4731
 /// at T ~ 0.00721 for J = 10, n = 0.5; for n >= 1 the maximum can be at large T, so the
@@ -79,13 +77,26 @@ pub fn plastic_rate(eps_e: &Sym3, k: Real, d: Real) -> Sym3 {
     }
 }
 
+/// The viscoplastic viscosity `eta1 eta(T / rate1)` of a plastic strain rate, with
+/// `T = sqrt(2 tr(epsP_rate^2))` (paper eq. 13; model.md's dimensional form, eta1 = rate1 = 1
+/// reproducing the paper).
+#[inline]
+pub fn viscoplastic_viscosity(
+    plastic_rate: &Sym3,
+    j: Real,
+    n: Real,
+    eta1: Real,
+    rate1: Real,
+) -> Real {
+    let t = (2.0 * plastic_rate.double_dot_self()).sqrt();
+    eta1 * eta(t / rate1, j, n)
+}
+
 /// The viscoplastic stress of paper eq. 13 ("plastic strain" epsP there):
-/// `eta1 eta(T / rate1) epsP_rate` with `T = sqrt(2 tr(epsP_rate^2))` (model.md's
-/// dimensional form; eta1 = rate1 = 1 reproduces the paper).
+/// `eta1 eta(T / rate1) epsP_rate`.
 #[inline]
 pub fn viscoplastic_stress(plastic_rate: &Sym3, j: Real, n: Real, eta1: Real, rate1: Real) -> Sym3 {
-    let t = (2.0 * plastic_rate.double_dot_self()).sqrt();
-    *plastic_rate * (eta1 * eta(t / rate1, j, n))
+    *plastic_rate * viscoplastic_viscosity(plastic_rate, j, n, eta1, rate1)
 }
 
 #[cfg(test)]

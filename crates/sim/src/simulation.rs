@@ -99,6 +99,8 @@ pub struct Simulation {
     step: u64,
     max_speed: f64,
     max_accel: f64,
+    /// Largest eta1 eta(T) of the last update (the viscoplastic viscosity present).
+    eta_present: f64,
     dt_stats: DtStats,
 }
 
@@ -137,20 +139,19 @@ impl Simulation {
         };
         let spacing = config.particles.effective_spacing();
         let h = config.particles.h();
-        let eta_max_eta1 = eta_max(m.jump_number, m.power_index) * m.eta1;
         let t = &config.time;
-        let bounds = StepBounds::new(
+        let bounds = StepBounds {
             h,
-            t.cfl,
-            m.sound_speed,
-            m.rho0,
-            m.nu,
-            m.mu,
-            m.k,
-            eta_max_eta1,
-            terms.plastic,
-            t.dt_max,
-        );
+            cfl: t.cfl,
+            c: m.sound_speed,
+            rho0: m.rho0,
+            nu: m.nu,
+            mu: m.mu,
+            k: m.k,
+            plastic: terms.plastic,
+            eta_sup: (m.power_index <= 1.0).then(|| eta_max(m.jump_number, m.power_index) * m.eta1),
+            cap: t.dt_max.unwrap_or(f64::INFINITY),
+        };
         let g = config.domain.gravity;
         let coef = Coefficients {
             rho0: m.rho0 as Real,
@@ -173,6 +174,7 @@ impl Simulation {
             min: min.as_vec3().into(),
             max: max.as_vec3().into(),
             friction: d.friction as Real,
+            periodic: d.periodic,
         };
         let mut p = Particles::with_terms(n, terms);
         let mass = (m.rho0 * spacing.powi(3)) as Real;
@@ -208,7 +210,13 @@ impl Simulation {
                 p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
             }
         }
-        let grid = Grid::new(boundaries.min, boundaries.max, 2.0 * h as Real, n);
+        let grid = Grid::with_periodic(
+            boundaries.min,
+            boundaries.max,
+            2.0 * h as Real,
+            n,
+            d.periodic,
+        );
         let config_h_ratio = config.particles.smoothing_ratio;
         let mut sim = Simulation {
             config,
@@ -226,6 +234,7 @@ impl Simulation {
             step: 0,
             max_speed: 0.0,
             max_accel: 0.0,
+            eta_present: 0.0,
             dt_stats: DtStats::default(),
         };
         sim.sort()?;
@@ -281,9 +290,18 @@ impl Simulation {
             + self.neighbors.bytes()
     }
 
+    /// The viscoplastic viscosity the time-step bounds use now.
+    pub fn eta_bound(&self) -> f64 {
+        let m = &self.config.material;
+        self.bounds
+            .eta_bound(self.eta_present, (m.jump_number + 1.0) * m.eta1)
+    }
+
     /// The dt the next step would take (ignoring frame landing), and its bound.
     pub fn next_dt(&self) -> (f64, DtLimit) {
-        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        let (stable, limit) = self
+            .bounds
+            .stable(self.max_speed, self.max_accel, self.eta_bound());
         match (self.config.time.dt, self.config.time.on_unstable_dt) {
             (Some(dt), UnstableDt::Error) => (dt, DtLimit::Fixed),
             (Some(dt), UnstableDt::Adapt) if dt <= stable => (dt, DtLimit::Fixed),
@@ -292,7 +310,9 @@ impl Simulation {
     }
 
     fn check_fixed_dt(&self, dt: f64) -> Result<(), SimError> {
-        let (stable, limit) = self.bounds.stable(self.max_speed, self.max_accel);
+        let (stable, limit) = self
+            .bounds
+            .stable(self.max_speed, self.max_accel, self.eta_bound());
         if dt > stable && self.config.time.on_unstable_dt == UnstableDt::Error {
             return Err(SimError::UnstableDt {
                 step: self.step,
@@ -405,6 +425,11 @@ impl Simulation {
 
     /// Pass 1, the constitutive update with step `dt`, pass 2.
     fn evaluate(&mut self, dt: Real) {
+        self.eta_present = self.evaluate_passes(dt) as f64;
+    }
+
+    /// Runs the passes; returns the largest eta1 eta(T) of the update (0 without plasticity).
+    fn evaluate_passes(&mut self, dt: Real) -> Real {
         let (p, grid, list, c, terms) = (
             &mut self.p,
             &self.grid,
@@ -417,33 +442,14 @@ impl Simulation {
             (true, ViscosityForm::Morris) => VISC_MORRIS,
             (true, ViscosityForm::Laplacian) => VISC_LAPLACIAN,
         };
+        let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
-            if terms.elastic {
-                passes::rates::<K, true>(p, grid, list, k);
-                if terms.plastic {
-                    passes::update_elastic::<true>(p, c, dt);
-                } else {
-                    passes::update_elastic::<false>(p, c, dt);
-                }
-                match visc {
-                    VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS>(p, grid, list, k, c),
-                    VISC_LAPLACIAN => {
-                        passes::momentum::<K, true, VISC_LAPLACIAN>(p, grid, list, k, c)
-                    }
-                    _ => passes::momentum::<K, true, VISC_NONE>(p, grid, list, k, c),
-                }
+            if periodic {
+                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, dt)
             } else {
-                passes::rates::<K, false>(p, grid, list, k);
-                passes::update_fluid(p, c, dt);
-                match visc {
-                    VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS>(p, grid, list, k, c),
-                    VISC_LAPLACIAN => {
-                        passes::momentum::<K, false, VISC_LAPLACIAN>(p, grid, list, k, c)
-                    }
-                    _ => passes::momentum::<K, false, VISC_NONE>(p, grid, list, k, c),
-                }
+                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, dt)
             }
-        });
+        })
     }
 
     /// Maximum speed and acceleration for the next dt; stops on non-finite state.
@@ -540,9 +546,13 @@ impl Simulation {
             .into_par_iter()
             .map(|i| {
                 let mut n = 0;
-                self.grid.for_each_neighbor_range(x[i], |r| {
-                    n += r.filter(|&j| (x[j] - x[i]).length_squared() < s2).count()
-                });
+                if self.grid.is_periodic() {
+                    self.grid
+                        .for_each_neighbor::<true>(x, x[i], s2 as Real, |_, _, _| n += 1);
+                } else {
+                    self.grid
+                        .for_each_neighbor::<false>(x, x[i], s2 as Real, |_, _, _| n += 1);
+                }
                 n
             })
             .sum();
@@ -580,6 +590,44 @@ impl Simulation {
 pub fn neighbor_capacity(h_ratio: f64) -> usize {
     let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
     (1.5 * lattice).ceil().max(16.0) as usize
+}
+
+/// Pass 1, the update, pass 2, for one kernel and periodicity (const generics, so each
+/// combination of terms compiles to its own loops).
+#[allow(clippy::too_many_arguments)]
+fn evaluate_with<K: Kernel, const P: bool>(
+    p: &mut Particles,
+    grid: &Grid,
+    list: &mut NeighborList,
+    k: K,
+    c: &Coefficients,
+    terms: Terms,
+    visc: u8,
+    dt: Real,
+) -> Real {
+    let mut eta = 0.0;
+    if terms.elastic {
+        passes::rates::<K, true, P>(p, grid, list, k);
+        eta = if terms.plastic {
+            passes::update_elastic::<true>(p, c, dt)
+        } else {
+            passes::update_elastic::<false>(p, c, dt)
+        };
+        match visc {
+            VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
+            VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN, P>(p, grid, list, k, c),
+            _ => passes::momentum::<K, true, VISC_NONE, P>(p, grid, list, k, c),
+        }
+    } else {
+        passes::rates::<K, false, P>(p, grid, list, k);
+        passes::update_fluid(p, c, dt);
+        match visc {
+            VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS, P>(p, grid, list, k, c),
+            VISC_LAPLACIAN => passes::momentum::<K, false, VISC_LAPLACIAN, P>(p, grid, list, k, c),
+            _ => passes::momentum::<K, false, VISC_NONE, P>(p, grid, list, k, c),
+        }
+    }
+    eta
 }
 
 /// The state in original particle order, for output.
