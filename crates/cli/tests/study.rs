@@ -90,7 +90,13 @@ fn tiny_two_by_two_study_writes_csv_table_and_plot() {
         for (name, cell) in header.iter().zip(row) {
             if matches!(
                 *name,
-                "run" | "particles.kernel" | "reference" | "pareto" | "failed" | "run_dir"
+                "run"
+                    | "particles.kernel"
+                    | "reference"
+                    | "pareto"
+                    | "failed"
+                    | "sim_reused_from"
+                    | "run_dir"
             ) {
                 continue;
             }
@@ -294,4 +300,34 @@ fn a_failing_run_is_recorded_not_fatal() {
         md.contains("run_01 (velocity=[100.0, 0.0, 0.0]) failed:"),
         "{md}"
     );
+}
+
+#[test]
+fn a_mesh_only_knob_reuses_the_simulation() {
+    let dir = scratch("meshknob");
+    let out = study(&args(
+        &["particles.resolution=0.5,1", "mesh.cell_size=0.5,1"],
+        &dir.0,
+    ))
+    .expect("the study runs");
+    assert_eq!(out.rows.len(), 4);
+    // run_00 (0.5, 0.5) simulates; run_01 (0.5, 1) meshes its frame. The reference is
+    // resolution 1, cell 0.5 (run_02); run_03 reuses it.
+    assert_eq!(out.rows[0].sim_reused_from, None);
+    assert_eq!(out.rows[1].sim_reused_from.as_deref(), Some("run_00"));
+    assert_eq!(out.rows[2].sim_reused_from, None);
+    assert!(out.rows[2].is_reference);
+    assert_eq!(out.rows[3].sim_reused_from.as_deref(), Some("run_02"));
+    assert_eq!(out.rows[1].steps, out.rows[0].steps);
+    assert_eq!(out.rows[1].sim_wall_s, out.rows[0].sim_wall_s);
+    // Same particles, other cells: the surface moves, the particles do not.
+    let r3 = &out.rows[3];
+    assert!(r3.hausdorff > 0.0 && r3.hausdorff < 0.1, "{}", r3.hausdorff);
+    assert_eq!(r3.height_error, 0.0);
+    assert_eq!(r3.energy_distance, 0.0);
+    let report = ooze_cli::report::RunReport::read(&r3.run_dir).unwrap();
+    assert_eq!(report.scene.mesh.cell_size, 1.0);
+    assert!(std::fs::read_to_string(dir.0.join("study.md"))
+        .unwrap()
+        .contains("run_03 (resolution=1 cell_size=1) differs from run_02 only in [mesh]/[render]"));
 }

@@ -149,6 +149,10 @@ pub struct StudyRow {
     pub run_dir: PathBuf,
     /// Why the run stopped early, where it did (its errors are then NaN).
     pub failure: Option<String>,
+    /// The run whose simulation this one shares (its scene differs only in `[mesh]` or
+    /// `[render]`): its final particle frame was meshed with this run's settings, and its
+    /// simulation time and memory are this run's.
+    pub sim_reused_from: Option<String>,
 }
 
 /// What a study produced.
@@ -442,6 +446,18 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
     // (report, mesh seconds, peak RSS, run folder, why it failed)
     type Measured = (RunReport, f64, u64, PathBuf, Option<String>);
     let mut measured: Vec<Option<Measured>> = vec![None; plans.len()];
+    // Runs whose scenes differ only in [mesh] / [render] simulate the same thing (the
+    // simulation does not depend on the thread count): the first one runs, the others mesh
+    // a copy of its final particle frame with their own settings and are charged its
+    // simulation time.
+    let sim_key = |p: &Plan| {
+        let mut f = p.scene.file.clone();
+        f.mesh = Default::default();
+        f.render = Default::default();
+        serde_json::to_string(&f).unwrap_or_default()
+    };
+    let mut simulated: std::collections::HashMap<String, usize> = Default::default();
+    let mut reused_from: Vec<Option<usize>> = vec![None; plans.len()];
     for i in order {
         let p = &plans[i];
         let label = if i == reference_index && !reference_is_combo {
@@ -451,6 +467,39 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         };
         bar.set_message(label.clone());
         let run_dir = runs_dir.join(format!("run_{i:02}"));
+        let key = sim_key(p);
+        if let Some(&j) = simulated.get(&key) {
+            let (mut report, _, rss, src_dir, failure) =
+                measured[j].clone().expect("the source ran");
+            reused_from[i] = Some(j);
+            report.scene = p.scene.file.clone();
+            let _ = std::fs::remove_dir_all(&run_dir);
+            let particles = run_dir.join("particles");
+            std::fs::create_dir_all(&particles)
+                .with_context(|| format!("cannot create {}", particles.display()))?;
+            report.write(&run_dir)?;
+            if failure.is_some() {
+                measured[i] = Some((report, 0.0, rss, run_dir, failure));
+                bar.inc(1);
+                continue;
+            }
+            let last = report.frames.len().saturating_sub(1) as u32;
+            let from = crate::commands::run::frame_path(&src_dir, last);
+            let to = crate::commands::run::frame_path(&run_dir, last);
+            std::fs::copy(&from, &to)
+                .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
+            let mut mesh = p.scene.file.mesh.clone();
+            mesh.enabled = true;
+            mesh.formats = vec![MeshFormat::Ply];
+            let t = Instant::now();
+            crate::commands::mesh::mesh_run(&run_dir, &mesh, Some(last..=last), true)
+                .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
+            let mesh_s = t.elapsed().as_secs_f64();
+            measured[i] = Some((report, mesh_s, rss, run_dir, None));
+            bar.inc(1);
+            continue;
+        }
+        simulated.insert(key, i);
         let have_reset = reset_peak_rss();
         let run_args = RunArgs {
             scene: Some(scene_path.clone()),
@@ -549,6 +598,7 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             energy_distance: nan_if_failed(energy_distance(&report, &ref_report)),
             run_dir,
             failure,
+            sim_reused_from: reused_from[i].map(|j| format!("run_{j:02}")),
         });
     }
     // The front is taken over the candidates, not the yardstick: the reference's zero error
@@ -671,7 +721,7 @@ fn command_line(args: &StudyArgs) -> String {
 }
 
 /// The CSV columns after the varied keys.
-pub const CSV_COLUMNS: [&str; 16] = [
+pub const CSV_COLUMNS: [&str; 17] = [
     "reference",
     "pareto",
     "failed",
@@ -687,6 +737,7 @@ pub const CSV_COLUMNS: [&str; 16] = [
     "mean_distance_m",
     "height_error_m",
     "energy_distance",
+    "sim_reused_from",
     "run_dir",
 ];
 
@@ -718,7 +769,7 @@ pub fn to_csv(s: &StudyOutcome) -> String {
         }
         let _ = writeln!(
             out,
-            ",{},{},{},{},{},{},{:.6},{:.6},{:.6},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{}",
+            ",{},{},{},{},{},{},{:.6},{:.6},{:.6},{},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{}",
             r.is_reference,
             r.pareto,
             r.failure.is_some(),
@@ -734,6 +785,7 @@ pub fn to_csv(s: &StudyOutcome) -> String {
             r.mean_distance,
             r.height_error,
             r.energy_distance,
+            r.sim_reused_from.as_deref().unwrap_or(""),
             csv_field(&r.run_dir.display().to_string())
         );
     }
@@ -792,6 +844,16 @@ pub fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str)
             r.height_error,
             r.energy_distance
         );
+    }
+    for r in s.rows.iter() {
+        if let Some(j) = &r.sim_reused_from {
+            let _ = writeln!(
+                out,
+                "\n{} ({}) differs from {j} only in [mesh]/[render]: it meshes {j}'s final particle \
+                 frame, and its sim time, steps and memory are {j}'s.",
+                r.name, r.label
+            );
+        }
     }
     for r in s.rows.iter().filter(|r| r.failure.is_some()) {
         let _ = writeln!(
