@@ -105,7 +105,7 @@ fn draw<DB: DrawingBackend>(
     let refs = points.iter().filter(|p| p.reference).count();
     let failed = points
         .iter()
-        .filter(|p| !p.reference && !(p.cost.is_finite() && p.error.is_finite()))
+        .filter(|p| !p.reference && (!p.cost.is_finite() || !p.error.is_finite()))
         .count();
     let zero = points.len() - shown.len() - refs - failed;
     let mut hidden = Vec::new();
