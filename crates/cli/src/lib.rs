@@ -6,7 +6,6 @@ pub mod commands;
 pub mod progress;
 pub mod report;
 pub mod scene;
-pub mod surface;
 
 use clap::Parser;
 use std::ffi::OsString;

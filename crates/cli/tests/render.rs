@@ -209,7 +209,7 @@ fn broken_mesh_is_named_and_leaves_no_half_written_scene() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("frame_0002.ply") && err.contains("ends early"),
+        err.contains("frame_0002.ply") && err.contains("truncated"),
         "{err}"
     );
     assert!(!run.0.join("pov/frame_0002.inc").exists());

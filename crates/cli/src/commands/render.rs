@@ -5,7 +5,6 @@
 //! `RUN_DIR/pov/scene.pov`, `RUN_DIR/pov/scene.ini`, `RUN_DIR/frames/frame_NNNN.png`,
 //! `RUN_DIR/sheet.png` and `RUN_DIR/animation.gif`, each atomically.
 
-use crate::surface::read_surface_ply;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -87,6 +86,12 @@ fn parse_camera(s: &str) -> Result<CameraPreset, String> {
         let names: Vec<_> = CameraPreset::ALL.iter().map(|m| m.name()).collect();
         format!("unknown camera `{s}` (one of: {})", names.join(", "))
     })
+}
+
+/// Reads a frame's surface with the mesher's own reader (the format it wrote).
+fn read_surface(path: &Path) -> Result<ooze_pov::shapes::Mesh> {
+    let m = ooze_mesh::io::read_mesh_file(path)?;
+    Ok(ooze_pov::shapes::Mesh { vertices: m.vertices, normals: m.normals, triangles: m.triangles })
 }
 
 /// What [`render_run`] did.
@@ -270,7 +275,7 @@ fn write_scenes(
         if !wanted && !auto {
             continue;
         }
-        let mesh = read_surface_ply(path)?;
+        let mesh = read_surface(path)?;
         if auto {
             if let Some(b) = Bounds::of(&mesh.vertices) {
                 bounds = Some(bounds.map_or(b, |a| a.union(b)));
