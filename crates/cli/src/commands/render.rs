@@ -50,28 +50,11 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
-/// Parses `A..B`, `A..=B`, `A..`, `..B` or `A` as an inclusive frame range.
+/// Parses `A..B`, `A..=B`, `A..`, `..B` or `A` (the syntax of `ooze mesh --frames`) as an
+/// inclusive frame range; open ends become 0 and `u32::MAX`.
 pub fn parse_frames(s: &str) -> Result<RangeInclusive<u32>, String> {
-    let num = |t: &str, default: u32| -> Result<u32, String> {
-        let t = t.trim();
-        if t.is_empty() {
-            Ok(default)
-        } else {
-            t.parse()
-                .map_err(|_| format!("`{t}` is not a frame number"))
-        }
-    };
-    let r = if let Some((a, b)) = s.split_once("..") {
-        let b = b.strip_prefix('=').unwrap_or(b);
-        num(a, 0)?..=num(b, u32::MAX)?
-    } else {
-        let a = num(s, 0)?;
-        a..=a
-    };
-    if r.start() > r.end() {
-        return Err(format!("`{s}`: the first frame is after the last"));
-    }
-    Ok(r)
+    let span = crate::commands::mesh::parse_frames(s)?;
+    Ok(span.first.unwrap_or(0)..=span.last.unwrap_or(u32::MAX))
 }
 
 fn parse_material(s: &str) -> Result<Material, String> {
@@ -488,7 +471,7 @@ mod tests {
         assert_eq!(parse_frames("5").unwrap(), 5..=5);
         assert_eq!(parse_frames("..4").unwrap(), 0..=4);
         assert_eq!(parse_frames("9..").unwrap(), 9..=u32::MAX);
-        assert!(parse_frames("7..3").unwrap_err().contains("after"));
+        assert!(parse_frames("7..3").unwrap_err().contains("empty"));
         assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
     }
 
