@@ -105,15 +105,22 @@ impl Scene {
             surfaces.push(match body {
                 Body::Mesh { path: mesh, .. } => {
                     let full = base.join(mesh);
-                    let m = ooze_io::read_trimesh_file(&full).map_err(|e| {
-                        anyhow::anyhow!("{}: body[{i}].path = {mesh:?}: {e}", path.display())
-                    })?;
+                    let key = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: body[{i}].path = {mesh:?}: {e}", path.display());
+                    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| key(&e))?;
+                    let t = m.topology();
+                    if m.triangles.is_empty() {
+                        return Err(key(&format!("{}: mesh has no triangles", full.display())));
+                    }
+                    if t.boundary_or_nonmanifold_edges > 0 || t.misoriented_edges > 0 {
+                        return Err(key(&format!(
+                            "{}: mesh is not closed: {} edges are not shared by exactly two triangles and {} are wound inconsistently, so it has no inside",
+                            full.display(),
+                            t.boundary_or_nonmanifold_edges,
+                            t.misoriented_edges
+                        )));
+                    }
                     Some(Surface {
-                        vertices: m
-                            .vertices
-                            .iter()
-                            .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-                            .collect(),
+                        vertices: m.vertices.iter().map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect(),
                         triangles: m.triangles,
                     })
                 }

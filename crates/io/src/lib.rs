@@ -1,13 +1,10 @@
 //! ooze-io: the file formats of ooze.
 //!
 //! - [`frame`]: particle frames as binary little-endian PLY (read and write);
-//! - [`trimesh`]: closed triangle meshes read from PLY (the bunny), with a closedness check;
 //! - [`atomic`]: every file ooze writes goes through a temp file and a rename.
 
 pub mod atomic;
 pub mod frame;
-pub mod trimesh;
 
 pub use atomic::write_atomic;
 pub use frame::{read_frame, read_frame_file, write_frame, FrameError, FrameMeta, ParticleFrame};
-pub use trimesh::{read_trimesh_file, TriMesh, TriMeshError};

@@ -74,7 +74,11 @@ fn parse_camera(s: &str) -> Result<CameraPreset, String> {
 /// Reads a frame's surface with the mesher's own reader (the format it wrote).
 fn read_surface(path: &Path) -> Result<ooze_pov::shapes::Mesh> {
     let m = ooze_mesh::io::read_mesh_file(path)?;
-    Ok(ooze_pov::shapes::Mesh { vertices: m.vertices, normals: m.normals, triangles: m.triangles })
+    Ok(ooze_pov::shapes::Mesh {
+        vertices: m.vertices,
+        normals: m.normals,
+        triangles: m.triangles,
+    })
 }
 
 /// What [`render_run`] did.
