@@ -47,6 +47,29 @@ fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
     }
 }
 
+/// A ball of radius 0.5 m falling at 3 m/s onto the floor, with gravity, under `cfg`.
+fn falling_ball(mut cfg: SimConfig) -> Simulation {
+    cfg.domain.gravity = [0.0, -9.81, 0.0];
+    cfg.domain.floor = true;
+    cfg.domain.min[1] = 0.0;
+    let ball = Body::Sphere {
+        center: [0.0, 0.6, 0.0],
+        radius: 0.5,
+        velocity: [0.0; 3],
+    };
+    let positions = shapes::sample(&ball, 0.1, None);
+    let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
+    Simulation::new(
+        cfg,
+        InitialState {
+            positions,
+            velocities,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
 fn lattice_box(half: f64, dx: f64) -> Vec<DVec3> {
     shapes::sample(
         &Body::Box {
@@ -240,29 +263,7 @@ fn results_do_not_depend_on_the_thread_count() {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut cfg = config(100.0, 1.0, 1.0);
-            cfg.domain.gravity = [0.0, -9.81, 0.0];
-            cfg.domain.floor = true;
-            cfg.domain.min[1] = 0.0;
-            let positions = shapes::sample(
-                &Body::Sphere {
-                    center: [0.0, 0.6, 0.0],
-                    radius: 0.5,
-                    velocity: [0.0; 3],
-                },
-                0.1,
-                None,
-            );
-            let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
-            let mut sim = Simulation::new(
-                cfg,
-                InitialState {
-                    positions,
-                    velocities,
-                    ..Default::default()
-                },
-            )
-            .unwrap();
+            let mut sim = falling_ball(config(100.0, 1.0, 1.0));
             sim.advance_to(0.1, |_| {}).unwrap();
             sim.snapshot()
         })
@@ -506,28 +507,7 @@ fn shear_thickening_runs_with_a_bounded_time_step() {
         let mut cfg = config(100.0, 1.0, 1.0);
         cfg.material.power_index = n;
         cfg.material.yield_strain = 0.01;
-        cfg.domain.gravity = [0.0, -9.81, 0.0];
-        cfg.domain.floor = true;
-        cfg.domain.min[1] = 0.0;
-        let positions = shapes::sample(
-            &Body::Sphere {
-                center: [0.0, 0.6, 0.0],
-                radius: 0.5,
-                velocity: [0.0; 3],
-            },
-            0.1,
-            None,
-        );
-        let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
-        let mut sim = Simulation::new(
-            cfg,
-            InitialState {
-                positions,
-                velocities,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let mut sim = falling_ball(cfg);
         sim.advance_to(0.2, |_| {}).unwrap();
         assert!(sim.stats().kinetic.is_finite());
         steps.push(sim.steps());
