@@ -47,8 +47,8 @@ const MIN_LEN: usize = 256;
 /// The velocity gradient is eq. 8's sum with the Bonet & Lok (1999) first-order
 /// correction: `grad u = (sum_j m_j (u_j - u_i) (x) grad W) (sum_j m_j (x_j - x_i) (x)
 /// grad W)^-1`. Departure from model.md: the plain sum is off by the lattice's kernel
-/// moment, measured 0.65% in a cubic lattice interior at h = 1.3 dx and about 50% at a
-/// free surface, where it would create spurious elastic strain; the corrected sum is
+/// moment, measured 0.65% in a cubic lattice interior at h = 1.3 dx and much more at a free
+/// surface (half the support is empty), where it would create spurious elastic strain; the corrected sum is
 /// exact for linear fields. Where the moment matrix is near-singular (fewer than a
 /// plane's worth of neighbours) the plain sum is used.
 pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
