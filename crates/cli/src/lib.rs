@@ -8,7 +8,6 @@ pub mod progress;
 pub mod quality;
 pub mod report;
 pub mod scene;
-pub mod surface;
 
 use clap::Parser;
 use std::ffi::OsString;
