@@ -23,7 +23,7 @@ def measure(name):
     last = len(fr) - 1
     cmp = json.loads(subprocess.run(
         [ooze, "compare", f"{out}/{name}", f"{out}/{name}", "--frame", "0", "--frame-b", str(last), "--json"],
-        check=True, capture_output=True, text=True).stdout)
+        check=True, capture_output=True, text=True).stdout)["comparison"]
     m = r["scene"]["material"]
     return {
         "name": name, "mu": m["mu"], "k": m["k"], "particles": r["particles"], "steps": r["steps"],
@@ -63,6 +63,9 @@ for n in runs:
     p(f"| {n} | {r['mu']:g} | {r['k']:g} | {r['particles']} | {r['steps']} | {r['wall']:.1f} | {r['steps_per_s']:.0f} | "
       f"{r['frames_per_s']:.2f} | {pp} at {pf} frames/s | {r['h_end']:.3f} | {r['final_over_initial']:.3f} | "
       f"{r['spread_max']:.3f} | {r['recovery']:.3f} | {r['hausdorff']:.3f}, {r['mean_dist']:.3f} | {100 * r['volume_change']:+.1f}% |")
+p()
+p("The surface distances compare the final surface with the initial one as they stand, so for the")
+p("spheres they include the 1 m fall; the bunnies start on the floor, so theirs is shape change alone.")
 p()
 p("Frames are written at 30 per simulated second, so frames/s here is simulated frames per wall")
 p("second; the paper's 8.6 and 9.1 frames/s on an Athlon XP 2.0 GHz are its own frame rate, with")
