@@ -22,6 +22,10 @@ pub struct FrameStats {
     pub strain_mean: f64,
     /// Linear momentum sum m u (kg m/s).
     pub momentum: [f64; 3],
+    /// Angular momentum about the origin, sum m x cross u (kg m^2/s). The stress and
+    /// viscosity pair forms conserve it only approximately (model.md).
+    #[serde(default)]
+    pub angular_momentum: [f64; 3],
     /// Bounding box of the particles (m).
     pub bbox_min: [f64; 3],
     pub bbox_max: [f64; 3],
@@ -49,8 +53,14 @@ impl FrameStats {
             if elastic {
                 s.strain_mean += p.eps_e[i].norm() as f64;
             }
+            let l = [
+                x[1] * u[2] - x[2] * u[1],
+                x[2] * u[0] - x[0] * u[2],
+                x[0] * u[1] - x[1] * u[0],
+            ];
             for a in 0..3 {
                 s.momentum[a] += m * u[a];
+                s.angular_momentum[a] += m * l[a];
                 s.bbox_min[a] = s.bbox_min[a].min(x[a]);
                 s.bbox_max[a] = s.bbox_max[a].max(x[a]);
             }

@@ -177,6 +177,15 @@ fn linear_momentum_is_conserved_without_boundaries_or_gravity() {
         )
         .unwrap();
         let p0 = DVec3::from(sim.stats().momentum);
+        let l0 = DVec3::from(sim.stats().angular_momentum);
+        let l_scale: f64 = sim
+            .particles()
+            .x
+            .iter()
+            .zip(&sim.particles().u)
+            .zip(&sim.particles().mass)
+            .map(|((x, u), &m)| x.length() as f64 * u.length() as f64 * m as f64)
+            .sum();
         let scale: f64 = sim
             .particles()
             .u
@@ -187,6 +196,10 @@ fn linear_momentum_is_conserved_without_boundaries_or_gravity() {
         sim.advance_to(0.05, |_| {}).unwrap();
         assert!(sim.steps() > 20);
         let drift = (DVec3::from(sim.stats().momentum) - p0).length() / scale;
+        // Reported, not asserted (model.md): the angular momentum drift, relative to
+        // sum m |x| |u| at the start.
+        let l_drift = (DVec3::from(sim.stats().angular_momentum) - l0).length() / l_scale;
+        eprintln!("mu={mu} k={k} nu={nu}: linear momentum drift {drift:.2e}, angular momentum drift {l_drift:.2e} (relative, 0.05 s)");
         assert!(
             drift < 1e-5,
             "mu={mu} k={k} nu={nu}: momentum drift {drift:e} of sum m|u|"
