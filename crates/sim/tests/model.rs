@@ -47,6 +47,19 @@ fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
     }
 }
 
+/// A simulation of `cfg` from these positions and velocities.
+fn start(cfg: SimConfig, positions: Vec<DVec3>, velocities: Vec<DVec3>) -> Simulation {
+    Simulation::new(
+        cfg,
+        InitialState {
+            positions,
+            velocities,
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
 /// A ball of radius 0.5 m falling at 3 m/s onto the floor, with gravity, under `cfg`.
 fn falling_ball(mut cfg: SimConfig) -> Simulation {
     cfg.domain.gravity = [0.0, -9.81, 0.0];
@@ -59,15 +72,7 @@ fn falling_ball(mut cfg: SimConfig) -> Simulation {
     };
     let positions = shapes::sample(&ball, 0.1, None);
     let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
-    Simulation::new(
-        cfg,
-        InitialState {
-            positions,
-            velocities,
-            ..Default::default()
-        },
-    )
-    .unwrap()
+    start(cfg, positions, velocities)
 }
 
 fn lattice_box(half: f64, dx: f64) -> Vec<DVec3> {
@@ -101,15 +106,7 @@ fn velocity_gradient_of_a_linear_field_is_exact_in_the_lattice_interior() {
     let cfg = config(10.0, 0.0, 0.0);
     let positions = lattice_box(0.8, 0.1);
     let velocities = positions.iter().map(|&x| a * x).collect();
-    let sim = Simulation::new(
-        cfg,
-        InitialState {
-            positions,
-            velocities,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let sim = start(cfg, positions, velocities);
     let p = sim.particles();
     let sym = |m: &DMat3| {
         let s = (*m + m.transpose()) * 0.5;
@@ -167,15 +164,7 @@ fn linear_momentum_is_conserved_without_boundaries_or_gravity() {
             .iter()
             .map(|_| DVec3::new(rnd(), rnd(), rnd()))
             .collect();
-        let mut sim = Simulation::new(
-            cfg,
-            InitialState {
-                positions,
-                velocities,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let mut sim = start(cfg, positions, velocities);
         let p0 = DVec3::from(sim.stats().momentum);
         let l0 = DVec3::from(sim.stats().angular_momentum);
         let l_scale: f64 = sim
@@ -335,15 +324,7 @@ fn a_particle_leaving_the_domain_stops_the_run_naming_it() {
     let positions = lattice_box(0.2, 0.1);
     let mut velocities = vec![DVec3::ZERO; positions.len()];
     velocities[3] = DVec3::new(500.0, 0.0, 0.0);
-    let mut sim = Simulation::new(
-        cfg,
-        InitialState {
-            positions,
-            velocities,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut sim = start(cfg, positions, velocities);
     let err = sim.advance_to(1.0, |_| {}).unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("particle 3 left the domain"), "{msg}");
@@ -393,18 +374,7 @@ fn periodic_shear_wave(
         .iter()
         .map(|p| DVec3::new(amp * (k * p.y).sin(), 0.0, 0.0))
         .collect();
-    (
-        Simulation::new(
-            cfg,
-            InitialState {
-                positions,
-                velocities,
-                ..Default::default()
-            },
-        )
-        .unwrap(),
-        k,
-    )
+    (start(cfg, positions, velocities), k)
 }
 
 /// The wave's amplitude: the projection of u_x on sin(k y).
