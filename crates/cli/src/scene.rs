@@ -191,8 +191,12 @@ impl Scene {
             plastic: cfg.material.mu > 0.0 && cfg.material.k > 0.0,
             viscous: cfg.material.nu > 0.0,
         };
-        // State, plus the f64 initial positions and one output snapshot.
-        let per = ooze_sim::particles::Particles::bytes_per_particle(terms) as f64 + 48.0 + 36.0;
+        // State, the neighbour lists (index and kernel factor per slot, plus a count), the
+        // f64 initial positions and one output snapshot.
+        let lists = 8 * ooze_sim::simulation::neighbor_capacity(cfg.particles.smoothing_ratio) + 4;
+        let per = (ooze_sim::particles::Particles::bytes_per_particle(terms) + lists) as f64
+            + 48.0
+            + 36.0;
         let d = &cfg.domain;
         let cell = 2.0 * cfg.particles.h() as f32;
         let grid = ooze_sim::neighbors::Grid::bytes_for(
