@@ -488,13 +488,8 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             let to = crate::commands::run::frame_path(&run_dir, last);
             std::fs::copy(&from, &to)
                 .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
-            let mut mesh = p.scene.file.mesh.clone();
-            mesh.enabled = true;
-            mesh.formats = vec![MeshFormat::Ply];
-            let t = Instant::now();
-            crate::commands::mesh::mesh_run(&run_dir, &mesh, Some(last..=last), true)
+            let mesh_s = mesh_final_frame(&p.scene.file.mesh, &run_dir, last)
                 .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
-            let mesh_s = t.elapsed().as_secs_f64();
             measured[i] = Some((report, mesh_s, rss, run_dir, None));
             bar.inc(1);
             continue;
@@ -532,13 +527,8 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             Err(e) => return Err(e.context(format!("study: the reference run ({label})"))),
         };
         let last = outcome.report.frames.len().saturating_sub(1) as u32;
-        let mut mesh = p.scene.file.mesh.clone();
-        mesh.enabled = true;
-        mesh.formats = vec![MeshFormat::Ply];
-        let t = Instant::now();
-        crate::commands::mesh::mesh_run(&run_dir, &mesh, Some(last..=last), true)
+        let mesh_s = mesh_final_frame(&p.scene.file.mesh, &run_dir, last)
             .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
-        let mesh_s = t.elapsed().as_secs_f64();
         let rss = if have_reset {
             peak_rss().unwrap_or(0)
         } else {
@@ -641,6 +631,16 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
 }
 
 /// The total energy (kinetic + potential) of each frame, against time.
+/// Meshes frame `last` of `run_dir` as PLY with the run's mesh settings; returns the seconds.
+fn mesh_final_frame(settings: &ooze_mesh::MeshSettings, run_dir: &Path, last: u32) -> Result<f64> {
+    let mut mesh = settings.clone();
+    mesh.enabled = true;
+    mesh.formats = vec![MeshFormat::Ply];
+    let t = Instant::now();
+    crate::commands::mesh::mesh_run(run_dir, &mesh, Some(last..=last), true)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
 fn energy_history(r: &RunReport) -> Vec<(f64, f64)> {
     r.frames
         .iter()
