@@ -25,16 +25,7 @@ impl Boundaries {
     /// Applies every boundary to one particle.
     #[inline]
     pub fn apply(&self, x: &mut Vec3A, u: &mut Vec3A) {
-        for axis in 0..3 {
-            if self.periodic[axis] {
-                let l = self.max[axis] - self.min[axis];
-                if x[axis] < self.min[axis] {
-                    x[axis] += l;
-                } else if x[axis] >= self.max[axis] {
-                    x[axis] -= l;
-                }
-            }
-        }
+        self.wrap(x);
         // On the plane counts as contact too, so a resting particle keeps no velocity
         // into it after the second half kick.
         if self.floor && x.y <= 0.0 {
@@ -49,6 +40,21 @@ impl Boundaries {
                 } else if x[axis] >= self.max[axis] {
                     x[axis] = self.max[axis];
                     self.contact(u, axis, -1.0);
+                }
+            }
+        }
+    }
+
+    /// Wraps a position along the periodic axes only (wall particles get this alone).
+    #[inline]
+    pub fn wrap(&self, x: &mut Vec3A) {
+        for axis in 0..3 {
+            if self.periodic[axis] {
+                let l = self.max[axis] - self.min[axis];
+                if x[axis] < self.min[axis] {
+                    x[axis] += l;
+                } else if x[axis] >= self.max[axis] {
+                    x[axis] -= l;
                 }
             }
         }

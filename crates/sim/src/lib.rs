@@ -22,6 +22,7 @@ pub mod simulation;
 pub mod stats;
 pub mod tensor;
 pub mod timestep;
+pub mod walls;
 
 pub use config::{
     ConfigError, Discretisation, Domain, Material, SimConfig, TimeSettings, UnstableDt,

@@ -110,9 +110,18 @@ impl Surface {
 }
 
 /// Lattice points `origin + dx (i, j, k)` covering `[lo, hi]`, kept where `inside` holds.
+/// Lattice layers per axis covering `lo..hi`: an extent of a whole number of spacings
+/// that rounding leaves a hair over (0.15 / 0.05 = 3.0000000000000004) gets no extra layer.
+fn layers(lo: DVec3, hi: DVec3, dx: f64) -> glam::UVec3 {
+    ((hi - lo) / dx - DVec3::splat(1e-9))
+        .ceil()
+        .max(DVec3::ONE)
+        .as_uvec3()
+}
+
 fn lattice(lo: DVec3, hi: DVec3, dx: f64, mut inside: impl FnMut(DVec3) -> bool) -> Vec<DVec3> {
     let origin = lo + DVec3::splat(0.5 * dx);
-    let n = ((hi - lo) / dx).ceil().max(DVec3::ONE).as_uvec3();
+    let n = layers(lo, hi, dx);
     let mut out = Vec::new();
     for k in 0..n.z {
         for j in 0..n.y {
@@ -179,7 +188,7 @@ pub fn sample_inside(surface: &Surface, dx: f64) -> Vec<DVec3> {
         return Vec::new();
     }
     let origin = lo + DVec3::splat(0.5 * dx);
-    let n = ((hi - lo) / dx).ceil().max(DVec3::ONE).as_uvec3();
+    let n = layers(lo, hi, dx);
     // Tiny irrational offset of the ray off the lattice row, so no ray passes exactly
     // through a vertex or along an edge of a mesh whose coordinates are "round".
     let jitter = DVec3::new(
@@ -278,6 +287,22 @@ mod tests {
         );
         assert_eq!(pts.len(), 1000);
         assert_eq!(pts.len(), boxed.len());
+    }
+
+    #[test]
+    fn a_box_gets_no_extra_layer_from_rounding() {
+        // 0.15 / 0.05 rounds to 3.0000000000000004: still three layers, all inside.
+        let pts = sample(
+            &Body::Box {
+                min: [0.0, -0.15, 0.0],
+                max: [0.1, 0.0, 0.1],
+                velocity: [0.0; 3],
+            },
+            0.05,
+            None,
+        );
+        assert_eq!(pts.len(), 2 * 3 * 2);
+        assert!(pts.iter().all(|p| p.y < 0.0 && p.y > -0.15));
     }
 
     #[test]

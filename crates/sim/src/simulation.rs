@@ -27,6 +27,7 @@ use crate::rheology::eta_max;
 use crate::stats::FrameStats;
 use crate::tensor::Sym3;
 use crate::timestep::{DtLimit, StepBounds};
+use crate::walls::Walls;
 use crate::Real;
 use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
@@ -40,6 +41,10 @@ pub struct InitialState {
     pub velocities: Vec<DVec3>,
     /// Initial elastic strain epsE per particle; ignored without elasticity.
     pub strain: Vec<Sym3>,
+    /// Wall particles (see [`crate::walls`]): positions (m) ...
+    pub wall_positions: Vec<DVec3>,
+    /// ... and each one's set velocity (m/s; empty: at rest).
+    pub wall_velocities: Vec<DVec3>,
 }
 
 /// Running statistics of the time step.
@@ -95,6 +100,8 @@ pub struct Simulation {
     scratch: Scratch,
     grid: Grid,
     neighbors: NeighborList,
+    /// Wall particles, if the scene has any.
+    walls: Option<Walls>,
     time: f64,
     step: u64,
     max_speed: f64,
@@ -176,15 +183,21 @@ impl Simulation {
             friction: d.friction as Real,
             periodic: d.periodic,
         };
-        let mut p = Particles::with_terms(n, terms);
+        let n_wall = initial.wall_positions.len();
+        let mut p = Particles::with_terms(n + n_wall, terms);
         let mass = (m.rho0 * spacing.powi(3)) as Real;
-        for i in 0..n {
-            let x = initial.positions[i];
+        for i in 0..n + n_wall {
+            let wall = i >= n;
+            let x = if wall {
+                initial.wall_positions[i - n]
+            } else {
+                initial.positions[i]
+            };
             let problem = if !x.is_finite() {
                 Some("not finite")
             } else if !(x.cmpge(min).all() && x.cmple(max).all()) {
                 Some("outside the domain")
-            } else if d.floor && x.y < 0.0 {
+            } else if d.floor && x.y < 0.0 && !wall {
                 Some("below the floor (y < 0)")
             } else {
                 None
@@ -197,16 +210,15 @@ impl Simulation {
                 });
             }
             p.x[i] = x.as_vec3().into();
-            p.u[i] = initial
-                .velocities
-                .get(i)
-                .copied()
-                .unwrap_or(DVec3::ZERO)
-                .as_vec3()
-                .into();
+            let u = if wall {
+                initial.wall_velocities.get(i - n)
+            } else {
+                initial.velocities.get(i)
+            };
+            p.u[i] = u.copied().unwrap_or(DVec3::ZERO).as_vec3().into();
             p.mass[i] = mass;
             p.rho[i] = m.rho0 as Real;
-            if terms.elastic {
+            if terms.elastic && !wall {
                 p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
             }
         }
@@ -214,9 +226,10 @@ impl Simulation {
             boundaries.min,
             boundaries.max,
             2.0 * h as Real,
-            n,
+            n + n_wall,
             d.periodic,
         );
+        let walls = (n_wall > 0).then(|| Walls::new(n as u32, p.u[n..].to_vec()));
         let config_h_ratio = config.particles.smoothing_ratio;
         let mut sim = Simulation {
             config,
@@ -229,7 +242,8 @@ impl Simulation {
             p,
             scratch: Scratch::default(),
             grid,
-            neighbors: NeighborList::new(n, neighbor_capacity(config_h_ratio)),
+            neighbors: NeighborList::new(n + n_wall, neighbor_capacity(config_h_ratio)),
+            walls,
             time: 0.0,
             step: 0,
             max_speed: 0.0,
@@ -258,11 +272,16 @@ impl Simulation {
     pub fn steps(&self) -> u64 {
         self.step
     }
+    /// Number of fluid particles (wall particles not counted).
     pub fn len(&self) -> usize {
-        self.p.len()
+        self.p.len() - self.wall_len()
     }
     pub fn is_empty(&self) -> bool {
-        self.p.is_empty()
+        self.len() == 0
+    }
+    /// Number of wall particles.
+    pub fn wall_len(&self) -> usize {
+        self.walls.as_ref().map_or(0, Walls::len)
     }
     /// Smoothing length h (m).
     pub fn h(&self) -> Real {
@@ -275,7 +294,8 @@ impl Simulation {
     pub fn dt_stats(&self) -> &DtStats {
         &self.dt_stats
     }
-    /// The particle state, in grid-sorted order (see `Particles::id`).
+    /// The particle state, fluid and wall particles, in grid-sorted order (see
+    /// `Particles::id`; wall particles have ids from [`Simulation::len`] on).
     pub fn particles(&self) -> &Particles {
         &self.p
     }
@@ -362,16 +382,25 @@ impl Simulation {
         let half = 0.5 * dtr;
         let b = self.boundaries;
         // 1-2. kick and drift.
+        let walls = self.walls.as_ref();
         self.p
             .x
             .par_iter_mut()
             .zip(self.p.u.par_iter_mut())
             .zip(self.p.a.par_iter())
+            .zip(self.p.id.par_iter())
             .with_min_len(1024)
-            .for_each(|((x, u), &a)| {
-                *u += a * half;
-                *x += *u * dtr;
-                b.apply(x, u);
+            .for_each(|(((x, u), &a), &id)| match walls {
+                Some(w) if w.is_wall(id) => {
+                    *u = w.velocity_of(id);
+                    *x += *u * dtr;
+                    b.wrap(x);
+                }
+                _ => {
+                    *u += a * half;
+                    *x += *u * dtr;
+                    b.apply(x, u);
+                }
             });
         self.step += 1;
         // 3. sort.
@@ -379,15 +408,19 @@ impl Simulation {
         // 4-5. passes.
         self.evaluate(dtr);
         // 6. kick.
+        let walls = self.walls.as_ref();
         self.p
             .u
             .par_iter_mut()
             .zip(self.p.x.par_iter_mut())
             .zip(self.p.a.par_iter())
+            .zip(self.p.id.par_iter())
             .with_min_len(1024)
-            .for_each(|((u, x), &a)| {
-                *u += a * half;
-                b.apply(x, u);
+            .for_each(|(((u, x), &a), &id)| {
+                if walls.is_none_or(|w| !w.is_wall(id)) {
+                    *u += a * half;
+                    b.apply(x, u);
+                }
             });
         self.time += dt;
         self.finish_step(dt)
@@ -420,6 +453,9 @@ impl Simulation {
         let perm = self.grid.permutation(n);
         self.p.permute(perm, &mut self.scratch);
         self.grid.store_positions(&self.p.x);
+        if let Some(w) = &mut self.walls {
+            w.refresh(&self.p.id);
+        }
         Ok(())
     }
 
@@ -430,12 +466,13 @@ impl Simulation {
 
     /// Runs the passes; returns the largest eta1 eta(T) of the update (0 without plasticity).
     fn evaluate_passes(&mut self, dt: Real) -> Real {
-        let (p, grid, list, c, terms) = (
+        let (p, grid, list, c, terms, walls) = (
             &mut self.p,
             &self.grid,
             &mut self.neighbors,
             &self.coef,
             self.terms,
+            self.walls.as_ref(),
         );
         let visc = match (terms.viscous, self.config.material.viscosity_form) {
             (false, _) => VISC_NONE,
@@ -445,9 +482,9 @@ impl Simulation {
         let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, dt)
+                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, walls, dt)
             } else {
-                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, dt)
+                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, walls, dt)
             }
         })
     }
@@ -532,6 +569,7 @@ impl Simulation {
     pub fn stats(&self) -> FrameStats {
         FrameStats::compute(
             &self.p,
+            self.len() as u32,
             self.coef.rho0 as f64,
             self.config.domain.gravity,
             self.terms.elastic,
@@ -559,10 +597,11 @@ impl Simulation {
         total as f64 / x.len().max(1) as f64
     }
 
-    /// Copies the state into id order: positions, velocities, densities, masses and the
-    /// Frobenius norm of epsE (0 without elasticity).
+    /// Copies the fluid particles' state into id order: positions, velocities, densities,
+    /// masses and the Frobenius norm of epsE (0 without elasticity). Wall particles are
+    /// not part of it.
     pub fn snapshot(&self) -> Snapshot {
-        let n = self.p.len();
+        let n = self.len();
         let mut s = Snapshot {
             time: self.time,
             positions: vec![[0.0; 3]; n],
@@ -571,8 +610,11 @@ impl Simulation {
             masses: vec![0.0; n],
             strain: vec![0.0; n],
         };
-        for i in 0..n {
+        for i in 0..self.p.len() {
             let id = self.p.id[i] as usize;
+            if id >= n {
+                continue;
+            }
             s.positions[id] = self.p.x[i].to_array();
             s.velocities[id] = self.p.u[i].to_array();
             s.densities[id] = self.p.rho[i];
@@ -603,16 +645,24 @@ fn evaluate_with<K: Kernel, const P: bool>(
     c: &Coefficients,
     terms: Terms,
     visc: u8,
+    walls: Option<&Walls>,
     dt: Real,
 ) -> Real {
     let mut eta = 0.0;
     if terms.elastic {
         passes::rates::<K, true, P>(p, grid, list, k);
+        if let Some(w) = walls {
+            w.clear_rates(p);
+            w.extrapolate_velocity::<K, P>(p, grid, k);
+        }
         eta = if terms.plastic {
             passes::update_elastic::<true>(p, c, dt)
         } else {
             passes::update_elastic::<false>(p, c, dt)
         };
+        if let Some(w) = walls {
+            w.extrapolate_pressure::<K, P>(p, grid, k, c);
+        }
         match visc {
             VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
             VISC_LAPLACIAN => passes::momentum::<K, true, VISC_LAPLACIAN, P>(p, grid, list, k, c),
@@ -620,12 +670,22 @@ fn evaluate_with<K: Kernel, const P: bool>(
         }
     } else {
         passes::rates::<K, false, P>(p, grid, list, k);
+        if let Some(w) = walls {
+            w.clear_rates(p);
+            w.extrapolate_velocity::<K, P>(p, grid, k);
+        }
         passes::update_fluid(p, c, dt);
+        if let Some(w) = walls {
+            w.extrapolate_pressure::<K, P>(p, grid, k, c);
+        }
         match visc {
             VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS, P>(p, grid, list, k, c),
             VISC_LAPLACIAN => passes::momentum::<K, false, VISC_LAPLACIAN, P>(p, grid, list, k, c),
             _ => passes::momentum::<K, false, VISC_NONE, P>(p, grid, list, k, c),
         }
+    }
+    if let Some(w) = walls {
+        w.clear_accelerations(p);
     }
     eta
 }

@@ -32,14 +32,21 @@ pub struct FrameStats {
 }
 
 impl FrameStats {
-    pub fn compute(p: &Particles, rho0: f64, gravity: [f64; 3], elastic: bool) -> FrameStats {
+    /// Statistics of the particles with `id < fluid` (the fluid; wall particles follow).
+    pub fn compute(
+        p: &Particles,
+        fluid: u32,
+        rho0: f64,
+        gravity: [f64; 3],
+        elastic: bool,
+    ) -> FrameStats {
         let mut s = FrameStats {
             bbox_min: [f64::INFINITY; 3],
             bbox_max: [f64::NEG_INFINITY; 3],
             ..Default::default()
         };
-        let n = p.len();
-        for i in 0..n {
+        let n = fluid as usize;
+        for i in (0..p.len()).filter(|&i| p.id[i] < fluid) {
             let m = p.mass[i] as f64;
             let x = p.x[i].to_array().map(|c| c as f64);
             let u = p.u[i].to_array().map(|c| c as f64);

@@ -4,61 +4,10 @@ use glam::{DMat3, DVec3};
 use ooze_sim::config::*;
 use ooze_sim::shapes::{self, Body};
 use ooze_sim::tensor::Sym3;
-use ooze_sim::{InitialState, KernelKind, Simulation};
+use ooze_sim::{InitialState, Simulation};
 
-fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
-    SimConfig {
-        material: Material {
-            rho0: 1.0,
-            sound_speed: 20.0,
-            nu,
-            mu,
-            k,
-            yield_strain: 0.0,
-            jump_number: 10.0,
-            power_index: 0.5,
-            eta1: 1.0,
-            rate1: 1.0,
-            viscosity_form: ViscosityForm::Morris,
-        },
-        particles: Discretisation {
-            spacing: 0.1,
-            smoothing_ratio: 1.3,
-            kernel: KernelKind::CubicSpline,
-            resolution: 1.0,
-        },
-        domain: Domain {
-            min: [-5.0; 3],
-            max: [5.0; 3],
-            gravity: [0.0; 3],
-            floor: false,
-            friction: 0.0,
-            walls: false,
-            periodic: [false; 3],
-        },
-        time: TimeSettings {
-            end: 1.0,
-            fps: 10.0,
-            cfl: 0.25,
-            dt_max: None,
-            dt: None,
-            on_unstable_dt: UnstableDt::Error,
-        },
-    }
-}
-
-/// A simulation of `cfg` from these positions and velocities.
-fn start(cfg: SimConfig, positions: Vec<DVec3>, velocities: Vec<DVec3>) -> Simulation {
-    Simulation::new(
-        cfg,
-        InitialState {
-            positions,
-            velocities,
-            ..Default::default()
-        },
-    )
-    .unwrap()
-}
+mod common;
+use common::{config, start};
 
 /// A ball of radius 0.5 m falling at 3 m/s onto the floor, with gravity, under `cfg`.
 fn falling_ball(mut cfg: SimConfig) -> Simulation {
@@ -239,6 +188,7 @@ fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
         velocities: vec![DVec3::ZERO; 3],
         positions,
         strain,
+        ..Default::default()
     };
     let mut sim = Simulation::new(cfg, sim0).unwrap();
     let n = 100;

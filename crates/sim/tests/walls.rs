@@ -1,0 +1,240 @@
+//! Wall particles (`ooze_sim::walls`) against analytic flows (issue 5): Poiseuille and
+//! Couette start-up between walls, and a hydrostatic column in a box.
+
+use glam::DVec3;
+use ooze_sim::config::*;
+use ooze_sim::shapes::{self, Body};
+use ooze_sim::{InitialState, Simulation};
+use std::f64::consts::PI;
+
+mod common;
+use common::config;
+
+/// Lattice points of the box `min..max` at spacing `dx`.
+fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
+    shapes::sample(
+        &Body::Box {
+            min,
+            max,
+            velocity: [0.0; 3],
+        },
+        dx,
+        None,
+    )
+}
+
+/// Flow between two walls, y in [0, L] with L = 1 m, periodic along x and z: 20 particles
+/// across, three wall layers (more than the kernel support 2h = 2.6 dx) on each side.
+/// Body force `force` along x; the top wall moves at `top_speed` along x. rho0 = 1, nu = 1,
+/// so one diffusion time L^2 / nu is 1 s.
+fn channel(force: f64, top_speed: f64, c: f64) -> Simulation {
+    let (l, dx) = (1.0, 1.0 / 20.0);
+    let side = 8.0 * dx; // 3 cells of 2h along each periodic axis
+    let layers = 3.0 * dx;
+    let mut cfg = config(0.0, 0.0, 1.0);
+    cfg.material.sound_speed = c;
+    cfg.particles.spacing = dx;
+    cfg.domain = Domain {
+        min: [0.0, -layers - dx, 0.0],
+        max: [side, l + layers + dx, side],
+        gravity: [force, 0.0, 0.0],
+        floor: false,
+        friction: 0.0,
+        walls: false,
+        periodic: [true, false, true],
+    };
+    let positions = lattice([0.0; 3], [side, l, side], dx);
+    let bottom = lattice([0.0, -layers, 0.0], [side, 0.0, side], dx);
+    let top = lattice([0.0, l, 0.0], [side, l + layers, side], dx);
+    let wall_velocities = std::iter::repeat_n(DVec3::ZERO, bottom.len())
+        .chain(std::iter::repeat_n(DVec3::X * top_speed, top.len()))
+        .collect();
+    let initial = InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions,
+        wall_positions: [bottom, top].concat(),
+        wall_velocities,
+        ..Default::default()
+    };
+    Simulation::new(cfg, initial).unwrap()
+}
+
+/// Relative L2 error of the fluid's u_x against `exact(y)`, and the largest |u_y|, |u_z|.
+fn l2_error(sim: &Simulation, exact: impl Fn(f64) -> f64) -> (f64, f64) {
+    let s = sim.snapshot();
+    let (mut num, mut den, mut cross) = (0.0, 0.0, 0.0f64);
+    for (x, u) in s.positions.iter().zip(&s.velocities) {
+        let want = exact(x[1] as f64);
+        num += (u[0] as f64 - want).powi(2);
+        den += want * want;
+        cross = cross.max(u[1].abs().max(u[2].abs()) as f64);
+    }
+    ((num / den).sqrt(), cross)
+}
+
+/// Poiseuille start-up (Morris, Fox & Zhu 1997, eq. 21): from rest under a body force F,
+/// u(y, t) = F/(2 nu) y (L - y) - sum_n 4 F L^2 / (nu pi^3 (2n+1)^3) sin((2n+1) pi y / L)
+/// exp(-(2n+1)^2 pi^2 nu t / L^2).
+fn poiseuille(force: f64, y: f64, t: f64) -> f64 {
+    let steady = 0.5 * force * y * (1.0 - y);
+    let transient: f64 = (0..200)
+        .map(|n| {
+            let m = (2 * n + 1) as f64;
+            4.0 * force / (PI.powi(3) * m.powi(3))
+                * (m * PI * y).sin()
+                * (-(m * PI).powi(2) * t).exp()
+        })
+        .sum();
+    steady - transient
+}
+
+/// Couette start-up, the top wall moving at U from t = 0:
+/// u(y, t) = U y / L + sum_n 2 U (-1)^n / (n pi) sin(n pi y / L) exp(-n^2 pi^2 nu t / L^2).
+fn couette(speed: f64, y: f64, t: f64) -> f64 {
+    let transient: f64 = (1..2000)
+        .map(|n| {
+            let n = n as f64;
+            let sign = if n as u64 % 2 == 0 { 1.0 } else { -1.0 };
+            2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
+        })
+        .sum();
+    speed * y + transient
+}
+
+/// Issue 5: L2 velocity error under 5% at 20 particles across, at 0.2, 0.5, 1 and 5
+/// diffusion times, with no-slip wall particles.
+#[test]
+fn poiseuille_start_up_matches_the_series_solution() {
+    // F = 8 gives a steady centre-line speed F L^2 / (8 nu) = 1 m/s: Re = 1, Mach 0.05.
+    let force = 8.0;
+    let mut sim = channel(force, 0.0, 20.0);
+    let mut worst: f64 = 0.0;
+    for t in [0.2, 0.5, 1.0, 5.0] {
+        sim.advance_to(t, |_| {}).unwrap();
+        let (err, cross) = l2_error(&sim, |y| poiseuille(force, y, t));
+        eprintln!(
+            "poiseuille t = {t} L^2/nu: L2 error {:.2}%, max cross-flow {cross:.2e} m/s",
+            100.0 * err
+        );
+        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+        worst = worst.max(err);
+    }
+    eprintln!("poiseuille: worst L2 error {:.2}%", 100.0 * worst);
+}
+
+/// A moving wall: the top wall slides at U = 1 m/s from t = 0 and drags the fluid.
+#[test]
+fn couette_start_up_follows_the_moving_wall() {
+    let speed = 1.0;
+    let mut sim = channel(0.0, speed, 20.0);
+    for t in [0.1, 0.3, 1.0] {
+        sim.advance_to(t, |_| {}).unwrap();
+        let (err, cross) = l2_error(&sim, |y| couette(speed, y, t));
+        eprintln!(
+            "couette t = {t} L^2/nu: L2 error {:.2}%, max cross-flow {cross:.2e} m/s",
+            100.0 * err
+        );
+        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+    }
+}
+
+
+/// Issue 5: a water column at rest in a box of wall particles (bottom and the x faces;
+/// periodic along z), released from uniform density: once the acoustic transient has
+/// died, p = c^2 (rho - rho0) against depth matches rho0 g depth within 3% below the top
+/// two layers, and the kinetic energy is below 1e-4 of its peak.
+#[test]
+fn hydrostatic_column_settles_to_rho0_g_depth() {
+    let (dx, g) = (0.05, 9.81);
+    let (width, height, depth) = (10.0 * dx, 20.0 * dx, 8.0 * dx);
+    let layers = 3.0 * dx;
+    // Mach sqrt(2 g H) / c ~ 0.2 at the most; rho varies by g H / c^2 = 2.5%. The viscosity
+    // damps the column's acoustic modes (period 4 H / c = 0.2 s): nu = 0.5 h c equalises
+    // the viscous and the CFL step bounds, the fewest steps to settle.
+    let c = 20.0;
+    let mut cfg = config(0.0, 0.0, 0.5 * 1.3 * dx * c);
+    cfg.material.sound_speed = c;
+    cfg.particles.spacing = dx;
+    cfg.domain = Domain {
+        min: [-layers - dx, -layers - dx, 0.0],
+        max: [width + layers + dx, height + 0.5, depth],
+        gravity: [0.0, -g, 0.0],
+        floor: false,
+        friction: 0.0,
+        walls: false,
+        periodic: [false, false, true],
+    };
+    let positions = lattice([0.0; 3], [width, height, depth], dx);
+    let top = height + 4.0 * dx;
+    let walls = [
+        lattice([-layers, -layers, 0.0], [width + layers, 0.0, depth], dx),
+        lattice([-layers, 0.0, 0.0], [0.0, top, depth], dx),
+        lattice([width, 0.0, 0.0], [width + layers, top, depth], dx),
+    ]
+    .concat();
+    let initial = InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions,
+        wall_positions: walls,
+        ..Default::default()
+    };
+    let mut sim = Simulation::new(cfg, initial).unwrap();
+    let (mut peak, mut kinetic) = (0.0f64, 0.0);
+    let mut t = 0.0;
+    while t < 4.0 {
+        t += 0.02;
+        sim.advance_to(t, |_| {}).unwrap();
+        kinetic = sim.stats().kinetic;
+        peak = peak.max(kinetic);
+        if t > 1.0 && kinetic < 1e-5 * peak {
+            break;
+        }
+    }
+    eprintln!(
+        "hydrostatic: t = {t:.2} s, {} steps, kinetic energy {:.2e} of its peak",
+        sim.steps(),
+        kinetic / peak
+    );
+    assert!(kinetic < 1e-4 * peak, "kinetic energy {kinetic:e}, peak {peak:e}");
+    // Depth below the free surface: the top layer's mean height plus half a spacing.
+    let s = sim.snapshot();
+    let highest = s.positions.iter().map(|x| x[1] as f64).fold(f64::MIN, f64::max);
+    let top: Vec<f64> = s
+        .positions
+        .iter()
+        .map(|x| x[1] as f64)
+        .filter(|&y| y > highest - 0.5 * dx)
+        .collect();
+    let surface = top.iter().sum::<f64>() / top.len() as f64 + 0.5 * dx;
+    // Per layer below the surface: (sum of errors, largest |error|, count).
+    let mut layers = vec![(0.0f64, 0.0f64, 0usize); 24];
+    for (x, &rho) in s.positions.iter().zip(&s.densities) {
+        let d = surface - x[1] as f64;
+        let layer = ((d / dx).floor().max(0.0) as usize).min(layers.len() - 1);
+        let err = c * c * (rho as f64 - 1.0) / (g * d) - 1.0;
+        let l = &mut layers[layer];
+        (l.0, l.1, l.2) = (l.0 + err, l.1.max(err.abs()), l.2 + 1);
+    }
+    let (mut profile, mut deep) = (0.0f64, 0.0f64);
+    for (k, &(sum, max, n)) in layers.iter().enumerate().filter(|(_, l)| l.2 > 0) {
+        let mean = sum / n as f64;
+        eprintln!(
+            "hydrostatic: layer {:2} (depth {:.3} m): mean error {:+.2}%, largest {:.2}%, {n} particles",
+            k + 1,
+            (k as f64 + 0.5) * dx,
+            100.0 * mean,
+            100.0 * max
+        );
+        if k >= 2 {
+            profile = profile.max(mean.abs());
+        }
+        if k >= 5 {
+            deep = deep.max(max);
+        }
+    }
+    // The pressure profile (each layer's mean) below the top two layers, and every single
+    // particle below the top five (the corners where the free surface meets a wall are
+    // noisier for a few layers).
+    assert!(profile < 0.03, "layer-mean pressure error {:.2}%", 100.0 * profile);
+    assert!(deep < 0.03, "a particle below layer 5 is {:.2}% off", 100.0 * deep);
+}
