@@ -80,3 +80,25 @@ fn resolution_knob_scales_the_particle_count() {
         .estimated_particles();
     assert!((big / base / 400.0 - 1.0).abs() < 0.05);
 }
+
+/// `[[wall]]` particles are sampled on the fluid's lattice, kept out of the frames and
+/// the fluid count, and a scene with them runs.
+#[test]
+fn wall_particles_are_sampled_and_kept_out_of_the_frames() {
+    let scene = Scene::load(&root().join("scenes/poiseuille.toml"), None).unwrap();
+    let initial = scene.initial_state();
+    // 0.4 x 1.0 x 0.4 m of fluid and two 0.4 x 0.15 x 0.4 m walls at dx = 0.05 m.
+    assert_eq!(initial.positions.len(), 8 * 20 * 8);
+    assert_eq!(initial.wall_positions.len(), 2 * 8 * 3 * 8);
+    let mut sim = Simulation::new(scene.file.sim_config(), initial).unwrap();
+    for _ in 0..10 {
+        let (dt, _) = sim.next_dt();
+        sim.step_by(dt).unwrap();
+    }
+    assert_eq!(sim.len(), 1280);
+    assert_eq!(sim.wall_len(), 384);
+    let snap = sim.snapshot();
+    assert_eq!(snap.positions.len(), 1280);
+    // Every fluid particle is still between the walls.
+    assert!(snap.positions.iter().all(|x| x[1] > 0.0 && x[1] < 1.0));
+}

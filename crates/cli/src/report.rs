@@ -26,7 +26,11 @@ pub struct RunReport {
     pub ooze_version: String,
     pub scene_file: String,
     pub scene: SceneFile,
+    /// Fluid particles.
     pub particles: usize,
+    /// Wall particles (`[[wall]]`), not part of the frames.
+    #[serde(default)]
+    pub wall_particles: usize,
     /// Smoothing length (m) and particle spacing (m) after the resolution knob.
     pub h: f64,
     pub spacing: f64,
@@ -51,6 +55,7 @@ impl RunReport {
             scene_file: scene.path.display().to_string(),
             scene: scene.file.clone(),
             particles: sim.len(),
+            wall_particles: sim.wall_len(),
             h: sim.h() as f64,
             spacing: sim.spacing(),
             threads: rayon::current_num_threads(),

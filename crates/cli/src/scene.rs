@@ -32,6 +32,10 @@ pub struct SceneFile {
     /// The bodies of material (`[[body]]`), at least one.
     #[serde(rename = "body")]
     pub bodies: Vec<Body>,
+    /// Solid walls of fixed particles (`[[wall]]`, same shapes as a body), each moving
+    /// rigidly at its `velocity`; see `ooze_sim::walls`.
+    #[serde(rename = "wall", default, skip_serializing_if = "Vec::is_empty")]
+    pub walls: Vec<Body>,
     /// `[mesh]`: surface extraction after the run.
     #[serde(default)]
     pub mesh: ooze_mesh::MeshSettings,
@@ -59,6 +63,8 @@ pub struct Scene {
     pub file: SceneFile,
     /// The surface of each `mesh` body, by body index (None for analytic shapes).
     pub surfaces: Vec<Option<Surface>>,
+    /// The same for each `[[wall]]`.
+    pub wall_surfaces: Vec<Option<Surface>>,
 }
 
 impl Scene {
@@ -134,50 +140,38 @@ impl Scene {
             );
         }
         let base = path.parent().unwrap_or(Path::new("."));
+        let h = file.particles.h();
         let mut surfaces = Vec::new();
         for (i, body) in file.bodies.iter().enumerate() {
-            check_body(body, i).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            surfaces.push(match body {
-                Body::Mesh { path: mesh, .. } => {
-                    let full = base.join(mesh);
-                    let key = |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: body[{i}].path = {mesh:?}: {e}", path.display());
-                    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| key(&e))?;
-                    let t = m.topology();
-                    if m.triangles.is_empty() {
-                        return Err(key(&format!("{}: mesh has no triangles", full.display())));
-                    }
-                    if t.boundary_or_nonmanifold_edges > 0 || t.misoriented_edges > 0 {
-                        return Err(key(&format!(
-                            "{}: mesh is not closed: {} edges are not shared by exactly two triangles and {} are wound inconsistently, so it has no inside",
-                            full.display(),
-                            t.boundary_or_nonmanifold_edges,
-                            t.misoriented_edges
-                        )));
-                    }
-                    Some(Surface {
-                        vertices: m.vertices.iter().map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect(),
-                        triangles: m.triangles,
-                    })
-                }
-                _ => None,
-            });
+            check_body(body, &format!("body[{i}]"))
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            surfaces.push(load_surface(path, base, body, &format!("body[{i}]"))?);
+        }
+        let mut wall_surfaces = Vec::new();
+        for (i, wall) in file.walls.iter().enumerate() {
+            let key = format!("wall[{i}]");
+            check_body(wall, &key)
+                .and_then(|()| check_wall_thickness(wall, &key, h))
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            wall_surfaces.push(load_surface(path, base, wall, &key)?);
         }
         let scene = Scene {
             path: path.to_path_buf(),
             file,
             surfaces,
+            wall_surfaces,
         };
         scene.check_memory()?;
         Ok(scene)
     }
 
-    /// Estimated particle count, from the bodies' volumes (before sampling).
+    /// Estimated particle count, fluid and walls, from the volumes (before sampling).
     pub fn estimated_particles(&self) -> f64 {
         let dx = self.file.particles.effective_spacing();
-        self.file
-            .bodies
-            .iter()
-            .zip(&self.surfaces)
+        let bodies = self.file.bodies.iter().zip(&self.surfaces);
+        let walls = self.file.walls.iter().zip(&self.wall_surfaces);
+        bodies
+            .chain(walls)
             .map(|(b, s)| b.volume(s.as_ref().map(Surface::volume)) / dx.powi(3))
             .sum()
     }
@@ -231,6 +225,12 @@ impl Scene {
             let v = glam::DVec3::from(body.velocity());
             s.velocities.extend(std::iter::repeat_n(v, pts.len()));
             s.positions.extend(pts);
+        }
+        for (wall, surface) in self.file.walls.iter().zip(&self.wall_surfaces) {
+            let pts = shapes::sample(wall, dx, surface.as_ref());
+            let v = glam::DVec3::from(wall.velocity());
+            s.wall_velocities.extend(std::iter::repeat_n(v, pts.len()));
+            s.wall_positions.extend(pts);
         }
         s
     }
@@ -339,8 +339,65 @@ fn set_value(
     }
 }
 
-fn check_body(body: &Body, i: usize) -> std::result::Result<(), String> {
-    let bad = |key: &str, v: String, why: &str| Err(format!("body[{i}].{key} = {v}: {why}"));
+/// Reads and checks the surface of a `mesh` body or wall (`key` names it: `body[0]`).
+fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Option<Surface>> {
+    let Body::Mesh { path: mesh, .. } = body else {
+        return Ok(None);
+    };
+    let full = base.join(mesh);
+    let fail = |e: &dyn std::fmt::Display| {
+        anyhow::anyhow!("{}: {key}.path = {mesh:?}: {e}", scene.display())
+    };
+    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| fail(&e))?;
+    let t = m.topology();
+    if m.triangles.is_empty() {
+        return Err(fail(&format!("{}: mesh has no triangles", full.display())));
+    }
+    if t.boundary_or_nonmanifold_edges > 0 || t.misoriented_edges > 0 {
+        return Err(fail(&format!(
+            "{}: mesh is not closed: {} edges are not shared by exactly two triangles and {} are wound inconsistently, so it has no inside",
+            full.display(),
+            t.boundary_or_nonmanifold_edges,
+            t.misoriented_edges
+        )));
+    }
+    Ok(Some(Surface {
+        vertices: m
+            .vertices
+            .iter()
+            .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+            .collect(),
+        triangles: m.triangles,
+    }))
+}
+
+/// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it
+/// sees a full neighbourhood (`ooze_sim::walls`). Checked for the analytic shapes.
+fn check_wall_thickness(wall: &Body, key: &str, h: f64) -> std::result::Result<(), String> {
+    let support = 2.0 * h;
+    let (name, value, thickness) = match wall {
+        Body::Box { min, max, .. } => {
+            let t = (0..3)
+                .map(|a| max[a] - min[a])
+                .fold(f64::INFINITY, f64::min);
+            ("max", format!("{max:?}"), t)
+        }
+        Body::Sphere { radius, .. } => ("radius", radius.to_string(), 2.0 * radius),
+        Body::Cylinder { radius, height, .. } => {
+            ("radius", radius.to_string(), (2.0 * radius).min(*height))
+        }
+        Body::Mesh { .. } => return Ok(()),
+    };
+    if thickness < support * (1.0 - 1e-9) {
+        return Err(format!(
+            "{key}.{name} = {value}: the wall is {thickness:.4} m thick, thinner than the kernel support 2h = {support:.4} m (particles.smoothing_ratio x spacing x 2); fluid could see through it"
+        ));
+    }
+    Ok(())
+}
+
+fn check_body(body: &Body, prefix: &str) -> std::result::Result<(), String> {
+    let bad = |key: &str, v: String, why: &str| Err(format!("{prefix}.{key} = {v}: {why}"));
     let finite3 = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
     if !finite3(&body.velocity()) {
         return bad(

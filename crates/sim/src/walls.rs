@@ -128,7 +128,11 @@ impl Walls {
         for (&w, (sum_u, sum_w)) in self.slots.iter().zip(sums) {
             let w = w as usize;
             let v = self.velocity_of(p.id[w]);
-            p.u[w] = if sum_w > 0.0 { 2.0 * v - sum_u / sum_w } else { v };
+            p.u[w] = if sum_w > 0.0 {
+                2.0 * v - sum_u / sum_w
+            } else {
+                v
+            };
         }
     }
 

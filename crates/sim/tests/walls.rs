@@ -138,7 +138,6 @@ fn couette_start_up_follows_the_moving_wall() {
     }
 }
 
-
 /// Issue 5: a water column at rest in a box of wall particles (bottom and the x faces;
 /// periodic along z), released from uniform density: once the acoustic transient has
 /// died, p = c^2 (rho - rho0) against depth matches rho0 g depth within 3% below the top
@@ -195,10 +194,17 @@ fn hydrostatic_column_settles_to_rho0_g_depth() {
         sim.steps(),
         kinetic / peak
     );
-    assert!(kinetic < 1e-4 * peak, "kinetic energy {kinetic:e}, peak {peak:e}");
+    assert!(
+        kinetic < 1e-4 * peak,
+        "kinetic energy {kinetic:e}, peak {peak:e}"
+    );
     // Depth below the free surface: the top layer's mean height plus half a spacing.
     let s = sim.snapshot();
-    let highest = s.positions.iter().map(|x| x[1] as f64).fold(f64::MIN, f64::max);
+    let highest = s
+        .positions
+        .iter()
+        .map(|x| x[1] as f64)
+        .fold(f64::MIN, f64::max);
     let top: Vec<f64> = s
         .positions
         .iter()
@@ -235,6 +241,14 @@ fn hydrostatic_column_settles_to_rho0_g_depth() {
     // The pressure profile (each layer's mean) below the top two layers, and every single
     // particle below the top five (the corners where the free surface meets a wall are
     // noisier for a few layers).
-    assert!(profile < 0.03, "layer-mean pressure error {:.2}%", 100.0 * profile);
-    assert!(deep < 0.03, "a particle below layer 5 is {:.2}% off", 100.0 * deep);
+    assert!(
+        profile < 0.03,
+        "layer-mean pressure error {:.2}%",
+        100.0 * profile
+    );
+    assert!(
+        deep < 0.03,
+        "a particle below layer 5 is {:.2}% off",
+        100.0 * deep
+    );
 }

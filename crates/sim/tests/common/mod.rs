@@ -60,4 +60,3 @@ pub fn start(cfg: SimConfig, positions: Vec<DVec3>, velocities: Vec<DVec3>) -> S
     )
     .unwrap()
 }
-
