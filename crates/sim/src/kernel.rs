@@ -213,7 +213,7 @@ mod tests {
             // grad_over_r against a central difference of W, and the Laplacian against a
             // central difference of r^2 dW/dr (lap W = r^-2 d/dr (r^2 dW/dr)).
             for i in 1..40 {
-                let r = (i as f64 * 0.049 * h as f64) as f64;
+                let r = i as f64 * 0.049 * h as f64;
                 let e = 1e-4 * h as f64;
                 let w = |r: f64| k.w(r as Real) as f64;
                 let dwdr = (w(r + e) - w(r - e)) / (2.0 * e);

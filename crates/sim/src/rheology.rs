@@ -190,7 +190,7 @@ mod tests {
             let mut eps = Sym3::ZERO;
             let mut prate = Sym3::ZERO;
             for _ in 0..20_000 {
-                eps = eps + (rate - prate) * dt as f32;
+                eps += (rate - prate) * dt as f32;
                 prate = plastic_rate(&eps, k as f32, d as f32);
             }
             let visco = viscoplastic_stress(&prate, j as f32, n as f32, 1.0, 1.0);
