@@ -4,7 +4,7 @@
 //!
 //! One step of size dt, from the state (x, u, rho, epsE, R, a) at time t:
 //!
-//! 1. kick:  u += dt/2 a
+//! 1. kick:  u += dt/2 a; a particle on a boundary takes its contact impulse
 //! 2. drift: x += dt u, then boundaries
 //! 3. sort particles by grid cell
 //! 4. pass 1 at (x, u): d rho/dt and sym(grad u); then rho += dt d rho/dt,
@@ -398,6 +398,10 @@ impl Simulation {
                 }
                 _ => {
                     *u += a * half;
+                    // A particle in contact takes the boundary's impulse (no velocity into
+                    // it, Coulomb friction) before it drifts: otherwise a particle that
+                    // friction holds would still creep a_t dt^2 / 2 per step.
+                    b.apply(x, u);
                     *x += *u * dtr;
                     b.apply(x, u);
                 }

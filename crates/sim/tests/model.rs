@@ -454,3 +454,33 @@ fn shear_thickening_runs_with_a_bounded_time_step() {
         steps[1]
     );
 }
+
+/// Coulomb friction at the floor: a particle resting on it under gravity g and a sideways
+/// force a_t stays put while a_t < friction g (static friction holds, with no creep), and
+/// slides with deceleration-reduced acceleration a_t - friction g beyond it.
+#[test]
+fn floor_friction_holds_below_the_coulomb_limit_and_slides_above_it() {
+    let g = 9.81;
+    let friction = 0.5;
+    let run = |a_t: f64| {
+        let mut cfg = config(0.0, 0.0, 0.0);
+        cfg.domain.gravity = [a_t, -g, 0.0];
+        cfg.domain.floor = true;
+        cfg.domain.friction = friction;
+        cfg.domain.min[1] = 0.0;
+        let mut sim = start(cfg, vec![DVec3::new(0.0, 0.0, 0.0)], vec![DVec3::ZERO]);
+        let dt = 1e-3;
+        for _ in 0..1000 {
+            sim.step_by(dt).unwrap();
+        }
+        sim.snapshot().positions[0]
+    };
+    let held = run(0.8 * friction * g);
+    assert_eq!(held[1], 0.0);
+    assert!(held[0].abs() < 1e-6, "held particle crept to x = {}", held[0]);
+    // Sliding: x = (a_t - friction g) t^2 / 2 after t = 1 s.
+    let a_t = 2.0 * friction * g;
+    let slid = run(a_t)[0] as f64;
+    let want = 0.5 * (a_t - friction * g);
+    assert!((slid / want - 1.0).abs() < 0.01, "slid {slid} m, Coulomb {want} m");
+}
