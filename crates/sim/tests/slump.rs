@@ -26,10 +26,11 @@
 //!   overshoots by inertia to 0.60-0.62 H, with nu_B = 0.6 to 0.65-0.69 H, with nu_B = 1.1
 //!   to 0.73-0.74 H; and the larger nu_B the longer it takes to stop. So nu_B is set per
 //!   case by a fixed Bingham number Bi = tau_y / (nu_B sqrt(g / H)) = 0.18, i.e.
-//!   nu_B = 0.28, 0.56, 1.1 for t = 0.05, 0.1, 0.2: the same balance of yield and viscous stress
-//!   at the gravity rate in all three. nu_B is carried by mu / (2k) (k t0 = 141, 55, 25,
-//!   all well above the flow rate), not by nu, because nu enters the viscous time-step
-//!   bound and mu / 2k does not; nu = 0.1 only damps elastic waves in the unyielded plug.
+//!   nu_B = 0.28, 0.56, 1.1 for t = 0.05, 0.1, 0.2: the same balance of yield and
+//!   viscous stress at the gravity rate in all three. nu_B is carried by mu / (2k)
+//!   (k t0 = 141, 55, 25, all well above the flow rate), not by nu, because nu enters the
+//!   viscous time-step bound and mu / 2k does not; nu = 0.1 only damps elastic waves in
+//!   the unyielded plug.
 //!   (The cylinder starts unstrained; starting it from the static elastic column's strain
 //!   changed the t = 0.2 height by 0.002 H at nu_B = 0.3, friction 0.5: the elastic
 //!   overshoot of the release is not what slumps it.)
