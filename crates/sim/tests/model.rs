@@ -477,10 +477,17 @@ fn floor_friction_holds_below_the_coulomb_limit_and_slides_above_it() {
     };
     let held = run(0.8 * friction * g);
     assert_eq!(held[1], 0.0);
-    assert!(held[0].abs() < 1e-6, "held particle crept to x = {}", held[0]);
+    assert!(
+        held[0].abs() < 1e-6,
+        "held particle crept to x = {}",
+        held[0]
+    );
     // Sliding: x = (a_t - friction g) t^2 / 2 after t = 1 s.
     let a_t = 2.0 * friction * g;
     let slid = run(a_t)[0] as f64;
     let want = 0.5 * (a_t - friction * g);
-    assert!((slid / want - 1.0).abs() < 0.01, "slid {slid} m, Coulomb {want} m");
+    assert!(
+        (slid / want - 1.0).abs() < 0.01,
+        "slid {slid} m, Coulomb {want} m"
+    );
 }

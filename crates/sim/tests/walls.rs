@@ -94,7 +94,11 @@ fn couette(speed: f64, y: f64, t: f64) -> f64 {
     let transient: f64 = (1..2000)
         .map(|n| {
             let n = n as f64;
-            let sign = if (n as u64).is_multiple_of(2) { 1.0 } else { -1.0 };
+            let sign = if (n as u64).is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
             2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
         })
         .sum();
