@@ -92,8 +92,11 @@
 use glam::DVec3;
 use ooze_sim::config::*;
 use ooze_sim::shapes::{self, Body};
-use ooze_sim::{InitialState, KernelKind, Simulation};
+use ooze_sim::{KernelKind, Simulation};
 use std::time::Instant;
+
+mod common;
+use common::start;
 
 const RHO0: f64 = 1000.0;
 const G: f64 = 9.81;
@@ -262,9 +265,18 @@ fn axis_thickness(sim: &Simulation, h: f64) -> f64 {
         .sum()
 }
 
+/// The lattice of `body`, moved down by dx/2 so that its lowest layer lies on the floor (the
+/// sampler leaves dx/2 under it): the body does not start with a drop.
+fn on_floor(body: &Body, dx: f64) -> Vec<DVec3> {
+    shapes::sample(body, dx, None)
+        .into_iter()
+        .map(|x| x - DVec3::new(0.0, 0.5 * dx, 0.0))
+        .collect()
+}
+
 /// Slumps a cylinder H = 2R with yield number `t` under `setup`, until it stops.
 fn slump(t: f64, setup: &Setup) -> Outcome {
-    let start = Instant::now();
+    let clock = Instant::now();
     let dx = H / setup.across as f64;
     let radius = 0.5 * H;
     let domain = Domain {
@@ -277,9 +289,7 @@ fn slump(t: f64, setup: &Setup) -> Outcome {
         periodic: [false; 3],
     };
     let cfg = setup.config(t, domain);
-    // The sampler leaves dx/2 under the lowest layer; put that layer on the floor so the
-    // cylinder does not start with a drop.
-    let positions: Vec<DVec3> = shapes::sample(
+    let positions = on_floor(
         &Body::Cylinder {
             base: [0.0; 3],
             radius,
@@ -287,22 +297,10 @@ fn slump(t: f64, setup: &Setup) -> Outcome {
             velocity: [0.0; 3],
         },
         dx,
-        None,
-    )
-    .into_iter()
-    .map(|x| x - DVec3::new(0.0, 0.5 * dx, 0.0))
-    .collect();
+    );
     let n = positions.len();
     let weight = RHO0 * dx.powi(3) * n as f64 * G * H;
-    let mut sim = Simulation::new(
-        cfg,
-        InitialState {
-            velocities: vec![DVec3::ZERO; n],
-            positions,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut sim = start(cfg, positions, vec![DVec3::ZERO; n]);
     let h = 1.3 * dx;
     let thickness0 = axis_thickness(&sim, h);
     let chunk = 0.5 * t0();
@@ -324,7 +322,7 @@ fn slump(t: f64, setup: &Setup) -> Outcome {
                 kinetic,
                 creep: (height - heights[back]) / ((heights.len() - 1 - back) as f64 * 0.5),
                 steps: sim.steps(),
-                wall: start.elapsed().as_secs_f64(),
+                wall: clock.elapsed().as_secs_f64(),
             };
         }
     }
@@ -425,28 +423,16 @@ fn a_layer_on_the_tilted_floor_flows_only_above_the_yield_stress() {
             walls: false,
             periodic: [true, false, true],
         };
-        let positions: Vec<DVec3> = shapes::sample(
+        let positions = on_floor(
             &Body::Box {
                 min: [0.0; 3],
                 max: [side, layer, side],
                 velocity: [0.0; 3],
             },
             dx,
-            None,
-        )
-        .into_iter()
-        .map(|x| x - DVec3::new(0.0, 0.5 * dx, 0.0))
-        .collect();
+        );
         let n = positions.len();
-        let mut sim = Simulation::new(
-            setup.config(t, domain),
-            InitialState {
-                velocities: vec![DVec3::ZERO; n],
-                positions,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let mut sim = start(setup.config(t, domain), positions, vec![DVec3::ZERO; n]);
         // Top layer's mean u_x minus the floor layer's (which removes the floor's creep,
         // module doc), averaged over the last t0 of 6 t0.
         let (mut sum, mut samples) = (0.0, 0);
