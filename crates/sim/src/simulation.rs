@@ -657,7 +657,6 @@ fn evaluate_with<K: Kernel, const P: bool>(
         passes::rates::<K, true, P>(p, grid, list, k);
         if let Some(w) = walls {
             w.clear_rates(p);
-            w.extrapolate_velocity::<K, P>(p, grid, k);
         }
         eta = if terms.plastic {
             passes::update_elastic::<true>(p, c, dt)
@@ -665,7 +664,7 @@ fn evaluate_with<K: Kernel, const P: bool>(
             passes::update_elastic::<false>(p, c, dt)
         };
         if let Some(w) = walls {
-            w.extrapolate_pressure::<K, P>(p, grid, k, c);
+            w.extrapolate::<K, P>(p, grid, k, c);
         }
         match visc {
             VISC_MORRIS => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
@@ -676,11 +675,10 @@ fn evaluate_with<K: Kernel, const P: bool>(
         passes::rates::<K, false, P>(p, grid, list, k);
         if let Some(w) = walls {
             w.clear_rates(p);
-            w.extrapolate_velocity::<K, P>(p, grid, k);
         }
         passes::update_fluid(p, c, dt);
         if let Some(w) = walls {
-            w.extrapolate_pressure::<K, P>(p, grid, k, c);
+            w.extrapolate::<K, P>(p, grid, k, c);
         }
         match visc {
             VISC_MORRIS => passes::momentum::<K, false, VISC_MORRIS, P>(p, grid, list, k, c),

@@ -6,13 +6,15 @@
 //! particle back on the plane, remove its normal velocity) leaves the particles next to it
 //! with half a neighbourhood, which carries no pressure (a hydrostatic column came out
 //! 250% off) and no wall shear (no-slip is impossible). Wall particles fill that half.
-//! Each step, before the fluid's sums read them, every wall particle `w` gets from its
-//! fluid neighbours `f` (Shepard-weighted by `W_wf`):
+//! Pass 1 (continuity and grad u) sees a wall particle moving at the wall's set velocity
+//! `v_w`. Between the fluid's constitutive update and pass 2, every wall particle `w` gets
+//! from its fluid neighbours `f` (Shepard-weighted by `W_wf`, one neighbour scan):
 //!
-//! - the no-slip velocity `u~_w = 2 v_w - sum_f u_f W_wf / sum_f W_wf`, with `v_w` the
-//!   wall's set velocity: the velocity interpolated halfway between the fluid and the wall
-//!   particles is then the wall's own. Pass 1 (continuity and grad u) and the viscous term
-//!   of pass 2 read `u~_w`.
+//! - the no-slip velocity `u~_w = 2 v_w - sum_f u_f W_wf / sum_f W_wf`: the velocity
+//!   interpolated halfway between the fluid and the wall particles is then the wall's own.
+//!   Only the viscous term of pass 2 reads it. (Measured: with `u~_w` in continuity too,
+//!   the fluid is compressed against a wall twice over; a hydrostatic column's bottom layer
+//!   came out 3.5% high instead of 0.7%.)
 //! - the pressure `p_w = (sum_f p_f W_wf + (g - a_w) . sum_f rho_f (x_w - x_f) W_wf) /
 //!   sum_f W_wf` (Adami eq. 27: the fluid's pressure carried to the wall along the
 //!   hydrostatic gradient, a_w = 0 for a wall at constant velocity), and the density
@@ -85,57 +87,6 @@ impl Walls {
         );
     }
 
-    /// Shepard sums over the fluid neighbours of each wall particle: `f(acc, j, W)` for
-    /// every fluid `j`, then `finish(w, acc, sum W)`; results in slot order.
-    fn gather<K: Kernel, const P: bool, T: Send + Default>(
-        &self,
-        p: &Particles,
-        grid: &Grid,
-        kernel: K,
-        term: impl Fn(&mut T, usize, Vec3A, Real) + Sync,
-    ) -> Vec<(T, Real)> {
-        let support2 = kernel.support() * kernel.support();
-        let (x, id) = (&p.x, &p.id);
-        self.slots
-            .par_iter()
-            .with_min_len(64)
-            .map(|&w| {
-                let w = w as usize;
-                let mut acc = T::default();
-                let mut sum_w = 0.0;
-                grid.for_each_neighbor::<P>(x, x[w], support2, |j, d, r2| {
-                    if id[j] < self.fluid {
-                        let wj = kernel.w(r2.sqrt());
-                        term(&mut acc, j, d, wj);
-                        sum_w += wj;
-                    }
-                });
-                (acc, sum_w)
-            })
-            .collect()
-    }
-
-    /// Sets each wall particle's velocity to the no-slip extrapolation `u~_w`, for the
-    /// sums of pass 1 and the viscous term of pass 2.
-    pub fn extrapolate_velocity<K: Kernel, const P: bool>(
-        &self,
-        p: &mut Particles,
-        grid: &Grid,
-        kernel: K,
-    ) {
-        let u = &p.u;
-        let sums = self.gather::<K, P, Vec3A>(p, grid, kernel, |acc, j, _, wj| *acc += u[j] * wj);
-        for (&w, (sum_u, sum_w)) in self.slots.iter().zip(sums) {
-            let w = w as usize;
-            let v = self.velocity_of(p.id[w]);
-            p.u[w] = if sum_w > 0.0 {
-                2.0 * v - sum_u / sum_w
-            } else {
-                v
-            };
-        }
-    }
-
     /// Discards the wall particles' own rates from pass 1, so the constitutive update
     /// leaves their strain at zero.
     pub fn clear_rates(&self, p: &mut Particles) {
@@ -152,35 +103,60 @@ impl Walls {
         }
     }
 
-    /// Sets each wall particle's pressure and density from its fluid neighbours (after
-    /// the fluid's constitutive update), for pass 2.
-    pub fn extrapolate_pressure<K: Kernel, const P: bool>(
+    /// After the fluid's constitutive update, before pass 2: sets each wall particle's
+    /// no-slip velocity `u~_w`, pressure and density from its fluid neighbours, in one
+    /// neighbour scan (Shepard sums over the fluid particles within the support).
+    pub fn extrapolate<K: Kernel, const P: bool>(
         &self,
         p: &mut Particles,
         grid: &Grid,
         kernel: K,
         c: &Coefficients,
     ) {
-        let rho = &p.rho;
-        let sums = self.gather::<K, P, (Real, Vec3A)>(p, grid, kernel, |acc, j, d, wj| {
-            // d = x_w - x_j.
-            acc.0 += c.c2 * (rho[j] - c.rho0) * wj;
-            acc.1 += d * (rho[j] * wj);
-        });
-        for (&w, ((sum_p, sum_rd), sum_w)) in self.slots.iter().zip(sums) {
+        #[derive(Default)]
+        struct Sums {
+            u: Vec3A,
+            p: Real,
+            rho_d: Vec3A,
+            w: Real,
+        }
+        let support2 = kernel.support() * kernel.support();
+        let (x, u, rho, id) = (&p.x, &p.u, &p.rho, &p.id);
+        let sums: Vec<Sums> = self
+            .slots
+            .par_iter()
+            .with_min_len(64)
+            .map(|&w| {
+                let mut s = Sums::default();
+                grid.for_each_neighbor::<P>(x, x[w as usize], support2, |j, d, r2| {
+                    if id[j] < self.fluid {
+                        // d = x_w - x_j.
+                        let wj = kernel.w(r2.sqrt());
+                        s.u += u[j] * wj;
+                        s.p += c.c2 * (rho[j] - c.rho0) * wj;
+                        s.rho_d += d * (rho[j] * wj);
+                        s.w += wj;
+                    }
+                });
+                s
+            })
+            .collect();
+        for (&w, s) in self.slots.iter().zip(sums) {
             let w = w as usize;
-            let pressure = if sum_w > 0.0 {
-                (sum_p + c.gravity.dot(sum_rd)) / sum_w
+            let v = self.velocity_of(p.id[w]);
+            let (velocity, pressure) = if s.w > 0.0 {
+                (2.0 * v - s.u / s.w, (s.p + c.gravity.dot(s.rho_d)) / s.w)
             } else {
-                0.0
+                (v, 0.0)
             };
+            p.u[w] = velocity;
             let rho_w = c.rho0 + pressure / c.c2;
             p.rho[w] = rho_w;
-            let s = -pressure / (rho_w * rho_w);
+            let stress = -pressure / (rho_w * rho_w);
             if p.stress_over_rho2.is_empty() {
-                p.p_over_rho2[w] = -s;
+                p.p_over_rho2[w] = -stress;
             } else {
-                p.stress_over_rho2[w] = Sym3A::from(Sym3::diagonal(s));
+                p.stress_over_rho2[w] = Sym3A::from(Sym3::diagonal(stress));
             }
         }
     }
