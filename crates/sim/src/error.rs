@@ -25,6 +25,7 @@ pub enum SimError {
         particle: u32,
         value: f32,
     },
+    /// A wall particle has an id from the fluid's count on (it moves at its wall's velocity).
     #[error("step {step} (t = {time:.6} s): particle {particle} left the domain at position {position:?} (domain {min:?} to {max:?})")]
     LeftDomain {
         step: u64,
@@ -34,8 +35,11 @@ pub enum SimError {
         min: [f64; 3],
         max: [f64; 3],
     },
-    #[error("initial particle {particle} at {position:?} is {problem}")]
+    /// `kind` is "particle" or "wall particle"; `particle` indexes the fluid's initial
+    /// particles or the wall particles.
+    #[error("initial {kind} {particle} at {position:?} is {problem}")]
     BadInitialParticle {
+        kind: &'static str,
         particle: u32,
         position: [f64; 3],
         problem: &'static str,

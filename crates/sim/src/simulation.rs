@@ -204,7 +204,8 @@ impl Simulation {
             };
             if let Some(problem) = problem {
                 return Err(SimError::BadInitialParticle {
-                    particle: i as u32,
+                    kind: if wall { "wall particle" } else { "particle" },
+                    particle: if wall { i - n } else { i } as u32,
                     position: x.to_array(),
                     problem,
                 });
