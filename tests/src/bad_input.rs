@@ -2,7 +2,8 @@
 //! (`# expect: ...`), naming the file, and `ooze run` leaves no output behind.
 
 use crate::util::{root, temp_dir};
-use ooze_cli::commands::run::{run, RunArgs};
+use ooze_pipeline::run::{run, RunSettings};
+use ooze_pipeline::NoProgress;
 
 #[test]
 fn every_bad_input_fixture_gives_its_expected_message_and_writes_nothing() {
@@ -23,13 +24,8 @@ fn every_bad_input_fixture_gives_its_expected_message_and_writes_nothing() {
             .and_then(|l| l.strip_prefix("# expect: "))
             .expect("first line: # expect: ...");
         let out = tmp.join(path.file_stem().unwrap());
-        let args = RunArgs {
-            scene: Some(path.clone()),
-            out: Some(out.clone()),
-            quiet: true,
-            ..Default::default()
-        };
-        let err = match run(&args) {
+        let settings = RunSettings::new(&path, &out);
+        let err = match run(&settings, &NoProgress) {
             Ok(_) => panic!("{}: expected an error", path.display()),
             Err(e) => format!("{e:#}"),
         };
@@ -54,12 +50,11 @@ fn every_bad_input_fixture_gives_its_expected_message_and_writes_nothing() {
 
 #[test]
 fn a_missing_scene_file_is_named() {
-    let args = RunArgs {
-        scene: Some("no/such/scene.toml".into()),
-        quiet: true,
+    let settings = RunSettings {
+        scene: "no/such/scene.toml".into(),
         ..Default::default()
     };
-    let err = format!("{:#}", run(&args).unwrap_err());
+    let err = format!("{:#}", run(&settings, &NoProgress).unwrap_err());
     assert!(
         err.contains("cannot read scene file no/such/scene.toml"),
         "{err}"

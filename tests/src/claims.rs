@@ -6,22 +6,19 @@
 //! undeformed body, "recovery" the resting blob with its flattest moment.
 
 use crate::util::{root, temp_dir};
-use ooze_cli::commands::run::{frame_path, run, RunArgs};
-use ooze_cli::report::RunReport;
 use ooze_io::read_frame_file;
+use ooze_pipeline::run::{run, RunSettings};
+use ooze_pipeline::{NoProgress, RunDir, RunReport};
 use std::path::PathBuf;
 
 fn run_scene(name: &str) -> (PathBuf, RunReport) {
     let out = temp_dir(name);
-    let args = RunArgs {
-        scene: Some(root().join(format!("scenes/{name}.toml"))),
-        out: Some(out.clone()),
-        quiet: true,
-        no_mesh: true,
-        no_render: true,
-        ..Default::default()
+    let settings = RunSettings {
+        mesh: false,
+        render: false,
+        ..RunSettings::new(root().join(format!("scenes/{name}.toml")), &out)
     };
-    let outcome = run(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    let outcome = run(&settings, &NoProgress).unwrap_or_else(|e| panic!("{name}: {e:#}"));
     (out, outcome.report)
 }
 
@@ -90,8 +87,9 @@ fn sphere_drops_rank_as_the_paper_says() {
 /// Mean distance from each initial particle, moved by the mean displacement, to the
 /// nearest final particle (brute force).
 fn shape_distance(out: &std::path::Path, last: u32) -> f64 {
-    let first = read_frame_file(&frame_path(out, 0)).unwrap();
-    let end = read_frame_file(&frame_path(out, last)).unwrap();
+    let dir = RunDir::new(out);
+    let first = read_frame_file(&dir.particle_frame(0)).unwrap();
+    let end = read_frame_file(&dir.particle_frame(last)).unwrap();
     let mean = |v: &[[f32; 3]]| {
         let mut m = [0.0f64; 3];
         for p in v {

@@ -3,10 +3,11 @@
 //! run.json and flags, and bad input.
 
 use crate::util::{root, temp_dir};
-use ooze_cli::commands::compare::{compare_files, resolve};
-use ooze_cli::commands::mesh::{mesh_run, run as mesh_cmd, MeshArgs};
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{read_mesh_file, MeshFormat, MeshSettings};
+use ooze_pipeline::compare::{compare_files, resolve};
+use ooze_pipeline::mesh::{mesh, parse_frames, MeshRequest, MeshSummary};
+use ooze_pipeline::NoProgress;
 use ooze_sim::kernel::KernelKind;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -57,17 +58,20 @@ fn run_dir(name: &str, count: u32) -> PathBuf {
     dir
 }
 
-fn args(dir: &Path) -> MeshArgs {
-    MeshArgs {
-        run_dir: dir.to_path_buf(),
-        cell_size: None,
-        iso: None,
-        support_scale: None,
-        format: None,
-        frames: None,
-        quiet: true,
-        json: false,
-    }
+fn args(dir: &Path) -> MeshRequest {
+    MeshRequest::new(dir)
+}
+
+fn mesh_cmd(request: &MeshRequest) -> anyhow::Result<MeshSummary> {
+    mesh(request, &NoProgress)
+}
+
+fn mesh_run(
+    dir: &Path,
+    settings: &MeshSettings,
+    frames: Option<std::ops::RangeInclusive<u32>>,
+) -> anyhow::Result<MeshSummary> {
+    ooze_pipeline::mesh::mesh_run(dir, settings, frames, &NoProgress)
 }
 
 fn have(tool: &str, probe: &[&str]) -> bool {
@@ -81,7 +85,7 @@ fn have(tool: &str, probe: &[&str]) -> bool {
 #[test]
 fn meshes_are_written_and_read_back_by_independent_readers() {
     let dir = run_dir("mesh-readback", 3);
-    let summary = mesh_run(&dir, &MeshSettings::default(), None, true).unwrap();
+    let summary = mesh_run(&dir, &MeshSettings::default(), None).unwrap();
     assert_eq!(summary.frames.len(), 3);
     for f in &summary.frames {
         let ply = dir.join(format!("meshes/frame_{:04}.ply", f.frame));
@@ -177,8 +181,8 @@ fn run_json_settings_apply_and_flags_override_them() {
     );
     let mut a = args(&dir);
     a.cell_size = Some(0.5);
-    a.format = Some(vec![MeshFormat::Ply]);
-    a.frames = Some(ooze_cli::commands::mesh::parse_frames("1..1").unwrap());
+    a.formats = Some(vec![MeshFormat::Ply]);
+    a.frames = Some(parse_frames("1..1").unwrap());
     let fine = mesh_cmd(&a).unwrap();
     assert_eq!(fine.frames.len(), 1);
     assert_eq!(fine.frames[0].frame, 1);
@@ -214,7 +218,7 @@ fn missing_and_truncated_frames_are_errors_naming_the_file() {
     let dir = run_dir("mesh-bad-frames", 3);
     let e = format!(
         "{:#}",
-        mesh_run(&dir, &MeshSettings::default(), Some(1..=5), true).unwrap_err()
+        mesh_run(&dir, &MeshSettings::default(), Some(1..=5)).unwrap_err()
     );
     assert!(e.contains("frame_0003.ply") && e.contains("missing"), "{e}");
     // Cut frame 2 short: an error naming it, and no mesh (or temp file) for it.
@@ -223,7 +227,7 @@ fn missing_and_truncated_frames_are_errors_naming_the_file() {
     std::fs::write(&path, &bytes[..bytes.len() - 100]).unwrap();
     let e = format!(
         "{:#}",
-        mesh_run(&dir, &MeshSettings::default(), None, true).unwrap_err()
+        mesh_run(&dir, &MeshSettings::default(), None).unwrap_err()
     );
     assert!(
         e.contains("frame_0002.ply") && e.contains("truncated"),
@@ -254,7 +258,7 @@ fn missing_and_truncated_frames_are_errors_naming_the_file() {
     let empty = temp_dir("mesh-no-frames");
     let e = format!(
         "{:#}",
-        mesh_run(&empty, &MeshSettings::default(), None, true).unwrap_err()
+        mesh_run(&empty, &MeshSettings::default(), None).unwrap_err()
     );
     assert!(e.contains("particles"), "{e}");
 }
@@ -262,7 +266,7 @@ fn missing_and_truncated_frames_are_errors_naming_the_file() {
 #[test]
 fn compare_takes_files_or_run_directories_and_refuses_open_meshes() {
     let dir = run_dir("mesh-compare", 2);
-    mesh_run(&dir, &MeshSettings::default(), None, true).unwrap();
+    mesh_run(&dir, &MeshSettings::default(), None).unwrap();
     let a = resolve(&dir, Some(0)).unwrap();
     assert!(a.ends_with("meshes/frame_0000.ply"));
     let same = compare_files(&a, &dir.join("meshes/frame_0000.stl")).unwrap();

@@ -1,7 +1,7 @@
 //! Every shipped scene parses, builds its particles, and runs 10 steps.
 
 use crate::util::root;
-use ooze_cli::scene::Scene;
+use ooze_pipeline::Scene;
 use ooze_sim::Simulation;
 
 #[test]

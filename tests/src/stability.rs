@@ -6,7 +6,7 @@
 
 use crate::util::root;
 use glam::DVec3;
-use ooze_cli::scene::Scene;
+use ooze_pipeline::Scene;
 use ooze_sim::{InitialState, SimConfig, Simulation, UnstableDt};
 
 /// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second.

@@ -1,8 +1,18 @@
-//! Command-line arguments (clap derive). One variant per subcommand; the argument structs
-//! live beside the code that runs them in `commands/`.
+//! Command-line arguments (clap derive), one struct per subcommand, each turned into the
+//! settings of the `ooze_pipeline` function that runs it.
 
-use crate::commands;
-use clap::{Parser, Subcommand};
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use ooze_mesh::MeshFormat;
+use ooze_pipeline::mesh::{parse_format, parse_frames, FrameSpan, MeshRequest};
+use ooze_pipeline::render::{frame_range, parse_camera, parse_material, RenderRequest};
+use ooze_pipeline::run::{RunSettings, DEFAULT_SCENE};
+use ooze_pipeline::scene::parse_assignment;
+use ooze_pipeline::study::{Metric, StudySettings};
+use ooze_pipeline::{figure::FigureSettings, Quality};
+use ooze_pov::{CameraPreset, Material};
+use std::ops::RangeInclusive;
+use std::path::PathBuf;
 
 /// ooze: simulate non-Newtonian fluids with particles (Sun & Han 2010), extract their
 /// surfaces and render them with POV-Ray.
@@ -16,16 +26,314 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate a scene and write particle frames (then meshes and pictures, as the scene says).
-    Run(commands::run::RunArgs),
+    Run(RunArgs),
     /// Extract surface meshes (PLY, STL) from a run's particle frames.
-    Mesh(commands::mesh::MeshArgs),
+    Mesh(MeshArgs),
     /// Compare two surfaces: Hausdorff and mean distance, area, volume, centroid.
-    Compare(commands::compare::CompareArgs),
+    Compare(CompareArgs),
     /// Render a run's surface meshes with POV-Ray: scenes, frames, contact sheet, GIF.
-    Render(commands::render::RenderArgs),
+    Render(RenderArgs),
     /// Lay several rendered runs out as one labelled figure (runs x initial/middle/final).
-    Figure(commands::figure::FigureArgs),
+    Figure(FigureArgs),
     /// Measure the speed/accuracy trade: run every combination of the varied scene keys,
     /// compare each with a reference run, and write a CSV, a table and a plot.
-    Study(commands::study::StudyArgs),
+    Study(StudyArgs),
+}
+
+#[derive(Debug, Args, Clone, Default)]
+pub struct RunArgs {
+    /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
+    pub scene: Option<PathBuf>,
+    /// Output directory. Default: out/<scene name>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop at this simulated time (s) instead of the scene's time.end.
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
+    #[arg(long)]
+    pub resolution: Option<f64>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Do not mesh the frames, whatever the scene's [mesh] section says.
+    #[arg(long)]
+    pub no_mesh: bool,
+    /// Do not render the frames, whatever the scene's [render] section says.
+    #[arg(long)]
+    pub no_render: bool,
+    /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
+    /// `--set` and `--resolution` override its values.
+    #[arg(long, value_enum)]
+    pub quality: Option<QualityArg>,
+    /// Set a scene key for this run, e.g. `--set time.cfl=0.1 --set particles.kernel=wendland_c2`
+    /// (dotted key path; repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// A speed/accuracy preset (`ooze_pipeline::Quality`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum QualityArg {
+    /// A quarter of the particles: about 10x faster than `default`, for checking a set-up.
+    Draft,
+    /// The paper's particle count.
+    Default,
+    /// Twice the paper's particle count: about 4x the cost of `default`.
+    High,
+}
+
+impl RunArgs {
+    pub fn settings(&self) -> Result<RunSettings> {
+        let mut overrides = Vec::new();
+        for s in &self.set {
+            overrides.push(parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
+        }
+        Ok(RunSettings {
+            scene: self.scene.clone().unwrap_or_else(|| DEFAULT_SCENE.into()),
+            out: self.out.clone(),
+            until: self.until,
+            threads: self.threads,
+            resolution: self.resolution,
+            mesh: !self.no_mesh,
+            render: !self.no_render,
+            quality: self.quality.map(|q| match q {
+                QualityArg::Draft => Quality::Draft,
+                QualityArg::Default => Quality::Default,
+                QualityArg::High => Quality::High,
+            }),
+            overrides,
+        })
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct MeshArgs {
+    /// Run directory (holds `particles/frame_NNNN.ply`).
+    pub run_dir: PathBuf,
+    /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
+    #[arg(long)]
+    pub cell_size: Option<f32>,
+    /// Iso level of the colour field (default 0.5, or the run's scene).
+    #[arg(long)]
+    pub iso: Option<f32>,
+    /// Smoothing length for the field, in units of the simulation's h (default 1).
+    #[arg(long)]
+    pub support_scale: Option<f32>,
+    /// Formats to write, comma separated: ply, stl (default both).
+    #[arg(long, value_delimiter = ',', value_parser = parse_format)]
+    pub format: Option<Vec<MeshFormat>>,
+    /// Frames to mesh: `A..B` (inclusive), `A..`, `..B` or `N` (default all).
+    #[arg(long, value_parser = parse_frames)]
+    pub frames: Option<FrameSpan>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl MeshArgs {
+    pub fn request(&self) -> MeshRequest {
+        MeshRequest {
+            run_dir: self.run_dir.clone(),
+            cell_size: self.cell_size,
+            iso: self.iso,
+            support_scale: self.support_scale,
+            formats: self.format.clone(),
+            frames: self.frames,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// First surface: a .ply/.stl mesh, or a run directory (with --frame).
+    pub a: PathBuf,
+    /// Second surface: a .ply/.stl mesh, or a run directory (with --frame or --frame-b).
+    pub b: PathBuf,
+    /// Frame to take from run directories.
+    #[arg(long)]
+    pub frame: Option<u32>,
+    /// Frame to take from B when it is a run directory (default: --frame).
+    #[arg(long)]
+    pub frame_b: Option<u32>,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Run directory (holds meshes/ and run.json).
+    pub run_dir: PathBuf,
+    /// Image width in pixels (overrides the scene's render.width).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels (overrides render.height).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Frames to render: `A..B` (inclusive), `A..`, `..B` or `A`. Default: all.
+    #[arg(long, value_parser = parse_frame_range)]
+    pub frames: Option<RangeInclusive<u32>>,
+    /// POV-Ray quality +Q, 0..=11 (overrides render.quality).
+    #[arg(long)]
+    pub quality: Option<u8>,
+    /// Material preset: clay, jelly, toothpaste, honey (overrides render.material).
+    #[arg(long, value_parser = parse_material)]
+    pub material: Option<Material>,
+    /// Camera preset: auto, sphere_drop, bunny (overrides render.camera).
+    #[arg(long, value_parser = parse_camera)]
+    pub camera: Option<CameraPreset>,
+    /// Turn anti-aliasing off (faster).
+    #[arg(long)]
+    pub no_antialias: bool,
+    /// POV-Ray render threads (0: POV-Ray's default).
+    #[arg(long)]
+    pub threads: Option<u32>,
+    /// Write the POV-Ray scene files only; do not run POV-Ray.
+    #[arg(long)]
+    pub scene_only: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn parse_frame_range(s: &str) -> Result<RangeInclusive<u32>, String> {
+    parse_frames(s).map(frame_range)
+}
+
+impl RenderArgs {
+    pub fn request(&self) -> RenderRequest {
+        RenderRequest {
+            run_dir: self.run_dir.clone(),
+            width: self.width,
+            height: self.height,
+            frames: self.frames.clone(),
+            quality: self.quality,
+            material: self.material,
+            camera: self.camera,
+            no_antialias: self.no_antialias,
+            threads: self.threads,
+            scene_only: self.scene_only,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct FigureArgs {
+    /// Rendered run directories, one row each, top to bottom.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Output PNG file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tile width in pixels (default: the first run's frame width; height keeps its aspect).
+    #[arg(long)]
+    pub tile_width: Option<u32>,
+}
+
+impl FigureArgs {
+    pub fn settings(&self) -> FigureSettings {
+        FigureSettings {
+            runs: self.runs.clone(),
+            out: self.out.clone(),
+            tile_width: self.tile_width,
+        }
+    }
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct StudyArgs {
+    /// Scene file (TOML).
+    #[arg(required_unless_present = "replot")]
+    pub scene: Option<PathBuf>,
+    /// A scene key and the values to try, e.g. `--vary particles.resolution=0.5,1,2`,
+    /// `--vary particles.kernel=cubic_spline,wendland_c2`, `--vary time.cfl=0.1,0.25`,
+    /// `--vary material.viscosity_form=morris,laplacian`, `--vary mesh.cell_size=0.5,1`.
+    /// Repeat for more keys; every combination is run.
+    #[arg(
+        long = "vary",
+        value_name = "KEY=V1,V2,...",
+        required_unless_present = "replot"
+    )]
+    pub vary: Vec<String>,
+    /// Run nothing: redraw `DIR/study.png` and `.svg` from `DIR/study.csv` (with `--metric`,
+    /// the front taken anew on that error).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "vary"])]
+    pub replot: Option<PathBuf>,
+    /// The reference run's values, e.g. `particles.resolution=4,time.cfl=0.1`. Default: the
+    /// finest of each varied key's values (largest `particles.resolution`; smallest
+    /// `particles.spacing`, `time.cfl`, `time.dt`, `time.dt_max`, `mesh.cell_size`; the first
+    /// value listed for any other key).
+    #[arg(long, value_name = "KEY=V,...")]
+    pub reference: Option<String>,
+    /// Scene keys set for every run, e.g. `--set time.end=0.6` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory. Default: out/study_<scene name>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stop every run at this simulated time (s) instead of the scene's time.end.
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Worker threads per run (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// The error on the plot's vertical axis and the one the Pareto front is taken on.
+    #[arg(long, value_enum, default_value_t = MetricArg::Hausdorff)]
+    pub metric: MetricArg,
+    /// Start more than 64 runs.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// An error measure against the reference (`ooze_pipeline::study::Metric`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MetricArg {
+    /// Symmetric Hausdorff distance of the final surfaces (m).
+    Hausdorff,
+    /// Mean surface distance of the final surfaces, both ways averaged (m).
+    Mean,
+    /// |final height - reference final height| (m), height = top of the particles.
+    Height,
+    /// RMS distance of the total-energy histories over the reference's largest |energy|.
+    Energy,
+}
+
+impl MetricArg {
+    pub fn metric(self) -> Metric {
+        match self {
+            MetricArg::Hausdorff => Metric::Hausdorff,
+            MetricArg::Mean => Metric::Mean,
+            MetricArg::Height => Metric::Height,
+            MetricArg::Energy => Metric::Energy,
+        }
+    }
+}
+
+impl StudyArgs {
+    pub fn settings(&self) -> Result<StudySettings> {
+        let Some(scene) = self.scene.clone() else {
+            anyhow::bail!("ooze study: give a SCENE (or --replot DIR)")
+        };
+        Ok(StudySettings {
+            scene,
+            vary: self.vary.clone(),
+            reference: self.reference.clone(),
+            set: self.set.clone(),
+            out: self.out.clone(),
+            until: self.until,
+            threads: self.threads,
+            metric: self.metric.metric(),
+            force: self.force,
+        })
+    }
 }

@@ -1,13 +1,10 @@
-//! The `ooze` command. `main` only calls [`main_with_args`]; each subcommand lives in
-//! `commands/` and is a public function, so end-to-end tests call the same code.
+//! The `ooze` command: clap arguments (`cli`), turned into `ooze_pipeline` settings, the
+//! results printed (`commands`), progress bars (`progress`). `main` only calls
+//! [`main_with_args`].
 
 pub mod cli;
 pub mod commands;
-pub mod plot;
 pub mod progress;
-pub mod quality;
-pub mod report;
-pub mod scene;
 
 use clap::Parser;
 use std::ffi::OsString;

@@ -1,7 +1,8 @@
 //! `ooze render` and `ooze figure` end to end, with the real POV-Ray.
 //! Set OOZE_SKIP_POVRAY=1 to skip where POV-Ray cannot be installed.
 
-use ooze_cli::commands::render::render_run;
+use ooze_pipeline::render::render_run;
+use ooze_pipeline::{NoProgress, RunDir};
 use ooze_pov::shapes::{uv_sphere, Mesh};
 use ooze_pov::RenderSettings;
 use std::path::{Path, PathBuf};
@@ -102,9 +103,9 @@ fn render_run_writes_scenes_frames_sheet_and_gif() {
         return;
     }
     let run = run_dir("sphere_drop_a", 10.0, 1.0);
-    let s = ooze_cli::commands::render::stored_settings(&run.0).unwrap();
+    let s = RunDir::new(&run.0).render_settings().unwrap();
     assert_eq!((s.width, s.height), (64, 48));
-    let sum = render_run(&run.0, &s, None, true).unwrap();
+    let sum = render_run(&run.0, &s, None, &NoProgress).unwrap();
     assert_eq!(sum.rendered, vec![0, 1, 2, 3, 4]);
     assert_eq!(sum.empty_frames, vec![3]);
     assert!(sum
@@ -271,12 +272,12 @@ fn figure_lays_runs_out_as_labelled_rows() {
     for r in [&a, &b] {
         let s = RenderSettings {
             gif: false,
-            ..ooze_cli::commands::render::stored_settings(&r.0).unwrap()
+            ..RunDir::new(&r.0).render_settings().unwrap()
         };
-        render_run(&r.0, &s, None, true).unwrap();
+        render_run(&r.0, &s, None, &NoProgress).unwrap();
     }
     assert_eq!(
-        ooze_cli::commands::figure::run_label(&b.0).unwrap(),
+        ooze_pipeline::figure::run_label(&b.0).unwrap(),
         vec![
             "fig_b".to_string(),
             "\u{3bc} = 100, k = 0.2, \u{3bd} = 1".to_string()

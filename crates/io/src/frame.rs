@@ -64,7 +64,7 @@ impl ParticleFrame {
 /// Why a frame could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read")]
     Io { path: PathBuf, source: io::Error },
     #[error("{path}: not a valid PLY file: {message}")]
     Ply { path: PathBuf, message: String },

@@ -16,11 +16,11 @@ use std::path::{Path, PathBuf};
 /// Why a mesh file could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum MeshIoError {
-    #[error("{path}: cannot read: {source}")]
+    #[error("{path}: cannot read")]
     Io { path: PathBuf, source: io::Error },
     #[error("{path}: not a valid PLY file: {message}")]
     Ply { path: PathBuf, message: String },
-    #[error("{path}: not a valid STL file: {source}")]
+    #[error("{path}: not a valid STL file")]
     Stl { path: PathBuf, source: io::Error },
     #[error("{path}: the PLY has no `{element}` element with property `{property}`")]
     MissingProperty {

@@ -4,26 +4,36 @@
 //! number (`--frame`, and `--frame-b` for B when it differs), which picks
 //! `DIR/meshes/frame_NNNN.ply` (or `.stl` when there is no PLY).
 
-use anyhow::{bail, Context};
-use clap::Args;
+use crate::run_dir::{frame_file_name, RunDir};
+use anyhow::bail;
 use ooze_mesh::compare::{CompareError, Comparison, SurfaceStats};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Args)]
-pub struct CompareArgs {
-    /// First surface: a .ply/.stl mesh, or a run directory (with --frame).
-    pub a: PathBuf,
-    /// Second surface: a .ply/.stl mesh, or a run directory (with --frame or --frame-b).
-    pub b: PathBuf,
-    /// Frame to take from run directories.
-    #[arg(long)]
-    pub frame: Option<u32>,
-    /// Frame to take from B when it is a run directory (default: --frame).
-    #[arg(long)]
-    pub frame_b: Option<u32>,
-    /// Print the result as JSON.
-    #[arg(long)]
-    pub json: bool,
+/// Two surfaces compared, and the files they were read from.
+#[derive(Clone, Debug, Serialize)]
+pub struct Compared {
+    pub a_path: PathBuf,
+    pub b_path: PathBuf,
+    pub comparison: Comparison,
+}
+
+/// `ooze compare A B`: each of `a`, `b` a mesh file or a run directory (then the mesh of
+/// `frame`, or of `frame_b` for B where given).
+pub fn compare(
+    a: &Path,
+    b: &Path,
+    frame: Option<u32>,
+    frame_b: Option<u32>,
+) -> anyhow::Result<Compared> {
+    let a_path = resolve(a, frame)?;
+    let b_path = resolve(b, frame_b.or(frame))?;
+    let comparison = compare_files(&a_path, &b_path)?;
+    Ok(Compared {
+        a_path,
+        b_path,
+        comparison,
+    })
 }
 
 /// The mesh file that `arg` names: itself, or a frame's mesh in a run directory.
@@ -37,20 +47,23 @@ pub fn resolve(arg: &Path, frame: Option<u32>) -> anyhow::Result<PathBuf> {
             arg.display()
         )
     };
-    let meshes = if arg.join("meshes").is_dir() {
-        arg.join("meshes")
+    // A run directory, or its meshes/ folder itself.
+    let run = RunDir::new(arg);
+    let meshes = if run.meshes_dir().is_dir() {
+        run.meshes_dir()
     } else {
         arg.to_path_buf()
     };
     for ext in ["ply", "stl"] {
-        let p = meshes.join(super::mesh::frame_file_name(n, ext));
+        let p = meshes.join(frame_file_name(n, ext));
         if p.is_file() {
             return Ok(p);
         }
     }
     bail!(
-        "{}: no mesh for frame {n} (frame_{n:04}.ply or .stl); run `ooze mesh` first",
-        meshes.display()
+        "{}: no mesh for frame {n} ({} or .stl); run `ooze mesh` first",
+        meshes.display(),
+        frame_file_name(n, "ply")
     )
 }
 
@@ -76,7 +89,7 @@ fn fmt3(v: [f64; 3]) -> String {
     format!("({:.6}, {:.6}, {:.6})", v[0], v[1], v[2])
 }
 
-/// The text report.
+/// The text report of `ooze compare`.
 pub fn report(a: &Path, b: &Path, c: &Comparison) -> String {
     let mut s = String::new();
     let side = |s: &mut String, name: &str, path: &Path, st: &SurfaceStats| {
@@ -120,21 +133,4 @@ pub fn report(a: &Path, b: &Path, c: &Comparison) -> String {
         fmt3(c.bbox_max_difference)
     ));
     s
-}
-
-/// `ooze compare`.
-pub fn run(args: &CompareArgs) -> anyhow::Result<Comparison> {
-    let a = resolve(&args.a, args.frame)?;
-    let b = resolve(&args.b, args.frame_b.or(args.frame))?;
-    let c = compare_files(&a, &b)?;
-    if args.json {
-        let out = serde_json::json!({ "a_path": a, "b_path": b, "comparison": &c });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&out).context("cannot format JSON")?
-        );
-    } else {
-        print!("{}", report(&a, &b, &c));
-    }
-    Ok(c)
 }

@@ -2,45 +2,38 @@
 //! one row per run (labelled with its name and its mu, k, nu), one column per stage
 //! (initial, middle, final frame).
 
-use super::render::{numbered_files, read_run_json, stages};
+use crate::render::stages;
+use crate::run_dir::RunDir;
 use anyhow::{bail, Context, Result};
-use clap::Args;
 use ooze_io::write_atomic;
-use ooze_pov::compose::{encode_png, figure, load_rgb, FigureRow};
+use ooze_pov::compose::{encode_png, figure as compose_figure, load_rgb, FigureRow};
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Args)]
-pub struct FigureArgs {
+/// `ooze figure`: which runs, where to, how large.
+#[derive(Clone, Debug, Default)]
+pub struct FigureSettings {
     /// Rendered run directories, one row each, top to bottom.
-    #[arg(required = true)]
     pub runs: Vec<PathBuf>,
     /// Output PNG file.
-    #[arg(long)]
     pub out: PathBuf,
-    /// Tile width in pixels (default: the first run's frame width; height keeps its aspect).
-    #[arg(long)]
+    /// Tile width in pixels (None: the first run's frame width; height keeps its aspect).
     pub tile_width: Option<u32>,
 }
 
 /// A run's row label: its scene name (or the folder name), then `μ = .., k = .., ν = ..`
 /// from `run.json` → `scene` → `material` (keys that are absent are left out).
 pub fn run_label(run_dir: &Path) -> Result<Vec<String>> {
-    let json = read_run_json(&run_dir.join("run.json"))?;
-    let scene = json.as_ref().and_then(|j| j.get("scene"));
+    let info = RunDir::new(run_dir).read_info()?.unwrap_or_default();
     let dir_name = run_dir
         .canonicalize()
         .ok()
         .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
         .unwrap_or_else(|| run_dir.display().to_string());
-    let name = scene
-        .and_then(|s| s.get("name"))
-        .and_then(|n| n.as_str())
-        .map(str::to_string)
-        .unwrap_or(dir_name);
+    let name = info.scene.name.unwrap_or(dir_name);
     let mut params = Vec::new();
-    if let Some(m) = scene.and_then(|s| s.get("material")) {
-        for (key, symbol) in [("mu", "\u{3bc}"), ("k", "k"), ("nu", "\u{3bd}")] {
-            if let Some(v) = m.get(key).and_then(|v| v.as_f64()) {
+    if let Some(m) = info.scene.material {
+        for (value, symbol) in [(m.mu, "\u{3bc}"), (m.k, "k"), (m.nu, "\u{3bd}")] {
+            if let Some(v) = value {
                 params.push(format!("{symbol} = {v}"));
             }
         }
@@ -53,7 +46,7 @@ pub fn run_label(run_dir: &Path) -> Result<Vec<String>> {
 }
 
 /// `ooze figure`: writes `args.out`; returns its path.
-pub fn figure_cmd(args: &FigureArgs) -> Result<PathBuf> {
+pub fn figure(args: &FigureSettings) -> Result<PathBuf> {
     match args.out.extension().and_then(|e| e.to_str()) {
         Some(e) if e.eq_ignore_ascii_case("png") => {}
         _ => bail!(
@@ -63,8 +56,8 @@ pub fn figure_cmd(args: &FigureArgs) -> Result<PathBuf> {
     }
     let mut rows = Vec::new();
     for (i, run) in args.runs.iter().enumerate() {
-        let frames_dir = run.join("frames");
-        let pictures = numbered_files(&frames_dir, "png").with_context(|| {
+        let frames_dir = RunDir::new(run).frames_dir();
+        let pictures = RunDir::new(run).pictures().with_context(|| {
             format!(
                 "{}: not a rendered run (run `ooze render {}` first)",
                 run.display(),
@@ -93,7 +86,7 @@ pub fn figure_cmd(args: &FigureArgs) -> Result<PathBuf> {
             ((fh as u64 * w.max(16) as u64) / fw as u64).max(1) as u32,
         )
     });
-    let img = figure(&rows, &["initial", "middle", "final"], tile)?;
+    let img = compose_figure(&rows, &["initial", "middle", "final"], tile)?;
     let png = encode_png(&img)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)

@@ -1,12 +1,12 @@
 //! `ooze mesh RUN_DIR`: surface meshes of a run's particle frames.
 //!
 //! Reads `RUN_DIR/particles/frame_NNNN.ply`, writes `RUN_DIR/meshes/frame_NNNN.{ply,stl}`
-//! (each file atomically), frames in parallel, with a progress bar. Settings come from
+//! (each file atomically), frames in parallel. Settings come from
 //! `RUN_DIR/run.json` (`scene.mesh`, else the defaults), overridden by the flags.
 
+use crate::progress::{Event, Progress, Stage};
+use crate::run_dir::RunDir;
 use anyhow::{bail, Context};
-use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use ooze_mesh::{MeshFormat, MeshSettings};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -14,41 +14,42 @@ use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-#[derive(Debug, Args)]
-pub struct MeshArgs {
+/// `ooze mesh`: which run, and what to change of the settings it was made with.
+#[derive(Clone, Debug, Default)]
+pub struct MeshRequest {
     /// Run directory (holds `particles/frame_NNNN.ply`).
     pub run_dir: PathBuf,
-    /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
-    #[arg(long)]
+    /// Marching-cubes cell edge, in particle spacings.
     pub cell_size: Option<f32>,
-    /// Iso level of the colour field (default 0.5, or the run's scene).
-    #[arg(long)]
+    /// Iso level of the colour field.
     pub iso: Option<f32>,
-    /// Smoothing length for the field, in units of the simulation's h (default 1).
-    #[arg(long)]
+    /// Smoothing length for the field, in units of the simulation's h.
     pub support_scale: Option<f32>,
-    /// Formats to write, comma separated: ply, stl (default both).
-    #[arg(long, value_delimiter = ',', value_parser = parse_format)]
-    pub format: Option<Vec<MeshFormat>>,
-    /// Frames to mesh: `A..B` (inclusive), `A..`, `..B` or `N` (default all).
-    #[arg(long, value_parser = parse_frames)]
+    /// Formats to write.
+    pub formats: Option<Vec<MeshFormat>>,
+    /// Frames to mesh (None: all).
     pub frames: Option<FrameSpan>,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
-    /// Print the summary as JSON.
-    #[arg(long)]
-    pub json: bool,
 }
 
-/// A span of frames as given on the command line; open ends are bounded by what exists.
+impl MeshRequest {
+    pub fn new(run_dir: impl Into<PathBuf>) -> MeshRequest {
+        MeshRequest {
+            run_dir: run_dir.into(),
+            ..MeshRequest::default()
+        }
+    }
+}
+
+/// A span of frames as given on the command line (`A..B`); open ends are bounded by what
+/// exists.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FrameSpan {
     pub first: Option<u32>,
     pub last: Option<u32>,
 }
 
-fn parse_format(s: &str) -> Result<MeshFormat, String> {
+/// Parses a mesh format name (`ply`, `stl`).
+pub fn parse_format(s: &str) -> Result<MeshFormat, String> {
     MeshFormat::from_name(s)
         .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
 }
@@ -113,65 +114,23 @@ pub struct MeshSummary {
 /// Frames larger than this (about 230k particles) are meshed one at a time.
 const LARGE_FRAME_BYTES: u64 = 8 << 20;
 
-/// The frame files of a run, sorted by frame number.
-pub fn particle_frames(run_dir: &Path) -> anyhow::Result<Vec<(u32, PathBuf)>> {
-    let dir = run_dir.join("particles");
-    let entries = std::fs::read_dir(&dir)
-        .with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
-    let mut frames = Vec::new();
-    for entry in entries {
-        let entry =
-            entry.with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
-        let name = entry.file_name();
-        let Some(name) = name.to_str() else { continue };
-        let number = name
-            .strip_prefix("frame_")
-            .and_then(|n| n.strip_suffix(".ply"));
-        if let Some(n) = number.filter(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit())) {
-            frames.push((n.parse::<u32>()?, entry.path()));
-        }
-    }
-    frames.sort();
-    Ok(frames)
-}
-
-/// The file name of frame `n`: `frame_NNNN.EXT`.
-pub fn frame_file_name(n: u32, ext: &str) -> String {
-    format!("frame_{n:04}.{ext}")
-}
-
-/// The mesh settings a run was made with: `scene.mesh` in `RUN_DIR/run.json`; the defaults
-/// when the file is absent or has no such key.
-pub fn run_mesh_settings(run_dir: &Path) -> anyhow::Result<MeshSettings> {
-    let path = run_dir.join("run.json");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(MeshSettings::default()),
-        Err(e) => return Err(e).with_context(|| format!("{}: cannot read", path.display())),
-    };
-    let json: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not valid JSON", path.display()))?;
-    match json.get("scene").and_then(|s| s.get("mesh")) {
-        None => Ok(MeshSettings::default()),
-        Some(mesh) => serde_json::from_value(mesh.clone())
-            .with_context(|| format!("{}: bad `scene.mesh` settings", path.display())),
-    }
-}
-
 /// Meshes the frames of `run_dir` (all, or those in `frames`, each of which must exist) with
 /// `settings`, writing `run_dir/meshes/frame_NNNN.{ply,stl}`.
 pub fn mesh_run(
     run_dir: &Path,
     settings: &MeshSettings,
     frames: Option<RangeInclusive<u32>>,
-    quiet: bool,
+    progress: &dyn Progress,
 ) -> anyhow::Result<MeshSummary> {
     let start = Instant::now();
+    let dir = RunDir::new(run_dir);
     settings
         .validate()
         .map_err(anyhow::Error::msg)
         .context("invalid mesh settings")?;
-    let available = particle_frames(run_dir)?;
+    let available = dir
+        .particle_frames()
+        .context("cannot list particle frames")?;
     let todo: Vec<(u32, PathBuf)> = match &frames {
         None => available,
         Some(range) => {
@@ -182,10 +141,7 @@ pub fn mesh_run(
                     Some(p) => todo.push((n, p.clone())),
                     None => bail!(
                         "{}: frame {n} is missing (asked for frames {}..{})",
-                        run_dir
-                            .join("particles")
-                            .join(frame_file_name(n, "ply"))
-                            .display(),
+                        dir.particle_frame(n).display(),
                         range.start(),
                         range.end()
                     ),
@@ -197,35 +153,28 @@ pub fn mesh_run(
     if todo.is_empty() {
         bail!(
             "{}: no particle frames (frame_NNNN.ply) to mesh",
-            run_dir.join("particles").display()
+            dir.particles_dir().display()
         );
     }
-    let out_dir = run_dir.join("meshes");
+    let out_dir = dir.meshes_dir();
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("{}: cannot create", out_dir.display()))?;
     let formats = settings.unique_formats();
-    let bar = if quiet {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(todo.len() as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "meshing {bar:40} {pos}/{len} frames [{elapsed_precise}, eta {eta}]",
-        )
-        .expect("valid template"),
-    );
+    progress.event(Event::Begin {
+        stage: Stage::Mesh,
+        total: todo.len() as u64,
+    });
     let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();
         let frame = ooze_io::read_frame_file(path)?;
         let mesh = ooze_mesh::mesh_frame(&frame, settings)
             .with_context(|| format!("{}", path.display()))?;
         for &format in &formats {
-            let out = out_dir.join(frame_file_name(*n, format.extension()));
+            let out = dir.mesh_frame(*n, format.extension());
             ooze_mesh::write_mesh_file(&out, &mesh, format)
                 .with_context(|| format!("{}: cannot write", out.display()))?;
         }
-        bar.inc(1);
+        progress.event(Event::Advance(Stage::Mesh));
         Ok(FrameMeshStats {
             frame: *n,
             particles: frame.len(),
@@ -247,7 +196,7 @@ pub fn mesh_run(
     } else {
         todo.par_iter().map(one).collect()
     };
-    bar.finish_and_clear();
+    progress.event(Event::End(Stage::Mesh));
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     Ok(MeshSummary {
         meshes_dir: out_dir,
@@ -258,25 +207,29 @@ pub fn mesh_run(
     })
 }
 
-/// `ooze mesh`.
-pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
-    let mut settings = run_mesh_settings(&args.run_dir)?;
-    if let Some(v) = args.cell_size {
+/// `ooze mesh`: meshes the run with the settings in its `run.json` (`scene.mesh`, else
+/// the defaults), changed as `request` says.
+pub fn mesh(request: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
+    let dir = RunDir::new(&request.run_dir);
+    let mut settings = dir.mesh_settings()?;
+    if let Some(v) = request.cell_size {
         settings.cell_size = v;
     }
-    if let Some(v) = args.iso {
+    if let Some(v) = request.iso {
         settings.iso = v;
     }
-    if let Some(v) = args.support_scale {
+    if let Some(v) = request.support_scale {
         settings.support_scale = v;
     }
-    if let Some(f) = &args.format {
+    if let Some(f) = &request.formats {
         settings.formats = f.clone();
     }
-    let frames = match args.frames {
+    let frames = match request.frames {
         None => None,
         Some(FrameSpan { first, last }) => {
-            let have = particle_frames(&args.run_dir)?;
+            let have = dir
+                .particle_frames()
+                .context("cannot list particle frames")?;
             let lo = first.or(have.first().map(|f| f.0)).unwrap_or(0);
             let hi = last.or(have.last().map(|f| f.0)).unwrap_or(0);
             if lo > hi {
@@ -285,19 +238,7 @@ pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
             Some(lo..=hi)
         }
     };
-    let summary = mesh_run(&args.run_dir, &settings, frames, args.quiet)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
-        println!(
-            "meshed {} frames into {} ({} triangles in all) in {:.2} s",
-            summary.frames.len(),
-            summary.meshes_dir.display(),
-            summary.total_triangles,
-            summary.wall_seconds
-        );
-    }
-    Ok(summary)
+    mesh_run(&request.run_dir, &settings, frames, progress)
 }
 
 #[cfg(test)]

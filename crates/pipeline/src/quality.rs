@@ -1,12 +1,10 @@
-//! `ooze run --quality draft|default|high`: named sets of knob values, each taken from the
+//! `ooze run --quality draft|default|high` ([`crate::run::RunSettings::quality`]): named sets of knob values, each taken from the
 //! Pareto front of the sphere-drop study (`docs/tradeoff.md`, where their measured cost and
 //! error are). `particles.resolution` is a multiplier on the scene's own particle count, so
 //! a preset scales every scene the same way.
 
-use clap::ValueEnum;
-
 /// A speed/accuracy preset.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
     /// A quarter of the particles: about 10x faster than `default`, for checking a set-up.
     Draft,

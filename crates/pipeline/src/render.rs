@@ -5,66 +5,66 @@
 //! `RUN_DIR/pov/scene.pov`, `RUN_DIR/pov/scene.ini`, `RUN_DIR/frames/frame_NNNN.png`,
 //! `RUN_DIR/sheet.png` and `RUN_DIR/animation.gif`, each atomically.
 
+use crate::mesh::FrameSpan;
+use crate::progress::{Event, Progress, Stage};
+use crate::run_dir::RunDir;
 use anyhow::{bail, Context, Result};
-use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use ooze_io::write_atomic;
 use ooze_pov::compose::{contact_sheet, decode_rgb, encode_png, load_rgb, write_gif};
 use ooze_pov::{Bounds, Camera, CameraPreset, Material, RenderSettings};
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, Args)]
-pub struct RenderArgs {
+/// `ooze render`: which run, and what to change of the settings it was made with.
+#[derive(Clone, Debug, Default)]
+pub struct RenderRequest {
     /// Run directory (holds meshes/ and run.json).
     pub run_dir: PathBuf,
-    /// Image width in pixels (overrides the scene's render.width).
-    #[arg(long)]
+    /// Image width in pixels (`render.width`).
     pub width: Option<u32>,
-    /// Image height in pixels (overrides render.height).
-    #[arg(long)]
+    /// Image height in pixels (`render.height`).
     pub height: Option<u32>,
-    /// Frames to render: `A..B` (inclusive), `A..`, `..B` or `A`. Default: all.
-    #[arg(long, value_parser = parse_frames)]
+    /// Frames to render (None: all).
     pub frames: Option<RangeInclusive<u32>>,
-    /// POV-Ray quality +Q, 0..=11 (overrides render.quality).
-    #[arg(long)]
+    /// POV-Ray quality +Q, 0..=11 (`render.quality`).
     pub quality: Option<u8>,
-    /// Material preset: clay, jelly, toothpaste, honey (overrides render.material).
-    #[arg(long, value_parser = parse_material)]
+    /// Material preset (`render.material`).
     pub material: Option<Material>,
-    /// Camera preset: auto, sphere_drop, bunny (overrides render.camera).
-    #[arg(long, value_parser = parse_camera)]
+    /// Camera preset (`render.camera`).
     pub camera: Option<CameraPreset>,
-    /// Turn anti-aliasing off (faster).
-    #[arg(long)]
+    /// Turn anti-aliasing off.
     pub no_antialias: bool,
     /// POV-Ray render threads (0: POV-Ray's default).
-    #[arg(long)]
     pub threads: Option<u32>,
     /// Write the POV-Ray scene files only; do not run POV-Ray.
-    #[arg(long)]
     pub scene_only: bool,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
 }
 
-/// Parses `A..B`, `A..=B`, `A..`, `..B` or `A` (the syntax of `ooze mesh --frames`) as an
-/// inclusive frame range; open ends become 0 and `u32::MAX`.
-pub fn parse_frames(s: &str) -> Result<RangeInclusive<u32>, String> {
-    let span = crate::commands::mesh::parse_frames(s)?;
-    Ok(span.first.unwrap_or(0)..=span.last.unwrap_or(u32::MAX))
+impl RenderRequest {
+    pub fn new(run_dir: impl Into<PathBuf>) -> RenderRequest {
+        RenderRequest {
+            run_dir: run_dir.into(),
+            ..RenderRequest::default()
+        }
+    }
 }
 
-fn parse_material(s: &str) -> Result<Material, String> {
+/// A frame span (see [`crate::mesh::parse_frames`]) as an inclusive range; open ends
+/// become 0 and `u32::MAX`.
+pub fn frame_range(span: FrameSpan) -> RangeInclusive<u32> {
+    span.first.unwrap_or(0)..=span.last.unwrap_or(u32::MAX)
+}
+
+/// Parses a material preset name.
+pub fn parse_material(s: &str) -> Result<Material, String> {
     Material::from_name(s).ok_or_else(|| {
         let names: Vec<_> = Material::ALL.iter().map(|m| m.name()).collect();
         format!("unknown material `{s}` (one of: {})", names.join(", "))
     })
 }
 
-fn parse_camera(s: &str) -> Result<CameraPreset, String> {
+/// Parses a camera preset name.
+pub fn parse_camera(s: &str) -> Result<CameraPreset, String> {
     CameraPreset::from_name(s).ok_or_else(|| {
         let names: Vec<_> = CameraPreset::ALL.iter().map(|m| m.name()).collect();
         format!("unknown camera `{s}` (one of: {})", names.join(", "))
@@ -98,118 +98,36 @@ pub struct RenderSummary {
 }
 
 /// `ooze render`: settings from `RUN_DIR/run.json` (`scene.render`, defaults if absent),
-/// overridden by the flags.
-pub fn render(args: &RenderArgs) -> Result<RenderSummary> {
-    let mut s = stored_settings(&args.run_dir)?;
-    if let Some(v) = args.width {
+/// changed as `request` says.
+pub fn render(request: &RenderRequest, progress: &dyn Progress) -> Result<RenderSummary> {
+    let mut s = RunDir::new(&request.run_dir).render_settings()?;
+    if let Some(v) = request.width {
         s.width = v;
     }
-    if let Some(v) = args.height {
+    if let Some(v) = request.height {
         s.height = v;
     }
-    if let Some(v) = args.quality {
+    if let Some(v) = request.quality {
         s.quality = v;
     }
-    if let Some(v) = args.material {
+    if let Some(v) = request.material {
         s.material = v;
     }
-    if let Some(v) = args.camera {
+    if let Some(v) = request.camera {
         s.camera = v;
     }
-    if let Some(v) = args.threads {
+    if let Some(v) = request.threads {
         s.threads = v;
     }
-    if args.no_antialias {
+    if request.no_antialias {
         s.antialias = false;
     }
-    let summary = if args.scene_only {
-        write_scenes(&args.run_dir, &s, args.frames.clone(), args.quiet)?.0
+    let frames = request.frames.clone();
+    if request.scene_only {
+        Ok(write_scenes(&request.run_dir, &s, frames, progress)?.0)
     } else {
-        render_run(&args.run_dir, &s, args.frames.clone(), args.quiet)?
-    };
-    if !args.quiet {
-        print_summary(&summary);
+        render_run(&request.run_dir, &s, frames, progress)
     }
-    Ok(summary)
-}
-
-fn print_summary(s: &RenderSummary) {
-    println!(
-        "scenes: {} frames in {}",
-        s.scenes.len(),
-        s.pov_dir.display()
-    );
-    if !s.rendered.is_empty() {
-        println!("rendered: {} frames", s.rendered.len());
-    }
-    if let Some(p) = &s.sheet {
-        println!("contact sheet: {}", p.display());
-    }
-    if let Some(p) = &s.gif {
-        println!("animation: {}", p.display());
-    }
-}
-
-/// The render settings stored in `RUN_DIR/run.json` under `"scene"` → `"render"`;
-/// defaults if the file or the key is absent.
-pub fn stored_settings(run_dir: &Path) -> Result<RenderSettings> {
-    let path = run_dir.join("run.json");
-    let Some(json) = read_run_json(&path)? else {
-        return Ok(RenderSettings::default());
-    };
-    match json.get("scene").and_then(|s| s.get("render")) {
-        None => Ok(RenderSettings::default()),
-        Some(v) => serde_json::from_value(v.clone())
-            .with_context(|| format!("{}: scene.render is not valid", path.display())),
-    }
-}
-
-/// Reads `run.json` if it exists.
-pub fn read_run_json(path: &Path) -> Result<Option<serde_json::Value>> {
-    match std::fs::read(path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("{}: cannot read", path.display())),
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .map(Some)
-            .with_context(|| format!("{}: not valid JSON", path.display())),
-    }
-}
-
-/// The mesh frames of a run: `(frame number, path)` of `RUN_DIR/meshes/frame_NNNN.ply`,
-/// in order.
-pub fn mesh_frames(run_dir: &Path) -> Result<Vec<(u32, PathBuf)>> {
-    numbered_files(&run_dir.join("meshes"), "ply").with_context(|| {
-        "mesh the run first (ooze run meshes it when the scene's mesh.enabled is on)"
-    })
-}
-
-/// `DIR/frame_NNNN.EXT` files, by number.
-pub fn numbered_files(dir: &Path, ext: &str) -> Result<Vec<(u32, PathBuf)>> {
-    let entries = std::fs::read_dir(dir)
-        .with_context(|| format!("{}: cannot list the folder", dir.display()))?;
-    let mut v = Vec::new();
-    for e in entries {
-        let e = e.with_context(|| format!("{}: cannot list the folder", dir.display()))?;
-        let name = e.file_name();
-        let name = name.to_string_lossy();
-        let Some(num) = name
-            .strip_prefix("frame_")
-            .and_then(|n| n.strip_suffix(&format!(".{ext}")))
-        else {
-            continue;
-        };
-        if let Ok(n) = num.parse::<u32>() {
-            if !num.is_empty() && num.bytes().all(|b| b.is_ascii_digit()) {
-                v.push((n, e.path()));
-            }
-        }
-    }
-    v.sort();
-    Ok(v)
-}
-
-fn frame_name(frame: u32, ext: &str) -> String {
-    format!("frame_{frame:04}.{ext}")
 }
 
 /// Writes the `.inc` of every selected mesh frame, `scene.pov` and `scene.ini`. Returns
@@ -218,17 +136,15 @@ fn write_scenes(
     run_dir: &Path,
     settings: &RenderSettings,
     frames: Option<RangeInclusive<u32>>,
-    quiet: bool,
+    progress: &dyn Progress,
 ) -> Result<(RenderSummary, Vec<u32>)> {
     settings
         .validate()
         .map_err(|e| anyhow::anyhow!("invalid render settings: {e}"))?;
-    let all = mesh_frames(run_dir)?;
+    let dir = RunDir::new(run_dir);
+    let all = dir.mesh_frames()?;
     if all.is_empty() {
-        bail!(
-            "{}: no frame_NNNN.ply meshes",
-            run_dir.join("meshes").display()
-        );
+        bail!("{}: no frame_NNNN.ply meshes", dir.meshes_dir().display());
     }
     let selected: Vec<&(u32, PathBuf)> = all
         .iter()
@@ -238,14 +154,14 @@ fn write_scenes(
         let r = frames.unwrap();
         bail!(
             "{}: no mesh frame in {}..={} (the run has frames {}..={})",
-            run_dir.join("meshes").display(),
+            dir.meshes_dir().display(),
             r.start(),
             r.end(),
             all[0].0,
             all[all.len() - 1].0
         );
     }
-    let pov_dir = run_dir.join("pov");
+    let pov_dir = dir.pov_dir();
     std::fs::create_dir_all(&pov_dir)
         .with_context(|| format!("{}: cannot create the folder", pov_dir.display()))?;
     let mut summary = RenderSummary {
@@ -253,7 +169,10 @@ fn write_scenes(
         ..Default::default()
     };
     let auto = settings.camera == CameraPreset::Auto;
-    let bar = progress(quiet, all.len() as u64, "scenes");
+    progress.event(Event::Begin {
+        stage: Stage::Scenes,
+        total: all.len() as u64,
+    });
     let mut bounds: Option<Bounds> = None;
     // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
     let mut dropped = (0usize, 0usize, 0usize);
@@ -269,7 +188,7 @@ fn write_scenes(
             }
         }
         if wanted {
-            let inc = pov_dir.join(frame_name(*n, "inc"));
+            let inc = dir.pov_frame(*n);
             let mut stats = None;
             write_atomic(&inc, |w| {
                 let s = ooze_pov::write_frame_inc(w, *n, &mesh.as_ref(), settings.decimals)
@@ -289,7 +208,7 @@ fn write_scenes(
                 summary.empty_frames.push(*n);
                 warn(
                     &mut summary,
-                    &bar,
+                    progress,
                     format!(
                         "frame {n}: {} has no surface; its picture shows the floor only",
                         path.display()
@@ -304,15 +223,15 @@ fn write_scenes(
             }
             summary.scenes.push(*n);
         }
-        bar.inc(1);
+        progress.event(Event::Advance(Stage::Scenes));
     }
-    bar.finish_and_clear();
+    progress.event(Event::End(Stage::Scenes));
     if dropped.0 > 0 {
         // Marching cubes makes slivers; once rounded to render.decimals some have no area,
         // and POV-Ray would warn about each. One line for the whole run.
         warn(
             &mut summary,
-            &bar,
+            progress,
             format!(
                 "left out {} triangles that have zero area at render.decimals = {} \
                  ({} frames; at most {:.1}% of a frame's triangles)",
@@ -325,12 +244,12 @@ fn write_scenes(
     }
     let aspect = settings.width as f64 / settings.height as f64;
     let camera = Camera::from_preset(settings.camera, bounds, aspect);
-    let pov = pov_dir.join("scene.pov");
+    let pov = dir.scene_pov_path();
     write_atomic(&pov, |w| {
         ooze_pov::write_scene_pov(w, settings, &camera).map_err(std::io::Error::other)
     })
     .with_context(|| format!("{}: cannot write", pov.display()))?;
-    let ini = pov_dir.join("scene.ini");
+    let ini = dir.scene_ini_path();
     let (first, last) = (all[0].0, all[all.len() - 1].0);
     write_atomic(&ini, |w| {
         ooze_pov::write_scene_ini(w, settings, first, last).map_err(std::io::Error::other)
@@ -340,25 +259,9 @@ fn write_scenes(
     Ok((summary, selected))
 }
 
-fn warn(summary: &mut RenderSummary, bar: &ProgressBar, message: String) {
-    bar.suspend(|| eprintln!("warning: {message}"));
+fn warn(summary: &mut RenderSummary, progress: &dyn Progress, message: String) {
+    progress.event(Event::Warning(message.clone()));
     summary.warnings.push(message);
-}
-
-fn progress(quiet: bool, len: u64, what: &'static str) -> ProgressBar {
-    if quiet {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{prefix:>8} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_prefix(what);
-    bar
 }
 
 /// Renders a run: writes the `.inc` of each (selected) mesh frame, `scene.pov`,
@@ -370,7 +273,7 @@ pub fn render_run(
     run_dir: &Path,
     settings: &RenderSettings,
     frames: Option<RangeInclusive<u32>>,
-    quiet: bool,
+    progress: &dyn Progress,
 ) -> Result<RenderSummary> {
     settings
         .validate()
@@ -381,43 +284,44 @@ pub fn render_run(
             ooze_pov::INSTALL_HINT
         );
     };
-    let (mut summary, selected) = write_scenes(run_dir, settings, frames, quiet)?;
-    let frames_dir = run_dir.join("frames");
+    let (mut summary, selected) = write_scenes(run_dir, settings, frames, progress)?;
+    let dir = RunDir::new(run_dir);
+    let frames_dir = dir.frames_dir();
     std::fs::create_dir_all(&frames_dir)
         .with_context(|| format!("{}: cannot create the folder", frames_dir.display()))?;
-    let bar = progress(quiet, selected.len() as u64, "frames");
+    progress.event(Event::Begin {
+        stage: Stage::Render,
+        total: selected.len() as u64,
+    });
     for &n in &selected {
-        let out = ooze_pov::render_frame(&povray, &frames_dir, n, settings).with_context(|| {
-            format!(
-                "rendering {}",
-                summary.pov_dir.join(frame_name(n, "inc")).display()
-            )
-        })?;
+        let out = ooze_pov::render_frame(&povray, &frames_dir, n, settings)
+            .with_context(|| format!("rendering {}", dir.pov_frame(n).display()))?;
         for w in out.warnings {
-            warn(&mut summary, &bar, format!("frame {n}: POV-Ray: {w}"));
+            warn(&mut summary, progress, format!("frame {n}: POV-Ray: {w}"));
         }
-        let png = frames_dir.join(frame_name(n, "png"));
+        let png = dir.picture(n);
         decode_rgb(&out.png, &png).context("POV-Ray wrote an unreadable image")?;
         write_atomic(&png, |w| std::io::Write::write_all(w, &out.png))
             .with_context(|| format!("{}: cannot write", png.display()))?;
         summary.rendered.push(n);
-        bar.inc(1);
+        progress.event(Event::Advance(Stage::Render));
     }
-    bar.finish_and_clear();
+    progress.event(Event::End(Stage::Render));
 
     // Sheet and GIF from every mesh frame rendered so far (this call's and earlier ones).
     let meshes: std::collections::BTreeSet<u32> =
-        mesh_frames(run_dir)?.into_iter().map(|(n, _)| n).collect();
-    let pictures: Vec<(u32, PathBuf)> = numbered_files(&frames_dir, "png")?
+        dir.mesh_frames()?.into_iter().map(|(n, _)| n).collect();
+    let pictures: Vec<(u32, PathBuf)> = dir
+        .pictures()?
         .into_iter()
         .filter(|(n, _)| meshes.contains(n))
         .collect();
     if settings.sheet && !pictures.is_empty() {
-        let path = run_dir.join("sheet.png");
-        let json = read_run_json(&run_dir.join("run.json"))?;
+        let path = dir.sheet_path();
+        let info = dir.read_info()?;
         let mut tiles = Vec::new();
         for (label, (n, p)) in stages(&pictures) {
-            let text = match json.as_ref().and_then(|j| frame_time(j, *n)) {
+            let text = match info.as_ref().and_then(|i| i.frame_time(*n)) {
                 Some(t) => format!("{label}: t = {t:.2} s (frame {n})"),
                 None => format!("{label} (frame {n})"),
             };
@@ -429,7 +333,7 @@ pub fn render_run(
         summary.sheet = Some(path);
     }
     if settings.gif && !pictures.is_empty() {
-        let path = run_dir.join("animation.gif");
+        let path = dir.gif_path();
         let images = pictures.iter().map(|(_, p)| load_rgb(p));
         write_atomic(&path, |w| {
             write_gif(w, images, settings.gif_width, settings.gif_frame_ms)
@@ -439,15 +343,6 @@ pub fn render_run(
         summary.gif = Some(path);
     }
     Ok(summary)
-}
-
-/// The simulated time (s) of frame `n` from `run.json` (`frames[n].time`), if recorded.
-pub fn frame_time(run_json: &serde_json::Value, n: u32) -> Option<f64> {
-    run_json
-        .get("frames")?
-        .get(n as usize)?
-        .get("time")?
-        .as_f64()
 }
 
 /// The initial, middle and final of `items` (fewer when there are fewer than three).
@@ -470,21 +365,13 @@ mod tests {
 
     #[test]
     fn frame_ranges() {
-        assert_eq!(parse_frames("3..7").unwrap(), 3..=7);
-        assert_eq!(parse_frames("3..=7").unwrap(), 3..=7);
-        assert_eq!(parse_frames("5").unwrap(), 5..=5);
-        assert_eq!(parse_frames("..4").unwrap(), 0..=4);
-        assert_eq!(parse_frames("9..").unwrap(), 9..=u32::MAX);
-        assert!(parse_frames("7..3").unwrap_err().contains("empty"));
-        assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
-    }
-
-    #[test]
-    fn frame_times_come_from_run_json() {
-        let j = serde_json::json!({"frames": [{"time": 0.0}, {"time": 0.0333}]});
-        assert_eq!(frame_time(&j, 1), Some(0.0333));
-        assert_eq!(frame_time(&j, 2), None);
-        assert_eq!(frame_time(&serde_json::json!({}), 0), None);
+        let r = |s: &str| crate::mesh::parse_frames(s).map(frame_range);
+        assert_eq!(r("3..7").unwrap(), 3..=7);
+        assert_eq!(r("3..=7").unwrap(), 3..=7);
+        assert_eq!(r("5").unwrap(), 5..=5);
+        assert_eq!(r("..4").unwrap(), 0..=4);
+        assert_eq!(r("9..").unwrap(), 9..=u32::MAX);
+        assert!(r("7..3").unwrap_err().contains("empty"));
     }
 
     #[test]

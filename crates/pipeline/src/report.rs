@@ -1,14 +1,11 @@
 //! `run.json`: the scene as parsed, the version, steps, times, the time-step statistics
-//! and per-frame statistics. Rewritten atomically after every frame.
+//! and per-frame statistics. Rewritten atomically after every frame; read and written by
+//! [`crate::RunDir`].
 
 use crate::scene::{Scene, SceneFile};
-use anyhow::{Context, Result};
 use ooze_sim::{FrameStats, Simulation};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
-
-pub const REPORT_FILE: &str = "run.json";
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct DtReport {
@@ -97,21 +94,5 @@ impl RunReport {
                 .collect(),
         };
         self.error = error;
-    }
-
-    pub fn write(&self, out_dir: &Path) -> Result<()> {
-        let path = out_dir.join(REPORT_FILE);
-        ooze_io::write_atomic(&path, |w| {
-            serde_json::to_writer_pretty(&mut *w, self).map_err(std::io::Error::other)
-        })
-        .with_context(|| format!("cannot write {}", path.display()))
-    }
-
-    pub fn read(run_dir: &Path) -> Result<RunReport> {
-        let path = run_dir.join(REPORT_FILE);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a valid run report", path.display()))
     }
 }

@@ -1,69 +1,77 @@
-//! `ooze run`: simulate a scene, writing particle frames and `run.json`.
+//! `ooze run`: simulate a scene, writing particle frames and `run.json`, then mesh and
+//! render as the scene says.
 
-use crate::progress::Progress;
+use crate::mesh::mesh_run;
+use crate::progress::{Event, Progress, Stage};
 pub use crate::quality::Quality;
-use crate::report::{RunReport, REPORT_FILE};
+use crate::render::render_run;
+use crate::report::RunReport;
+use crate::run_dir::RunDir;
 use crate::scene::Scene;
 use anyhow::{Context, Result};
-use clap::Args;
 use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
 use ooze_sim::Simulation;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-/// The scene `ooze run` takes when given none.
+/// The scene a run takes when given none.
 pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
 
-#[derive(Debug, Args, Clone, Default)]
-pub struct RunArgs {
-    /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
-    pub scene: Option<PathBuf>,
-    /// Output directory. Default: out/<scene name>.
-    #[arg(long)]
+/// What to run and how.
+#[derive(Debug, Clone)]
+pub struct RunSettings {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Output directory. None: `out/<scene name>`.
     pub out: Option<PathBuf>,
-    /// Stop at this simulated time (s) instead of the scene's time.end.
-    #[arg(long)]
+    /// Stop at this simulated time (s) instead of the scene's `time.end`.
     pub until: Option<f64>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
+    /// Worker threads (None: all cores).
     pub threads: Option<usize>,
-    /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
-    #[arg(long)]
+    /// Particle-count multiplier, applied after every override (`particles.resolution`).
     pub resolution: Option<f64>,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
-    /// Do not mesh the frames, whatever the scene's [mesh] section says.
-    #[arg(long)]
-    pub no_mesh: bool,
-    /// Do not render the frames, whatever the scene's [render] section says.
-    #[arg(long)]
-    pub no_render: bool,
-    /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
-    /// `--set` and `--resolution` override its values.
-    #[arg(long, value_enum)]
+    /// Mesh the frames when the scene's `[mesh]` section says so.
+    pub mesh: bool,
+    /// Render the meshes when the scene's `[render]` section says so.
+    pub render: bool,
+    /// Speed/accuracy preset; [`RunSettings::overrides`] override its values.
     pub quality: Option<Quality>,
-    /// Set a scene key for this run, e.g. `--set time.cfl=0.1 --set particles.kernel=wendland_c2`
-    /// (dotted key path; repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
-    /// Scene keys set by a caller (`ooze study`), after `--quality` and `--set`.
-    #[arg(skip)]
+    /// Scene keys set for this run (dotted key, value), after the preset.
     pub overrides: Vec<(String, toml::Value)>,
 }
 
-impl RunArgs {
-    /// The scene keys this run sets, in the order they apply: the preset, `--set`, then
-    /// [`RunArgs::overrides`].
-    pub fn scene_overrides(&self) -> Result<Vec<(String, toml::Value)>> {
-        let mut out = self.quality.map(Quality::overrides).unwrap_or_default();
-        for s in &self.set {
-            out.push(
-                crate::scene::parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?,
-            );
+impl Default for RunSettings {
+    fn default() -> RunSettings {
+        RunSettings {
+            scene: PathBuf::from(DEFAULT_SCENE),
+            out: None,
+            until: None,
+            threads: None,
+            resolution: None,
+            mesh: true,
+            render: true,
+            quality: None,
+            overrides: Vec::new(),
         }
+    }
+}
+
+impl RunSettings {
+    /// The run of `scene` into `out`, as the scene says otherwise.
+    pub fn new(scene: impl Into<PathBuf>, out: impl Into<PathBuf>) -> RunSettings {
+        RunSettings {
+            scene: scene.into(),
+            out: Some(out.into()),
+            ..RunSettings::default()
+        }
+    }
+
+    /// The scene keys this run sets, in the order they apply: the preset, then
+    /// [`RunSettings::overrides`].
+    pub fn scene_overrides(&self) -> Vec<(String, toml::Value)> {
+        let mut out = self.quality.map(Quality::overrides).unwrap_or_default();
         out.extend(self.overrides.iter().cloned());
-        Ok(out)
+        out
     }
 }
 
@@ -74,42 +82,34 @@ pub struct RunOutcome {
     pub report: RunReport,
 }
 
-/// The particle frame file of frame `index` in `run_dir`.
-pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
-    run_dir
-        .join("particles")
-        .join(format!("frame_{index:04}.ply"))
-}
-
-/// Runs `ooze run` with `args`, on a thread pool of `--threads` workers.
-pub fn run(args: &RunArgs) -> Result<RunOutcome> {
+/// Simulates the scene, writing particle frames and `run.json`, then meshes and renders
+/// as the scene and `settings` say, on a thread pool of `settings.threads` workers.
+pub fn run(settings: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
     let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = args.threads {
+    if let Some(n) = settings.threads {
         anyhow::ensure!(n > 0, "--threads = 0: must be at least 1");
         pool = pool.num_threads(n);
     }
     let pool = pool.build().context("cannot start the worker threads")?;
-    pool.install(|| run_in_pool(args))
+    pool.install(|| run_in_pool(settings, progress))
 }
 
-fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
-    let scene_path = args
-        .scene
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
-    let overrides = args.scene_overrides()?;
-    let scene = Scene::load_with_overrides(&scene_path, args.resolution, &overrides)?;
-    if let Some(t) = args.until {
+fn run_in_pool(settings: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
+    let scene_path = &settings.scene;
+    let overrides = settings.scene_overrides();
+    let scene = Scene::load_with_overrides(scene_path, settings.resolution, &overrides)?;
+    if let Some(t) = settings.until {
         anyhow::ensure!(
             t.is_finite() && t >= 0.0,
             "--until = {t}: must be zero or positive, and finite"
         );
     }
-    let out_dir = args
+    let out_dir = settings
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
-    let end = args.until.unwrap_or(scene.file.time.end);
+    let dir = RunDir::new(&out_dir);
+    let end = settings.until.unwrap_or(scene.file.time.end);
 
     let started = Instant::now();
     let initial = scene.initial_state();
@@ -117,58 +117,65 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
         .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
 
     // Only now, with the scene known to be good, touch the output folder.
-    let particles_dir = out_dir.join("particles");
-    std::fs::create_dir_all(&particles_dir)
-        .with_context(|| format!("cannot create {}", particles_dir.display()))?;
-    remove_stale_frames(&particles_dir)?;
+    dir.prepare_particles()?;
 
     let fps = scene.file.time.fps;
     let frames = (end * fps + 1e-9).floor() as u32;
     let mut report = RunReport::new(&scene, &sim);
-    let progress = Progress::new(frames as u64, args.quiet);
-    write_particle_frame(&out_dir, &sim, 0)?;
+    progress.event(Event::Begin {
+        stage: Stage::Simulate,
+        total: frames as u64,
+    });
+    write_particle_frame(&dir, &sim, 0)?;
     report.push_frame(&sim);
     let mut result = Ok(());
     for f in 1..=frames {
         let target = f as f64 / fps;
-        let step = sim.advance_to(target, |s| progress.step(s.time(), s.steps()));
+        let step = sim.advance_to(target, |s| {
+            progress.event(Event::Simulated {
+                time: s.time(),
+                steps: s.steps(),
+            })
+        });
         if let Err(e) = step {
             result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
             break;
         }
-        write_particle_frame(&out_dir, &sim, f)?;
+        write_particle_frame(&dir, &sim, f)?;
         report.push_frame(&sim);
-        progress.frame(f as u64);
+        progress.event(Event::Advance(Stage::Simulate));
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
-        report.write(&out_dir)?;
+        dir.write_report(&report)?;
     }
-    progress.done();
+    progress.event(Event::End(Stage::Simulate));
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
     report.finish(&sim, started.elapsed().as_secs_f64(), error);
-    report.write(&out_dir)?;
+    dir.write_report(&report)?;
     result?;
-    let meshed = scene.file.mesh.enabled && !args.no_mesh;
+    let meshed = scene.file.mesh.enabled && settings.mesh;
     if meshed {
-        crate::commands::mesh::mesh_run(&out_dir, &scene.file.mesh, None, args.quiet)?;
+        mesh_run(&out_dir, &scene.file.mesh, None, progress)?;
     }
-    if scene.file.render.enabled && !args.no_render {
+    if scene.file.render.enabled && settings.render {
         if !meshed {
-            eprintln!("note: not rendering: rendering needs the meshes, and meshing is off");
+            progress.event(Event::Note(
+                "not rendering: rendering needs the meshes, and meshing is off".into(),
+            ));
         } else if !ooze_pov::povray_available() {
-            eprintln!(
-                "note: povray is not installed, so no pictures were rendered (Debian/Ubuntu: apt-get install povray); \
+            progress.event(Event::Note(format!(
+                "povray is not installed, so no pictures were rendered (Debian/Ubuntu: apt-get install povray); \
                  the meshes are in {}",
-                out_dir.join("meshes").display()
-            );
+                dir.meshes_dir().display()
+            )));
         } else {
-            crate::commands::render::render_run(&out_dir, &scene.file.render, None, args.quiet)?;
+            render_run(&out_dir, &scene.file.render, None, progress)?;
         }
     }
     Ok(RunOutcome { out_dir, report })
 }
 
 /// Writes the current state of `sim` as frame `index`.
-fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<()> {
+fn write_particle_frame(dir: &RunDir, sim: &Simulation, index: u32) -> Result<()> {
     let s = sim.snapshot();
     let cfg = sim.config();
     let frame = ParticleFrame {
@@ -186,24 +193,7 @@ fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<
         masses: s.masses,
         strain: s.strain,
     };
-    let path = frame_path(out_dir, index);
+    let path = dir.particle_frame(index);
     write_atomic(&path, |w| write_frame(w, &frame))
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Removes frames of an earlier run in the same folder, so the folder holds one run.
-fn remove_stale_frames(dir: &Path) -> Result<()> {
-    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
-        let path = entry?.path();
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        if name.starts_with("frame_") && name.ends_with(".ply") {
-            std::fs::remove_file(&path)
-                .with_context(|| format!("cannot remove stale {}", path.display()))?;
-        }
-    }
-    let _ = std::fs::remove_file(dir.parent().unwrap_or(dir).join(REPORT_FILE));
-    Ok(())
 }

@@ -348,7 +348,9 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
     let fail = |e: &dyn std::fmt::Display| {
         anyhow::anyhow!("{}: {key}.path = {mesh:?}: {e}", scene.display())
     };
-    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| fail(&e))?;
+    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| {
+        anyhow::Error::new(e).context(format!("{}: {key}.path = {mesh:?}", scene.display()))
+    })?;
     let t = m.topology();
     if m.triangles.is_empty() {
         return Err(fail(&format!("{}: mesh has no triangles", full.display())));

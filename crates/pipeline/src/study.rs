@@ -11,13 +11,14 @@
 //! keys set (an unknown key or a value of the wrong type or range is an error naming both),
 //! and more than [`MAX_RUNS`] runs need `--force`.
 
-use crate::commands::compare::compare_files;
-use crate::commands::run::{run, RunArgs};
+use crate::compare::compare_files;
+use crate::mesh::mesh_run;
+use crate::progress::{Event, NoProgress, Progress, Stage};
 use crate::report::RunReport;
+use crate::run::{run, RunSettings};
+use crate::run_dir::RunDir;
 use crate::scene::{parse_value, Scene};
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ooze_io::write_atomic;
 use ooze_mesh::MeshFormat;
 use std::fmt::Write as _;
@@ -25,61 +26,39 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The most runs (combinations plus the reference) a study starts without `--force`.
+/// The most runs (combinations plus the reference) a study starts without `force`.
 pub const MAX_RUNS: usize = 64;
 
-#[derive(Debug, Args, Clone)]
-pub struct StudyArgs {
+/// What a study varies and how it runs (the `ooze study` flags).
+#[derive(Debug, Clone, Default)]
+pub struct StudySettings {
     /// Scene file (TOML).
-    #[arg(required_unless_present = "replot")]
-    pub scene: Option<PathBuf>,
-    /// A scene key and the values to try, e.g. `--vary particles.resolution=0.5,1,2`,
-    /// `--vary particles.kernel=cubic_spline,wendland_c2`, `--vary time.cfl=0.1,0.25`,
-    /// `--vary material.viscosity_form=morris,laplacian`, `--vary mesh.cell_size=0.5,1`.
-    /// Repeat for more keys; every combination is run.
-    #[arg(
-        long = "vary",
-        value_name = "KEY=V1,V2,...",
-        required_unless_present = "replot"
-    )]
+    pub scene: PathBuf,
+    /// `KEY=V1,V2,...`, one per varied key; every combination is run.
     pub vary: Vec<String>,
-    /// Run nothing: redraw `DIR/study.png` and `.svg` from `DIR/study.csv` (with `--metric`,
-    /// the front taken anew on that error).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "vary"])]
-    pub replot: Option<PathBuf>,
-    /// The reference run's values, e.g. `particles.resolution=4,time.cfl=0.1`. Default: the
-    /// finest of each varied key's values (largest `particles.resolution`; smallest
-    /// `particles.spacing`, `time.cfl`, `time.dt`, `time.dt_max`, `mesh.cell_size`; the first
-    /// value listed for any other key).
-    #[arg(long, value_name = "KEY=V,...")]
+    /// The reference run's values, `KEY=V,...`. None: the finest of each varied key's
+    /// values (largest `particles.resolution`; smallest `particles.spacing`, `time.cfl`,
+    /// `time.dt`, `time.dt_max`, `mesh.cell_size`; the first value listed for any other key).
     pub reference: Option<String>,
-    /// Scene keys set for every run, e.g. `--set time.end=0.6` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// `KEY=VALUE` scene keys set for every run.
     pub set: Vec<String>,
-    /// Output directory. Default: out/study_<scene name>.
-    #[arg(long)]
+    /// Output directory. None: `out/study_<scene name>`.
     pub out: Option<PathBuf>,
-    /// Stop every run at this simulated time (s) instead of the scene's time.end.
-    #[arg(long)]
+    /// Stop every run at this simulated time (s) instead of the scene's `time.end`.
     pub until: Option<f64>,
-    /// Worker threads per run (default: all cores).
-    #[arg(long)]
+    /// Worker threads per run (None: all cores).
     pub threads: Option<usize>,
     /// The error on the plot's vertical axis and the one the Pareto front is taken on.
-    #[arg(long, value_enum, default_value_t = Metric::Hausdorff)]
     pub metric: Metric,
-    /// Start more than 64 runs.
-    #[arg(long)]
+    /// Start more than [`MAX_RUNS`] runs.
     pub force: bool,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
 }
 
 /// An error measure against the reference.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Metric {
     /// Symmetric Hausdorff distance of the final surfaces (m).
+    #[default]
     Hausdorff,
     /// Mean surface distance of the final surfaces, both ways averaged (m).
     Mean,
@@ -216,7 +195,7 @@ pub fn parse_reference(spec: &str) -> Result<Vec<(String, toml::Value)>> {
         .collect()
 }
 
-/// The finest of a knob's values (see [`StudyArgs::reference`]).
+/// The finest of a knob's values (see [`StudySettings::reference`]).
 pub fn finest(knob: &Knob) -> toml::Value {
     let num = |v: &toml::Value| match v {
         toml::Value::Float(f) => Some(*f),
@@ -328,14 +307,8 @@ struct Plan {
 }
 
 /// Runs the study.
-pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
-    let Some(scene_path) = args.scene.clone() else {
-        bail!("ooze study: give a SCENE (or --replot DIR)")
-    };
-    let args = &StudyArgs {
-        scene: Some(scene_path.clone()),
-        ..args.clone()
-    };
+pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutcome> {
+    let scene_path = args.scene.clone();
     // ---- Everything checked before anything runs or is written.
     let mut knobs: Vec<Knob> = Vec::new();
     for spec in &args.vary {
@@ -428,19 +401,10 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
     let runs_dir = out_dir.join("runs");
     std::fs::create_dir_all(&runs_dir)
         .with_context(|| format!("cannot create {}", runs_dir.display()))?;
-    let bar = if args.quiet {
-        ProgressBar::with_draw_target(Some(plans.len() as u64), ProgressDrawTarget::hidden())
-    } else {
-        ProgressBar::new(plans.len() as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "study [{bar:30}] run {pos}/{len} {msg} (elapsed {elapsed}, ETA {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    bar.enable_steady_tick(std::time::Duration::from_millis(500));
+    progress.event(Event::Begin {
+        stage: Stage::Study,
+        total: plans.len() as u64,
+    });
     let mut order: Vec<usize> = vec![reference_index];
     order.extend((0..plans.len()).filter(|&i| i != reference_index));
     // (report, mesh seconds, peak RSS, run folder, why it failed)
@@ -465,8 +429,9 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
         } else {
             label_of(&knobs, &p.values)
         };
-        bar.set_message(label.clone());
+        progress.event(Event::Working(label.clone()));
         let run_dir = runs_dir.join(format!("run_{i:02}"));
+        let dir = RunDir::new(&run_dir);
         let key = sim_key(p);
         if let Some(&j) = simulated.get(&key) {
             let (mut report, _, rss, src_dir, failure) =
@@ -474,45 +439,41 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             reused_from[i] = Some(j);
             report.scene = p.scene.file.clone();
             let _ = std::fs::remove_dir_all(&run_dir);
-            let particles = run_dir.join("particles");
-            std::fs::create_dir_all(&particles)
-                .with_context(|| format!("cannot create {}", particles.display()))?;
-            report.write(&run_dir)?;
+            dir.prepare_particles()?;
+            dir.write_report(&report)?;
             if failure.is_some() {
                 measured[i] = Some((report, 0.0, rss, run_dir, failure));
-                bar.inc(1);
+                progress.event(Event::Advance(Stage::Study));
                 continue;
             }
             let last = report.frames.len().saturating_sub(1) as u32;
-            let from = crate::commands::run::frame_path(&src_dir, last);
-            let to = crate::commands::run::frame_path(&run_dir, last);
+            let from = RunDir::new(&src_dir).particle_frame(last);
+            let to = dir.particle_frame(last);
             std::fs::copy(&from, &to)
                 .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
             let mesh_s = mesh_final_frame(&p.scene.file.mesh, &run_dir, last)
                 .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
             measured[i] = Some((report, mesh_s, rss, run_dir, None));
-            bar.inc(1);
+            progress.event(Event::Advance(Stage::Study));
             continue;
         }
         simulated.insert(key, i);
         let have_reset = reset_peak_rss();
-        let run_args = RunArgs {
-            scene: Some(scene_path.clone()),
-            out: Some(run_dir.clone()),
+        let run_settings = RunSettings {
             until: args.until,
             threads: args.threads,
-            quiet: true,
-            no_mesh: true,
-            no_render: true,
+            mesh: false,
+            render: false,
             overrides: p.overrides.clone(),
-            ..RunArgs::default()
+            ..RunSettings::new(&scene_path, &run_dir)
         };
         // A run that fails (a NaN, a particle leaving the domain) is a result, not the end of
         // the study: it is recorded with its error and no accuracy. The reference must run.
-        let outcome = match run(&run_args) {
+        let outcome = match run(&run_settings, &NoProgress) {
             Ok(o) => o,
             Err(e) if i != reference_index => {
-                let report = RunReport::read(&run_dir)
+                let report = dir
+                    .read_report()
                     .with_context(|| format!("study run {i} ({label}) failed: {e:#}"))?;
                 let rss = if have_reset {
                     peak_rss().unwrap_or(0)
@@ -520,8 +481,8 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
                     0
                 };
                 measured[i] = Some((report, 0.0, rss, run_dir, Some(format!("{e:#}"))));
-                bar.println(format!("study run {i} ({label}) failed: {e:#}"));
-                bar.inc(1);
+                progress.event(Event::Log(format!("study run {i} ({label}) failed: {e:#}")));
+                progress.event(Event::Advance(Stage::Study));
                 continue;
             }
             Err(e) => return Err(e.context(format!("study: the reference run ({label})"))),
@@ -535,17 +496,13 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             0
         };
         measured[i] = Some((outcome.report, mesh_s, rss, run_dir, None));
-        bar.inc(1);
+        progress.event(Event::Advance(Stage::Study));
     }
-    bar.finish_and_clear();
+    progress.event(Event::End(Stage::Study));
 
     // ---- Errors against the reference.
     let final_mesh = |dir: &Path, report: &RunReport| {
-        dir.join("meshes")
-            .join(crate::commands::mesh::frame_file_name(
-                report.frames.len().saturating_sub(1) as u32,
-                "ply",
-            ))
+        RunDir::new(dir).mesh_frame(report.frames.len().saturating_sub(1) as u32, "ply")
     };
     let (ref_report, _, _, ref_dir, _) = measured[reference_index]
         .clone()
@@ -637,7 +594,7 @@ fn mesh_final_frame(settings: &ooze_mesh::MeshSettings, run_dir: &Path, last: u3
     mesh.enabled = true;
     mesh.formats = vec![MeshFormat::Ply];
     let t = Instant::now();
-    crate::commands::mesh::mesh_run(run_dir, &mesh, Some(last..=last), true)?;
+    mesh_run(run_dir, &mesh, Some(last..=last), &NoProgress)?;
     Ok(t.elapsed().as_secs_f64())
 }
 
@@ -691,11 +648,8 @@ fn plot_points(s: &StudyOutcome, metric: Metric) -> Vec<crate::plot::Point> {
         .collect()
 }
 
-fn command_line(args: &StudyArgs) -> String {
-    let mut s = format!(
-        "ooze study {}",
-        args.scene.as_deref().unwrap_or(Path::new("")).display()
-    );
+fn command_line(args: &StudySettings) -> String {
+    let mut s = format!("ooze study {}", args.scene.display());
     for v in &args.vary {
         s.push_str(&format!(" --vary {v}"));
     }

@@ -1,11 +1,12 @@
 //! `ooze study` end to end on a tiny scene (about 100 particles, 0.1 s), the Pareto front on
 //! hand-made points, scene-key overrides, and the errors that come before anything runs.
 
-use ooze_cli::commands::study::{
-    combinations, finest, pareto_front, parse_knob, study, Metric, StudyArgs, CSV_COLUMNS, MAX_RUNS,
+use ooze_pipeline::scene::{parse_value, Scene};
+use ooze_pipeline::study::{
+    combinations, finest, pareto_front, parse_knob, StudyOutcome, StudySettings, CSV_COLUMNS,
+    MAX_RUNS,
 };
-use ooze_cli::quality::Quality;
-use ooze_cli::scene::{parse_value, Scene};
+use ooze_pipeline::{NoProgress, Quality, RunDir};
 use std::path::{Path, PathBuf};
 
 const TINY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tiny_drop.toml");
@@ -23,20 +24,18 @@ fn scratch(name: &str) -> Dir {
     Dir(d)
 }
 
-fn args(vary: &[&str], out: &Path) -> StudyArgs {
-    StudyArgs {
-        scene: Some(PathBuf::from(TINY)),
-        replot: None,
+fn args(vary: &[&str], out: &Path) -> StudySettings {
+    StudySettings {
+        scene: PathBuf::from(TINY),
         vary: vary.iter().map(|s| s.to_string()).collect(),
-        reference: None,
-        set: Vec::new(),
         out: Some(out.to_path_buf()),
-        until: None,
         threads: Some(1),
-        metric: Metric::Hausdorff,
-        force: false,
-        quiet: true,
+        ..StudySettings::default()
     }
+}
+
+fn study(settings: &StudySettings) -> anyhow::Result<StudyOutcome> {
+    ooze_pipeline::study::study(settings, &NoProgress)
 }
 
 #[test]
@@ -118,7 +117,7 @@ fn tiny_two_by_two_study_writes_csv_table_and_plot() {
     assert!(svg.starts_with("<svg"), "not an SVG");
     assert!(svg.contains("Pareto front"));
     let png = image::open(dir.0.join("study.png")).expect("a PNG");
-    assert_eq!((png.width(), png.height()), ooze_cli::plot::SIZE);
+    assert_eq!((png.width(), png.height()), ooze_pipeline::plot::SIZE);
     // Each run is a normal run directory with its final mesh.
     for row in &out.rows {
         assert!(row.run_dir.join("run.json").is_file());
@@ -325,7 +324,7 @@ fn a_mesh_only_knob_reuses_the_simulation() {
     assert!(r3.hausdorff > 0.0 && r3.hausdorff < 0.1, "{}", r3.hausdorff);
     assert_eq!(r3.height_error, 0.0);
     assert_eq!(r3.energy_distance, 0.0);
-    let report = ooze_cli::report::RunReport::read(&r3.run_dir).unwrap();
+    let report = RunDir::new(&r3.run_dir).read_report().unwrap();
     assert_eq!(report.scene.mesh.cell_size, 1.0);
     assert!(std::fs::read_to_string(dir.0.join("study.md"))
         .unwrap()

@@ -36,7 +36,7 @@ pub enum EmitError {
 pub enum RenderError {
     #[error("povray is not installed (not found on PATH): {}", crate::INSTALL_HINT)]
     NotInstalled,
-    #[error("cannot start {program}: {source}")]
+    #[error("cannot start {program}")]
     Spawn {
         program: PathBuf,
         source: std::io::Error,
@@ -53,7 +53,7 @@ pub enum RenderError {
         dir: PathBuf,
         message: String,
     },
-    #[error("cannot read povray's image for frame {frame} in {dir}: {source}")]
+    #[error("cannot read povray's image for frame {frame} in {dir}")]
     Io {
         frame: u32,
         dir: PathBuf,
