@@ -4,9 +4,10 @@
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ooze_mesh::MeshFormat;
-use ooze_pipeline::mesh::{parse_format, parse_frames, FrameSpan, MeshRequest};
+use ooze_pipeline::mesh::{parse_format, MeshRequest};
 use ooze_pipeline::render::{frame_range, parse_camera, parse_material, RenderRequest};
 use ooze_pipeline::run::{RunSettings, DEFAULT_SCENE};
+use ooze_pipeline::run_dir::{parse_frames, FrameSpan};
 use ooze_pipeline::scene::parse_assignment;
 use ooze_pipeline::study::{Metric, StudySettings};
 use ooze_pipeline::{figure::FigureSettings, Quality};

@@ -2,8 +2,7 @@
 //! one row per run (labelled with its name and its mu, k, nu), one column per stage
 //! (initial, middle, final frame).
 
-use crate::render::stages;
-use crate::run_dir::RunDir;
+use crate::run_dir::{stages, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
 use ooze_pov::compose::{encode_png, figure as compose_figure, load_rgb, FigureRow};

@@ -5,7 +5,7 @@
 //! `RUN_DIR/run.json` (`scene.mesh`, else the defaults), overridden by the flags.
 
 use crate::progress::{Event, Progress, Stage};
-use crate::run_dir::RunDir;
+use crate::run_dir::{FrameSpan, RunDir};
 use anyhow::{bail, Context};
 use ooze_mesh::{MeshFormat, MeshSettings};
 use rayon::prelude::*;
@@ -40,51 +40,10 @@ impl MeshRequest {
     }
 }
 
-/// A span of frames as given on the command line (`A..B`); open ends are bounded by what
-/// exists.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct FrameSpan {
-    pub first: Option<u32>,
-    pub last: Option<u32>,
-}
-
 /// Parses a mesh format name (`ply`, `stl`).
 pub fn parse_format(s: &str) -> Result<MeshFormat, String> {
     MeshFormat::from_name(s)
         .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
-}
-
-/// Parses `A..B`, `A..=B`, `A..`, `..B` or `N`.
-pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
-    let num = |t: &str| -> Result<Option<u32>, String> {
-        let t = t.trim();
-        if t.is_empty() {
-            Ok(None)
-        } else {
-            t.parse()
-                .map(Some)
-                .map_err(|_| format!("bad frame number `{t}` in `{s}`"))
-        }
-    };
-    let span = match s.split_once("..") {
-        Some((a, b)) => FrameSpan {
-            first: num(a)?,
-            last: num(b.strip_prefix('=').unwrap_or(b))?,
-        },
-        None => {
-            let n = num(s)?.ok_or_else(|| "empty frame range".to_string())?;
-            FrameSpan {
-                first: Some(n),
-                last: Some(n),
-            }
-        }
-    };
-    if let (Some(a), Some(b)) = (span.first, span.last) {
-        if a > b {
-            return Err(format!("frame range `{s}` is empty ({a} > {b})"));
-        }
-    }
-    Ok(span)
 }
 
 /// One meshed frame.
@@ -128,9 +87,7 @@ pub fn mesh_run(
         .validate()
         .map_err(anyhow::Error::msg)
         .context("invalid mesh settings")?;
-    let available = dir
-        .particle_frames()
-        .context("cannot list particle frames")?;
+    let available = dir.particle_frames()?;
     let todo: Vec<(u32, PathBuf)> = match &frames {
         None => available,
         Some(range) => {
@@ -227,9 +184,7 @@ pub fn mesh(request: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<Me
     let frames = match request.frames {
         None => None,
         Some(FrameSpan { first, last }) => {
-            let have = dir
-                .particle_frames()
-                .context("cannot list particle frames")?;
+            let have = dir.particle_frames()?;
             let lo = first.or(have.first().map(|f| f.0)).unwrap_or(0);
             let hi = last.or(have.last().map(|f| f.0)).unwrap_or(0);
             if lo > hi {
@@ -239,50 +194,4 @@ pub fn mesh(request: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<Me
         }
     };
     mesh_run(&request.run_dir, &settings, frames, progress)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frame_spans_parse() {
-        assert_eq!(
-            parse_frames("3..7"),
-            Ok(FrameSpan {
-                first: Some(3),
-                last: Some(7)
-            })
-        );
-        assert_eq!(
-            parse_frames("3..=7"),
-            Ok(FrameSpan {
-                first: Some(3),
-                last: Some(7)
-            })
-        );
-        assert_eq!(
-            parse_frames("5"),
-            Ok(FrameSpan {
-                first: Some(5),
-                last: Some(5)
-            })
-        );
-        assert_eq!(
-            parse_frames("..4"),
-            Ok(FrameSpan {
-                first: None,
-                last: Some(4)
-            })
-        );
-        assert_eq!(
-            parse_frames("4.."),
-            Ok(FrameSpan {
-                first: Some(4),
-                last: None
-            })
-        );
-        assert!(parse_frames("7..3").unwrap_err().contains("empty"));
-        assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
-    }
 }

@@ -5,9 +5,8 @@
 //! `RUN_DIR/pov/scene.pov`, `RUN_DIR/pov/scene.ini`, `RUN_DIR/frames/frame_NNNN.png`,
 //! `RUN_DIR/sheet.png` and `RUN_DIR/animation.gif`, each atomically.
 
-use crate::mesh::FrameSpan;
 use crate::progress::{Event, Progress, Stage};
-use crate::run_dir::RunDir;
+use crate::run_dir::{stages, FrameSpan, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
 use ooze_pov::compose::{contact_sheet, decode_rgb, encode_png, load_rgb, write_gif};
@@ -49,7 +48,7 @@ impl RenderRequest {
     }
 }
 
-/// A frame span (see [`crate::mesh::parse_frames`]) as an inclusive range; open ends
+/// A frame span (see [`crate::run_dir::parse_frames`]) as an inclusive range; open ends
 /// become 0 and `u32::MAX`.
 pub fn frame_range(span: FrameSpan) -> RangeInclusive<u32> {
     span.first.unwrap_or(0)..=span.last.unwrap_or(u32::MAX)
@@ -345,40 +344,18 @@ pub fn render_run(
     Ok(summary)
 }
 
-/// The initial, middle and final of `items` (fewer when there are fewer than three).
-pub fn stages<T>(items: &[T]) -> Vec<(&'static str, &T)> {
-    match items.len() {
-        0 => vec![],
-        1 => vec![("initial", &items[0])],
-        2 => vec![("initial", &items[0]), ("final", &items[1])],
-        n => vec![
-            ("initial", &items[0]),
-            ("middle", &items[n / 2]),
-            ("final", &items[n - 1]),
-        ],
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn frame_ranges() {
-        let r = |s: &str| crate::mesh::parse_frames(s).map(frame_range);
+        let r = |s: &str| crate::run_dir::parse_frames(s).map(frame_range);
         assert_eq!(r("3..7").unwrap(), 3..=7);
         assert_eq!(r("3..=7").unwrap(), 3..=7);
         assert_eq!(r("5").unwrap(), 5..=5);
         assert_eq!(r("..4").unwrap(), 0..=4);
         assert_eq!(r("9..").unwrap(), 9..=u32::MAX);
         assert!(r("7..3").unwrap_err().contains("empty"));
-    }
-
-    #[test]
-    fn stages_pick_first_middle_last() {
-        let v: Vec<u32> = (0..41).collect();
-        let s: Vec<u32> = stages(&v).into_iter().map(|(_, &n)| n).collect();
-        assert_eq!(s, vec![0, 20, 40]);
-        assert_eq!(stages(&[1u32]).len(), 1);
     }
 }
