@@ -51,7 +51,7 @@ fn every_bad_input_fixture_gives_its_expected_message_and_writes_nothing() {
 #[test]
 fn a_missing_scene_file_is_named() {
     let settings = RunSettings {
-        scene: "no/such/scene.toml".into(),
+        scene: Some("no/such/scene.toml".into()),
         ..Default::default()
     };
     let err = format!("{:#}", run(&settings, &NoProgress).unwrap_err());

@@ -14,8 +14,8 @@ use std::path::PathBuf;
 fn run_scene(name: &str) -> (PathBuf, RunReport) {
     let out = temp_dir(name);
     let settings = RunSettings {
-        mesh: false,
-        render: false,
+        no_mesh: true,
+        no_render: true,
         ..RunSettings::new(root().join(format!("scenes/{name}.toml")), &out)
     };
     let outcome = run(&settings, &NoProgress).unwrap_or_else(|e| panic!("{name}: {e:#}"));

@@ -4,10 +4,9 @@
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ooze_mesh::MeshFormat;
-use ooze_pipeline::mesh::{parse_format, MeshRequest};
+use ooze_pipeline::mesh::{parse_format, parse_frames, FrameSpan, MeshRequest};
 use ooze_pipeline::render::{frame_range, parse_camera, parse_material, RenderRequest};
-use ooze_pipeline::run::{RunSettings, DEFAULT_SCENE};
-use ooze_pipeline::run_dir::{parse_frames, FrameSpan};
+use ooze_pipeline::run::RunSettings;
 use ooze_pipeline::scene::parse_assignment;
 use ooze_pipeline::study::{Metric, StudySettings};
 use ooze_pipeline::{figure::FigureSettings, Quality};
@@ -94,13 +93,13 @@ impl RunArgs {
             overrides.push(parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
         }
         Ok(RunSettings {
-            scene: self.scene.clone().unwrap_or_else(|| DEFAULT_SCENE.into()),
+            scene: self.scene.clone(),
             out: self.out.clone(),
             until: self.until,
             threads: self.threads,
             resolution: self.resolution,
-            mesh: !self.no_mesh,
-            render: !self.no_render,
+            no_mesh: self.no_mesh,
+            no_render: self.no_render,
             quality: self.quality.map(|q| match q {
                 QualityArg::Draft => Quality::Draft,
                 QualityArg::Default => Quality::Default,

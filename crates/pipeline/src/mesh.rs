@@ -4,8 +4,8 @@
 //! (each file atomically), frames in parallel. Settings come from
 //! `RUN_DIR/run.json` (`scene.mesh`, else the defaults), overridden by the flags.
 
-use crate::progress::{Event, Progress, Stage};
-use crate::run_dir::{FrameSpan, RunDir};
+use crate::progress::{Progress, Stage};
+use crate::run_dir::RunDir;
 use anyhow::{bail, Context};
 use ooze_mesh::{MeshFormat, MeshSettings};
 use rayon::prelude::*;
@@ -38,6 +38,47 @@ impl MeshRequest {
             ..MeshRequest::default()
         }
     }
+}
+
+/// A span of frames as given on the command line (`A..B`); open ends are bounded by what
+/// exists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FrameSpan {
+    pub first: Option<u32>,
+    pub last: Option<u32>,
+}
+
+/// Parses `A..B`, `A..=B`, `A..`, `..B` or `N`.
+pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
+    let num = |t: &str| -> Result<Option<u32>, String> {
+        let t = t.trim();
+        if t.is_empty() {
+            Ok(None)
+        } else {
+            t.parse()
+                .map(Some)
+                .map_err(|_| format!("bad frame number `{t}` in `{s}`"))
+        }
+    };
+    let span = match s.split_once("..") {
+        Some((a, b)) => FrameSpan {
+            first: num(a)?,
+            last: num(b.strip_prefix('=').unwrap_or(b))?,
+        },
+        None => {
+            let n = num(s)?.ok_or_else(|| "empty frame range".to_string())?;
+            FrameSpan {
+                first: Some(n),
+                last: Some(n),
+            }
+        }
+    };
+    if let (Some(a), Some(b)) = (span.first, span.last) {
+        if a > b {
+            return Err(format!("frame range `{s}` is empty ({a} > {b})"));
+        }
+    }
+    Ok(span)
 }
 
 /// Parses a mesh format name (`ply`, `stl`).
@@ -117,10 +158,7 @@ pub fn mesh_run(
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("{}: cannot create", out_dir.display()))?;
     let formats = settings.unique_formats();
-    progress.event(Event::Begin {
-        stage: Stage::Mesh,
-        total: todo.len() as u64,
-    });
+    progress.begin(Stage::Mesh, todo.len() as u64);
     let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();
         let frame = ooze_io::read_frame_file(path)?;
@@ -131,7 +169,7 @@ pub fn mesh_run(
             ooze_mesh::write_mesh_file(&out, &mesh, format)
                 .with_context(|| format!("{}: cannot write", out.display()))?;
         }
-        progress.event(Event::Advance(Stage::Mesh));
+        progress.advance(Stage::Mesh);
         Ok(FrameMeshStats {
             frame: *n,
             particles: frame.len(),
@@ -153,7 +191,7 @@ pub fn mesh_run(
     } else {
         todo.par_iter().map(one).collect()
     };
-    progress.event(Event::End(Stage::Mesh));
+    progress.end(Stage::Mesh);
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     Ok(MeshSummary {
         meshes_dir: out_dir,
@@ -165,23 +203,23 @@ pub fn mesh_run(
 }
 
 /// `ooze mesh`: meshes the run with the settings in its `run.json` (`scene.mesh`, else
-/// the defaults), changed as `request` says.
-pub fn mesh(request: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
-    let dir = RunDir::new(&request.run_dir);
+/// the defaults), changed as `args` says.
+pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
+    let dir = RunDir::new(&args.run_dir);
     let mut settings = dir.mesh_settings()?;
-    if let Some(v) = request.cell_size {
+    if let Some(v) = args.cell_size {
         settings.cell_size = v;
     }
-    if let Some(v) = request.iso {
+    if let Some(v) = args.iso {
         settings.iso = v;
     }
-    if let Some(v) = request.support_scale {
+    if let Some(v) = args.support_scale {
         settings.support_scale = v;
     }
-    if let Some(f) = &request.formats {
+    if let Some(f) = &args.formats {
         settings.formats = f.clone();
     }
-    let frames = match request.frames {
+    let frames = match args.frames {
         None => None,
         Some(FrameSpan { first, last }) => {
             let have = dir.particle_frames()?;
@@ -193,5 +231,51 @@ pub fn mesh(request: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<Me
             Some(lo..=hi)
         }
     };
-    mesh_run(&request.run_dir, &settings, frames, progress)
+    mesh_run(&args.run_dir, &settings, frames, progress)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_spans_parse() {
+        assert_eq!(
+            parse_frames("3..7"),
+            Ok(FrameSpan {
+                first: Some(3),
+                last: Some(7)
+            })
+        );
+        assert_eq!(
+            parse_frames("3..=7"),
+            Ok(FrameSpan {
+                first: Some(3),
+                last: Some(7)
+            })
+        );
+        assert_eq!(
+            parse_frames("5"),
+            Ok(FrameSpan {
+                first: Some(5),
+                last: Some(5)
+            })
+        );
+        assert_eq!(
+            parse_frames("..4"),
+            Ok(FrameSpan {
+                first: None,
+                last: Some(4)
+            })
+        );
+        assert_eq!(
+            parse_frames("4.."),
+            Ok(FrameSpan {
+                first: Some(4),
+                last: None
+            })
+        );
+        assert!(parse_frames("7..3").unwrap_err().contains("empty"));
+        assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
+    }
 }

@@ -41,6 +41,31 @@ pub enum Event {
 /// Receives progress events; called from worker threads too (meshing is parallel).
 pub trait Progress: Sync {
     fn event(&self, event: Event);
+
+    /// [`Event::Begin`].
+    fn begin(&self, stage: Stage, total: u64) {
+        self.event(Event::Begin { stage, total });
+    }
+
+    /// [`Event::Advance`].
+    fn advance(&self, stage: Stage) {
+        self.event(Event::Advance(stage));
+    }
+
+    /// [`Event::Simulated`].
+    fn simulated(&self, time: f64, steps: u64) {
+        self.event(Event::Simulated { time, steps });
+    }
+
+    /// [`Event::End`].
+    fn end(&self, stage: Stage) {
+        self.event(Event::End(stage));
+    }
+
+    /// [`Event::Note`].
+    fn note(&self, message: String) {
+        self.event(Event::Note(message));
+    }
 }
 
 /// Ignores every event.

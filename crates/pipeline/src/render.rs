@@ -5,8 +5,9 @@
 //! `RUN_DIR/pov/scene.pov`, `RUN_DIR/pov/scene.ini`, `RUN_DIR/frames/frame_NNNN.png`,
 //! `RUN_DIR/sheet.png` and `RUN_DIR/animation.gif`, each atomically.
 
+use crate::mesh::FrameSpan;
 use crate::progress::{Event, Progress, Stage};
-use crate::run_dir::{stages, FrameSpan, RunDir};
+use crate::run_dir::{stages, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
 use ooze_pov::compose::{contact_sheet, decode_rgb, encode_png, load_rgb, write_gif};
@@ -48,7 +49,7 @@ impl RenderRequest {
     }
 }
 
-/// A frame span (see [`crate::run_dir::parse_frames`]) as an inclusive range; open ends
+/// A frame span (see [`crate::mesh::parse_frames`]) as an inclusive range; open ends
 /// become 0 and `u32::MAX`.
 pub fn frame_range(span: FrameSpan) -> RangeInclusive<u32> {
     span.first.unwrap_or(0)..=span.last.unwrap_or(u32::MAX)
@@ -168,10 +169,7 @@ fn write_scenes(
         ..Default::default()
     };
     let auto = settings.camera == CameraPreset::Auto;
-    progress.event(Event::Begin {
-        stage: Stage::Scenes,
-        total: all.len() as u64,
-    });
+    progress.begin(Stage::Scenes, all.len() as u64);
     let mut bounds: Option<Bounds> = None;
     // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
     let mut dropped = (0usize, 0usize, 0usize);
@@ -222,9 +220,9 @@ fn write_scenes(
             }
             summary.scenes.push(*n);
         }
-        progress.event(Event::Advance(Stage::Scenes));
+        progress.advance(Stage::Scenes);
     }
-    progress.event(Event::End(Stage::Scenes));
+    progress.end(Stage::Scenes);
     if dropped.0 > 0 {
         // Marching cubes makes slivers; once rounded to render.decimals some have no area,
         // and POV-Ray would warn about each. One line for the whole run.
@@ -288,10 +286,7 @@ pub fn render_run(
     let frames_dir = dir.frames_dir();
     std::fs::create_dir_all(&frames_dir)
         .with_context(|| format!("{}: cannot create the folder", frames_dir.display()))?;
-    progress.event(Event::Begin {
-        stage: Stage::Render,
-        total: selected.len() as u64,
-    });
+    progress.begin(Stage::Render, selected.len() as u64);
     for &n in &selected {
         let out = ooze_pov::render_frame(&povray, &frames_dir, n, settings)
             .with_context(|| format!("rendering {}", dir.pov_frame(n).display()))?;
@@ -303,9 +298,9 @@ pub fn render_run(
         write_atomic(&png, |w| std::io::Write::write_all(w, &out.png))
             .with_context(|| format!("{}: cannot write", png.display()))?;
         summary.rendered.push(n);
-        progress.event(Event::Advance(Stage::Render));
+        progress.advance(Stage::Render);
     }
-    progress.event(Event::End(Stage::Render));
+    progress.end(Stage::Render);
 
     // Sheet and GIF from every mesh frame rendered so far (this call's and earlier ones).
     let meshes: std::collections::BTreeSet<u32> =
@@ -350,7 +345,7 @@ mod tests {
 
     #[test]
     fn frame_ranges() {
-        let r = |s: &str| crate::run_dir::parse_frames(s).map(frame_range);
+        let r = |s: &str| crate::mesh::parse_frames(s).map(frame_range);
         assert_eq!(r("3..7").unwrap(), 3..=7);
         assert_eq!(r("3..=7").unwrap(), 3..=7);
         assert_eq!(r("5").unwrap(), 5..=5);

@@ -2,7 +2,7 @@
 //! render as the scene says.
 
 use crate::mesh::mesh_run;
-use crate::progress::{Event, Progress, Stage};
+use crate::progress::{Progress, Stage};
 pub use crate::quality::Quality;
 use crate::render::render_run;
 use crate::report::RunReport;
@@ -11,56 +11,42 @@ use crate::scene::Scene;
 use anyhow::{Context, Result};
 use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
 use ooze_sim::Simulation;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The scene a run takes when given none.
+/// The scene `ooze run` takes when given none.
 pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
 
 /// What to run and how.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct RunSettings {
-    /// Scene file (TOML).
-    pub scene: PathBuf,
-    /// Output directory. None: `out/<scene name>`.
+    /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
+    pub scene: Option<PathBuf>,
+    /// Output directory. Default: out/<scene name>.
     pub out: Option<PathBuf>,
-    /// Stop at this simulated time (s) instead of the scene's `time.end`.
+    /// Stop at this simulated time (s) instead of the scene's time.end.
     pub until: Option<f64>,
-    /// Worker threads (None: all cores).
+    /// Worker threads (default: all cores).
     pub threads: Option<usize>,
-    /// Particle-count multiplier, applied after every override (`particles.resolution`).
+    /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
     pub resolution: Option<f64>,
-    /// Mesh the frames when the scene's `[mesh]` section says so.
-    pub mesh: bool,
-    /// Render the meshes when the scene's `[render]` section says so.
-    pub render: bool,
-    /// Speed/accuracy preset; [`RunSettings::overrides`] override its values.
+    /// Do not mesh the frames, whatever the scene's [mesh] section says.
+    pub no_mesh: bool,
+    /// Do not render the frames, whatever the scene's [render] section says.
+    pub no_render: bool,
+    /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
+    /// `overrides` and `resolution` override its values.
     pub quality: Option<Quality>,
-    /// Scene keys set for this run (dotted key, value), after the preset.
+    /// Scene keys set for this run (`--set`, or a caller such as `ooze study`), after the
+    /// preset.
     pub overrides: Vec<(String, toml::Value)>,
-}
-
-impl Default for RunSettings {
-    fn default() -> RunSettings {
-        RunSettings {
-            scene: PathBuf::from(DEFAULT_SCENE),
-            out: None,
-            until: None,
-            threads: None,
-            resolution: None,
-            mesh: true,
-            render: true,
-            quality: None,
-            overrides: Vec::new(),
-        }
-    }
 }
 
 impl RunSettings {
     /// The run of `scene` into `out`, as the scene says otherwise.
     pub fn new(scene: impl Into<PathBuf>, out: impl Into<PathBuf>) -> RunSettings {
         RunSettings {
-            scene: scene.into(),
+            scene: Some(scene.into()),
             out: Some(out.into()),
             ..RunSettings::default()
         }
@@ -82,34 +68,42 @@ pub struct RunOutcome {
     pub report: RunReport,
 }
 
-/// Simulates the scene, writing particle frames and `run.json`, then meshes and renders
-/// as the scene and `settings` say, on a thread pool of `settings.threads` workers.
-pub fn run(settings: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
+/// The particle frame file of frame `index` in `run_dir` ([`RunDir::particle_frame`]).
+pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
+    RunDir::new(run_dir).particle_frame(index)
+}
+
+/// Runs `ooze run` with `args` (simulates, then meshes and renders as the scene and `args`
+/// say), on a thread pool of `args.threads` workers.
+pub fn run(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
     let mut pool = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = settings.threads {
+    if let Some(n) = args.threads {
         anyhow::ensure!(n > 0, "--threads = 0: must be at least 1");
         pool = pool.num_threads(n);
     }
     let pool = pool.build().context("cannot start the worker threads")?;
-    pool.install(|| run_in_pool(settings, progress))
+    pool.install(|| run_in_pool(args, progress))
 }
 
-fn run_in_pool(settings: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
-    let scene_path = &settings.scene;
-    let overrides = settings.scene_overrides();
-    let scene = Scene::load_with_overrides(scene_path, settings.resolution, &overrides)?;
-    if let Some(t) = settings.until {
+fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
+    let scene_path = args
+        .scene
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
+    let overrides = args.scene_overrides();
+    let scene = Scene::load_with_overrides(&scene_path, args.resolution, &overrides)?;
+    if let Some(t) = args.until {
         anyhow::ensure!(
             t.is_finite() && t >= 0.0,
             "--until = {t}: must be zero or positive, and finite"
         );
     }
-    let out_dir = settings
+    let out_dir = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
     let dir = RunDir::new(&out_dir);
-    let end = settings.until.unwrap_or(scene.file.time.end);
+    let end = args.until.unwrap_or(scene.file.time.end);
 
     let started = Instant::now();
     let initial = scene.initial_state();
@@ -122,51 +116,41 @@ fn run_in_pool(settings: &RunSettings, progress: &dyn Progress) -> Result<RunOut
     let fps = scene.file.time.fps;
     let frames = (end * fps + 1e-9).floor() as u32;
     let mut report = RunReport::new(&scene, &sim);
-    progress.event(Event::Begin {
-        stage: Stage::Simulate,
-        total: frames as u64,
-    });
+    progress.begin(Stage::Simulate, frames as u64);
     write_particle_frame(&dir, &sim, 0)?;
     report.push_frame(&sim);
     let mut result = Ok(());
     for f in 1..=frames {
         let target = f as f64 / fps;
-        let step = sim.advance_to(target, |s| {
-            progress.event(Event::Simulated {
-                time: s.time(),
-                steps: s.steps(),
-            })
-        });
+        let step = sim.advance_to(target, |s| progress.simulated(s.time(), s.steps()));
         if let Err(e) = step {
             result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
             break;
         }
         write_particle_frame(&dir, &sim, f)?;
         report.push_frame(&sim);
-        progress.event(Event::Advance(Stage::Simulate));
+        progress.advance(Stage::Simulate);
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
         dir.write_report(&report)?;
     }
-    progress.event(Event::End(Stage::Simulate));
+    progress.end(Stage::Simulate);
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
     report.finish(&sim, started.elapsed().as_secs_f64(), error);
     dir.write_report(&report)?;
     result?;
-    let meshed = scene.file.mesh.enabled && settings.mesh;
+    let meshed = scene.file.mesh.enabled && !args.no_mesh;
     if meshed {
         mesh_run(&out_dir, &scene.file.mesh, None, progress)?;
     }
-    if scene.file.render.enabled && settings.render {
+    if scene.file.render.enabled && !args.no_render {
         if !meshed {
-            progress.event(Event::Note(
-                "not rendering: rendering needs the meshes, and meshing is off".into(),
-            ));
+            progress.note("not rendering: rendering needs the meshes, and meshing is off".into());
         } else if !ooze_pov::povray_available() {
-            progress.event(Event::Note(format!(
+            progress.note(format!(
                 "povray is not installed, so no pictures were rendered (Debian/Ubuntu: apt-get install povray); \
                  the meshes are in {}",
                 dir.meshes_dir().display()
-            )));
+            ));
         } else {
             render_run(&out_dir, &scene.file.render, None, progress)?;
         }

@@ -246,47 +246,6 @@ pub struct FrameInfo {
     pub time: Option<f64>,
 }
 
-/// A span of frames as given on the command line (`A..B`); open ends are bounded by what
-/// exists.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct FrameSpan {
-    pub first: Option<u32>,
-    pub last: Option<u32>,
-}
-
-/// Parses `A..B`, `A..=B`, `A..`, `..B` or `N`.
-pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
-    let num = |t: &str| -> Result<Option<u32>, String> {
-        let t = t.trim();
-        if t.is_empty() {
-            Ok(None)
-        } else {
-            t.parse()
-                .map(Some)
-                .map_err(|_| format!("bad frame number `{t}` in `{s}`"))
-        }
-    };
-    let span = match s.split_once("..") {
-        Some((a, b)) => FrameSpan {
-            first: num(a)?,
-            last: num(b.strip_prefix('=').unwrap_or(b))?,
-        },
-        None => {
-            let n = num(s)?.ok_or_else(|| "empty frame range".to_string())?;
-            FrameSpan {
-                first: Some(n),
-                last: Some(n),
-            }
-        }
-    };
-    if let (Some(a), Some(b)) = (span.first, span.last) {
-        if a > b {
-            return Err(format!("frame range `{s}` is empty ({a} > {b})"));
-        }
-    }
-    Ok(span)
-}
-
 /// The initial, middle and final of `items` (fewer when there are fewer than three).
 pub fn stages<T>(items: &[T]) -> Vec<(&'static str, &T)> {
     match items.len() {
@@ -327,47 +286,6 @@ mod tests {
         assert_eq!(i.frame_time(1), Some(0.0333));
         assert_eq!(i.frame_time(2), None);
         assert_eq!(RunInfo::default().frame_time(0), None);
-    }
-
-    #[test]
-    fn frame_spans_parse() {
-        assert_eq!(
-            parse_frames("3..7"),
-            Ok(FrameSpan {
-                first: Some(3),
-                last: Some(7)
-            })
-        );
-        assert_eq!(
-            parse_frames("3..=7"),
-            Ok(FrameSpan {
-                first: Some(3),
-                last: Some(7)
-            })
-        );
-        assert_eq!(
-            parse_frames("5"),
-            Ok(FrameSpan {
-                first: Some(5),
-                last: Some(5)
-            })
-        );
-        assert_eq!(
-            parse_frames("..4"),
-            Ok(FrameSpan {
-                first: None,
-                last: Some(4)
-            })
-        );
-        assert_eq!(
-            parse_frames("4.."),
-            Ok(FrameSpan {
-                first: Some(4),
-                last: None
-            })
-        );
-        assert!(parse_frames("7..3").unwrap_err().contains("empty"));
-        assert!(parse_frames("a..3").unwrap_err().contains("`a`"));
     }
 
     #[test]

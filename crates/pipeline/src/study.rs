@@ -401,10 +401,7 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
     let runs_dir = out_dir.join("runs");
     std::fs::create_dir_all(&runs_dir)
         .with_context(|| format!("cannot create {}", runs_dir.display()))?;
-    progress.event(Event::Begin {
-        stage: Stage::Study,
-        total: plans.len() as u64,
-    });
+    progress.begin(Stage::Study, plans.len() as u64);
     let mut order: Vec<usize> = vec![reference_index];
     order.extend((0..plans.len()).filter(|&i| i != reference_index));
     // (report, mesh seconds, peak RSS, run folder, why it failed)
@@ -443,7 +440,7 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
             dir.write_report(&report)?;
             if failure.is_some() {
                 measured[i] = Some((report, 0.0, rss, run_dir, failure));
-                progress.event(Event::Advance(Stage::Study));
+                progress.advance(Stage::Study);
                 continue;
             }
             let last = report.frames.len().saturating_sub(1) as u32;
@@ -454,7 +451,7 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
             let mesh_s = mesh_final_frame(&p.scene.file.mesh, &run_dir, last)
                 .with_context(|| format!("study run {i} ({label}): meshing the final frame"))?;
             measured[i] = Some((report, mesh_s, rss, run_dir, None));
-            progress.event(Event::Advance(Stage::Study));
+            progress.advance(Stage::Study);
             continue;
         }
         simulated.insert(key, i);
@@ -462,8 +459,8 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
         let run_settings = RunSettings {
             until: args.until,
             threads: args.threads,
-            mesh: false,
-            render: false,
+            no_mesh: true,
+            no_render: true,
             overrides: p.overrides.clone(),
             ..RunSettings::new(&scene_path, &run_dir)
         };
@@ -482,7 +479,7 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
                 };
                 measured[i] = Some((report, 0.0, rss, run_dir, Some(format!("{e:#}"))));
                 progress.event(Event::Log(format!("study run {i} ({label}) failed: {e:#}")));
-                progress.event(Event::Advance(Stage::Study));
+                progress.advance(Stage::Study);
                 continue;
             }
             Err(e) => return Err(e.context(format!("study: the reference run ({label})"))),
@@ -496,9 +493,9 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
             0
         };
         measured[i] = Some((outcome.report, mesh_s, rss, run_dir, None));
-        progress.event(Event::Advance(Stage::Study));
+        progress.advance(Stage::Study);
     }
-    progress.event(Event::End(Stage::Study));
+    progress.end(Stage::Study);
 
     // ---- Errors against the reference.
     let final_mesh = |dir: &Path, report: &RunReport| {
