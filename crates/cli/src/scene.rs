@@ -185,9 +185,9 @@ impl Scene {
             plastic: cfg.material.mu > 0.0 && cfg.material.k > 0.0,
             viscous: cfg.material.nu > 0.0,
         };
-        // State, the neighbour lists (index and kernel factor per slot, plus a count), the
-        // f64 initial positions and one output snapshot.
-        let lists = 8 * ooze_sim::simulation::neighbor_capacity(cfg.particles.smoothing_ratio) + 4;
+        // State, the neighbour lists, the f64 initial positions and one output snapshot.
+        let lists =
+            ooze_sim::neighbors::NeighborList::bytes_per_particle(cfg.particles.smoothing_ratio);
         let per = (ooze_sim::particles::Particles::bytes_per_particle(terms) + lists) as f64
             + 48.0
             + 36.0;

@@ -1,6 +1,9 @@
 //! Runs N steps of the built-in sphere drop and prints the wall time per step; for
 //! profiling under `perf` or `valgrind --tool=callgrind`, where criterion's repetition
 //! is in the way. `cargo run --release -p ooze-sim --example steps -- [steps] [resolution] [mu] [k]`
+//!
+//! With `OOZE_DUMP=FILE` it also writes the final positions (id order, one `x y z` line
+//! per particle) and the simulated time, to compare two builds' trajectories.
 
 fn main() {
     let arg = |i: usize, default: f64| {
@@ -28,4 +31,12 @@ fn main() {
         sim.len(),
         1e3 * wall / steps as f64
     );
+    if let Ok(path) = std::env::var("OOZE_DUMP") {
+        let snap = sim.snapshot();
+        let mut out = format!("# t = {}\n", snap.time);
+        for x in &snap.positions {
+            out += &format!("{} {} {}\n", x[0], x[1], x[2]);
+        }
+        std::fs::write(&path, out).expect("write OOZE_DUMP");
+    }
 }

@@ -5,6 +5,17 @@
 //! neighbours within the kernel support are then in 9 contiguous index ranges (the 3 x 3
 //! rows of cells around it). All buffers are allocated once; [`Grid::sort`] allocates
 //! nothing.
+//!
+//! Each pair is evaluated once in the momentum pass: the particle that *owns* a pair keeps
+//! it in its [`NeighborList`] (see [`Grid::owned_bounds`]), and the pair's equal and
+//! opposite contributions go to both particles. The owner's z layer of cells is the
+//! other's layer or the one below it, so a pass that runs the layers of one colour
+//! ([`Grid::layer_colour`]) at a time writes disjoint memory from each layer, in an order
+//! fixed by the geometry alone: results are the same for any number of threads.
+//!
+//! Code that needs a particle's whole neighbourhood (every `j`, both halves, e.g. a
+//! pressure solver's `sum_j m_j grad W_ij`) calls [`Grid::for_each_neighbor`], or
+//! [`Grid::for_each_neighbor_grad`] for the kernel gradient itself.
 
 use crate::Real;
 use glam::Vec3A;
@@ -26,9 +37,13 @@ pub struct Grid {
     cell_of: Vec<u32>,
     /// `perm[k]`: which old particle index goes to sorted position `k`.
     perm: Vec<u32>,
-    /// Sorted positions as three coordinate arrays, for the vectorised range filter.
+    /// Sorted positions as three coordinate arrays, for the vectorised range filter
+    /// (`GROUP` elements of padding at the end).
     soa: [Vec<Real>; 3],
 }
+
+/// Candidates the range filter tests at once.
+const GROUP: usize = 8;
 
 /// A particle outside the grid's domain.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,10 +96,11 @@ impl Grid {
             cell_start: vec![0; cells + 1],
             cell_of: vec![0; capacity],
             perm: vec![0; capacity],
+            // Padded so the range filter may load a whole group past a range's end.
             soa: [
-                vec![0.0; capacity],
-                vec![0.0; capacity],
-                vec![0.0; capacity],
+                vec![0.0; capacity + GROUP],
+                vec![0.0; capacity + GROUP],
+                vec![0.0; capacity + GROUP],
             ],
         }
     }
@@ -285,13 +301,13 @@ impl Grid {
     }
 
     /// Calls `f(j, x_i - x_j, |x_i - x_j|^2)` for every sorted particle `j` (including
-    /// `i` itself) closer to `xi` than `sqrt(radius2)`, in increasing `j` order.
-    /// `positions` are the sorted positions given to [`Grid::store_positions`].
+    /// `i` itself) closer to `xi` than `sqrt(radius2)`, in increasing `j` order within each
+    /// range (and, without periodic axes, overall). `positions` are the sorted positions
+    /// given to [`Grid::store_positions`]; `x_i - x_j` is the minimum image.
     ///
     /// With 27 cells of edge 2h around a particle about 85% of candidates are out of
-    /// range, so the filter dominates: it runs in two phases per chunk of candidates, a
-    /// branch-free distance test over the coordinate arrays that the compiler vectorises,
-    /// then a branch-free compaction of the indices in range.
+    /// range, so the filter dominates: it tests groups of 8 candidates branch-free over
+    /// the coordinate arrays (SSE2 on x86_64) into a bit mask, and visits the set bits.
     #[inline]
     pub fn for_each_neighbor<const PERIODIC: bool>(
         &self,
@@ -300,36 +316,12 @@ impl Grid {
         radius2: Real,
         mut f: impl FnMut(usize, Vec3A, Real),
     ) {
-        const CHUNK: usize = 128;
-        let mut inside = [0u8; CHUNK];
-        let mut buf = [0u32; CHUNK];
-        let [xs, ys, zs] = &self.soa;
         // Particle j of a range is seen at x_j + shift: test x_i - shift against x_j.
         let mut scan = |range: Range<usize>, xs_i: Vec3A| {
-            let mut start = range.start;
-            while start < range.end {
-                let end = (start + CHUNK).min(range.end);
-                let len = end - start;
-                let mask = &mut inside[..len];
-                let coords = xs[start..end]
-                    .iter()
-                    .zip(&ys[start..end])
-                    .zip(&zs[start..end]);
-                for (m, ((&x, &y), &z)) in mask.iter_mut().zip(coords) {
-                    let (dx, dy, dz) = (xs_i.x - x, xs_i.y - y, xs_i.z - z);
-                    *m = (dx * dx + dy * dy + dz * dz < radius2) as u8;
-                }
-                let mut n = 0;
-                for (k, &m) in mask.iter().enumerate() {
-                    buf[n & (CHUNK - 1)] = (start + k) as u32;
-                    n += m as usize;
-                }
-                for &j in &buf[..n] {
-                    let d = xs_i - positions[j as usize];
-                    f(j as usize, d, d.length_squared());
-                }
-                start = end;
-            }
+            self.filter(range, xs_i, radius2, |j| {
+                let d = xs_i - positions[j];
+                f(j, d, d.length_squared());
+            });
         };
         // `PERIODIC` is a const so that only one of these is compiled per caller and
         // the scan inlines into it (measured: a runtime switch here cost 20% more
@@ -342,63 +334,250 @@ impl Grid {
             self.for_each_row(xi, |range| scan(range, xi));
         }
     }
+
+    /// [`Grid::for_each_neighbor`] with the kernel gradient: calls `f(j, grad_i W_ij)` for
+    /// every particle `j` within `kernel`'s support of `xi` (`i` itself included, with a
+    /// zero gradient). For sums over the whole neighbourhood, such as a pressure solver's
+    /// `sum_j m_j grad_i W_ij`.
+    #[inline]
+    pub fn for_each_neighbor_grad<K: crate::kernel::Kernel, const PERIODIC: bool>(
+        &self,
+        positions: &[Vec3A],
+        xi: Vec3A,
+        kernel: K,
+        mut f: impl FnMut(usize, Vec3A),
+    ) {
+        let s = kernel.support();
+        self.for_each_neighbor::<PERIODIC>(positions, xi, s * s, |j, d, r2| {
+            f(j, d * kernel.grad_over_r(r2.sqrt()))
+        });
+    }
+
+    /// Calls `f(j)` for each `j` of `range` with `|c - x_j|^2 < radius2`, in increasing
+    /// order: a branch-free distance test of `GROUP` candidates into a bit mask, then
+    /// its set bits.
+    #[inline(always)]
+    fn filter(&self, range: Range<usize>, c: Vec3A, radius2: Real, mut f: impl FnMut(usize)) {
+        let [xs, ys, zs] = &self.soa;
+        let mut k = range.start;
+        while k < range.end {
+            let left = range.end - k;
+            let keep = if left >= GROUP {
+                u32::MAX
+            } else {
+                (1u32 << left) - 1
+            };
+            let mut bits = group_mask(xs, ys, zs, k, c, radius2) & keep;
+            while bits != 0 {
+                f(k + bits.trailing_zeros() as usize);
+                bits &= bits - 1;
+            }
+            k += GROUP;
+        }
+    }
 }
 
-/// The neighbours found by pass 1, kept for pass 2 so the grid is scanned once per step:
-/// up to `cap` sorted indices per particle in a fixed slot (allocated once). A particle
-/// with more neighbours than `cap` keeps its true count, and pass 2 scans the grid for it.
-#[derive(Clone, Debug, Default)]
-pub struct NeighborList {
-    cap: usize,
-    count: Vec<u32>,
-    index: Vec<u32>,
-    /// The kernel's (1/r) dW/dr for each stored pair, so pass 2 skips the square root
-    /// and the kernel evaluation.
-    grad: Vec<Real>,
+/// Bit `l` set when candidate `k + l` (of `GROUP`) lies within `sqrt(radius2)` of `c`.
+/// The arrays have `GROUP` elements of padding, so `k < len - GROUP` may read past
+/// the particles (those bits are masked off by the caller).
+#[inline(always)]
+fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, radius2: Real) -> u32 {
+    assert!(k + GROUP <= xs.len() && k + GROUP <= ys.len() && k + GROUP <= zs.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86_64 baseline, and the eight loads from each
+        // array are in bounds (asserted above).
+        unsafe {
+            let half = |o: usize| {
+                let dx = _mm_sub_ps(_mm_set1_ps(c.x), _mm_loadu_ps(xs.as_ptr().add(k + o)));
+                let dy = _mm_sub_ps(_mm_set1_ps(c.y), _mm_loadu_ps(ys.as_ptr().add(k + o)));
+                let dz = _mm_sub_ps(_mm_set1_ps(c.z), _mm_loadu_ps(zs.as_ptr().add(k + o)));
+                let r2 = _mm_add_ps(
+                    _mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy)),
+                    _mm_mul_ps(dz, dz),
+                );
+                _mm_movemask_ps(_mm_cmplt_ps(r2, _mm_set1_ps(radius2))) as u32
+            };
+            half(0) | (half(4) << 4)
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let mut bits = 0;
+        for l in 0..GROUP {
+            let (dx, dy, dz) = (c.x - xs[k + l], c.y - ys[k + l], c.z - zs[k + l]);
+            bits |= ((dx * dx + dy * dy + dz * dz < radius2) as u32) << l;
+        }
+        bits
+    }
 }
 
-impl NeighborList {
-    /// Room for `n` particles with `cap` neighbours each.
-    pub fn new(n: usize, cap: usize) -> NeighborList {
-        NeighborList {
-            cap,
-            count: vec![0; n],
-            index: vec![0; n * cap],
-            grad: vec![0.0; n * cap],
+impl Grid {
+    /// Number of z layers of cells.
+    #[inline]
+    pub fn layer_count(&self) -> usize {
+        self.dims[2]
+    }
+
+    /// The sorted index range of the particles in z layer `z` (after [`Grid::sort`]).
+    #[inline]
+    pub fn layer_range(&self, z: usize) -> Range<usize> {
+        let per = self.dims[0] * self.dims[1];
+        self.cell_start[z * per] as usize..self.cell_start[(z + 1) * per] as usize
+    }
+
+    /// The colour of layer `z`: the layers of one colour are two or more layers apart
+    /// (modulo the count along a periodic z), so the pairs they own touch disjoint
+    /// particles. Colours are 0 and 1 by parity, and 2 for the last layer of an odd
+    /// count along a periodic z.
+    #[inline]
+    pub fn layer_colour(&self, z: usize) -> usize {
+        if self.periodic[2] && self.dims[2] % 2 == 1 && z + 1 == self.dims[2] {
+            2
+        } else {
+            z % 2
         }
     }
 
-    /// Slots per particle.
-    pub fn cap(&self) -> usize {
-        self.cap
+    /// Which neighbours the particle `i` at `xi` owns: `j` is owned when
+    /// `i < j < hi` or `j < wrap`. A particle owns its neighbours later in its own z
+    /// layer and those in the next layer (layer 0 after the last along a periodic z), so
+    /// each pair has exactly one owner (layers along a periodic axis number at least 3);
+    /// without a periodic z this is simply `j > i`.
+    #[inline]
+    pub fn owned_bounds(&self, xi: Vec3A) -> (usize, usize) {
+        let z = self.coords(xi).map_or(0, |c| c[2]);
+        self.owned_bounds_of_layer(z)
+    }
+
+    /// [`Grid::owned_bounds`] for a particle of layer `z`.
+    #[inline]
+    pub fn owned_bounds_of_layer(&self, z: usize) -> (usize, usize) {
+        let per = self.dims[0] * self.dims[1];
+        let hi = self.cell_start[((z + 2) * per).min(self.cell_start.len() - 1)] as usize;
+        let wrap = if self.periodic[2] && z + 1 == self.dims[2] {
+            self.cell_start[per] as usize
+        } else {
+            0
+        };
+        (hi, wrap)
+    }
+}
+
+/// The pairs found by pass 1, kept for pass 2 so the grid is scanned once per step: each
+/// particle's *owned* neighbours ([`Grid::owned_bounds`]), as sorted indices only (pass 2
+/// recomputes the distance and the kernel from the positions, which costs less than
+/// storing them). Storage is in fixed blocks of [`LIST_BLOCK`] particles, each with room
+/// for `slots` indices per particle on average, allocated once; a particle whose list
+/// does not fit in its block keeps none, and pass 2 scans the grid for it.
+#[derive(Clone, Debug, Default)]
+pub struct NeighborList {
+    /// Index slots per block.
+    per_block: usize,
+    /// First slot of each particle's list.
+    start: Vec<u32>,
+    /// Length of each particle's list, or [`OVERFLOW`].
+    count: Vec<u32>,
+    index: Vec<u32>,
+}
+
+/// Particles per storage block of a [`NeighborList`].
+pub const LIST_BLOCK: usize = 64;
+/// The count of a particle whose list did not fit.
+pub const OVERFLOW: u32 = u32::MAX;
+
+/// One block of a [`NeighborList`] being filled: the particles' (start, count) and the
+/// block's index slots. Fill with [`ListBlock::push`] per candidate and
+/// [`ListBlock::finish`] per particle, in particle order.
+pub struct ListBlock<'a> {
+    base: u32,
+    start: &'a mut [u32],
+    count: &'a mut [u32],
+    index: &'a mut [u32],
+    first: usize,
+    cursor: usize,
+}
+
+impl ListBlock<'_> {
+    /// Offers `j`; it is kept when `keep`. Branch-free in `keep`.
+    #[inline(always)]
+    pub fn push(&mut self, j: u32, keep: bool) {
+        if self.cursor < self.index.len() {
+            self.index[self.cursor] = j;
+        }
+        self.cursor += keep as usize;
+    }
+
+    /// Ends the list of the block's particle `local`.
+    #[inline]
+    pub fn finish(&mut self, local: usize) {
+        self.start[local] = self.base + self.first as u32;
+        if self.cursor > self.index.len() {
+            self.count[local] = OVERFLOW;
+            self.cursor = self.first;
+        } else {
+            self.count[local] = (self.cursor - self.first) as u32;
+            self.first = self.cursor;
+        }
+    }
+}
+
+impl NeighborList {
+    /// Room for `n` particles with `slots` owned neighbours each on average.
+    pub fn new(n: usize, slots: usize) -> NeighborList {
+        let per_block = LIST_BLOCK * slots.max(1);
+        NeighborList {
+            per_block,
+            start: vec![0; n],
+            count: vec![0; n],
+            index: vec![0; n.div_ceil(LIST_BLOCK) * per_block],
+        }
+    }
+
+    /// Average index slots per particle for smoothing ratio `h / dx`: 1.5 times half the
+    /// neighbour count of a regular lattice (a particle owns about half its neighbours).
+    pub fn slots_for(h_ratio: f64) -> usize {
+        let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
+        (0.75 * lattice).ceil().max(16.0) as usize
+    }
+
+    /// Bytes per particle of a list for smoothing ratio `h / dx`.
+    pub fn bytes_per_particle(h_ratio: f64) -> usize {
+        4 * (Self::slots_for(h_ratio) + 2)
     }
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        4 * (self.count.len() + self.index.len() + self.grad.len())
+        4 * (self.start.len() + self.count.len() + self.index.len())
     }
 
-    /// The stored neighbours of `i` and their kernel factors, or None if it had more
-    /// than `cap`.
+    /// The owned neighbours of `i`, or None if they did not fit.
     #[inline]
-    pub fn get(&self, i: usize) -> Option<(&[u32], &[Real])> {
-        let n = self.count[i] as usize;
-        let r = i * self.cap..i * self.cap + n;
-        (n <= self.cap).then(|| (&self.index[r.clone()], &self.grad[r]))
+    pub fn get(&self, i: usize) -> Option<&[u32]> {
+        let n = self.count[i];
+        let s = self.start[i] as usize;
+        (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
     }
 
-    /// Mutable (count, indices, kernel factors) slots for filling in parallel.
-    pub fn slots_mut(
-        &mut self,
-    ) -> impl rayon::iter::IndexedParallelIterator<Item = (&mut u32, (&mut [u32], &mut [Real]))>
-    {
+    /// The blocks, for filling in parallel (block `b` holds particles
+    /// `b * LIST_BLOCK..`).
+    pub fn blocks_mut(&mut self) -> impl rayon::iter::IndexedParallelIterator<Item = ListBlock<'_>> {
         use rayon::prelude::*;
-        let cap = self.cap.max(1);
-        self.count.par_iter_mut().zip(
-            self.index
-                .par_chunks_mut(cap)
-                .zip(self.grad.par_chunks_mut(cap)),
-        )
+        let per_block = self.per_block;
+        self.start
+            .par_chunks_mut(LIST_BLOCK)
+            .zip(self.count.par_chunks_mut(LIST_BLOCK))
+            .zip(self.index.par_chunks_mut(per_block))
+            .enumerate()
+            .map(move |(b, ((start, count), index))| ListBlock {
+                base: (b * per_block) as u32,
+                start,
+                count,
+                index,
+                first: 0,
+                cursor: 0,
+            })
     }
 }
 

@@ -10,12 +10,13 @@
 //!    pass: pressure, elastic and viscoplastic stresses share the symmetric form
 //!    `sum_j m_j (S_i/rho_i^2 + S_j/rho_j^2) . grad_i W_ij`, so they are one tensor sum.
 //!
-//! Sums are gathered per particle in a fixed neighbour order, so results do not depend
-//! on the number of threads. Which terms run is chosen by const generics, so a term a
+//! Pass 1's sums are gathered per particle in a fixed neighbour order; pass 2 evaluates
+//! each pair once and adds its two halves in an order fixed by the grid's layers (see
+//! [`momentum`]): results do not depend on the number of threads. Which terms run is chosen by const generics, so a term a
 //! scene does not need costs nothing in the pair loop.
 
 use crate::kernel::Kernel;
-use crate::neighbors::{Grid, NeighborList};
+use crate::neighbors::{Grid, ListBlock, NeighborList, LIST_BLOCK};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -59,67 +60,71 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
 ) {
     let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
     let support2 = kernel.support() * kernel.support();
-    let body =
-        |i: usize, count: &mut u32, (slot, grads): (&mut [u32], &mut [Real])| -> (Real, Sym3) {
-            let (xi, ui) = (x[i], u[i]);
-            let mut drho = 0.0;
-            // Columns of sum_j m_j (u_j - u_i) (x) grad W and sum_j m_j (x_j - x_i) (x) grad W,
-            // as SIMD vectors: column b accumulates w * g_b.
-            let mut grad_u = [Vec3A::ZERO; 3];
-            let mut moment = [Vec3A::ZERO; 3];
-            let mut n = 0usize;
-            grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
-                let gr = kernel.grad_over_r(r2.sqrt());
-                if n < slot.len() {
-                    slot[n] = j as u32;
-                    grads[n] = gr;
+    let body = |i: usize, block: &mut ListBlock| -> (Real, Sym3) {
+        let (xi, ui) = (x[i], u[i]);
+        let (hi, wrap) = grid.owned_bounds(xi);
+        let mut drho = 0.0;
+        // Columns of sum_j m_j (u_j - u_i) (x) grad W and sum_j m_j (x_j - x_i) (x) grad W,
+        // as SIMD vectors: column b accumulates w * g_b.
+        let mut grad_u = [Vec3A::ZERO; 3];
+        let mut moment = [Vec3A::ZERO; 3];
+        grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
+            block.push(j as u32, (j > i && j < hi) || j < wrap);
+            let g = d * kernel.grad_over_r(r2.sqrt());
+            let du = ui - u[j];
+            // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
+            drho += mass[j] * du.dot(g);
+            if ELASTIC {
+                // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
+                let w = -mass[j] * du;
+                let v = -mass[j] * d;
+                for b in 0..3 {
+                    grad_u[b] += w * g[b];
+                    moment[b] += v * g[b];
                 }
-                n += 1;
-                let g = d * gr;
-                let du = ui - u[j];
-                // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
-                drho += mass[j] * du.dot(g);
-                if ELASTIC {
-                    // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
-                    let w = -mass[j] * du;
-                    let v = -mass[j] * d;
-                    for b in 0..3 {
-                        grad_u[b] += w * g[b];
-                        moment[b] += v * g[b];
-                    }
-                }
-            });
-            *count = n as u32;
-            let rate = if ELASTIC {
-                let inv_rho = 1.0 / rho[i];
-                let grad_u = Mat3::from_cols(grad_u[0].into(), grad_u[1].into(), grad_u[2].into());
-                let moment = Mat3::from_cols(moment[0].into(), moment[1].into(), moment[2].into());
-                // moment / rho_i is the identity for a full, regular neighbourhood.
-                if (moment * inv_rho).determinant() > 0.05 {
-                    Sym3::sym_part(&(grad_u * moment.inverse()))
-                } else {
-                    Sym3::sym_part(&grad_u) * inv_rho
-                }
+            }
+        });
+        let rate = if ELASTIC {
+            let inv_rho = 1.0 / rho[i];
+            let grad_u = Mat3::from_cols(grad_u[0].into(), grad_u[1].into(), grad_u[2].into());
+            let moment = Mat3::from_cols(moment[0].into(), moment[1].into(), moment[2].into());
+            // moment / rho_i is the identity for a full, regular neighbourhood.
+            if (moment * inv_rho).determinant() > 0.05 {
+                Sym3::sym_part(&(grad_u * moment.inverse()))
             } else {
-                Sym3::ZERO
-            };
-            (drho, rate)
+                Sym3::sym_part(&grad_u) * inv_rho
+            }
+        } else {
+            Sym3::ZERO
         };
+        (drho, rate)
+    };
+    const BLOCK_MIN: usize = MIN_LEN / LIST_BLOCK;
     if ELASTIC {
         p.drho
-            .par_iter_mut()
-            .zip(p.strain_rate.par_iter_mut())
-            .zip(list.slots_mut())
+            .par_chunks_mut(LIST_BLOCK)
+            .zip(p.strain_rate.par_chunks_mut(LIST_BLOCK))
+            .zip(list.blocks_mut())
             .enumerate()
-            .with_min_len(MIN_LEN)
-            .for_each(|(i, ((drho, rate), (count, slot)))| (*drho, *rate) = body(i, count, slot));
+            .with_min_len(BLOCK_MIN)
+            .for_each(|(b, ((drho, rate), mut block))| {
+                for (l, (drho, rate)) in drho.iter_mut().zip(rate).enumerate() {
+                    (*drho, *rate) = body(b * LIST_BLOCK + l, &mut block);
+                    block.finish(l);
+                }
+            });
     } else {
         p.drho
-            .par_iter_mut()
-            .zip(list.slots_mut())
+            .par_chunks_mut(LIST_BLOCK)
+            .zip(list.blocks_mut())
             .enumerate()
-            .with_min_len(MIN_LEN)
-            .for_each(|(i, (drho, (count, slot)))| *drho = body(i, count, slot).0);
+            .with_min_len(BLOCK_MIN)
+            .for_each(|(b, (drho, mut block))| {
+                for (l, drho) in drho.iter_mut().enumerate() {
+                    *drho = body(b * LIST_BLOCK + l, &mut block).0;
+                    block.finish(l);
+                }
+            });
     }
 }
 
@@ -201,6 +206,15 @@ pub const VISC_LAPLACIAN: u8 = 2;
 
 /// Pass 2, eq. 14: du/dt into `p.a`. `ELASTIC` selects the tensor stress sum (pressure,
 /// elastic and viscoplastic together) over the scalar pressure sum; `VISC` the viscous form.
+///
+/// Each pair is evaluated once, by its owner `i` (pass 1's [`NeighborList`]): every term
+/// of eq. 14 is `m_j F_ij` for particle `i` and `-m_i F_ij` for `j`, with `F_ij` the
+/// pair's force per unit mass, `(S_i/rho_i^2 + S_j/rho_j^2) . grad_i W_ij` plus the viscous
+/// term (Morris: `2 nu (x_ij . grad_i W_ij) / (rho_i rho_j (r^2 + 0.01 h^2)) u_ij`), so the
+/// pass adds `m_j F_ij` to `i` and subtracts `m_i F_ij` from `j`. The z layers of cells are
+/// run one colour at a time ([`Grid::layer_colour`]), one task per layer, each layer's
+/// particles in order: the writes of concurrent tasks are disjoint and the order of the
+/// additions into each particle is fixed by the geometry, not by the threads.
 pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
@@ -212,48 +226,89 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     let (pr, st) = (&p.p_over_rho2, &p.stress_over_rho2);
     let support2 = kernel.support() * kernel.support();
     let eps_h2 = 0.01 * kernel.h() * kernel.h();
+    let n = x.len();
     p.a.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, a)| {
-            let (xi, ui, rhoi) = (x[i], u[i], rho[i]);
-            let mut acc = Vec3A::ZERO;
-            let mut visc = Vec3A::ZERO;
-            let mut pair = |j: usize, d: Vec3A, r2: Real, gr: Real| {
-                let g = d * gr;
-                let mj = mass[j];
-                if ELASTIC {
-                    acc += (st[i] + st[j]).dot(g) * mj;
+        .with_min_len(4 * MIN_LEN)
+        .for_each(|a| *a = c.gravity);
+    let acc = SharedSlice(p.a.as_mut_ptr(), n);
+    let layer = |z: usize| {
+        let (hi, wrap) = grid.owned_bounds_of_layer(z);
+        for i in grid.layer_range(z) {
+            let (xi, ui, rhoi, mi) = (x[i], u[i], rho[i], mass[i]);
+            let mut own = Vec3A::ZERO;
+            let mut pair = |j: usize, d: Vec3A, r2: Real| {
+                let g = d * kernel.grad_over_r(r2.sqrt());
+                let mut f = if ELASTIC {
+                    (st[i] + st[j]).dot(g)
                 } else {
-                    acc -= g * (mj * (pr[i] + pr[j]));
-                }
+                    -g * (pr[i] + pr[j])
+                };
                 match VISC {
                     // Morris et al. 1997 (model.md): always dissipative.
                     VISC_MORRIS => {
-                        let f = 2.0 * mj * d.dot(g) / (rho[j] * (r2 + eps_h2));
-                        visc += (ui - u[j]) * f;
+                        let s = 2.0 * c.nu * d.dot(g) / (rhoi * rho[j] * (r2 + eps_h2));
+                        f += (ui - u[j]) * s;
                     }
                     // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
                     VISC_LAPLACIAN => {
-                        visc += (u[j] - ui) * (mj * kernel.laplacian(r2.sqrt()) / rho[j])
+                        let s = c.nu * kernel.laplacian(r2.sqrt()) / (rhoi * rho[j]);
+                        f += (u[j] - ui) * s;
                     }
                     _ => {}
                 }
+                own += f * mass[j];
+                // SAFETY: j is owned by i, so it lies in layer z or the next one (see
+                // `Grid::owned_bounds`); no task running at the same time writes there.
+                unsafe { acc.sub(j, f * mi) };
             };
             match list.get(i) {
-                Some((js, grads)) => {
-                    for (&j, &gr) in js.iter().zip(grads) {
-                        let mut d = xi - x[j as usize];
+                Some(js) => {
+                    for &j in js {
+                        let j = j as usize;
+                        let mut d = xi - x[j];
                         if PERIODIC {
                             d = grid.min_image(d);
                         }
-                        pair(j as usize, d, d.length_squared(), gr);
+                        pair(j, d, d.length_squared());
                     }
                 }
                 None => grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
-                    pair(j, d, r2, kernel.grad_over_r(r2.sqrt()))
+                    if (j > i && j < hi) || j < wrap {
+                        pair(j, d, r2)
+                    }
                 }),
             }
-            *a = acc + visc * (c.nu / rhoi) + c.gravity;
-        });
+            // SAFETY: i is in layer z, written by this task only.
+            unsafe { acc.add(i, own) };
+        }
+    };
+    for colour in 0..3 {
+        (0..grid.layer_count())
+            .into_par_iter()
+            .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
+            .for_each(layer);
+    }
+}
+
+/// The accelerations, written from several tasks at disjoint indices (see [`momentum`]).
+#[derive(Clone, Copy)]
+struct SharedSlice(*mut Vec3A, usize);
+
+// SAFETY: the tasks that share it write disjoint elements (the layer colouring).
+unsafe impl Send for SharedSlice {}
+unsafe impl Sync for SharedSlice {}
+
+impl SharedSlice {
+    /// `a[k] += v`. Safety: no other thread accesses element `k` meanwhile.
+    #[inline(always)]
+    unsafe fn add(self, k: usize, v: Vec3A) {
+        assert!(k < self.1);
+        unsafe { *self.0.add(k) += v };
+    }
+    /// `a[k] -= v`. Safety: as [`SharedSlice::add`].
+    #[inline(always)]
+    unsafe fn sub(self, k: usize, v: Vec3A) {
+        assert!(k < self.1);
+        unsafe { *self.0.add(k) -= v };
+    }
 }

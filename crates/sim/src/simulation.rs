@@ -243,7 +243,7 @@ impl Simulation {
             p,
             scratch: Scratch::default(),
             grid,
-            neighbors: NeighborList::new(n + n_wall, neighbor_capacity(config_h_ratio)),
+            neighbors: NeighborList::new(n + n_wall, NeighborList::slots_for(config_h_ratio)),
             walls,
             time: 0.0,
             step: 0,
@@ -630,13 +630,6 @@ impl Simulation {
         }
         s
     }
-}
-
-/// Neighbour slots per particle: 1.5 times the count in a regular lattice at this h / dx
-/// (compression rarely exceeds it; a particle that does is scanned from the grid).
-pub fn neighbor_capacity(h_ratio: f64) -> usize {
-    let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
-    (1.5 * lattice).ceil().max(16.0) as usize
 }
 
 /// Pass 1, the update, pass 2, for one kernel and periodicity (const generics, so each
