@@ -9,6 +9,7 @@
 use crate::Real;
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
+use wide::{f32x4, CmpLt};
 
 /// A radially symmetric smoothing kernel with compact support `2h`.
 pub trait Kernel: Copy + Send + Sync + 'static {
@@ -27,6 +28,11 @@ pub trait Kernel: Copy + Send + Sync + 'static {
     /// The Laplacian of W, d2W/dr2 + (2/r) dW/dr (1/m^5). Used only by the paper's literal
     /// viscosity form (model.md, "The kernel Laplacian").
     fn laplacian(&self, r: Real) -> Real;
+    /// [`Kernel::grad_over_r`] of 4 distances at once (the pair loops' SIMD lanes),
+    /// branch-free: both pieces are computed and one is selected per lane.
+    fn grad_over_r4(&self, r: f32x4) -> f32x4;
+    /// [`Kernel::laplacian`] of 4 distances at once, branch-free.
+    fn laplacian4(&self, r: f32x4) -> f32x4;
 }
 
 /// Which kernel a scene uses.
@@ -125,6 +131,23 @@ impl Kernel for CubicSpline {
             0.0
         }
     }
+    #[inline(always)]
+    fn grad_over_r4(&self, r: f32x4) -> f32x4 {
+        let q = r * self.inv_h;
+        let inner = f32x4::splat(-3.0) + f32x4::splat(2.25) * q;
+        let t = q.cmp_lt(f32x4::splat(2.0)).blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+        // -inf at q = 0, where the inner piece is selected.
+        let outer = f32x4::splat(-0.75) * t * t / q;
+        f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
+    }
+    #[inline(always)]
+    fn laplacian4(&self, r: f32x4) -> f32x4 {
+        let q = r * self.inv_h;
+        let t = q.cmp_lt(f32x4::splat(2.0)).blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+        let outer = f32x4::splat(3.0) * t * (q - f32x4::ONE) / q;
+        let inner = f32x4::splat(-9.0) + f32x4::splat(9.0) * q;
+        f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
+    }
 }
 
 /// Wendland C2 in 3D with support 2h (model.md): W = 21/(16 pi h^3) (1 - q/2)^4 (1 + 2q).
@@ -181,6 +204,22 @@ impl Kernel for WendlandC2 {
             0.0
         }
     }
+    #[inline(always)]
+    fn grad_over_r4(&self, r: f32x4) -> f32x4 {
+        let q = r * self.inv_h;
+        let t = q
+            .cmp_lt(f32x4::splat(2.0))
+            .blend(f32x4::ONE - f32x4::splat(0.5) * q, f32x4::ZERO);
+        f32x4::splat(self.alpha2) * (f32x4::splat(-5.0) * t * t * t)
+    }
+    #[inline(always)]
+    fn laplacian4(&self, r: f32x4) -> f32x4 {
+        let q = r * self.inv_h;
+        let t = q
+            .cmp_lt(f32x4::splat(2.0))
+            .blend(f32x4::ONE - f32x4::splat(0.5) * q, f32x4::ZERO);
+        f32x4::splat(self.alpha2 * 15.0) * t * t * (q - f32x4::ONE)
+    }
 }
 
 #[cfg(test)]
@@ -233,6 +272,30 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The 4-lane forms against the scalar ones, across both pieces, the support edge and
+    /// r = 0 (relative 1e-6: the same formulas, rounded the same way up to the order of two
+    /// products).
+    fn check_lanes<K: Kernel>() {
+        let k = K::new(0.37);
+        for i in 0..=100 {
+            let r = [i as Real, i as Real + 0.25, i as Real + 0.5, i as Real + 0.75]
+                .map(|v| v * 0.0085);
+            let (g, l) = (k.grad_over_r4(r.into()).to_array(), k.laplacian4(r.into()).to_array());
+            for (lane, &r) in r.iter().enumerate() {
+                let scale = k.grad_over_r(0.0).abs();
+                assert!((g[lane] - k.grad_over_r(r)).abs() <= 1e-6 * scale, "grad at r = {r}");
+                let lscale = k.laplacian(0.0).abs();
+                assert!((l[lane] - k.laplacian(r)).abs() <= 1e-6 * lscale, "lap at r = {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn four_lane_forms_match_the_scalar_ones() {
+        check_lanes::<CubicSpline>();
+        check_lanes::<WendlandC2>();
     }
 
     #[test]

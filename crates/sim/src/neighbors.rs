@@ -362,12 +362,10 @@ impl Grid {
         let mut k = range.start;
         while k < range.end {
             let left = range.end - k;
-            let keep = if left >= GROUP {
-                u32::MAX
-            } else {
-                (1u32 << left) - 1
-            };
-            let mut bits = group_mask(xs, ys, zs, k, c, radius2) & keep;
+            let keep = (1u32 << left.min(GROUP)) - 1;
+            // SAFETY: k < range.end <= the particle count, and the arrays hold GROUP
+            // elements of padding past it.
+            let mut bits = unsafe { group_mask(xs, ys, zs, k, c, radius2) } & keep;
             while bits != 0 {
                 f(k + bits.trailing_zeros() as usize);
                 bits &= bits - 1;
@@ -378,16 +376,19 @@ impl Grid {
 }
 
 /// Bit `l` set when candidate `k + l` (of `GROUP`) lies within `sqrt(radius2)` of `c`.
-/// The arrays have `GROUP` elements of padding, so `k < len - GROUP` may read past
-/// the particles (those bits are masked off by the caller).
+/// The arrays have `GROUP` elements of padding, so this may read past the particles
+/// (the caller masks those bits off).
+///
+/// # Safety
+/// `k + GROUP` must not exceed any of the three lengths.
 #[inline(always)]
-fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, radius2: Real) -> u32 {
-    assert!(k + GROUP <= xs.len() && k + GROUP <= ys.len() && k + GROUP <= zs.len());
+unsafe fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, radius2: Real) -> u32 {
+    debug_assert!(k + GROUP <= xs.len() && k + GROUP <= ys.len() && k + GROUP <= zs.len());
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::*;
         // SAFETY: SSE2 is part of the x86_64 baseline, and the eight loads from each
-        // array are in bounds (asserted above).
+        // array are in bounds (the caller's contract).
         unsafe {
             let half = |o: usize| {
                 let dx = _mm_sub_ps(_mm_set1_ps(c.x), _mm_loadu_ps(xs.as_ptr().add(k + o)));
@@ -407,6 +408,7 @@ fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, radius2
         let mut bits = 0;
         for l in 0..GROUP {
             let (dx, dy, dz) = (c.x - xs[k + l], c.y - ys[k + l], c.z - zs[k + l]);
+            // (bounds-checked here: the portable path)
             bits |= ((dx * dx + dy * dy + dz * dz < radius2) as u32) << l;
         }
         bits

@@ -23,6 +23,7 @@ use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
 use rayon::prelude::*;
+use wide::f32x4;
 
 /// Material constants in the hot path's precision.
 #[derive(Clone, Copy, Debug)]
@@ -63,31 +64,23 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     let body = |i: usize, block: &mut ListBlock| -> (Real, Sym3) {
         let (xi, ui) = (x[i], u[i]);
         let (hi, wrap) = grid.owned_bounds(xi);
-        let mut drho = 0.0;
-        // Columns of sum_j m_j (u_j - u_i) (x) grad W and sum_j m_j (x_j - x_i) (x) grad W,
-        // as SIMD vectors: column b accumulates w * g_b.
-        let mut grad_u = [Vec3A::ZERO; 3];
-        let mut moment = [Vec3A::ZERO; 3];
-        grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
+        let mut sums = RateSums::new();
+        let mut buf = PairBuf::new(i as u32);
+        grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, _| {
             block.push(j as u32, (j > i && j < hi) || j < wrap);
-            let g = d * kernel.grad_over_r(r2.sqrt());
-            let du = ui - u[j];
-            // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
-            drho += mass[j] * du.dot(g);
-            if ELASTIC {
-                // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
-                let w = -mass[j] * du;
-                let v = -mass[j] * d;
-                for b in 0..3 {
-                    grad_u[b] += w * g[b];
-                    moment[b] += v * g[b];
-                }
+            if buf.push(j as u32, d) {
+                sums.add::<K, ELASTIC>(&mut buf, ui, u, mass, kernel);
             }
         });
+        sums.add::<K, ELASTIC>(&mut buf, ui, u, mass, kernel);
+        let drho = lane_sum(sums.drho);
         let rate = if ELASTIC {
             let inv_rho = 1.0 / rho[i];
-            let grad_u = Mat3::from_cols(grad_u[0].into(), grad_u[1].into(), grad_u[2].into());
-            let moment = Mat3::from_cols(moment[0].into(), moment[1].into(), moment[2].into());
+            // grad_u[3 b + a] sums the row a, column b entry.
+            let grad_u = Mat3::from_cols_array(&std::array::from_fn(|k| lane_sum(sums.grad_u[k])));
+            let m = sums.moment.map(lane_sum);
+            let [xx, yy, zz, xy, xz, yz] = m;
+            let moment = Mat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz]);
             // moment / rho_i is the identity for a full, regular neighbourhood.
             if (moment * inv_rho).determinant() > 0.05 {
                 Sym3::sym_part(&(grad_u * moment.inverse()))
@@ -126,6 +119,140 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
                 }
             });
     }
+}
+
+/// SIMD width of the pair loops: pair quantities are computed for `LANES` neighbours at
+/// once (`wide::f32x4`, an SSE register on x86_64) and summed per lane; the lanes are
+/// added in a fixed order at the end.
+pub const LANES: usize = 4;
+/// Neighbours buffered for pass 1's SIMD sums (a multiple of `LANES`).
+const BUF: usize = 64;
+
+/// Pass 1's neighbours, buffered from the range filter: index and separation.
+struct PairBuf {
+    n: usize,
+    /// The particle itself, for padding.
+    own: u32,
+    j: [u32; BUF],
+    d: [Vec3A; BUF],
+}
+
+impl PairBuf {
+    fn new(own: u32) -> PairBuf {
+        PairBuf {
+            n: 0,
+            own,
+            j: [0; BUF],
+            d: [Vec3A::ZERO; BUF],
+        }
+    }
+
+    /// Adds a neighbour; true when the buffer is full.
+    #[inline(always)]
+    fn push(&mut self, j: u32, d: Vec3A) -> bool {
+        let n = self.n;
+        self.j[n] = j;
+        self.d[n] = d;
+        self.n = n + 1;
+        self.n == BUF
+    }
+}
+
+/// Four vectors as the lanes of three: `[v0, v1, v2, v3]` to `(x, y, z)`, lane `l` from `v_l`.
+#[inline(always)]
+fn transpose3(v: [Vec3A; LANES]) -> [f32x4; 3] {
+    let [a, b, c, _] = f32x4::transpose(v.map(|v| f32x4::new(v.extend(0.0).to_array())));
+    [a, b, c]
+}
+
+/// Three lane vectors back to four vectors: lane `l` of `(x, y, z)` to vector `l`.
+#[inline(always)]
+fn untranspose3(v: [f32x4; 3]) -> [Vec3A; LANES] {
+    f32x4::transpose([v[0], v[1], v[2], f32x4::ZERO])
+        .map(|v| Vec3A::from_vec4(glam::Vec4::from_array(v.to_array())))
+}
+
+/// Pass 1's per-lane sums: d rho/dt, sum m_j (u_j - u_i)_a (grad W)_b at `3 b + a`, and
+/// the symmetric moment sum m_j (x_j - x_i) (x) grad W as (xx, yy, zz, xy, xz, yz).
+struct RateSums {
+    drho: f32x4,
+    grad_u: [f32x4; 9],
+    moment: [f32x4; 6],
+}
+
+impl RateSums {
+    fn new() -> RateSums {
+        RateSums {
+            drho: f32x4::ZERO,
+            grad_u: [f32x4::ZERO; 9],
+            moment: [f32x4::ZERO; 6],
+        }
+    }
+
+    /// Adds the buffered pairs, `LANES` at a time, and empties the buffer. Lanes past
+    /// the last pair are the particle itself at zero separation: zero terms.
+    #[inline(always)]
+    fn add<K: Kernel, const ELASTIC: bool>(
+        &mut self,
+        buf: &mut PairBuf,
+        ui: Vec3A,
+        u: &[Vec3A],
+        mass: &[Real],
+        kernel: K,
+    ) {
+        let n = buf.n;
+        // Pad to whole groups with the particle itself at zero separation (u_i - u_i = 0).
+        for k in n..n.next_multiple_of(LANES) {
+            buf.j[k] = buf.own;
+            buf.d[k] = Vec3A::ZERO;
+        }
+        let mut c = 0;
+        while c < n {
+            let js: [usize; LANES] = std::array::from_fn(|l| buf.j[c + l] as usize);
+            debug_assert!(js.iter().all(|&j| j < u.len() && j < mass.len()));
+            // SAFETY: the buffered indices come from the grid's sorted range of particles
+            // (or are the particle itself), all below `u.len() == mass.len()`.
+            let (uj, mj) = unsafe {
+                (
+                    js.map(|j| *u.get_unchecked(j)),
+                    js.map(|j| *mass.get_unchecked(j)),
+                )
+            };
+            let d = transpose3(std::array::from_fn(|l| buf.d[c + l]));
+            let du = transpose3(uj.map(|v| ui - v));
+            let m = f32x4::new(mj);
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let gr = kernel.grad_over_r4(r2.sqrt());
+            let g = [d[0] * gr, d[1] * gr, d[2] * gr];
+            // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
+            self.drho += m * (du[0] * g[0] + du[1] * g[1] + du[2] * g[2]);
+            if ELASTIC {
+                // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
+                let w = [-m * du[0], -m * du[1], -m * du[2]];
+                for b in 0..3 {
+                    for a in 0..3 {
+                        self.grad_u[3 * b + a] += w[a] * g[b];
+                    }
+                }
+                let v = [-m * d[0], -m * d[1], -m * d[2]];
+                self.moment[0] += v[0] * g[0];
+                self.moment[1] += v[1] * g[1];
+                self.moment[2] += v[2] * g[2];
+                self.moment[3] += v[0] * g[1];
+                self.moment[4] += v[0] * g[2];
+                self.moment[5] += v[1] * g[2];
+            }
+            c += LANES;
+        }
+        buf.n = 0;
+    }
+}
+
+/// The lanes of a per-lane sum, added in a fixed order.
+#[inline(always)]
+fn lane_sum(v: f32x4) -> Real {
+    let v = v.to_array();
+    (v[0] + v[2]) + (v[1] + v[3])
 }
 
 /// Update without elasticity: rho += dt d rho/dt, p = c^2 (rho - rho0), store p / rho^2.
@@ -235,49 +362,104 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
         let (hi, wrap) = grid.owned_bounds_of_layer(z);
         for i in grid.layer_range(z) {
             let (xi, ui, rhoi, mi) = (x[i], u[i], rho[i], mass[i]);
-            let mut own = Vec3A::ZERO;
-            let mut pair = |j: usize, d: Vec3A, r2: Real| {
-                let g = d * kernel.grad_over_r(r2.sqrt());
-                let mut f = if ELASTIC {
-                    (st[i] + st[j]).dot(g)
-                } else {
-                    -g * (pr[i] + pr[j])
-                };
-                match VISC {
-                    // Morris et al. 1997 (model.md): always dissipative.
-                    VISC_MORRIS => {
-                        let s = 2.0 * c.nu * d.dot(g) / (rhoi * rho[j] * (r2 + eps_h2));
-                        f += (ui - u[j]) * s;
+            let (sti, pri) = if ELASTIC {
+                (st[i], 0.0)
+            } else {
+                (Sym3A::ZERO, pr[i])
+            };
+            let mut own = [f32x4::ZERO; 3];
+            // The owned pairs `js`, LANES at a time; a short group is padded with the
+            // particle itself (zero separation: zero terms), whose lanes are not written.
+            let mut pairs = |js: &[u32]| {
+                for group in js.chunks(LANES) {
+                    let idx: [usize; LANES] =
+                        std::array::from_fn(|l| group.get(l).map_or(i, |&j| j as usize));
+                    debug_assert!(idx.iter().all(|&j| j < n));
+                    // SAFETY: every index is below n, the length of each particle array
+                    // read here (the list holds sorted indices of this step's particles).
+                    let get = |v: &[Vec3A], j: usize| unsafe { *v.get_unchecked(j) };
+                    let gets = |v: &[Real], j: usize| unsafe { *v.get_unchecked(j) };
+                    let d = transpose3(idx.map(|j| {
+                        let d = xi - get(x, j);
+                        if PERIODIC {
+                            grid.min_image(d)
+                        } else {
+                            d
+                        }
+                    }));
+                    let du = transpose3(idx.map(|j| ui - get(u, j)));
+                    let m = f32x4::new(idx.map(|j| gets(mass, j)));
+                    let rho_j = f32x4::new(idx.map(|j| gets(rho, j)));
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let gr = kernel.grad_over_r4(r2.sqrt());
+                    let g = [d[0] * gr, d[1] * gr, d[2] * gr];
+                    let mut f = if ELASTIC {
+                        // SAFETY: as `get`; `st` has one entry per particle when elastic.
+                        let get_s = |j: usize| unsafe { *st.get_unchecked(j) };
+                        // (S_i + S_j) . g, with S = (xx, yy, zz, xy, xz, yz).
+                        let [xx, yy, zz] = transpose3(idx.map(|j| sti.diag + get_s(j).diag));
+                        let [xy, xz, yz] = transpose3(idx.map(|j| sti.off + get_s(j).off));
+                        [
+                            xx * g[0] + xy * g[1] + xz * g[2],
+                            xy * g[0] + yy * g[1] + yz * g[2],
+                            xz * g[0] + yz * g[1] + zz * g[2],
+                        ]
+                    } else {
+                        let q = -f32x4::new(idx.map(|j| pri + gets(pr, j)));
+                        [g[0] * q, g[1] * q, g[2] * q]
+                    };
+                    let rr = f32x4::splat(rhoi) * rho_j;
+                    match VISC {
+                        // Morris et al. 1997 (model.md): always dissipative.
+                        VISC_MORRIS => {
+                            let dg = d[0] * g[0] + d[1] * g[1] + d[2] * g[2];
+                            let v = f32x4::splat(2.0 * c.nu) * dg
+                                / (rr * (r2 + f32x4::splat(eps_h2)));
+                            for a in 0..3 {
+                                f[a] += du[a] * v;
+                            }
+                        }
+                        // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
+                        VISC_LAPLACIAN => {
+                            let v = f32x4::splat(-c.nu) * kernel.laplacian4(r2.sqrt()) / rr;
+                            for a in 0..3 {
+                                f[a] += du[a] * v;
+                            }
+                        }
+                        _ => {}
                     }
-                    // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
-                    VISC_LAPLACIAN => {
-                        let s = c.nu * kernel.laplacian(r2.sqrt()) / (rhoi * rho[j]);
-                        f += (u[j] - ui) * s;
+                    for a in 0..3 {
+                        own[a] += f[a] * m;
                     }
-                    _ => {}
+                    let mi = f32x4::splat(mi);
+                    let out = untranspose3([f[0] * mi, f[1] * mi, f[2] * mi]);
+                    for (&j, &v) in group.iter().zip(&out) {
+                        // SAFETY: j is owned by i, so it lies in layer z or the next one
+                        // (see `Grid::owned_bounds`); no task running meanwhile writes there.
+                        unsafe { acc.sub(j as usize, v) };
+                    }
                 }
-                own += f * mass[j];
-                // SAFETY: j is owned by i, so it lies in layer z or the next one (see
-                // `Grid::owned_bounds`); no task running at the same time writes there.
-                unsafe { acc.sub(j, f * mi) };
             };
             match list.get(i) {
-                Some(js) => {
-                    for &j in js {
-                        let j = j as usize;
-                        let mut d = xi - x[j];
-                        if PERIODIC {
-                            d = grid.min_image(d);
+                Some(js) => pairs(js),
+                None => {
+                    // More owned neighbours than the list had room for: from the grid.
+                    let mut buf = [0u32; 16 * LANES];
+                    let mut k = 0;
+                    grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, _, _| {
+                        if (j > i && j < hi) || j < wrap {
+                            buf[k] = j as u32;
+                            k += 1;
+                            if k == buf.len() {
+                                pairs(&buf);
+                                k = 0;
+                            }
                         }
-                        pair(j, d, d.length_squared());
-                    }
+                    });
+                    pairs(&buf[..k]);
                 }
-                None => grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, r2| {
-                    if (j > i && j < hi) || j < wrap {
-                        pair(j, d, r2)
-                    }
-                }),
             }
+            let own = Vec3A::new(lane_sum(own[0]), lane_sum(own[1]), lane_sum(own[2]));
             // SAFETY: i is in layer z, written by this task only.
             unsafe { acc.add(i, own) };
         }

@@ -10,7 +10,13 @@ mod common;
 use common::{config, start};
 
 /// A ball of radius 0.5 m falling at 3 m/s onto the floor, with gravity, under `cfg`.
-fn falling_ball(mut cfg: SimConfig) -> Simulation {
+fn falling_ball(cfg: SimConfig) -> Simulation {
+    falling_ball_at(cfg, 0.1)
+}
+
+/// [`falling_ball`] sampled at spacing `dx` (`cfg`'s spacing is set to it).
+fn falling_ball_at(mut cfg: SimConfig, dx: f64) -> Simulation {
+    cfg.particles.spacing = dx;
     cfg.domain.gravity = [0.0, -9.81, 0.0];
     cfg.domain.floor = true;
     cfg.domain.min[1] = 0.0;
@@ -19,7 +25,7 @@ fn falling_ball(mut cfg: SimConfig) -> Simulation {
         radius: 0.5,
         velocity: [0.0; 3],
     };
-    let positions = shapes::sample(&ball, 0.1, None);
+    let positions = shapes::sample(&ball, dx, None);
     let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
     start(cfg, positions, velocities)
 }
@@ -207,20 +213,40 @@ fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
     }
 }
 
+/// The whole state just after the ball has hit the floor, bit for bit, with 1, 2 and 3
+/// threads.
+/// At 4169 particles every parallel loop is split between threads (the kick and drift
+/// loops from 2 x 1024 particles, the pair passes' blocks and layers, the wall-free
+/// reductions), and the test checks that this size does expose an order-dependent
+/// reduction: rayon's own f32 sum of the same state differs between thread counts, so
+/// a pass that summed pairs in a thread-dependent order would fail the comparison.
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
+    use rayon::prelude::*;
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         pool.install(|| {
-            let mut sim = falling_ball(config(100.0, 1.0, 1.0));
-            sim.advance_to(0.1, |_| {}).unwrap();
-            sim.snapshot()
+            let mut sim = falling_ball_at(config(100.0, 1.0, 1.0), 0.05);
+            assert!(sim.len() > 4 * 1024, "{} particles", sim.len());
+            sim.advance_to(0.06, |_| {}).unwrap();
+            let snap = sim.snapshot();
+            // An order-dependent reduction: f32 sums split wherever rayon splits.
+            let speeds: f32 = snap.velocities.par_iter().map(|v| v[0] + v[1] + v[2]).sum();
+            let heights: f32 = snap.positions.par_iter().map(|x| x[1]).sum();
+            (snap, [speeds, heights])
         })
     };
-    assert_eq!(run(1), run(2));
+    let (one, sums1) = run(1);
+    // The ball has hit the floor: its bottom has been slowed from its free fall (< -3 m/s).
+    assert!(one.velocities.iter().any(|v| v[1] > -2.0));
+    for threads in [2, 3] {
+        let (other, sums) = run(threads);
+        assert_ne!(sums1, sums, "{threads} threads: the check cannot see reduction order");
+        assert!(one == other, "{threads} threads: the state differs from one thread's");
+    }
 }
 
 #[test]
