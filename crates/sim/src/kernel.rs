@@ -135,7 +135,9 @@ impl Kernel for CubicSpline {
     fn grad_over_r4(&self, r: f32x4) -> f32x4 {
         let q = r * self.inv_h;
         let inner = f32x4::splat(-3.0) + f32x4::splat(2.25) * q;
-        let t = q.cmp_lt(f32x4::splat(2.0)).blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+        let t = q
+            .cmp_lt(f32x4::splat(2.0))
+            .blend(f32x4::splat(2.0) - q, f32x4::ZERO);
         // -inf at q = 0, where the inner piece is selected.
         let outer = f32x4::splat(-0.75) * t * t / q;
         f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
@@ -143,7 +145,9 @@ impl Kernel for CubicSpline {
     #[inline(always)]
     fn laplacian4(&self, r: f32x4) -> f32x4 {
         let q = r * self.inv_h;
-        let t = q.cmp_lt(f32x4::splat(2.0)).blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+        let t = q
+            .cmp_lt(f32x4::splat(2.0))
+            .blend(f32x4::splat(2.0) - q, f32x4::ZERO);
         let outer = f32x4::splat(3.0) * t * (q - f32x4::ONE) / q;
         let inner = f32x4::splat(-9.0) + f32x4::splat(9.0) * q;
         f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
@@ -280,14 +284,28 @@ mod tests {
     fn check_lanes<K: Kernel>() {
         let k = K::new(0.37);
         for i in 0..=100 {
-            let r = [i as Real, i as Real + 0.25, i as Real + 0.5, i as Real + 0.75]
-                .map(|v| v * 0.0085);
-            let (g, l) = (k.grad_over_r4(r.into()).to_array(), k.laplacian4(r.into()).to_array());
+            let r = [
+                i as Real,
+                i as Real + 0.25,
+                i as Real + 0.5,
+                i as Real + 0.75,
+            ]
+            .map(|v| v * 0.0085);
+            let (g, l) = (
+                k.grad_over_r4(r.into()).to_array(),
+                k.laplacian4(r.into()).to_array(),
+            );
             for (lane, &r) in r.iter().enumerate() {
                 let scale = k.grad_over_r(0.0).abs();
-                assert!((g[lane] - k.grad_over_r(r)).abs() <= 1e-6 * scale, "grad at r = {r}");
+                assert!(
+                    (g[lane] - k.grad_over_r(r)).abs() <= 1e-6 * scale,
+                    "grad at r = {r}"
+                );
                 let lscale = k.laplacian(0.0).abs();
-                assert!((l[lane] - k.laplacian(r)).abs() <= 1e-6 * lscale, "lap at r = {r}");
+                assert!(
+                    (l[lane] - k.laplacian(r)).abs() <= 1e-6 * lscale,
+                    "lap at r = {r}"
+                );
             }
         }
     }

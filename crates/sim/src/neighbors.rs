@@ -382,7 +382,14 @@ impl Grid {
 /// # Safety
 /// `k + GROUP` must not exceed any of the three lengths.
 #[inline(always)]
-unsafe fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, radius2: Real) -> u32 {
+unsafe fn group_mask(
+    xs: &[Real],
+    ys: &[Real],
+    zs: &[Real],
+    k: usize,
+    c: Vec3A,
+    radius2: Real,
+) -> u32 {
     debug_assert!(k + GROUP <= xs.len() && k + GROUP <= ys.len() && k + GROUP <= zs.len());
     #[cfg(target_arch = "x86_64")]
     {
@@ -408,7 +415,6 @@ unsafe fn group_mask(xs: &[Real], ys: &[Real], zs: &[Real], k: usize, c: Vec3A, 
         let mut bits = 0;
         for l in 0..GROUP {
             let (dx, dy, dz) = (c.x - xs[k + l], c.y - ys[k + l], c.z - zs[k + l]);
-            // (bounds-checked here: the portable path)
             bits |= ((dx * dx + dy * dy + dz * dz < radius2) as u32) << l;
         }
         bits
@@ -564,7 +570,9 @@ impl NeighborList {
 
     /// The blocks, for filling in parallel (block `b` holds particles
     /// `b * LIST_BLOCK..`).
-    pub fn blocks_mut(&mut self) -> impl rayon::iter::IndexedParallelIterator<Item = ListBlock<'_>> {
+    pub fn blocks_mut(
+        &mut self,
+    ) -> impl rayon::iter::IndexedParallelIterator<Item = ListBlock<'_>> {
         use rayon::prelude::*;
         let per_block = self.per_block;
         self.start

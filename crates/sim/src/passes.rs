@@ -12,8 +12,9 @@
 //!
 //! Pass 1's sums are gathered per particle in a fixed neighbour order; pass 2 evaluates
 //! each pair once and adds its two halves in an order fixed by the grid's layers (see
-//! [`momentum`]): results do not depend on the number of threads. Which terms run is chosen by const generics, so a term a
-//! scene does not need costs nothing in the pair loop.
+//! [`momentum`]): results do not depend on the number of threads. Which terms run is
+//! chosen by const generics, so a term a scene does not need costs nothing in the pair
+//! loop. The pair arithmetic runs on [`LANES`] neighbours at once.
 
 use crate::kernel::Kernel;
 use crate::neighbors::{Grid, ListBlock, NeighborList, LIST_BLOCK};
@@ -229,9 +230,9 @@ impl RateSums {
             if ELASTIC {
                 // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
                 let w = [-m * du[0], -m * du[1], -m * du[2]];
-                for b in 0..3 {
-                    for a in 0..3 {
-                        self.grad_u[3 * b + a] += w[a] * g[b];
+                for (column, &gb) in self.grad_u.chunks_exact_mut(3).zip(&g) {
+                    for (sum, &wa) in column.iter_mut().zip(&w) {
+                        *sum += wa * gb;
                     }
                 }
                 let v = [-m * d[0], -m * d[1], -m * d[2]];
@@ -413,8 +414,8 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
                         // Morris et al. 1997 (model.md): always dissipative.
                         VISC_MORRIS => {
                             let dg = d[0] * g[0] + d[1] * g[1] + d[2] * g[2];
-                            let v = f32x4::splat(2.0 * c.nu) * dg
-                                / (rr * (r2 + f32x4::splat(eps_h2)));
+                            let v =
+                                f32x4::splat(2.0 * c.nu) * dg / (rr * (r2 + f32x4::splat(eps_h2)));
                             for a in 0..3 {
                                 f[a] += du[a] * v;
                             }

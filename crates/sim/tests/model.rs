@@ -244,8 +244,14 @@ fn results_do_not_depend_on_the_thread_count() {
     assert!(one.velocities.iter().any(|v| v[1] > -2.0));
     for threads in [2, 3] {
         let (other, sums) = run(threads);
-        assert_ne!(sums1, sums, "{threads} threads: the check cannot see reduction order");
-        assert!(one == other, "{threads} threads: the state differs from one thread's");
+        assert_ne!(
+            sums1, sums,
+            "{threads} threads: the check cannot see reduction order"
+        );
+        assert!(
+            one == other,
+            "{threads} threads: the state differs from one thread's"
+        );
     }
 }
 
