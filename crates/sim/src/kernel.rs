@@ -148,9 +148,10 @@ impl Kernel for CubicSpline {
         let t = q
             .cmp_lt(f32x4::splat(2.0))
             .blend(f32x4::splat(2.0) - q, f32x4::ZERO);
-        let outer = f32x4::splat(3.0) * t * (q - f32x4::ONE) / q;
-        let inner = f32x4::splat(-9.0) + f32x4::splat(9.0) * q;
-        f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
+        // The scalar form's order of operations, so the values are the same.
+        let outer = f32x4::splat(self.sigma5 * 3.0) * t * (q - f32x4::ONE) / q;
+        let inner = f32x4::splat(self.sigma5) * (f32x4::splat(-9.0) + f32x4::splat(9.0) * q);
+        q.cmp_lt(f32x4::ONE).blend(inner, outer)
     }
 }
 
@@ -279,8 +280,7 @@ mod tests {
     }
 
     /// The 4-lane forms against the scalar ones, across both pieces, the support edge and
-    /// r = 0 (relative 1e-6: the same formulas, rounded the same way up to the order of two
-    /// products).
+    /// r = 0: the same operations in the same order, so exactly the same values.
     fn check_lanes<K: Kernel>() {
         let k = K::new(0.37);
         for i in 0..=100 {
@@ -296,16 +296,8 @@ mod tests {
                 k.laplacian4(r.into()).to_array(),
             );
             for (lane, &r) in r.iter().enumerate() {
-                let scale = k.grad_over_r(0.0).abs();
-                assert!(
-                    (g[lane] - k.grad_over_r(r)).abs() <= 1e-6 * scale,
-                    "grad at r = {r}"
-                );
-                let lscale = k.laplacian(0.0).abs();
-                assert!(
-                    (l[lane] - k.laplacian(r)).abs() <= 1e-6 * lscale,
-                    "lap at r = {r}"
-                );
+                assert_eq!(g[lane], k.grad_over_r(r), "grad at r = {r}");
+                assert_eq!(l[lane], k.laplacian(r), "lap at r = {r}");
             }
         }
     }

@@ -219,7 +219,8 @@ fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
 /// loops from 2 x 1024 particles, the pair passes' blocks and layers, the wall-free
 /// reductions), and the test checks that this size does expose an order-dependent
 /// reduction: rayon's own f32 sum of the same state differs between thread counts, so
-/// a pass that summed pairs in a thread-dependent order would fail the comparison.
+/// a pass that summed pairs in a thread-dependent order would fail the comparison (checked:
+/// scaling pass 2's sums by 1 + 1e-7 on rayon's second thread only makes it fail).
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     use rayon::prelude::*;
