@@ -101,6 +101,45 @@ fn extreme_discretisation_and_corners_stay_stable() {
     ]);
 }
 
+/// docs/timestep.md's coupled condition b <= (2 - k dt)(2 - g): the rows where k dt = 1
+/// binds, and where the CFL, viscous and plastic bounds coincide (h = 0.327 m at a tenth of
+/// the particles: k = 2.4e3 and nu = 32 put cfl h / c_eff, 1 / k and 0.125 h^2 / nu all at
+/// 4.2e-4 s at rest; at cfl = 1 and c = 22 m/s, k = 146 and nu = 1.95 put them at 6.9e-3 s).
+#[test]
+fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
+    run_cases(&[
+        ("k dt = 1: k = 1e4, D = 0", |c| {
+            c.material.k = 1e4;
+            c.material.yield_strain = 0.0;
+        }),
+        ("k dt = 1: k = 1e4, n = 2", |c| {
+            c.material.k = 1e4;
+            c.material.power_index = 2.0;
+        }),
+        ("bounds coincide: k = 2.4e3, nu = 32, D = 0", |c| {
+            c.material.k = 2.4e3;
+            c.material.nu = 32.0;
+            c.material.yield_strain = 0.0;
+        }),
+        (
+            "bounds coincide at cfl = 1: k = 146, nu = 1.95, c = 5 x impact, D = 0",
+            |c| {
+                c.time.cfl = 1.0;
+                c.material.k = 146.0;
+                c.material.nu = 1.95;
+                c.material.sound_speed = 5.0 * 4.43;
+                c.material.yield_strain = 0.0;
+            },
+        ),
+        ("nu = 0, mu = 1e4, D = 0, c = 5 x impact", |c| {
+            c.material.nu = 0.0;
+            c.material.mu = 1e4;
+            c.material.yield_strain = 0.0;
+            c.material.sound_speed = 5.0 * 4.43;
+        }),
+    ]);
+}
+
 fn at(points: &[[f64; 3]]) -> InitialState {
     let positions: Vec<DVec3> = points.iter().map(|&p| DVec3::from(p)).collect();
     InitialState {

@@ -62,6 +62,40 @@ pub fn eta_max(j: f64, n: f64) -> f64 {
     at(0.5 * (a + b)).max(eta_f64(0.0, j, n))
 }
 
+/// The supremum over T >= 0 of the viscoplastic tangent viscosity, max(eta, d(T eta)/dT),
+/// for n <= 1 (docs/timestep.md: the stiffness that a perturbation of a flowing state
+/// feels is the tangent of the stress T eta(T), not the secant eta; 11.5326 for J = 10,
+/// n = 0.5, against eta_max 11.4731). d(T eta)/dT is taken by central differences in f64
+/// on the same log-spaced scan as [`eta_max`], refined by golden section.
+pub fn eta_tangent_max(j: f64, n: f64) -> f64 {
+    let f = |t: f64| t * eta_f64(t, j, n);
+    let tangent = |s: f64| {
+        let t = 10f64.powf(s);
+        let dt = 1e-6 * t;
+        (f(t + dt) - f(t - dt)) / (2.0 * dt)
+    };
+    let (lo, hi, samples) = (-12.0f64, 6.0f64, 1801);
+    let step = (hi - lo) / (samples - 1) as f64;
+    let best = (0..samples).map(|i| lo + i as f64 * step).fold(lo, |b, s| {
+        if tangent(s) > tangent(b) {
+            s
+        } else {
+            b
+        }
+    });
+    let (mut a, mut b) = ((best - step).max(lo), (best + step).min(hi));
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..100 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if tangent(c) > tangent(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    tangent(0.5 * (a + b)).max(eta_max(j, n))
+}
+
 /// The plastic strain rate of paper eq. 11 (von Mises yield on the deviatoric *elastic*
 /// strain, model.md's reading of eq. 10): `k eps'/|eps'| max(|eps'| - D, 0)`, zero where
 /// `|eps'| = 0`.
@@ -152,6 +186,27 @@ mod tests {
             .map(|i| eta_f64(i as f64 * 1e-7, 10.0, 0.5))
             .fold(0.0, f64::max);
         assert!(brute <= m + 1e-9 && brute > m - 1e-6);
+    }
+
+    #[test]
+    fn eta_tangent_max_matches_brute_force() {
+        // Independent: the slope of T eta(T) between neighbouring points of a fine grid.
+        for (j, n) in [(10.0, 0.5), (0.0, 0.5), (10.0, 1.0), (1e3, 0.1)] {
+            let m = eta_tangent_max(j, n);
+            let f = |t: f64| t * eta_f64(t, j, n);
+            let brute = (0..400_000)
+                .map(|i| {
+                    let t = 1e-9 * 1.0001f64.powi(i);
+                    (f(t * 1.00001) - f(t)) / (t * 1e-5)
+                })
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            assert!(
+                (m - brute).abs() < 1e-3 * brute && m >= eta_max(j, n),
+                "J {j} n {n}: {m} against {brute}"
+            );
+        }
+        assert!((eta_tangent_max(10.0, 0.5) - 11.5326).abs() < 1e-3);
     }
 
     #[test]

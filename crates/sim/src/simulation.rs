@@ -23,7 +23,7 @@ use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{Particles, Scratch, Terms};
 use crate::passes::{self, Coefficients, VISC_LAPLACIAN, VISC_MORRIS, VISC_NONE};
-use crate::rheology::eta_max;
+use crate::rheology::eta_tangent_max;
 use crate::stats::FrameStats;
 use crate::tensor::Sym3;
 use crate::timestep::{DtLimit, StepBounds};
@@ -156,7 +156,9 @@ impl Simulation {
             mu: m.mu,
             k: m.k,
             plastic: terms.plastic,
-            eta_sup: (m.power_index <= 1.0).then(|| eta_max(m.jump_number, m.power_index) * m.eta1),
+            eta_sup: (m.power_index <= 1.0)
+                .then(|| eta_tangent_max(m.jump_number, m.power_index) * m.eta1),
+            n: m.power_index,
             cap: t.dt_max.unwrap_or(f64::INFINITY),
         };
         let g = config.domain.gravity;

@@ -446,7 +446,7 @@ fn shear_thickening_runs_with_a_bounded_time_step() {
         steps.push(sim.steps());
     }
     // The bound for n = 2 starts from eta(0) = J + 1 and follows the state: no more than a
-    // few times the steps of n = 0.5, whose bound is model.md's fixed eta_max.
+    // few times the steps of n = 0.5, whose bound is the fixed tangent supremum.
     assert!(
         steps[1] < 4 * steps[0],
         "steps n = 0.5: {}, n = 2: {}",

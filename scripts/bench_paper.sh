@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The paper's five scenes, simulation only (--no-mesh --no-render), each to its end, and the
+# naive baseline (tests/examples/naive.rs: the same physics and time-step rule, no neighbour
+# lists, two plain cell scans per step) on the same scenes in the same run, so that the
+# ratio holds on a noisy machine. Prints per scene: simulated seconds per wall second, ms per
+# step, steps and the bound that set dt (from run.json), for ooze and for the naive code.
+#
+# usage: scripts/bench_paper.sh [--until T] [--threads N] [--out DIR] [--no-naive] [SCENE...]
+#   SCENE: names under scenes/ (default: sphere_drop_a sphere_drop_b sphere_drop_c bunny_a
+#   bunny_b); --until stops every run at T simulated seconds (a smoke: --until 0.02).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+until_arg=() threads=2 out=out/bench_paper naive=1 scenes=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --until) until_arg=(--until "$2"); shift 2 ;;
+    --threads) threads=$2; shift 2 ;;
+    --out) out=$2; shift 2 ;;
+    --no-naive) naive=0; shift ;;
+    -*) echo "bench_paper.sh: unknown option $1" >&2; exit 2 ;;
+    *) scenes+=("$1"); shift ;;
+  esac
+done
+[ ${#scenes[@]} -gt 0 ] || scenes=(sphere_drop_a sphere_drop_b sphere_drop_c bunny_a bunny_b)
+target=${CARGO_TARGET_DIR:-target}
+cargo build --release -q -p ooze-cli
+[ "$naive" = 0 ] || cargo build --release -q -p ooze-tests --example naive
+mkdir -p "$out"
+printf '%-14s %-6s %9s %12s %10s %8s %s\n' scene code particles "sim_s/wall_s" ms/step steps "dt set by"
+for s in "${scenes[@]}"; do
+  scene=scenes/$s.toml
+  [ -f "$scene" ] || { echo "bench_paper.sh: no scene $scene" >&2; exit 2; }
+  "$target/release/ooze" run "$scene" --no-mesh --no-render --quiet --threads "$threads" \
+    --out "$out/$s" "${until_arg[@]}" >/dev/null
+  python3 - "$out/$s/run.json" "$s" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+if r.get("error"):
+    sys.exit(f"{sys.argv[2]}: the run stopped: {r['error']}")
+steps, wall, t = r["steps"], r["wall_time_s"], r["simulated_time"]
+by = ", ".join(f"{k} {v}" for k, v in sorted(r["dt"]["limited_by"].items(), key=lambda kv: -kv[1]))
+print(f"{sys.argv[2]:<14} {'ooze':<6} {r['particles']:>9} {t / wall:>12.3f} {1e3 * wall / steps:>10.3f} {steps:>8} {by}")
+PY
+  if [ "$naive" = 1 ]; then
+    line=$(RAYON_NUM_THREADS=$threads "$target/release/examples/naive" "$scene" "${until_arg[@]}")
+    # particles N steps S wall_s W ms_per_step M sim_s_per_wall_s R dominant D
+    read -r -a f <<<"$line"
+    printf '%-14s %-6s %9s %12.3f %10.3f %8s %s\n' "$s" naive "${f[1]}" "${f[9]}" "${f[7]}" "${f[3]}" "${f[11]}"
+  fi
+done
