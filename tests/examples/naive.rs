@@ -285,10 +285,11 @@ fn run<K: Kernel>(scene: &Scene, until: f64) {
     sim.evaluate(0.0);
     let (mut time, mut steps) = (0.0f64, 0u64);
     let mut limited: BTreeMap<DtLimit, u64> = BTreeMap::new();
-    let frames = (until * cfg.time.fps).ceil() as u64;
+    // Frames as `ooze run` takes them: every 1/fps up to `until`.
+    let frames = (until * cfg.time.fps + 1e-9).floor() as u64;
     let start = Instant::now();
     for f in 1..=frames {
-        let target = (f as f64 / cfg.time.fps).min(until);
+        let target = f as f64 / cfg.time.fps;
         while time < target {
             let (mut dt, mut limit) = sim.next_dt();
             let remaining = target - time;

@@ -52,10 +52,25 @@ fn check_run(name: &str, report: &RunReport) -> Shape {
         last.kinetic
     );
     let min_height = frames.iter().map(height).fold(f64::INFINITY, f64::min);
-    Shape {
+    let shape = Shape {
         final_over_initial: height(last) / height(&frames[0]),
         recovery: height(last) / min_height,
-    }
+    };
+    let density_error = frames
+        .iter()
+        .map(|f| f.density_error_max)
+        .fold(0.0, f64::max);
+    eprintln!(
+        "{name}: final/initial {:.3}, recovery {:.3}, final height {:.3} m, max density error \
+         {density_error:.3}; {} steps ({:?}), {:.1} s wall",
+        shape.final_over_initial,
+        shape.recovery,
+        height(last),
+        report.steps,
+        report.dt.limited_by,
+        report.wall_time_s
+    );
+    shape
 }
 
 #[test]

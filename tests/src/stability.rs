@@ -7,10 +7,11 @@
 use crate::util::root;
 use glam::DVec3;
 use ooze_cli::scene::Scene;
-use ooze_sim::{InitialState, SimConfig, Simulation, UnstableDt};
+use ooze_sim::{DtLimit, DtStats, InitialState, SimConfig, Simulation, UnstableDt};
 
-/// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second.
-fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) {
+/// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second;
+/// returns the time-step statistics (printed with --nocapture).
+fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) -> DtStats {
     let mut sim = Simulation::new(cfg, initial).unwrap_or_else(|e| panic!("{name}: {e}"));
     let energy = |s: &Simulation| {
         let st = s.stats();
@@ -34,6 +35,12 @@ fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) {
             sim.time()
         );
     }
+    let dt = sim.dt_stats().clone();
+    eprintln!(
+        "{name}: {} steps, dt {:.3e}..{:.3e} s, set by {:?}",
+        dt.steps, dt.min, dt.max, dt.limited_by
+    );
+    dt
 }
 
 fn sphere_drop(edit: impl Fn(&mut SimConfig)) -> (SimConfig, InitialState) {
@@ -45,11 +52,14 @@ fn sphere_drop(edit: impl Fn(&mut SimConfig)) -> (SimConfig, InitialState) {
 
 type Edit = fn(&mut SimConfig);
 
-fn run_cases(cases: &[(&str, Edit)]) {
-    for (name, edit) in cases {
-        let (cfg, initial) = sphere_drop(edit);
-        check_stable(name, cfg, initial, 0.5);
-    }
+fn run_cases(cases: &[(&str, Edit)]) -> Vec<DtStats> {
+    cases
+        .iter()
+        .map(|(name, edit)| {
+            let (cfg, initial) = sphere_drop(edit);
+            check_stable(name, cfg, initial, 0.5)
+        })
+        .collect()
 }
 
 #[test]
@@ -107,7 +117,7 @@ fn extreme_discretisation_and_corners_stay_stable() {
 /// 4.2e-4 s at rest; at cfl = 1 and c = 22 m/s, k = 146 and nu = 1.95 put them at 6.9e-3 s).
 #[test]
 fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
-    run_cases(&[
+    let stats = run_cases(&[
         ("k dt = 1: k = 1e4, D = 0", |c| {
             c.material.k = 1e4;
             c.material.yield_strain = 0.0;
@@ -138,6 +148,23 @@ fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
             c.material.sound_speed = 5.0 * 4.43;
         }),
     ]);
+    // The rows test what they name: k dt = 1 sets the step in the first two, and the
+    // plastic and viscous bounds each set some steps where the bounds coincide.
+    let by = |i: usize, l: DtLimit| stats[i].limited_by.get(&l).copied().unwrap_or(0);
+    for i in 0..2 {
+        assert!(
+            by(i, DtLimit::Plastic) > stats[i].steps / 2,
+            "row {i}: {:?}",
+            stats[i]
+        );
+    }
+    for i in 2..4 {
+        assert!(
+            by(i, DtLimit::Plastic) + by(i, DtLimit::Viscous) > 0,
+            "row {i}: {:?}",
+            stats[i]
+        );
+    }
 }
 
 fn at(points: &[[f64; 3]]) -> InitialState {
