@@ -69,8 +69,8 @@ p("spheres they include the 1 m fall; the bunnies start on the floor, so theirs 
 p()
 p("Frames are written at 30 per simulated second, so frames/s here is simulated frames per wall")
 p("second; the paper's 8.6 and 9.1 frames/s on an Athlon XP 2.0 GHz are its own frame rate, with")
-p("a time step it does not state. ooze's step is set by model.md's viscous bound")
-p("(0.125 rho0 h^2 / (nu + eta_max)), about "
+p("a time step it does not state. ooze's step is set by "
+  f"the {res['sphere_drop_b']['dt']['dominant']} bound (docs/timestep.md), about "
   f"{res['sphere_drop_b']['dt']['mean'] * 1e3:.2f} ms for the sphere, so one output frame costs about "
   f"{res['sphere_drop_b']['steps'] / (res['sphere_drop_b']['frames'] - 1):.0f} steps.")
 p()

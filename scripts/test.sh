@@ -5,3 +5,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 cargo test --workspace --release "$@"
+# Smoke of the whole-run benchmark (scripts/bench_paper.sh, ooze and the naive baseline): one frame.
+bash scripts/bench_paper.sh --until 0.04 --out out/bench_paper_smoke sphere_drop_b
