@@ -6,24 +6,53 @@
 # step, steps and the bound that set dt (from run.json), for ooze and for the naive code.
 #
 # usage: scripts/bench_paper.sh [--until T] [--threads N] [--out DIR] [--no-naive] [SCENE...]
+#        scripts/bench_paper.sh --scaling "0.25 0.5 1 2 4" [--until T] [SCENE]
 #   SCENE: names under scenes/ (default: sphere_drop_a sphere_drop_b sphere_drop_c bunny_a
-#   bunny_b); --until stops every run at T simulated seconds (a smoke: --until 0.02).
+#   bunny_b); --until stops every run at T simulated seconds (a smoke: --until 0.04, one
+#   frame). --scaling runs the first scene (default sphere_drop_b) at each particle-count
+#   multiplier (default until 0.1 s) and fits steps and wall time against N (docs/tradeoff.md,
+#   "How cost grows").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-until_arg=() threads=2 out=out/bench_paper naive=1 scenes=()
+until_arg=() threads=2 out=out/bench_paper naive=1 scenes=() scaling=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --until) until_arg=(--until "$2"); shift 2 ;;
     --threads) threads=$2; shift 2 ;;
     --out) out=$2; shift 2 ;;
     --no-naive) naive=0; shift ;;
+    --scaling) scaling=$2; shift 2 ;;
     -*) echo "bench_paper.sh: unknown option $1" >&2; exit 2 ;;
     *) scenes+=("$1"); shift ;;
   esac
 done
-[ ${#scenes[@]} -gt 0 ] || scenes=(sphere_drop_a sphere_drop_b sphere_drop_c bunny_a bunny_b)
 target=${CARGO_TARGET_DIR:-target}
 cargo build --release -q -p ooze-cli
+if [ -n "$scaling" ]; then
+  s=${scenes[0]:-sphere_drop_b}
+  [ ${#until_arg[@]} -gt 0 ] || until_arg=(--until 0.1)
+  for r in $scaling; do
+    "$target/release/ooze" run "scenes/$s.toml" --no-mesh --no-render --quiet --threads "$threads" \
+      --resolution "$r" --out "$out/scaling_$s/$r" "${until_arg[@]}" >/dev/null
+  done
+  python3 - "$out/scaling_$s" $scaling <<'PY'
+import json, math, sys
+rows = [json.load(open(f"{sys.argv[1]}/{r}/run.json")) for r in sys.argv[2:]]
+print(f"{'resolution':>10} {'particles':>9} {'steps':>7} {'wall_s':>8} {'ms/step':>8}  dt set by")
+for r, j in zip(sys.argv[2:], rows):
+    print(f"{r:>10} {j['particles']:>9} {j['steps']:>7} {j['wall_time_s']:>8.2f} "
+          f"{1e3 * j['wall_time_s'] / j['steps']:>8.2f}  {j['dt']['dominant']}")
+def slope(ys):
+    xs = [math.log(j["particles"]) for j in rows]
+    ys = [math.log(y) for y in ys]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+print(f"fits: steps ~ N^{slope([j['steps'] for j in rows]):.3f}, "
+      f"wall ~ N^{slope([j['wall_time_s'] for j in rows]):.3f}")
+PY
+  exit 0
+fi
+[ ${#scenes[@]} -gt 0 ] || scenes=(sphere_drop_a sphere_drop_b sphere_drop_c bunny_a bunny_b)
 [ "$naive" = 0 ] || cargo build --release -q -p ooze-tests --example naive
 mkdir -p "$out"
 printf '%-14s %-6s %9s %12s %10s %8s %s\n' scene code particles "sim_s/wall_s" ms/step steps "dt set by"

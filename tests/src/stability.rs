@@ -149,20 +149,15 @@ fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
         }),
     ]);
     // The rows test what they name: k dt = 1 sets the step in the first two, and the
-    // plastic and viscous bounds each set some steps where the bounds coincide.
-    let by = |i: usize, l: DtLimit| stats[i].limited_by.get(&l).copied().unwrap_or(0);
-    for i in 0..2 {
-        assert!(
-            by(i, DtLimit::Plastic) > stats[i].steps / 2,
-            "row {i}: {:?}",
-            stats[i]
-        );
+    // plastic or the viscous bound sets some steps where the bounds coincide.
+    let by = |s: &DtStats, l: DtLimit| s.limited_by.get(&l).copied().unwrap_or(0);
+    for s in &stats[..2] {
+        assert!(by(s, DtLimit::Plastic) > s.steps / 2, "{s:?}");
     }
-    for i in 2..4 {
+    for s in &stats[2..4] {
         assert!(
-            by(i, DtLimit::Plastic) + by(i, DtLimit::Viscous) > 0,
-            "row {i}: {:?}",
-            stats[i]
+            by(s, DtLimit::Plastic) + by(s, DtLimit::Viscous) > 0,
+            "{s:?}"
         );
     }
 }
