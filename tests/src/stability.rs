@@ -7,10 +7,11 @@
 use crate::util::root;
 use glam::DVec3;
 use ooze_pipeline::Scene;
-use ooze_sim::{InitialState, SimConfig, Simulation, UnstableDt};
+use ooze_sim::{DtLimit, DtStats, InitialState, SimConfig, Simulation, UnstableDt};
 
-/// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second.
-fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) {
+/// Runs `cfg` from `initial` to `end` (s), checking the invariants at 30 frames per second;
+/// returns the time-step statistics (printed with --nocapture).
+fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) -> DtStats {
     let mut sim = Simulation::new(cfg, initial).unwrap_or_else(|e| panic!("{name}: {e}"));
     let energy = |s: &Simulation| {
         let st = s.stats();
@@ -34,6 +35,12 @@ fn check_stable(name: &str, cfg: SimConfig, initial: InitialState, end: f64) {
             sim.time()
         );
     }
+    let dt = sim.dt_stats().clone();
+    eprintln!(
+        "{name}: {} steps, dt {:.3e}..{:.3e} s, set by {:?}",
+        dt.steps, dt.min, dt.max, dt.limited_by
+    );
+    dt
 }
 
 fn sphere_drop(edit: impl Fn(&mut SimConfig)) -> (SimConfig, InitialState) {
@@ -45,11 +52,14 @@ fn sphere_drop(edit: impl Fn(&mut SimConfig)) -> (SimConfig, InitialState) {
 
 type Edit = fn(&mut SimConfig);
 
-fn run_cases(cases: &[(&str, Edit)]) {
-    for (name, edit) in cases {
-        let (cfg, initial) = sphere_drop(edit);
-        check_stable(name, cfg, initial, 0.5);
-    }
+fn run_cases(cases: &[(&str, Edit)]) -> Vec<DtStats> {
+    cases
+        .iter()
+        .map(|(name, edit)| {
+            let (cfg, initial) = sphere_drop(edit);
+            check_stable(name, cfg, initial, 0.5)
+        })
+        .collect()
 }
 
 #[test]
@@ -99,6 +109,57 @@ fn extreme_discretisation_and_corners_stay_stable() {
             c.material.nu = 1e3;
         }),
     ]);
+}
+
+/// docs/timestep.md's coupled condition b <= (2 - k dt)(2 - g): the rows where k dt = 1
+/// binds, and where the CFL, viscous and plastic bounds coincide (h = 0.327 m at a tenth of
+/// the particles: k = 2.4e3 and nu = 32 put cfl h / c_eff, 1 / k and 0.125 h^2 / nu all at
+/// 4.2e-4 s at rest; at cfl = 1 and c = 22 m/s, k = 146 and nu = 1.95 put them at 6.9e-3 s).
+#[test]
+fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
+    let stats = run_cases(&[
+        ("k dt = 1: k = 1e4, D = 0", |c| {
+            c.material.k = 1e4;
+            c.material.yield_strain = 0.0;
+        }),
+        ("k dt = 1: k = 1e4, n = 2", |c| {
+            c.material.k = 1e4;
+            c.material.power_index = 2.0;
+        }),
+        ("bounds coincide: k = 2.4e3, nu = 32, D = 0", |c| {
+            c.material.k = 2.4e3;
+            c.material.nu = 32.0;
+            c.material.yield_strain = 0.0;
+        }),
+        (
+            "bounds coincide at cfl = 1: k = 146, nu = 1.95, c = 5 x impact, D = 0",
+            |c| {
+                c.time.cfl = 1.0;
+                c.material.k = 146.0;
+                c.material.nu = 1.95;
+                c.material.sound_speed = 5.0 * 4.43;
+                c.material.yield_strain = 0.0;
+            },
+        ),
+        ("nu = 0, mu = 1e4, D = 0, c = 5 x impact", |c| {
+            c.material.nu = 0.0;
+            c.material.mu = 1e4;
+            c.material.yield_strain = 0.0;
+            c.material.sound_speed = 5.0 * 4.43;
+        }),
+    ]);
+    // The rows test what they name: k dt = 1 sets the step in the first two, and the
+    // plastic or the viscous bound sets some steps where the bounds coincide.
+    let by = |s: &DtStats, l: DtLimit| s.limited_by.get(&l).copied().unwrap_or(0);
+    for s in &stats[..2] {
+        assert!(by(s, DtLimit::Plastic) > s.steps / 2, "{s:?}");
+    }
+    for s in &stats[2..4] {
+        assert!(
+            by(s, DtLimit::Plastic) + by(s, DtLimit::Viscous) > 0,
+            "{s:?}"
+        );
+    }
 }
 
 fn at(points: &[[f64; 3]]) -> InitialState {
