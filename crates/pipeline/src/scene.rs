@@ -4,11 +4,17 @@
 //! ranges (via `SimConfig::validate`), the mesh files a body needs (present and closed),
 //! and whether the particle count fits in memory.
 
-use anyhow::{bail, Context, Result};
+mod error;
+
+pub use error::{Location, SceneError};
+
 use ooze_sim::shapes::{self, Body, Surface};
 use ooze_sim::{Discretisation, Domain, InitialState, Material, SimConfig, TimeSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+/// What loading a scene returns.
+type Result<T, E = SceneError> = std::result::Result<T, E>;
 
 /// The scene-file format version this build reads.
 pub const SCENE_VERSION: u32 = 1;
@@ -94,57 +100,81 @@ impl Scene {
         resolution: Option<f64>,
         overrides: &[(String, toml::Value)],
     ) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scene file {}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        let parse_error = |e: toml::de::Error| SceneError::parse(path, &text, &e);
+        let override_error = |key: &str, value: &toml::Value, why: String| SceneError::Override {
+            file: path.to_path_buf(),
+            key: key.to_string(),
+            value: value.to_string(),
+            why,
+        };
         let mut file: SceneFile = if overrides.is_empty() {
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+            toml::from_str(&text).map_err(parse_error)?
         } else {
-            let mut table: toml::Table =
-                toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let mut table: toml::Table = toml::from_str(&text).map_err(parse_error)?;
             // The file as the schema sees it, defaults filled in: it says which keys hold
             // floats, so that `--vary time.cfl=1` means 1.0.
-            let parsed: SceneFile = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            let schema = serde_json::to_value(&parsed)?;
+            let parsed: SceneFile = toml::from_str(&text).map_err(parse_error)?;
+            let schema = serde_json::to_value(&parsed).map_err(|e| SceneError::Parse {
+                file: path.to_path_buf(),
+                at: None,
+                message: e.to_string(),
+            })?;
             for (key, value) in overrides {
                 set_key(&mut table, &schema, key, value.clone())
-                    .map_err(|e| anyhow::anyhow!("{}: {key} = {value}: {e}", path.display()))?;
-                let check: std::result::Result<SceneFile, _> =
+                    .map_err(|why| override_error(key, value, why))?;
+                let check: std::result::Result<SceneFile, toml::de::Error> =
                     toml::Value::Table(table.clone()).try_into();
                 if let Err(e) = check {
-                    bail!("{}: {key} = {value}: {e}", path.display());
+                    return Err(override_error(key, value, e.message().trim_end().into()));
                 }
             }
             toml::Value::Table(table)
                 .try_into()
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+                .map_err(|e: toml::de::Error| SceneError::Parse {
+                    file: path.to_path_buf(),
+                    at: None,
+                    message: e.message().trim_end().to_string(),
+                })?
+        };
+        let invalid = |bad: Bad| SceneError::Invalid {
+            file: path.to_path_buf(),
+            key: bad.key,
+            value: bad.value,
+            why: bad.why,
         };
         if file.version != SCENE_VERSION {
-            bail!(
-                "{}: version = {}: this ooze reads scene version {SCENE_VERSION}",
-                path.display(),
-                file.version
-            );
+            return Err(invalid(Bad::new(
+                "version",
+                file.version,
+                format!("this ooze reads scene version {SCENE_VERSION}"),
+            )));
         }
         if let Some(r) = resolution {
             file.particles.resolution = r;
         }
-        file.sim_config()
-            .validate()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        file.sim_config().validate().map_err(|e| {
+            invalid(Bad {
+                key: e.key,
+                value: e.value,
+                why: e.reason,
+            })
+        })?;
         if file.bodies.is_empty() {
-            bail!(
-                "{}: body: the scene needs at least one [[body]]",
-                path.display()
-            );
+            return Err(SceneError::Missing {
+                file: path.to_path_buf(),
+                key: "body".into(),
+                why: "the scene needs at least one [[body]]".into(),
+            });
         }
         let base = path.parent().unwrap_or(Path::new("."));
         let h = file.particles.h();
         let mut surfaces = Vec::new();
         for (i, body) in file.bodies.iter().enumerate() {
-            check_body(body, &format!("body[{i}]"))
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            check_body(body, &format!("body[{i}]")).map_err(invalid)?;
             surfaces.push(load_surface(path, base, body, &format!("body[{i}]"))?);
         }
         let mut wall_surfaces = Vec::new();
@@ -152,7 +182,7 @@ impl Scene {
             let key = format!("wall[{i}]");
             check_body(wall, &key)
                 .and_then(|()| check_wall_thickness(wall, &key, h))
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                .map_err(invalid)?;
             wall_surfaces.push(load_surface(path, base, wall, &key)?);
         }
         let scene = Scene {
@@ -202,16 +232,15 @@ impl Scene {
         let need = n * per + grid;
         let avail = available_memory_bytes();
         if need > avail || !need.is_finite() {
-            bail!(
-                "{}: particles.spacing = {} (resolution {}): about {:.3e} particles and a grid of {:.3e} cells need {:.1} GiB, more than the {:.1} GiB of memory available",
-                self.path.display(),
-                self.file.particles.spacing,
-                self.file.particles.resolution,
-                n,
-                grid / 4.0,
-                need / f64::from(1u32 << 30),
-                avail / f64::from(1u32 << 30)
-            );
+            return Err(SceneError::TooManyParticles {
+                file: self.path.clone(),
+                spacing: self.file.particles.spacing,
+                resolution: self.file.particles.resolution,
+                particles: n,
+                cells: grid / 4.0,
+                need_bytes: need,
+                available_bytes: avail,
+            });
         }
         Ok(())
     }
@@ -345,20 +374,28 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
         return Ok(None);
     };
     let full = base.join(mesh);
-    let fail = |e: &dyn std::fmt::Display| {
-        anyhow::anyhow!("{}: {key}.path = {mesh:?}: {e}", scene.display())
-    };
-    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| {
-        anyhow::Error::new(e).context(format!("{}: {key}.path = {mesh:?}", scene.display()))
+    let key = format!("{key}.path");
+    let value = mesh.clone();
+    let m = ooze_mesh::read_mesh_file(&full).map_err(|source| SceneError::MeshRead {
+        file: scene.to_path_buf(),
+        key: key.clone(),
+        value: value.clone(),
+        source,
     })?;
+    let fail = |why: String| SceneError::MeshUnusable {
+        file: scene.to_path_buf(),
+        key: key.clone(),
+        value: value.clone(),
+        mesh: full.clone(),
+        why,
+    };
     let t = m.topology();
     if m.triangles.is_empty() {
-        return Err(fail(&format!("{}: mesh has no triangles", full.display())));
+        return Err(fail("mesh has no triangles".into()));
     }
     if t.boundary_or_nonmanifold_edges > 0 || t.misoriented_edges > 0 {
-        return Err(fail(&format!(
-            "{}: mesh is not closed: {} edges are not shared by exactly two triangles and {} are wound inconsistently, so it has no inside",
-            full.display(),
+        return Err(fail(format!(
+            "mesh is not closed: {} edges are not shared by exactly two triangles and {} are wound inconsistently, so it has no inside",
             t.boundary_or_nonmanifold_edges,
             t.misoriented_edges
         )));
@@ -375,7 +412,7 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
 
 /// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it
 /// sees a full neighbourhood (`ooze_sim::walls`). Checked for the analytic shapes.
-fn check_wall_thickness(wall: &Body, key: &str, h: f64) -> std::result::Result<(), String> {
+fn check_wall_thickness(wall: &Body, key: &str, h: f64) -> Result<(), Bad> {
     let support = 2.0 * h;
     let (name, value, thickness) = match wall {
         Body::Box { min, max, .. } => {
@@ -391,15 +428,34 @@ fn check_wall_thickness(wall: &Body, key: &str, h: f64) -> std::result::Result<(
         Body::Mesh { .. } => return Ok(()),
     };
     if thickness < support * (1.0 - 1e-9) {
-        return Err(format!(
-            "{key}.{name} = {value}: the wall is {thickness:.4} m thick, thinner than the kernel support 2h = {support:.4} m (particles.smoothing_ratio x spacing x 2); fluid could see through it"
+        return Err(Bad::new(
+            format!("{key}.{name}"),
+            value,
+            format!("the wall is {thickness:.4} m thick, thinner than the kernel support 2h = {support:.4} m (particles.smoothing_ratio x spacing x 2); fluid could see through it"),
         ));
     }
     Ok(())
 }
 
-fn check_body(body: &Body, prefix: &str) -> std::result::Result<(), String> {
-    let bad = |key: &str, v: String, why: &str| Err(format!("{prefix}.{key} = {v}: {why}"));
+/// A refused setting: its dotted key, its value as written, and why.
+struct Bad {
+    key: String,
+    value: String,
+    why: String,
+}
+
+impl Bad {
+    fn new(key: impl Into<String>, value: impl std::fmt::Display, why: impl Into<String>) -> Bad {
+        Bad {
+            key: key.into(),
+            value: value.to_string(),
+            why: why.into(),
+        }
+    }
+}
+
+fn check_body(body: &Body, prefix: &str) -> Result<(), Bad> {
+    let bad = |key: &str, v: String, why: &str| Err(Bad::new(format!("{prefix}.{key}"), v, why));
     let finite3 = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
     if !finite3(&body.velocity()) {
         return bad(
