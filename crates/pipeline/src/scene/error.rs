@@ -123,7 +123,11 @@ impl SceneError {
     pub(crate) fn parse(file: &std::path::Path, text: &str, e: &toml::de::Error) -> SceneError {
         SceneError::Parse {
             file: file.to_path_buf(),
-            at: e.span().map(|s| Location::find(text, s.start)),
+            // A span over the whole file (a missing top-level field) says nothing about where.
+            at: e
+                .span()
+                .filter(|s| !(s.start == 0 && s.end >= text.trim_end().len()))
+                .map(|s| Location::find(text, s.start)),
             message: e.message().trim_end().to_string(),
         }
     }
@@ -275,5 +279,17 @@ mod tests {
             "{msg}"
         );
         assert_eq!(msg.matches("invalid type").count(), 1, "{msg}");
+
+        let text = "# a comment\nversion = 1\n";
+        let e = toml::from_str::<F>(text).unwrap_err();
+        let msg = SceneError::parse(std::path::Path::new("s.toml"), text, &e).to_string();
+        assert_eq!(
+            msg, "s.toml: missing field `material`",
+            "no line for a missing top-level key"
+        );
+        let text = "version = 1\n[material]\nrho0 = 1.0\n";
+        let e = toml::from_str::<F>(text).unwrap_err();
+        let err = SceneError::parse(std::path::Path::new("s.toml"), text, &e);
+        assert!(err.to_string().ends_with("missing field `mu`"), "{err}");
     }
 }
