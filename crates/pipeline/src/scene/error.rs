@@ -121,14 +121,19 @@ impl SceneError {
 
     /// A TOML error while parsing `text` (the file's contents) into the schema.
     pub(crate) fn parse(file: &std::path::Path, text: &str, e: &toml::de::Error) -> SceneError {
+        let message = e.message().trim_end().to_string();
+        // A field missing from the top level comes with a span from the start of the file
+        // (the root table), which says nothing about where.
+        let top_level = |s: &std::ops::Range<usize>| {
+            s.start == 0 && (s.end >= text.trim_end().len() || message.starts_with("missing field"))
+        };
         SceneError::Parse {
             file: file.to_path_buf(),
-            // A span over the whole file (a missing top-level field) says nothing about where.
             at: e
                 .span()
-                .filter(|s| !(s.start == 0 && s.end >= text.trim_end().len()))
+                .filter(|s| !top_level(s))
                 .map(|s| Location::find(text, s.start)),
-            message: e.message().trim_end().to_string(),
+            message,
         }
     }
 }
@@ -280,7 +285,7 @@ mod tests {
         );
         assert_eq!(msg.matches("invalid type").count(), 1, "{msg}");
 
-        let text = "# a comment\nversion = 1\n";
+        let text = "# a comment\nversion = 1\n\n[other]\nx = 1\n";
         let e = toml::from_str::<F>(text).unwrap_err();
         let msg = SceneError::parse(std::path::Path::new("s.toml"), text, &e).to_string();
         assert_eq!(
