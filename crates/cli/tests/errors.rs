@@ -28,3 +28,19 @@ fn a_missing_file_names_the_file_and_its_cause_once() {
         assert_eq!(err.matches("(os error 2)").count(), 1, "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_missing_mesh_names_the_scene_the_key_the_value_and_its_cause_once() {
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/fixtures/bad/missing_mesh.toml"
+    );
+    let (ok, err) = ooze(&["run", scene, "--out", "/nonexistent/ooze/out", "--quiet"]);
+    assert!(!ok, "{err}");
+    assert!(
+        err.contains("missing_mesh.toml: body[0].path = \"no_such_mesh.ply\": "),
+        "{err}"
+    );
+    assert_eq!(err.matches("no_such_mesh.ply").count(), 2, "{err}");
+    assert_eq!(err.matches("(os error 2)").count(), 1, "{err}");
+}

@@ -380,7 +380,7 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
         file: scene.to_path_buf(),
         key: key.clone(),
         value: value.clone(),
-        source,
+        source: Box::new(source),
     })?;
     let fail = |why: String| SceneError::MeshUnusable {
         file: scene.to_path_buf(),

@@ -58,7 +58,7 @@ pub enum SceneError {
         key: String,
         value: String,
         #[source]
-        source: ooze_mesh::MeshIoError,
+        source: Box<ooze_mesh::MeshIoError>,
     },
     /// A body's mesh file was read but cannot bound a volume (no triangles, not closed).
     #[error("{}: {key} = {value:?}: {}: {why}", file.display(), mesh.display())]
