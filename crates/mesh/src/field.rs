@@ -9,6 +9,7 @@
 //! blocks and splatting each one onto the block's points inside its support, so no two threads
 //! write the same memory and the result does not depend on the thread count.
 
+use crate::anisotropy::Ellipsoid;
 use ooze_sim::kernel::KernelKind;
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -175,8 +176,165 @@ pub fn sample_with_deep(
     deep_above: Option<f32>,
 ) -> Result<SparseField, FieldError> {
     match input.kernel {
-        KernelKind::CubicSpline => sample_with(RowCubic::new(input.h), input, deep_above),
-        KernelKind::WendlandC2 => sample_with(RowWendland::new(input.h), input, deep_above),
+        KernelKind::CubicSpline => sample_with(|_| Iso(RowCubic::new(input.h)), input, deep_above),
+        KernelKind::WendlandC2 => {
+            sample_with(|_| Iso(RowWendland::new(input.h)), input, deep_above)
+        }
+    }
+}
+
+/// Samples the anisotropic colour field `c(x) = sum_j V_j det(G_j) sigma P(|G_j (x - xbar_j)|)`
+/// (Yu & Turk 2013; [`crate::anisotropy`]): `input.positions` are the kernel centres `xbar`,
+/// `ellipsoids[j]` particle j's kernel; `input.h` sets only the coarse stride of the deep
+/// blocks (see [`sample_with_deep`]). Each particle is splatted onto the points inside its
+/// ellipsoid `|G d| < 2`: the x and y ranges from the ellipsoid's bounding box, the z range of
+/// each row solved exactly from the quadratic `|G d|^2 = 4`.
+pub fn sample_anisotropic(
+    input: &FieldInput<'_>,
+    ellipsoids: &[Ellipsoid],
+    deep_above: Option<f32>,
+) -> Result<SparseField, FieldError> {
+    if ellipsoids.len() != input.positions.len() {
+        return Err(FieldError::Inconsistent(format!(
+            "{} positions but {} ellipsoids",
+            input.positions.len(),
+            ellipsoids.len()
+        )));
+    }
+    if let Some((index, _)) = ellipsoids.iter().enumerate().find(|(_, e)| {
+        !(e.det.is_finite()
+            && e.det > 0.0
+            && e.extent.iter().all(|v| v.is_finite() && *v > 0.0)
+            && e.q.iter().all(|v| v.is_finite()))
+    }) {
+        return Err(FieldError::Inconsistent(format!(
+            "particle {index} has a degenerate kernel ellipsoid"
+        )));
+    }
+    let make = |order: &[u32]| {
+        let ell: Vec<Ellipsoid> = order.iter().map(|&i| ellipsoids[i as usize]).collect();
+        let reach = ell.iter().flat_map(|e| e.extent).fold(0.0f32, f32::max);
+        (ell, reach)
+    };
+    match input.kernel {
+        KernelKind::CubicSpline => sample_with(
+            |order| {
+                let (ell, reach) = make(order);
+                Aniso {
+                    profile: RowCubic::new(1.0),
+                    h: input.h,
+                    ell,
+                    reach,
+                }
+            },
+            input,
+            deep_above,
+        ),
+        KernelKind::WendlandC2 => sample_with(
+            |order| {
+                let (ell, reach) = make(order);
+                Aniso {
+                    profile: RowWendland::new(1.0),
+                    h: input.h,
+                    ell,
+                    reach,
+                }
+            },
+            input,
+            deep_above,
+        ),
+    }
+}
+
+/// How one particle (sorted index `k`, at `p` with volume `vol`) adds to the field: the
+/// isotropic kernel ([`Iso`]) or its own ellipsoid ([`Aniso`]).
+trait Splatter: Sync {
+    /// Smoothing length setting the coarse stride of the deep pass (m).
+    fn h(&self) -> f32;
+    /// The largest support half-extent of any particle along any axis (m).
+    fn reach(&self) -> f32;
+    /// Particle k's support half-extents along x, y, z (m).
+    fn extent(&self, k: usize) -> [f32; 3];
+    /// The kernel value of particle k at offset `d = x - p`, times `vol`.
+    fn weight(&self, k: usize, d: [f32; 3], vol: f32) -> f32;
+    /// Adds particle k to the block's values.
+    #[allow(clippy::too_many_arguments)]
+    fn splat(
+        &self,
+        values: &mut [f32],
+        origin: [i64; 3],
+        cell: f32,
+        p: [f32; 3],
+        vol: f32,
+        k: usize,
+    );
+}
+
+/// The isotropic kernel, the same for every particle.
+struct Iso<K>(K);
+
+impl<K: RowKernel> Splatter for Iso<K> {
+    fn h(&self) -> f32 {
+        self.0.h()
+    }
+    fn reach(&self) -> f32 {
+        self.0.support()
+    }
+    fn extent(&self, _: usize) -> [f32; 3] {
+        [self.0.support(); 3]
+    }
+    #[inline(always)]
+    fn weight(&self, _: usize, d: [f32; 3], vol: f32) -> f32 {
+        vol * self.0.w((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+    }
+    #[inline(always)]
+    fn splat(
+        &self,
+        values: &mut [f32],
+        origin: [i64; 3],
+        cell: f32,
+        p: [f32; 3],
+        vol: f32,
+        _: usize,
+    ) {
+        splat(&self.0, values, origin, cell, self.0.support(), p, vol)
+    }
+}
+
+/// Per-particle ellipsoids (sorted like the binned particles) and the kernel profile at h = 1.
+struct Aniso<K> {
+    profile: K,
+    h: f32,
+    ell: Vec<Ellipsoid>,
+    reach: f32,
+}
+
+impl<K: RowKernel> Splatter for Aniso<K> {
+    fn h(&self) -> f32 {
+        self.h
+    }
+    fn reach(&self) -> f32 {
+        self.reach
+    }
+    fn extent(&self, k: usize) -> [f32; 3] {
+        self.ell[k].extent
+    }
+    #[inline(always)]
+    fn weight(&self, k: usize, d: [f32; 3], vol: f32) -> f32 {
+        let e = &self.ell[k];
+        vol * e.det * self.profile.w(e.q2(d).max(0.0).sqrt())
+    }
+    #[inline(always)]
+    fn splat(
+        &self,
+        values: &mut [f32],
+        origin: [i64; 3],
+        cell: f32,
+        p: [f32; 3],
+        vol: f32,
+        k: usize,
+    ) {
+        splat_ellipsoid(&self.profile, values, origin, cell, p, vol, &self.ell[k])
     }
 }
 
@@ -268,6 +426,8 @@ struct Binned {
     ranges: HashMap<u64, (u32, u32)>,
     /// (key, start, end) of each particle block, sorted by key.
     list: Vec<(u64, u32, u32)>,
+    /// `order[k]`: the input index of sorted particle k.
+    order: Vec<u32>,
 }
 
 fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
@@ -313,16 +473,18 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
         }
     }
     let ranges = list.iter().map(|&(k, s, e)| (k, (s, e))).collect();
+    let order = keyed.iter().map(|&(_, i)| i).collect();
     Ok(Binned {
         pos,
         vol,
         ranges,
         list,
+        order,
     })
 }
 
-fn sample_with<K: RowKernel>(
-    kernel: K,
+fn sample_with<S: Splatter>(
+    make: impl FnOnce(&[u32]) -> S,
     input: &FieldInput<'_>,
     deep_above: Option<f32>,
 ) -> Result<SparseField, FieldError> {
@@ -344,8 +506,9 @@ fn sample_with<K: RowKernel>(
         return Ok(SparseField::empty(cell));
     }
     let block_len = cell * BLOCK as f32;
-    let support = kernel.support();
     let binned = bin(input, block_len)?;
+    let kernel = make(&binned.order);
+    let support = kernel.reach();
 
     // Stored blocks: those overlapping the support box of some particle block's particles,
     // grown by one cell downwards (see the module doc).
@@ -354,15 +517,15 @@ fn sample_with<K: RowKernel>(
         .par_iter()
         .flat_map_iter(|&(_, s, e)| {
             let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-            for p in &binned.pos[s as usize..e as usize] {
+            for k in s as usize..e as usize {
+                let (p, ext) = (binned.pos[k], kernel.extent(k));
                 for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
+                    lo[a] = lo[a].min(p[a] - ext[a]);
+                    hi[a] = hi[a].max(p[a] + ext[a]);
                 }
             }
-            let b0 =
-                [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
-            let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
+            let b0 = [0, 1, 2].map(|a| ((lo[a] / cell).floor() as i64 - 1).div_euclid(B));
+            let b1 = [0, 1, 2].map(|a| ((hi[a] / cell).ceil() as i64).div_euclid(B));
             let mut keys = Vec::new();
             for x in b0[0]..=b1[0] {
                 for y in b0[1]..=b1[1] {
@@ -452,10 +615,9 @@ fn sample_with<K: RowKernel>(
             let origin = [0, 1, 2].map(|a| coord[a] * B);
             let sources = sources_of(coord);
             let job = Fill {
-                kernel,
+                kernel: &kernel,
                 origin,
                 cell,
-                support,
                 pos: &binned.pos,
                 vol: &binned.vol,
                 sources: &sources,
@@ -482,8 +644,8 @@ fn sample_with<K: RowKernel>(
 }
 
 /// The smallest field value on the block's points `origin + stride * (i, j, k)`.
-fn coarse_minimum<K: RowKernel>(
-    kernel: &K,
+fn coarse_minimum<S: Splatter>(
+    kernel: &S,
     origin: [i64; 3],
     cell: f32,
     stride: usize,
@@ -492,15 +654,14 @@ fn coarse_minimum<K: RowKernel>(
 ) -> f32 {
     let n = BLOCK / stride;
     let mut values = vec![0.0f32; n * n * n];
-    let support = kernel.support();
     let step = stride as f32 * cell;
     for &(s, e) in sources {
         for i in s..e {
-            let (p, v) = (binned.pos[i], binned.vol[i]);
+            let (p, v, ext) = (binned.pos[i], binned.vol[i], kernel.extent(i));
             let range = |a: usize| {
                 let base = origin[a] as f32 * cell;
-                let lo = (((p[a] - support - base) / step).ceil().max(0.0)) as usize;
-                let hi = (((p[a] + support - base) / step).floor()).min(n as f32 - 1.0);
+                let lo = (((p[a] - ext[a] - base) / step).ceil().max(0.0)) as usize;
+                let hi = (((p[a] + ext[a] - base) / step).floor()).min(n as f32 - 1.0);
                 (lo, if hi < 0.0 { None } else { Some(hi as usize) })
             };
             let (rx, ry, rz) = (range(0), range(1), range(2));
@@ -513,8 +674,7 @@ fn coarse_minimum<K: RowKernel>(
                     let dy = (origin[1] + (y * stride) as i64) as f32 * cell - p[1];
                     for z in rz.0..=z1 {
                         let dz = (origin[2] + (z * stride) as i64) as f32 * cell - p[2];
-                        values[(x * n + y) * n + z] +=
-                            v * kernel.w((dx * dx + dy * dy + dz * dz).sqrt());
+                        values[(x * n + y) * n + z] += kernel.weight(i, [dx, dy, dz], v);
                     }
                 }
             }
@@ -524,11 +684,10 @@ fn coarse_minimum<K: RowKernel>(
 }
 
 /// One block's splat: the particles in `sources` (ranges into `pos`/`vol`).
-struct Fill<'a, K> {
-    kernel: K,
+struct Fill<'a, S> {
+    kernel: &'a S,
     origin: [i64; 3],
     cell: f32,
-    support: f32,
     pos: &'a [[f32; 3]],
     vol: &'a [f32],
     sources: &'a [(usize, usize)],
@@ -536,7 +695,7 @@ struct Fill<'a, K> {
 
 /// Fills a block, with AVX2 where the CPU has it (same arithmetic, wider registers: the
 /// values do not change, as no operation is fused).
-fn fill<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+fn fill<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -549,23 +708,16 @@ fn fill<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn fill_avx2<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+unsafe fn fill_avx2<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
     fill_generic(job, values)
 }
 
 #[inline(always)]
-fn fill_generic<K: RowKernel>(job: &Fill<'_, K>, values: &mut [f32]) {
+fn fill_generic<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
     for &(s, e) in job.sources {
         for i in s..e {
-            splat(
-                &job.kernel,
-                values,
-                job.origin,
-                job.cell,
-                job.support,
-                job.pos[i],
-                job.vol[i],
-            );
+            job.kernel
+                .splat(values, job.origin, job.cell, job.pos[i], job.vol[i], i);
         }
     }
 }
@@ -634,6 +786,70 @@ fn splat<K: RowKernel>(
     }
 }
 
+/// Adds `vol det(G) P(|G (x - p)|)` to every point x of the block inside the ellipsoid
+/// `|G (x - p)| < 2`. Rows along z are cut to the exact root interval of the quadratic
+/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then evaluated in whole aligned chunks as in
+/// [`splat`] (points of a chunk outside the ellipsoid get P = 0 exactly).
+#[inline(always)]
+fn splat_ellipsoid<K: RowKernel>(
+    profile: &K,
+    values: &mut [f32],
+    origin: [i64; 3],
+    cell: f32,
+    p: [f32; 3],
+    vol: f32,
+    e: &Ellipsoid,
+) {
+    let inv = 1.0 / cell;
+    let amp = vol * e.det;
+    let [qxx, qyy, qzz, qxy, qxz, qyz] = e.q;
+    let range = |c: f32, half: f32, a: usize| -> (i64, i64) {
+        let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
+        let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
+        (lo, hi)
+    };
+    let (x0, x1) = range(p[0], e.extent[0], 0);
+    let (y0, y1) = range(p[1], e.extent[1], 1);
+    let c2 = qzz;
+    let inv2c2 = 0.5 / c2;
+    for x in x0..=x1 {
+        let dx = x as f32 * cell - p[0];
+        for y in y0..=y1 {
+            let dy = y as f32 * cell - p[1];
+            let c1 = 2.0 * (qxz * dx + qyz * dy);
+            let c0 = qxx * dx * dx + qyy * dy * dy + 2.0 * qxy * dx * dy;
+            let disc = c1 * c1 - 4.0 * c2 * (c0 - 4.0);
+            if disc <= 0.0 {
+                continue;
+            }
+            let root = disc.sqrt();
+            let (zlo, zhi) = ((-c1 - root) * inv2c2, (-c1 + root) * inv2c2);
+            let z0 = (((p[2] + zlo) * inv).ceil() as i64).max(origin[2]);
+            let z1 = (((p[2] + zhi) * inv).floor() as i64).min(origin[2] + B - 1);
+            if z0 > z1 {
+                continue;
+            }
+            let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
+            let (a, b) = (
+                (z0 - origin[2]) as usize / LANES,
+                (z1 - origin[2]) as usize / LANES,
+            );
+            for c in a..=b {
+                let chunk: &mut [f32; LANES] = (&mut values
+                    [row + c * LANES..row + (c + 1) * LANES])
+                    .try_into()
+                    .expect("LANES divides BLOCK");
+                let zbase = (origin[2] + (c * LANES) as i64) as f32;
+                for (l, v) in chunk.iter_mut().enumerate() {
+                    let dz = (zbase + l as f32) * cell - p[2];
+                    let q2 = c0 + dz * (c1 + c2 * dz);
+                    *v += amp * profile.w(q2.max(0.0).sqrt());
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -691,6 +907,68 @@ mod tests {
                 }
             }
             assert!(nonzero > 10_000, "test box too empty: {nonzero}");
+        }
+    }
+
+    #[test]
+    fn anisotropic_field_matches_brute_force_everywhere() {
+        // A jittered slab, whose surface particles get flattened, tilted ellipsoids.
+        let mut s = 99u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        let dx = 0.1f32;
+        let mut positions = Vec::new();
+        for i in -6..=6 {
+            for j in -2..=2 {
+                for k in -6..=6 {
+                    let p = [i as f32, j as f32, k as f32].map(|v| v * dx);
+                    positions.push([
+                        p[0] + 0.3 * dx * rnd(),
+                        p[1] + 0.3 * dx * rnd(),
+                        p[2] + 0.3 * dx * rnd(),
+                    ]);
+                }
+            }
+        }
+        let volumes = vec![dx * dx * dx; positions.len()];
+        let h = 1.3 * dx;
+        let k = crate::anisotropy::kernels(&positions, h, dx, &Default::default());
+        assert!(k.ellipsoids.iter().any(|e| e.extent[1] < 0.9 * e.extent[0]));
+        for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
+            let input = FieldInput {
+                positions: &k.centres,
+                volumes: &volumes,
+                kernel,
+                h,
+                cell: 0.05,
+            };
+            let field = sample_anisotropic(&input, &k.ellipsoids, None).unwrap();
+            for i in -24..=24 {
+                for j in -14..=14 {
+                    for kk in -24..=24 {
+                        let x = [i as f32 * 0.05, j as f32 * 0.05, kk as f32 * 0.05];
+                        let want: f64 = k
+                            .centres
+                            .iter()
+                            .zip(&k.ellipsoids)
+                            .map(|(p, e)| {
+                                let d = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
+                                let q = (e.q2(d).max(0.0) as f64).sqrt();
+                                dx.powi(3) as f64 * e.det as f64 * kernel.w(q as f32, 1.0) as f64
+                            })
+                            .sum();
+                        let got = field.value([i, j, kk]) as f64;
+                        assert!(
+                            (got - want).abs() < 1e-5 * (1.0 + want.abs()),
+                            "{kernel:?} at {x:?}: {got} vs {want}"
+                        );
+                    }
+                }
+            }
         }
     }
 

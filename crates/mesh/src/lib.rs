@@ -8,19 +8,21 @@
 //! The whole pipeline for one frame is [`mesh_frame`]; the CLI (`ooze mesh`, `ooze run`)
 //! calls exactly that.
 
+pub mod anisotropy;
 pub mod compare;
 pub mod field;
 pub mod io;
 pub mod marching;
 pub mod mesh;
 pub mod settings;
+pub mod smoothing;
 pub mod table;
 
 pub use compare::{compare, Comparison, SurfaceStats};
 pub use field::FieldError;
 pub use io::{read_mesh_file, write_mesh_file, MeshIoError};
 pub use mesh::{Mesh, Topology};
-pub use settings::{MeshFormat, MeshSettings};
+pub use settings::{KernelShape, MeshFormat, MeshSettings, SmoothingKind};
 
 use ooze_io::ParticleFrame;
 
@@ -100,6 +102,30 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         h: meta.h * settings.support_scale,
         cell: settings.cell_size * meta.spacing,
     };
-    let field = field::sample_with_deep(&input, Some(settings.iso + DEEP_MARGIN))?;
-    Ok(marching::extract(&field, settings.iso))
+    let deep = Some(settings.iso + DEEP_MARGIN);
+    let field = match settings.kernel {
+        KernelShape::Isotropic => field::sample_with_deep(&input, deep)?,
+        KernelShape::Anisotropic => {
+            let k = anisotropy::kernels(
+                &frame.positions,
+                input.h,
+                meta.spacing,
+                &settings.anisotropy,
+            );
+            let centred = field::FieldInput {
+                positions: &k.centres,
+                ..input
+            };
+            field::sample_anisotropic(&centred, &k.ellipsoids, deep)?
+        }
+    };
+    let mut mesh = marching::extract(&field, settings.iso);
+    if settings.kernel == KernelShape::Anisotropic && settings.smoothing_iterations == 0 {
+        // The anisotropic field varies over a flattened kernel's short axis, under one cell
+        // at the surface, so its central-difference gradient can disagree with the faces
+        // (measured on a jittered ball); normals come from the faces instead.
+        mesh.normals = smoothing::vertex_normals(&mesh);
+    }
+    smoothing::smooth(&mut mesh, settings.smoothing_iterations, settings.smoothing);
+    Ok(mesh)
 }

@@ -4,8 +4,46 @@
 //! frame's own particle spacing `dx` or smoothing length `h` (both read from the frame), so one
 //! setting fits every resolution of a scene.
 
+use crate::anisotropy::AnisotropyParams;
+pub use crate::smoothing::SmoothingKind;
 use serde::{Deserialize, Serialize};
 use std::fmt;
+
+/// The shape of each particle's kernel in the colour field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum KernelShape {
+    /// The frame's own spherical kernel around each particle (Müller et al. 2003).
+    Isotropic,
+    /// Ellipsoids from each particle's neighbourhood, centres diffused (Yu & Turk 2013;
+    /// [`crate::anisotropy`]).
+    Anisotropic,
+}
+
+impl KernelShape {
+    /// The scene-file and command-line spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            KernelShape::Isotropic => "isotropic",
+            KernelShape::Anisotropic => "anisotropic",
+        }
+    }
+
+    /// Parses `isotropic` or `anisotropic` (case-insensitive).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "isotropic" => Some(KernelShape::Isotropic),
+            "anisotropic" => Some(KernelShape::Anisotropic),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for KernelShape {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// A mesh file format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -74,7 +112,23 @@ pub struct MeshSettings {
     pub support_scale: f32,
     /// Which files to write per frame. Default both `["ply", "stl"]`.
     pub formats: Vec<MeshFormat>,
+    /// Kernel shape of the colour field: `"isotropic"` or `"anisotropic"` (Yu & Turk 2013).
+    /// Default `"anisotropic"`.
+    pub kernel: KernelShape,
+    /// Parameters of the anisotropic kernels (`[mesh.anisotropy]`); the paper's values by
+    /// default. Ignored for the isotropic kernel.
+    pub anisotropy: AnisotropyParams,
+    /// Smoothing iterations applied to the extracted mesh, with each component's volume
+    /// restored ([`crate::smoothing`]). Default [`DEFAULT_SMOOTHING`]; 0 turns it off. Each
+    /// iteration costs about one pass over the vertices; more iterations round the lattice
+    /// lumps further and thin features (ears, sheets) too.
+    pub smoothing_iterations: u32,
+    /// The smoothing filter: `"laplacian"` (default) or `"taubin"` (lambda|mu).
+    pub smoothing: SmoothingKind,
 }
+
+/// Default of [`MeshSettings::smoothing_iterations`].
+pub const DEFAULT_SMOOTHING: u32 = 10;
 
 impl Default for MeshSettings {
     fn default() -> Self {
@@ -84,6 +138,10 @@ impl Default for MeshSettings {
             iso: 0.5,
             support_scale: 1.0,
             formats: MeshFormat::ALL.to_vec(),
+            kernel: KernelShape::Anisotropic,
+            anisotropy: AnisotropyParams::default(),
+            smoothing_iterations: DEFAULT_SMOOTHING,
+            smoothing: SmoothingKind::Laplacian,
         }
     }
 }
@@ -114,6 +172,13 @@ impl MeshSettings {
                 self.support_scale
             ));
         }
+        if self.smoothing_iterations > 1000 {
+            return Err(format!(
+                "mesh.smoothing_iterations = {}: must be at most 1000",
+                self.smoothing_iterations
+            ));
+        }
+        self.anisotropy.validate()?;
         if self.formats.is_empty() {
             return Err(
                 "mesh.formats = []: must name at least one of \"ply\", \"stl\"".to_string(),

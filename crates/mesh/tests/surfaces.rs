@@ -1,7 +1,7 @@
 //! Scenario tests: particle sets with known shapes, meshed end to end by `mesh_frame`.
 
 use ooze_io::{FrameMeta, ParticleFrame};
-use ooze_mesh::{mesh_frame, MeshSettings};
+use ooze_mesh::{mesh_frame, KernelShape, MeshSettings, SmoothingKind};
 use ooze_sim::kernel::KernelKind;
 
 const DX: f32 = 0.1;
@@ -51,72 +51,120 @@ fn ball(centre: [f32; 3], radius: f32, jitter: f32, seed: u64) -> Vec<[f32; 3]> 
     out
 }
 
-#[test]
-fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
-    for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
-        let centre = [0.37, -1.21, 2.05];
-        let f = frame(ball(centre, 1.0, 0.1, 3), kernel);
-        let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
-        let t = mesh.topology();
-        assert!(t.is_closed_manifold(), "{kernel:?}: {t:?}");
-        assert_eq!((t.euler, t.components), (2, 1), "{kernel:?}: {t:?}");
-        // The particles' volume: sum m / rho.
-        let particles = f.len() as f64 * (DX as f64).powi(3);
-        let v = mesh.signed_volume();
-        eprintln!(
-            "{kernel:?}: {} particles, {} triangles, volume / particles' volume = {:.4}",
-            f.len(),
-            t.triangles,
-            v / particles
-        );
-        assert!(
-            v > 0.0 && (v - particles).abs() < 0.02 * particles,
-            "{kernel:?}: volume {v} vs particles {particles}"
-        );
-        // Normals point away from the centre and agree with the winding.
-        let faces = mesh.face_normals();
-        let mut dots = vec![0.0f32; mesh.vertices.len()];
-        for (tri, n) in mesh.triangles.iter().zip(&faces) {
-            for &i in tri {
-                let m = mesh.normals[i as usize];
-                dots[i as usize] += m[0] * n[0] + m[1] * n[1] + m[2] * n[2];
-            }
-        }
-        for (i, (v, n)) in mesh.vertices.iter().zip(&mesh.normals).enumerate() {
-            let d = [v[0] - centre[0], v[1] - centre[1], v[2] - centre[2]];
-            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            assert!(
-                (d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) / r > 0.5,
-                "{kernel:?}: normal {n:?} at {v:?}"
-            );
-            assert!(
-                dots[i] > 0.0,
-                "{kernel:?}: vertex normal against its faces at {v:?}"
-            );
-        }
-        // The surface is a sphere of the particles' radius, up to the lattice's roughness.
-        let r_eq = (3.0 * particles / (4.0 * std::f64::consts::PI)).cbrt();
-        for v in &mesh.vertices {
-            let r = ((v[0] - centre[0]).powi(2)
-                + (v[1] - centre[1]).powi(2)
-                + (v[2] - centre[2]).powi(2))
-            .sqrt() as f64;
-            assert!(
-                (r - r_eq).abs() < 0.6 * DX as f64,
-                "{kernel:?}: vertex at radius {r}, sphere {r_eq}"
-            );
+/// Every combination of kernel shape and smoothing the property tests run: isotropic and
+/// anisotropic, each unsmoothed, with the default Laplacian smoothing and with Taubin's.
+fn combinations() -> Vec<(String, MeshSettings)> {
+    let mut out = Vec::new();
+    for kernel in [KernelShape::Isotropic, KernelShape::Anisotropic] {
+        for (iterations, smoothing) in [
+            (0, SmoothingKind::Laplacian),
+            (
+                ooze_mesh::settings::DEFAULT_SMOOTHING,
+                SmoothingKind::Laplacian,
+            ),
+            (
+                ooze_mesh::settings::DEFAULT_SMOOTHING,
+                SmoothingKind::Taubin,
+            ),
+        ] {
+            let s = MeshSettings {
+                kernel,
+                smoothing_iterations: iterations,
+                smoothing,
+                ..Default::default()
+            };
+            out.push((format!("{kernel} {smoothing:?} x{iterations}"), s));
         }
     }
+    out
+}
+
+#[test]
+fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
+    let mut failures = Vec::new();
+    for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
+        for (name, settings) in combinations() {
+            let kernel_name = format!("{kernel:?} {name}");
+            let kernel = kernel;
+            let centre = [0.37, -1.21, 2.05];
+            let f = frame(ball(centre, 1.0, 0.1, 3), kernel);
+            let mesh = mesh_frame(&f, &settings).unwrap();
+            let t = mesh.topology();
+            assert!(t.is_closed_manifold(), "{kernel_name}: {t:?}");
+            assert_eq!((t.euler, t.components), (2, 1), "{kernel_name}: {t:?}");
+            // The particles' volume: sum m / rho.
+            let particles = f.len() as f64 * (DX as f64).powi(3);
+            let v = mesh.signed_volume();
+            eprintln!(
+                "{kernel_name}: {} particles, {} triangles, volume / particles' volume = {:.4}",
+                f.len(),
+                t.triangles,
+                v / particles
+            );
+            assert!(
+                v > 0.0 && (v - particles).abs() < 0.02 * particles,
+                "{kernel_name}: volume {v} vs particles {particles}"
+            );
+            // Normals point away from the centre and agree with the winding.
+            let faces = mesh.face_normals();
+            let mut dots = vec![0.0f32; mesh.vertices.len()];
+            for (tri, n) in mesh.triangles.iter().zip(&faces) {
+                for &i in tri {
+                    let m = mesh.normals[i as usize];
+                    dots[i as usize] += m[0] * n[0] + m[1] * n[1] + m[2] * n[2];
+                }
+            }
+            let mut worst = 1.0f32;
+            for (i, (v, n)) in mesh.vertices.iter().zip(&mesh.normals).enumerate() {
+                let d = [v[0] - centre[0], v[1] - centre[1], v[2] - centre[2]];
+                let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                worst = worst.min((d[0] * n[0] + d[1] * n[1] + d[2] * n[2]) / r);
+                assert!(
+                    dots[i] > 0.0,
+                    "{kernel_name}: vertex normal against its faces at {v:?}"
+                );
+            }
+            eprintln!("{kernel_name}: smallest cosine of normal and radius {worst:.3}");
+            // Measured smallest cosines: isotropic 0.94 to 0.98; anisotropic with the default
+            // Laplacian smoothing 0.90 (cubic) / 0.86 (Wendland); anisotropic unsmoothed or
+            // with Taubin's filter, which keeps the small dents of the flattened kernels,
+            // 0.41 to 0.67.
+            let bound = if name.starts_with("anisotropic") && !name.contains("Laplacian x10") {
+                0.27
+            } else {
+                0.5
+            };
+            if worst <= bound {
+                failures.push(format!("{kernel_name}: a normal {worst} off the radius"));
+            }
+            // The surface is a sphere of the particles' radius, up to the lattice's roughness.
+            let r_eq = (3.0 * particles / (4.0 * std::f64::consts::PI)).cbrt();
+            for v in &mesh.vertices {
+                let r = ((v[0] - centre[0]).powi(2)
+                    + (v[1] - centre[1]).powi(2)
+                    + (v[2] - centre[2]).powi(2))
+                .sqrt() as f64;
+                assert!(
+                    (r - r_eq).abs() < 0.6 * DX as f64,
+                    "{kernel_name}: vertex at radius {r}, sphere {r_eq}"
+                );
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 #[test]
 fn two_balls_far_apart_are_two_closed_components() {
     let mut p = ball([0.0; 3], 0.5, 0.1, 1);
     p.extend(ball([3.0, 0.0, 0.0], 0.4, 0.1, 2));
-    let mesh = mesh_frame(&frame(p, KernelKind::CubicSpline), &MeshSettings::default()).unwrap();
-    let t = mesh.topology();
-    assert!(t.is_closed_manifold(), "{t:?}");
-    assert_eq!((t.components, t.euler), (2, 4), "{t:?}");
+    let f = frame(p, KernelKind::CubicSpline);
+    for (name, settings) in combinations() {
+        let mesh = mesh_frame(&f, &settings).unwrap();
+        let t = mesh.topology();
+        assert!(t.is_closed_manifold(), "{name}: {t:?}");
+        assert_eq!((t.components, t.euler), (2, 4), "{name}: {t:?}");
+    }
 }
 
 #[test]
@@ -134,11 +182,16 @@ fn one_particle_is_one_small_closed_blob() {
     // A lone particle's colour field peaks at W(0) dx^3 = 1/(pi 1.3^3) = 0.145, so it needs a
     // lower iso level to show at all; at the default it vanishes.
     let f = frame(vec![[0.05, 0.02, -0.3]], KernelKind::CubicSpline);
-    assert!(mesh_frame(&f, &MeshSettings::default()).unwrap().is_empty());
+    let iso = MeshSettings {
+        kernel: KernelShape::Isotropic,
+        smoothing_iterations: 0,
+        ..Default::default()
+    };
+    assert!(mesh_frame(&f, &iso).unwrap().is_empty());
     let settings = MeshSettings {
         iso: 0.05,
         cell_size: 0.25,
-        ..Default::default()
+        ..iso
     };
     let mesh = mesh_frame(&f, &settings).unwrap();
     let t = mesh.topology();
@@ -191,9 +244,11 @@ fn result_does_not_depend_on_the_thread_count() {
         .num_threads(3)
         .build()
         .unwrap();
-    let a = one.install(|| mesh_frame(&f, &MeshSettings::default()).unwrap());
-    let b = two.install(|| mesh_frame(&f, &MeshSettings::default()).unwrap());
-    assert_eq!(a, b);
+    for (name, settings) in combinations() {
+        let a = one.install(|| mesh_frame(&f, &settings).unwrap());
+        let b = two.install(|| mesh_frame(&f, &settings).unwrap());
+        assert!(a == b, "{name}: the mesh depends on the thread count");
+    }
 }
 
 #[test]
@@ -205,6 +260,8 @@ fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
     );
     let settings = MeshSettings {
         cell_size: 0.25,
+        kernel: KernelShape::Isotropic,
+        smoothing_iterations: 0,
         ..Default::default()
     };
     let volumes = ooze_mesh::particle_volumes(&f).unwrap();
@@ -224,6 +281,27 @@ fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
     assert!(skipping.bytes() < exact.bytes());
     let a = ooze_mesh::marching::extract(&exact, settings.iso);
     let b = ooze_mesh::marching::extract(&skipping, settings.iso);
-    assert_eq!(a, b);
-    assert_eq!(b, mesh_frame(&f, &settings).unwrap());
+    assert!(a == b, "deep blocks changed the isotropic mesh");
+    assert!(b == mesh_frame(&f, &settings).unwrap());
+    // The same for the anisotropic field.
+    let k = ooze_mesh::anisotropy::kernels(&f.positions, f.meta.h, DX, &Default::default());
+    let centred = ooze_mesh::field::FieldInput {
+        positions: &k.centres,
+        ..input
+    };
+    let exact = ooze_mesh::field::sample_anisotropic(&centred, &k.ellipsoids, None).unwrap();
+    let deep_threshold = Some(settings.iso + ooze_mesh::DEEP_MARGIN);
+    let skipping =
+        ooze_mesh::field::sample_anisotropic(&centred, &k.ellipsoids, deep_threshold).unwrap();
+    assert!(skipping.blocks.iter().any(|b| b.is_deep()));
+    let a = ooze_mesh::marching::extract(&exact, settings.iso);
+    let b = ooze_mesh::marching::extract(&skipping, settings.iso);
+    assert!(a == b, "deep blocks changed the anisotropic mesh");
+    let aniso = MeshSettings {
+        kernel: KernelShape::Anisotropic,
+        ..settings
+    };
+    // mesh_frame takes the anisotropic mesh's normals from its faces: compare the geometry.
+    let m = mesh_frame(&f, &aniso).unwrap();
+    assert!(b.vertices == m.vertices && b.triangles == m.triangles);
 }

@@ -1,0 +1,188 @@
+//! Surface quality of frame 0 of the paper's scenes against their analytic shapes:
+//! `cargo run --release -p ooze-mesh --example surface_quality -- [KEY=VALUE ...]`
+//! with keys `kernel`, `smoothing_iterations`, `iso`, `cell_size`, `lambda`, `k_r`, `k_n`,
+//! `n_eps`. Prints, for the sphere drop's ball (scenes/sphere_drop_b.toml: R = 1 m,
+//! dx = 0.1167 m, h = 1.3 dx), the radial spread about the volume centroid and the volume
+//! against N dx^3; for the bunny (scenes/bunny_b.toml) the distances to the scaled input mesh
+//! and the volume difference; and the meshing time of each.
+
+use glam::DVec3;
+use ooze_io::{FrameMeta, ParticleFrame};
+use ooze_mesh::{compare, mesh_frame, KernelShape, Mesh, MeshSettings};
+use ooze_sim::shapes::{sample, Body, Surface};
+use ooze_sim::KernelKind;
+use std::time::Instant;
+
+fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
+    let n = positions.len();
+    ParticleFrame {
+        meta: FrameMeta {
+            frame: 0,
+            time: 0.0,
+            kernel: KernelKind::CubicSpline,
+            h: 1.3 * dx,
+            spacing: dx,
+            rho0: 1.0,
+        },
+        velocities: vec![[0.0; 3]; n],
+        densities: vec![1.0; n],
+        masses: vec![dx * dx * dx; n],
+        strain: vec![0.0; n],
+        positions,
+    }
+}
+
+fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh {
+    match own {
+        None => mesh_frame(f, s).unwrap(),
+        Some((l, m)) => {
+            let mut t = s.clone();
+            t.smoothing_iterations = 0;
+            let mut mesh = mesh_frame(f, &t).unwrap();
+            ooze_mesh::smoothing::smooth_with(&mut mesh, s.smoothing_iterations, l, m);
+            mesh
+        }
+    }
+}
+
+fn main() {
+    let mut s = MeshSettings::default();
+    let mut repeat = 1;
+    let (mut tl, mut tm) = (ooze_mesh::smoothing::LAMBDA, ooze_mesh::smoothing::MU);
+    let mut own = false;
+    for arg in std::env::args().skip(1) {
+        let (k, v) = arg.split_once('=').expect("KEY=VALUE");
+        match k {
+            "kernel" => s.kernel = KernelShape::from_name(v).expect("kernel"),
+            "smoothing_iterations" => s.smoothing_iterations = v.parse().unwrap(),
+            "smoothing" => {
+                s.smoothing = match v {
+                    "laplacian" => ooze_mesh::SmoothingKind::Laplacian,
+                    _ => ooze_mesh::SmoothingKind::Taubin,
+                }
+            }
+            "iso" => s.iso = v.parse().unwrap(),
+            "cell_size" => s.cell_size = v.parse().unwrap(),
+            "lambda" => s.anisotropy.lambda = v.parse().unwrap(),
+            "k_r" => s.anisotropy.k_r = v.parse().unwrap(),
+            "k_n" => s.anisotropy.k_n = v.parse().unwrap(),
+            "n_eps" => s.anisotropy.n_eps = v.parse().unwrap(),
+            "repeat" => repeat = v.parse().unwrap(),
+            "taubin_lambda" => {
+                tl = v.parse().unwrap();
+                own = true
+            }
+            "taubin_mu" => {
+                tm = v.parse().unwrap();
+                own = true
+            }
+            _ => panic!("unknown key {k}"),
+        }
+    }
+    // Sphere drop, frame 0.
+    let dx = 0.1167f64;
+    let body = Body::Sphere {
+        center: [0.0, 2.0, 0.0],
+        radius: 1.0,
+        velocity: [0.0; 3],
+    };
+    let pts: Vec<[f32; 3]> = sample(&body, dx, None)
+        .iter()
+        .map(|p| p.as_vec3().to_array())
+        .collect();
+    let f = frame(pts, dx as f32);
+    let t = Instant::now();
+    let mut mesh = Mesh::default();
+    for _ in 0..repeat {
+        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
+    }
+    let secs = t.elapsed().as_secs_f64() / repeat as f64;
+    let top = mesh.topology();
+    let c = mesh.centroid().unwrap();
+    let r: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            (0..3)
+                .map(|a| (v[a] as f64 - c[a]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
+    let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max);
+    let vp = f.len() as f64 * dx.powi(3);
+    let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
+    println!(
+        "sphere: N {} tris {} closed {} euler {} comps {} | mean r {:.4} (R_eq {:.4}) std {:.3}% worst {:.3}% | volume {:+.3}% | {:.1} ms",
+        f.len(),
+        top.triangles,
+        top.is_closed_manifold(),
+        top.euler,
+        top.components,
+        mean,
+        r_eq,
+        100.0 * std / r_eq,
+        100.0 * worst / r_eq,
+        100.0 * (mesh.signed_volume() - vp) / vp,
+        1e3 * secs
+    );
+    // Bunny, frame 0.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
+    let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
+    let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
+    let surface = Surface {
+        vertices: input
+            .vertices
+            .iter()
+            .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+            .collect(),
+        triangles: input.triangles.clone(),
+    };
+    let dxb = 0.0852f64;
+    let body = Body::Mesh {
+        path: String::new(),
+        scale,
+        translate: tr.to_array(),
+        velocity: [0.0; 3],
+    };
+    let pts: Vec<[f32; 3]> = sample(&body, dxb, Some(&surface))
+        .iter()
+        .map(|p| p.as_vec3().to_array())
+        .collect();
+    let f = frame(pts, dxb as f32);
+    let t = Instant::now();
+    for _ in 0..repeat {
+        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
+    }
+    let secs = t.elapsed().as_secs_f64() / repeat as f64;
+    let reference = Mesh {
+        vertices: input
+            .vertices
+            .iter()
+            .map(|v| {
+                (DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64) * scale + tr)
+                    .as_vec3()
+                    .to_array()
+            })
+            .collect(),
+        normals: vec![],
+        triangles: input.triangles.clone(),
+    };
+    let top = mesh.topology();
+    let cmp = compare(&reference, &mesh).unwrap();
+    println!(
+        "bunny: N {} tris {} closed {} comps {} | hausdorff {:.3} mean ref->mesh {:.4} mesh->ref {:.4} | volume {:+.2}% (vs particles {:+.2}%) | {:.1} ms",
+        f.len(),
+        top.triangles,
+        top.is_closed_manifold(),
+        top.components,
+        cmp.hausdorff,
+        cmp.mean_a_to_b,
+        cmp.mean_b_to_a,
+        100.0 * cmp.volume_relative_difference,
+        100.0 * (mesh.signed_volume() / (f.len() as f64 * dxb.powi(3)) - 1.0),
+        1e3 * secs
+    );
+}

@@ -1,0 +1,448 @@
+//! Anisotropic kernels for the colour field (Yu & Turk 2013, "Reconstructing surfaces of
+//! particle-based fluids using anisotropic kernels", ACM TOG 32(1), sections 4 and 5).
+//!
+//! Per particle i, over its neighbours j within `r = 2h` and with the weights
+//! `w_ij = 1 - (|x_i - x_j| / r)^3`:
+//!
+//! * the kernel centre is diffused towards the neighbours' weighted mean,
+//!   `xbar_i = (1 - lambda) x_i + lambda xw_i`, `xw_i = sum_j w_ij x_j / sum_j w_ij`
+//!   (the particles themselves do not move);
+//! * the weighted covariance `C_i = sum_j w_ij (x_j - xw_i)(x_j - xw_i)^T / sum_j w_ij`,
+//!   decomposed as `R diag(s1, s2, s3) R^T` (s1 >= s2 >= s3, Jacobi rotations in f64), gives
+//!   `Sigma_i = k_s diag(s1, max(s2, s1/k_r), max(s3, s1/k_r))` when the particle has more
+//!   than `N_eps` neighbours, else `k_n I`, and the kernel matrix `G_i = R Sigma_i^-1 R^T / h`;
+//! * the particle's kernel is `W(d, G_i) = sigma det(G_i) P(|G_i d|)`, with `P` and `sigma`
+//!   the frame's isotropic kernel profile and normalisation at h = 1, so that every
+//!   ellipsoidal kernel still integrates to 1 and `G = I / h` is the isotropic kernel.
+//!
+//! **k_s.** The paper's 1400 belongs to its own units and neighbourhoods. Here k_s is derived
+//! so that a particle inside a cubic lattice of the frame's spacing `dx` gets `Sigma = I`,
+//! i.e. exactly the isotropic kernel: on an infinite lattice the weighted covariance is
+//! `s_lat I` with `s_lat = sum_j w_ij (x_j - x_i)_x^2 / sum_j w_ij` (the sum runs over the
+//! lattice points within 2h, the particle itself included with weight 1), so
+//! `k_s = 1 / s_lat`. For h = 1.3 dx, `s_lat = 1.0709 dx^2` (summed shell by shell in the
+//! test).
+//!
+//! **Neighbours.** The neighbour search is the simulation's own uniform grid
+//! ([`ooze_sim::neighbors::Grid`], cells of edge 2h, over the frame's bounding box), so the
+//! neighbours are exactly those the simulation's density sum sees. The count `N_i` excludes
+//! the particle itself.
+//!
+//! **Departure:** the longest axis of an ellipsoid is capped at [`MAX_STRETCH`] times the
+//! isotropic support, so that a particle on a sparse, stretched filament cannot splat over an
+//! unbounded region (the paper does not bound it; with k_r = 4 and lattice-normalised k_s a
+//! surface particle's longest axis is measured at 1.0 to 1.4 support lengths, so the cap is
+//! reached only by stray, stretched neighbourhoods).
+
+use glam::Vec3A;
+use ooze_sim::neighbors::Grid;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The longest ellipsoid axis, relative to the isotropic support 2h.
+pub const MAX_STRETCH: f32 = 2.0;
+
+/// The kernels' parameters (Yu & Turk 2013, section 5); `k_s` is derived from the lattice.
+/// `k_n` is the paper's; `lambda`, `k_r` and `n_eps` depart from it (measured reasons on
+/// each field).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnisotropyParams {
+    /// Diffusion of kernel centres towards the neighbours' weighted mean (0 = none,
+    /// 1 = replace by the mean). Default 0.1; paper: 0.9 (0.9 to 1), which at ooze's
+    /// resolutions pulls every surface particle about 0.4 dx inwards and shrinks the sphere
+    /// drop's ball by 16% and the bunny by 20% in volume (measured; see docs/mesh.md).
+    pub lambda: f32,
+    /// Largest ratio of the longest to the shortest axis (of `Sigma`). Default 2; paper: 4,
+    /// which on a lattice ball jittered by 0.1 dx leaves dents whose normals point inwards
+    /// (smallest cosine of normal and radius -0.57 to -0.89; 0.41 to 0.90 with 2).
+    pub k_r: f32,
+    /// Kernel of a particle with at most `n_eps` neighbours: `Sigma = k_n I`, i.e. a sphere of
+    /// support `2 k_n h`. Paper: 0.5.
+    pub k_n: f32,
+    /// This many neighbours or fewer and the covariance is not trusted. Default 10; paper:
+    /// 25, which with h = 1.3 dx (72 neighbours inside) also catches the particles at the
+    /// bunny's ear tips and detaches them as separate droplets (measured: 3 components
+    /// instead of 1).
+    pub n_eps: u32,
+}
+
+impl Default for AnisotropyParams {
+    fn default() -> Self {
+        AnisotropyParams {
+            lambda: 0.1,
+            k_r: 2.0,
+            k_n: 0.5,
+            n_eps: 10,
+        }
+    }
+}
+
+impl AnisotropyParams {
+    /// Checks every value; the message names the key (`mesh.anisotropy.KEY`) and the value.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.lambda.is_finite() && (0.0..=1.0).contains(&self.lambda)) {
+            return Err(format!(
+                "mesh.anisotropy.lambda = {}: must be between 0 and 1",
+                self.lambda
+            ));
+        }
+        if !(self.k_r.is_finite() && self.k_r >= 1.0) {
+            return Err(format!(
+                "mesh.anisotropy.k_r = {}: must be at least 1",
+                self.k_r
+            ));
+        }
+        if !(self.k_n.is_finite() && self.k_n > 0.0 && self.k_n <= 2.0) {
+            return Err(format!(
+                "mesh.anisotropy.k_n = {}: must be in (0, 2]",
+                self.k_n
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One particle's ellipsoidal kernel, ready to splat.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ellipsoid {
+    /// `G^T G = G^2` (1/m^2) as xx, yy, zz, xy, xz, yz: `|G d|^2 = d^T Q d`.
+    pub q: [f32; 6],
+    /// `det G` (1/m^3).
+    pub det: f32,
+    /// Half-extent of the support ellipsoid `|G d| < 2` along x, y, z (m).
+    pub extent: [f32; 3],
+}
+
+impl Ellipsoid {
+    /// The isotropic kernel of smoothing length h.
+    pub fn isotropic(h: f32) -> Self {
+        let g2 = 1.0 / (h * h);
+        Ellipsoid {
+            q: [g2, g2, g2, 0.0, 0.0, 0.0],
+            det: 1.0 / (h * h * h),
+            extent: [2.0 * h; 3],
+        }
+    }
+
+    /// `|G d|^2`.
+    #[inline]
+    pub fn q2(&self, d: [f32; 3]) -> f32 {
+        let q = &self.q;
+        q[0] * d[0] * d[0]
+            + q[1] * d[1] * d[1]
+            + q[2] * d[2] * d[2]
+            + 2.0 * (q[3] * d[0] * d[1] + q[4] * d[0] * d[2] + q[5] * d[1] * d[2])
+    }
+}
+
+/// What [`kernels`] computed: the smoothed centres and one ellipsoid per particle (in the
+/// input order), and counts for reports.
+#[derive(Clone, Debug)]
+pub struct Kernels {
+    pub centres: Vec<[f32; 3]>,
+    pub ellipsoids: Vec<Ellipsoid>,
+    /// Particles that fell back to the sphere `k_n I` (at most `n_eps` neighbours).
+    pub sparse: usize,
+}
+
+/// The lattice variance `s_lat` (m^2) of the weights `1 - (r / 2h)^3` on a cubic lattice of
+/// spacing `dx`: `k_s = 1 / s_lat` gives a lattice interior particle `Sigma = I`.
+pub fn lattice_variance(h: f32, dx: f32) -> f64 {
+    let r = 2.0 * h as f64;
+    let dx = dx as f64;
+    let n = (r / dx).ceil() as i64;
+    let (mut sw, mut sxx) = (0.0, 0.0);
+    for i in -n..=n {
+        for j in -n..=n {
+            for k in -n..=n {
+                let d = [i as f64 * dx, j as f64 * dx, k as f64 * dx];
+                let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if l < r {
+                    let w = 1.0 - (l / r).powi(3);
+                    sw += w;
+                    sxx += w * d[0] * d[0];
+                }
+            }
+        }
+    }
+    sxx / sw
+}
+
+/// Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations: returns the
+/// eigenvalues, and the eigenvectors as the columns of the second value (`v[row][col]`).
+pub fn symmetric_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut a = m;
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _sweep in 0..32 {
+        let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+        let diag = a[0][0] * a[0][0] + a[1][1] * a[1][1] + a[2][2] * a[2][2];
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q] == 0.0 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // A <- J^T A J with J the rotation in the (p, q) plane.
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    ([a[0][0], a[1][1], a[2][2]], v)
+}
+
+/// The smoothed centres and ellipsoidal kernels of `positions` (m), for smoothing length `h`
+/// and lattice spacing `dx` (m). Parallel over particles; the result does not depend on the
+/// thread count.
+pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParams) -> Kernels {
+    let n = positions.len();
+    if n == 0 {
+        return Kernels {
+            centres: vec![],
+            ellipsoids: vec![],
+            sparse: 0,
+        };
+    }
+    let r = 2.0 * h;
+    let pts: Vec<Vec3A> = positions.iter().map(|p| Vec3A::from_array(*p)).collect();
+    let (mut lo, mut hi) = (pts[0], pts[0]);
+    for &p in &pts {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let mut grid = Grid::new(lo - Vec3A::splat(r), hi + Vec3A::splat(r), r, n);
+    grid.sort(&pts)
+        .expect("every particle lies inside its own bounding box");
+    let perm = grid.permutation(n).to_vec();
+    let sorted: Vec<Vec3A> = perm.iter().map(|&i| pts[i as usize]).collect();
+    grid.store_positions(&sorted);
+
+    let k_s = 1.0 / lattice_variance(h, dx);
+    let k_n = params.k_n as f64;
+    let hh = h as f64;
+    let max_axis = (MAX_STRETCH as f64) * 1.0; // in units of h: Sigma's eigenvalue bound
+    let r2 = r * r;
+    let per_sorted: Vec<([f32; 3], Ellipsoid, bool)> = sorted
+        .par_iter()
+        .map(|&xi| {
+            // Weighted mean, then the covariance about it (two passes over the neighbours,
+            // in f64 relative to x_i).
+            let (mut sw, mut sm, mut count) = (0.0f64, [0.0f64; 3], 0u32);
+            grid.for_each_neighbor::<false>(&sorted, xi, r2, |_, d, l2| {
+                // d = x_i - x_j
+                let w = 1.0 - ((l2 as f64).sqrt() / r as f64).powi(3);
+                sw += w;
+                for a in 0..3 {
+                    sm[a] -= w * d[a] as f64;
+                }
+                count += 1;
+            });
+            let mean = sm.map(|v| v / sw); // xw - x_i
+            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * mean[a]) as f32);
+            let neighbours = count.saturating_sub(1);
+            if neighbours <= params.n_eps {
+                let g = 1.0 / (k_n * hh);
+                let e = Ellipsoid {
+                    q: [
+                        (g * g) as f32,
+                        (g * g) as f32,
+                        (g * g) as f32,
+                        0.0,
+                        0.0,
+                        0.0,
+                    ],
+                    det: (g * g * g) as f32,
+                    extent: [(2.0 * k_n * hh) as f32; 3],
+                };
+                return (centre, e, true);
+            }
+            let mut c = [[0.0f64; 3]; 3];
+            grid.for_each_neighbor::<false>(&sorted, xi, r2, |_, d, l2| {
+                let w = 1.0 - ((l2 as f64).sqrt() / r as f64).powi(3);
+                let e = [0, 1, 2].map(|a| -(d[a] as f64) - mean[a]);
+                for a in 0..3 {
+                    for b in 0..3 {
+                        c[a][b] += w * e[a] * e[b];
+                    }
+                }
+            });
+            for row in c.iter_mut() {
+                for v in row.iter_mut() {
+                    *v /= sw;
+                }
+            }
+            let (s, rot) = symmetric_eigen(c);
+            let s1 = s[0].max(s[1]).max(s[2]).max(0.0);
+            // Sigma's eigenvalues (dimensionless): axis k of the support is 2 h sigma_k.
+            let sigma = s.map(|v| (k_s * v.max(s1 / params.k_r as f64)).clamp(1e-6, max_axis));
+            // G = R Sigma^-1 R^T / h,  Q = G^2 = R Sigma^-2 R^T / h^2,
+            // Q^-1 = h^2 R Sigma^2 R^T (its diagonal gives the bounding box).
+            let mut q = [[0.0f64; 3]; 3];
+            let mut qi = [[0.0f64; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    for k in 0..3 {
+                        q[a][b] += rot[a][k] * rot[b][k] / (sigma[k] * sigma[k] * hh * hh);
+                        qi[a][b] += rot[a][k] * rot[b][k] * sigma[k] * sigma[k] * hh * hh;
+                    }
+                }
+            }
+            let det = 1.0 / (sigma[0] * sigma[1] * sigma[2] * hh * hh * hh);
+            let e = Ellipsoid {
+                q: [q[0][0], q[1][1], q[2][2], q[0][1], q[0][2], q[1][2]].map(|v| v as f32),
+                det: det as f32,
+                extent: [0, 1, 2].map(|a| (2.0 * qi[a][a].sqrt()) as f32 * (1.0 + 1e-5)),
+            };
+            (centre, e, false)
+        })
+        .collect();
+    let mut centres = vec![[0.0f32; 3]; n];
+    let mut ellipsoids = vec![Ellipsoid::isotropic(h); n];
+    let mut sparse = 0;
+    for (k, (c, e, s)) in per_sorted.into_iter().enumerate() {
+        let i = perm[k] as usize;
+        centres[i] = c;
+        ellipsoids[i] = e;
+        sparse += s as usize;
+    }
+    Kernels {
+        centres,
+        ellipsoids,
+        sparse,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobi_recovers_a_rotated_diagonal() {
+        // R diag(3, 2, 2) R^T with a repeated eigenvalue, R a rotation about (1, 1, 1).
+        let (c, s) = (0.6f64, 0.8f64);
+        let r = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let d = [3.0, 2.0, 2.0];
+        let mut m = [[0.0; 3]; 3];
+        for a in 0..3 {
+            for b in 0..3 {
+                for k in 0..3 {
+                    m[a][b] += r[a][k] * d[k] * r[b][k];
+                }
+            }
+        }
+        let (ev, v) = symmetric_eigen(m);
+        let mut sorted = ev;
+        sorted.sort_by(|a, b| b.partial_cmp(a).unwrap());
+        assert!((sorted[0] - 3.0).abs() < 1e-12 && (sorted[2] - 2.0).abs() < 1e-12);
+        // M v = lambda v for each column.
+        for k in 0..3 {
+            for a in 0..3 {
+                let mv: f64 = (0..3).map(|b| m[a][b] * v[b][k]).sum();
+                assert!((mv - ev[k] * v[a][k]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn lattice_interior_gets_the_isotropic_kernel() {
+        // h = 1.3 dx: points within 2.6 dx. The variance, summed by hand over the 7 shells
+        // (|d|^2 = 1, 2, 3, 4, 5, 6 dx^2, with 6, 12, 8, 6, 24, 24 points):
+        // sum w = 1 + 6 (1 - 1/2.6^3) + 12 (1 - 2^1.5/2.6^3) + ... ; see lattice_variance.
+        let dx = 0.1f32;
+        let s = lattice_variance(1.3 * dx, dx) / (dx as f64 * dx as f64);
+        let shells: [(f64, f64); 6] = [
+            (1.0, 6.0),
+            (2.0, 12.0),
+            (3.0, 8.0),
+            (4.0, 6.0),
+            (5.0, 24.0),
+            (6.0, 24.0),
+        ];
+        let (mut sw, mut sxx) = (1.0, 0.0);
+        for (d2, count) in shells {
+            let w = 1.0 - (d2.sqrt() / 2.6).powi(3);
+            sw += count * w;
+            // Each shell is cubic-symmetric: its sum of x^2 is count * d2 / 3.
+            sxx += count * w * d2 / 3.0;
+        }
+        assert!((s - sxx / sw).abs() < 1e-6, "{s} vs {}", sxx / sw);
+        assert!((s - 1.0709).abs() < 1e-4, "{s}");
+        // A lattice interior particle then gets G = I / h.
+        let mut pts = Vec::new();
+        for i in -5..=5 {
+            for j in -5..=5 {
+                for k in -5..=5 {
+                    pts.push([i as f32 * dx, j as f32 * dx, k as f32 * dx]);
+                }
+            }
+        }
+        let params = AnisotropyParams::default();
+        let k = kernels(&pts, 1.3 * dx, dx, &params);
+        let centre = pts.iter().position(|p| *p == [0.0; 3]).unwrap();
+        let e = k.ellipsoids[centre];
+        let iso = Ellipsoid::isotropic(1.3 * dx);
+        for a in 0..6 {
+            assert!((e.q[a] - iso.q[a]).abs() < 1e-4 * iso.q[0], "{e:?}");
+        }
+        assert!((e.det / iso.det - 1.0).abs() < 1e-4);
+        assert!(k.centres[centre].iter().all(|v| v.abs() < 1e-6));
+    }
+
+    #[test]
+    fn flat_surface_particle_is_squashed_along_the_normal() {
+        // A half-space lattice slab (y <= 0): the top particle's kernel is shorter along y.
+        let dx = 0.1f32;
+        let mut pts = Vec::new();
+        for i in -5..=5 {
+            for j in -6..=0 {
+                for k in -5..=5 {
+                    pts.push([i as f32 * dx, j as f32 * dx, k as f32 * dx]);
+                }
+            }
+        }
+        let k = kernels(&pts, 1.3 * dx, dx, &AnisotropyParams::default());
+        let top = pts.iter().position(|p| *p == [0.0; 3]).unwrap();
+        let e = k.ellipsoids[top];
+        assert!(e.extent[1] < 0.8 * e.extent[0], "{e:?}");
+        assert!((e.extent[0] - e.extent[2]).abs() < 1e-5, "{e:?}");
+        // The centre moves inwards (towards the slab), not sideways.
+        let c = k.centres[top];
+        assert!(
+            c[1] < -0.01 * dx && c[0].abs() < 1e-6 && c[2].abs() < 1e-6,
+            "{c:?}"
+        );
+    }
+
+    #[test]
+    fn lone_particles_fall_back_to_the_small_sphere() {
+        let k = kernels(
+            &[[0.0; 3], [0.05, 0.0, 0.0]],
+            0.13,
+            0.1,
+            &AnisotropyParams::default(),
+        );
+        assert_eq!(k.sparse, 2);
+        let e = k.ellipsoids[0];
+        assert!((e.extent[0] - 0.13).abs() < 1e-6, "{e:?}");
+        assert!((e.det - 1.0 / (0.065f32).powi(3)).abs() < 1e-3 * e.det);
+    }
+}
