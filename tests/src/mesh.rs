@@ -63,6 +63,8 @@ fn args(dir: &Path) -> MeshArgs {
         cell_size: None,
         iso: None,
         support_scale: None,
+        kernel: None,
+        smoothing_iterations: None,
         format: None,
         frames: None,
         quiet: true,

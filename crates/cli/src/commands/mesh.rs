@@ -27,6 +27,14 @@ pub struct MeshArgs {
     /// Smoothing length for the field, in units of the simulation's h (default 1).
     #[arg(long)]
     pub support_scale: Option<f32>,
+    /// Kernel shape of the colour field: isotropic or anisotropic (default anisotropic, or
+    /// the run's scene).
+    #[arg(long, value_parser = parse_kernel)]
+    pub kernel: Option<ooze_mesh::KernelShape>,
+    /// Smoothing iterations on the extracted mesh, volume kept (default 10, or the run's
+    /// scene; 0 = none).
+    #[arg(long)]
+    pub smoothing_iterations: Option<u32>,
     /// Formats to write, comma separated: ply, stl (default both).
     #[arg(long, value_delimiter = ',', value_parser = parse_format)]
     pub format: Option<Vec<MeshFormat>>,
@@ -46,6 +54,11 @@ pub struct MeshArgs {
 pub struct FrameSpan {
     pub first: Option<u32>,
     pub last: Option<u32>,
+}
+
+fn parse_kernel(s: &str) -> Result<ooze_mesh::KernelShape, String> {
+    ooze_mesh::KernelShape::from_name(s)
+        .ok_or_else(|| format!("unknown kernel `{s}` (expected isotropic or anisotropic)"))
 }
 
 fn parse_format(s: &str) -> Result<MeshFormat, String> {
@@ -266,6 +279,12 @@ pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
     }
     if let Some(v) = args.iso {
         settings.iso = v;
+    }
+    if let Some(v) = args.kernel {
+        settings.kernel = v;
+    }
+    if let Some(v) = args.smoothing_iterations {
+        settings.smoothing_iterations = v;
     }
     if let Some(v) = args.support_scale {
         settings.support_scale = v;

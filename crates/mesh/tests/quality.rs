@@ -1,0 +1,135 @@
+//! Surface quality of frame 0 of the paper's scenes, meshed with the default settings
+//! (anisotropic kernels, 10 Laplacian smoothing iterations), against analytic references:
+//! the sphere drop's ball (scenes/sphere_drop_b.toml) against a sphere and its particles'
+//! volume N dx^3, the bunny (scenes/bunny_b.toml) against the input mesh scaled as in the
+//! scene. Frame 0 is the simulator's own initial lattice (`ooze_sim::shapes::sample`), with
+//! the masses rho0 dx^3 and densities rho0 it writes. Bands are about 1.5x the measured values
+//! (docs/mesh.md, "Anisotropic kernels and smoothing"); the isotropic figures are quoted for
+//! comparison only.
+
+use glam::DVec3;
+use ooze_io::{FrameMeta, ParticleFrame};
+use ooze_mesh::{compare, mesh_frame, Mesh, MeshSettings};
+use ooze_sim::shapes::{sample, Body, Surface};
+use ooze_sim::KernelKind;
+
+fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
+    let n = positions.len();
+    ParticleFrame {
+        meta: FrameMeta {
+            frame: 0,
+            time: 0.0,
+            kernel: KernelKind::CubicSpline,
+            h: 1.3 * dx,
+            spacing: dx,
+            rho0: 1.0,
+        },
+        velocities: vec![[0.0; 3]; n],
+        densities: vec![1.0; n],
+        masses: vec![dx * dx * dx; n],
+        strain: vec![0.0; n],
+        positions,
+    }
+}
+
+#[test]
+fn sphere_drop_frame_zero_is_round_and_keeps_its_volume() {
+    let dx = 0.1167f64;
+    let body = Body::Sphere {
+        center: [0.0, 2.0, 0.0],
+        radius: 1.0,
+        velocity: [0.0; 3],
+    };
+    let pts: Vec<[f32; 3]> = sample(&body, dx, None)
+        .iter()
+        .map(|p| p.as_vec3().to_array())
+        .collect();
+    assert_eq!(pts.len(), 2601);
+    let f = frame(pts, dx as f32);
+    let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
+    let t = mesh.topology();
+    assert!(t.is_closed_manifold(), "{t:?}");
+    assert_eq!((t.euler, t.components), (2, 1));
+    // Radius of each vertex about the volume centroid, against the sphere of the particles'
+    // volume (R_eq = 0.9956 m).
+    let c = mesh.centroid().unwrap();
+    let vp = f.len() as f64 * dx.powi(3);
+    let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
+    let r: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            (0..3)
+                .map(|a| (v[a] as f64 - c[a]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt() / r_eq;
+    let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max) / r_eq;
+    let dv = (mesh.signed_volume() - vp) / vp;
+    eprintln!(
+        "sphere: std {:.3}% worst {:.3}% volume {:+.3}%",
+        100.0 * std,
+        100.0 * worst,
+        100.0 * dv
+    );
+    // Measured: std 0.83%, worst 2.04%, volume -0.46% (isotropic, unsmoothed: 0.86%,
+    // 2.31%, -2.36%). The targets (0.2%, 0.6%) are not met; see docs/mesh.md.
+    assert!(std < 0.0125, "radial std {std}");
+    assert!(worst < 0.031, "worst radial deviation {worst}");
+    assert!(dv.abs() < 0.01, "volume {dv} against N dx^3");
+}
+
+#[test]
+fn bunny_frame_zero_follows_the_input_mesh() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
+    let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
+    let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
+    let to_d = |v: &[f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+    let surface = Surface {
+        vertices: input.vertices.iter().map(to_d).collect(),
+        triangles: input.triangles.clone(),
+    };
+    let dx = 0.0852f64;
+    let body = Body::Mesh {
+        path: String::new(),
+        scale,
+        translate: tr.to_array(),
+        velocity: [0.0; 3],
+    };
+    let pts: Vec<[f32; 3]> = sample(&body, dx, Some(&surface))
+        .iter()
+        .map(|p| p.as_vec3().to_array())
+        .collect();
+    let f = frame(pts, dx as f32);
+    let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
+    assert!(mesh.topology().is_closed_manifold());
+    let reference = Mesh {
+        vertices: input
+            .vertices
+            .iter()
+            .map(|v| (to_d(v) * scale + tr).as_vec3().to_array())
+            .collect(),
+        normals: vec![],
+        triangles: input.triangles.clone(),
+    };
+    let cmp = compare(&reference, &mesh).unwrap();
+    eprintln!(
+        "bunny: hausdorff {:.3} mean {:.4} / {:.4} volume {:+.2}%",
+        cmp.hausdorff,
+        cmp.mean_a_to_b,
+        cmp.mean_b_to_a,
+        100.0 * cmp.volume_relative_difference
+    );
+    // Measured: Hausdorff 0.092 m, mean distance 0.0126 m (input -> mesh) / 0.0096 m
+    // (mesh -> input), volume -1.92% (isotropic, unsmoothed: 0.341 m, 0.0190 / 0.0114 m,
+    // -4.52%). Mean distance not halved, volume not within 1.5%: see docs/mesh.md.
+    assert!(cmp.hausdorff < 0.14, "{cmp:?}");
+    assert!(
+        cmp.mean_a_to_b < 0.019 && cmp.mean_b_to_a < 0.0144,
+        "{cmp:?}"
+    );
+    assert!(cmp.volume_relative_difference.abs() < 0.029, "{cmp:?}");
+}
