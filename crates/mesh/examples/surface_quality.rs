@@ -50,6 +50,7 @@ fn main() {
     let mut repeat = 1;
     let (mut tl, mut tm) = (ooze_mesh::smoothing::LAMBDA, ooze_mesh::smoothing::MU);
     let mut own = false;
+    let mut only = false;
     for arg in std::env::args().skip(1) {
         let (k, v) = arg.split_once('=').expect("KEY=VALUE");
         match k {
@@ -62,12 +63,16 @@ fn main() {
                 }
             }
             "iso" => s.iso = v.parse().unwrap(),
+            "support_scale" => s.support_scale = v.parse().unwrap(),
             "cell_size" => s.cell_size = v.parse().unwrap(),
             "lambda" => s.anisotropy.lambda = v.parse().unwrap(),
             "k_r" => s.anisotropy.k_r = v.parse().unwrap(),
             "k_n" => s.anisotropy.k_n = v.parse().unwrap(),
             "n_eps" => s.anisotropy.n_eps = v.parse().unwrap(),
             "repeat" => repeat = v.parse().unwrap(),
+            // Mesh both frames `repeat` times and print nothing else (instruction counts:
+            // the difference of repeat=1 and repeat=0 under callgrind is the meshing).
+            "only" => only = v == "1",
             "taubin_lambda" => {
                 tl = v.parse().unwrap();
                 own = true
@@ -91,43 +96,7 @@ fn main() {
         .map(|p| p.as_vec3().to_array())
         .collect();
     let f = frame(pts, dx as f32);
-    let t = Instant::now();
-    let mut mesh = Mesh::default();
-    for _ in 0..repeat {
-        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
-    }
-    let secs = t.elapsed().as_secs_f64() / repeat as f64;
-    let top = mesh.topology();
-    let c = mesh.centroid().unwrap();
-    let r: Vec<f64> = mesh
-        .vertices
-        .iter()
-        .map(|v| {
-            (0..3)
-                .map(|a| (v[a] as f64 - c[a]).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        })
-        .collect();
-    let mean = r.iter().sum::<f64>() / r.len() as f64;
-    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
-    let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max);
-    let vp = f.len() as f64 * dx.powi(3);
-    let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
-    println!(
-        "sphere: N {} tris {} closed {} euler {} comps {} | mean r {:.4} (R_eq {:.4}) std {:.3}% worst {:.3}% | volume {:+.3}% | {:.1} ms",
-        f.len(),
-        top.triangles,
-        top.is_closed_manifold(),
-        top.euler,
-        top.components,
-        mean,
-        r_eq,
-        100.0 * std / r_eq,
-        100.0 * worst / r_eq,
-        100.0 * (mesh.signed_volume() - vp) / vp,
-        1e3 * secs
-    );
+    let sphere_frame = f;
     // Bunny, frame 0.
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
     let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
@@ -151,7 +120,76 @@ fn main() {
         .iter()
         .map(|p| p.as_vec3().to_array())
         .collect();
-    let f = frame(pts, dxb as f32);
+    let bunny_frame = frame(pts, dxb as f32);
+    if only {
+        for _ in 0..repeat {
+            std::hint::black_box(mesh_it(&sphere_frame, &s, own.then_some((tl, tm))));
+            std::hint::black_box(mesh_it(&bunny_frame, &s, own.then_some((tl, tm))));
+        }
+        return;
+    }
+    let f = sphere_frame;
+    let t = Instant::now();
+    let mut mesh = Mesh::default();
+    for _ in 0..repeat {
+        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
+    }
+    let secs = t.elapsed().as_secs_f64() / repeat as f64;
+    let top = mesh.topology();
+    let c = mesh.centroid().unwrap();
+    let r: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            (0..3)
+                .map(|a| (v[a] as f64 - c[a]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
+    let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max);
+    if std::env::var("DIRS").is_ok() {
+        for (name, d) in [
+            ("100", [1.0, 0.0, 0.0]),
+            ("110", [0.7071, 0.7071, 0.0]),
+            ("111", [0.57735, 0.57735, 0.57735]),
+            ("210", [0.8944, 0.4472, 0.0]),
+            ("211", [0.8165, 0.4082, 0.4082]),
+        ] {
+            let sel: Vec<f64> = mesh
+                .vertices
+                .iter()
+                .zip(&r)
+                .filter(|(v, rr)| {
+                    let u = [0, 1, 2].map(|a| (v[a] as f64 - c[a]) / **rr);
+                    let cos = u[0].abs() * d[0] + u[1].abs() * d[1] + u[2].abs() * d[2];
+                    cos > 0.996
+                })
+                .map(|(_, rr)| *rr)
+                .collect();
+            let m = sel.iter().sum::<f64>() / sel.len().max(1) as f64;
+            println!("  dir {name}: {} vertices, mean r - mean {:+.4}", sel.len(), m - mean);
+        }
+    }
+    let vp = f.len() as f64 * dx.powi(3);
+    let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
+    println!(
+        "sphere: N {} tris {} closed {} euler {} comps {} | mean r {:.4} (R_eq {:.4}) std {:.3}% worst {:.3}% | volume {:+.3}% | {:.1} ms",
+        f.len(),
+        top.triangles,
+        top.is_closed_manifold(),
+        top.euler,
+        top.components,
+        mean,
+        r_eq,
+        100.0 * std / r_eq,
+        100.0 * worst / r_eq,
+        100.0 * (mesh.signed_volume() - vp) / vp,
+        1e3 * secs
+    );
+    let f = bunny_frame;
     let t = Instant::now();
     for _ in 0..repeat {
         mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
