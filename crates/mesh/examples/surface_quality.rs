@@ -153,7 +153,14 @@ fn main() {
     if std::env::var("DIRS").is_ok() {
         for (name, d) in [
             ("100", [1.0, 0.0, 0.0]),
-            ("110", [0.7071, 0.7071, 0.0]),
+            (
+                "110",
+                [
+                    std::f64::consts::FRAC_1_SQRT_2,
+                    std::f64::consts::FRAC_1_SQRT_2,
+                    0.0,
+                ],
+            ),
             ("111", [0.57735, 0.57735, 0.57735]),
             ("210", [0.8944, 0.4472, 0.0]),
             ("211", [0.8165, 0.4082, 0.4082]),
@@ -170,7 +177,11 @@ fn main() {
                 .map(|(_, rr)| *rr)
                 .collect();
             let m = sel.iter().sum::<f64>() / sel.len().max(1) as f64;
-            println!("  dir {name}: {} vertices, mean r - mean {:+.4}", sel.len(), m - mean);
+            println!(
+                "  dir {name}: {} vertices, mean r - mean {:+.4}",
+                sel.len(),
+                m - mean
+            );
         }
     }
     let vp = f.len() as f64 * dx.powi(3);

@@ -190,15 +190,15 @@ pub fn symmetric_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
             let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
             // A <- J^T A J with J the rotation in the (p, q) plane.
-            for k in 0..3 {
-                let (akp, akq) = (a[k][p], a[k][q]);
-                a[k][p] = c * akp - s * akq;
-                a[k][q] = s * akp + c * akq;
+            for row in a.iter_mut() {
+                let (akp, akq) = (row[p], row[q]);
+                row[p] = c * akp - s * akq;
+                row[q] = s * akp + c * akq;
             }
+            let (rp, rq) = (a[p], a[q]);
             for k in 0..3 {
-                let (apk, aqk) = (a[p][k], a[q][k]);
-                a[p][k] = c * apk - s * aqk;
-                a[q][k] = s * apk + c * aqk;
+                a[p][k] = c * rp[k] - s * rq[k];
+                a[q][k] = s * rp[k] + c * rq[k];
             }
             for row in v.iter_mut() {
                 let (vp, vq) = (row[p], row[q]);
@@ -241,19 +241,29 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
     let hh = h as f64;
     let max_axis = (MAX_STRETCH as f64) * 1.0; // in units of h: Sigma's eigenvalue bound
     let r2 = r * r;
+    let inv_r = 1.0 / r as f64;
     let per_sorted: Vec<([f32; 3], Ellipsoid, bool)> = sorted
         .par_iter()
         .map(|&xi| {
-            // Weighted mean, then the covariance about it (two passes over the neighbours,
-            // in f64 relative to x_i).
-            let (mut sw, mut sm, mut count) = (0.0f64, [0.0f64; 3], 0u32);
+            // Weighted mean and covariance in one pass over the neighbours: first and second
+            // moments of d_j = x_j - x_i in f64 (relative to x_i, so no cancellation worth
+            // the name: |d| < 2h), then C = E[d d^T] - E[d] E[d]^T.
+            let (mut sw, mut sm, mut s2, mut count) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
             grid.for_each_neighbor::<false>(&sorted, xi, r2, |_, d, l2| {
                 // d = x_i - x_j
-                let w = 1.0 - ((l2 as f64).sqrt() / r as f64).powi(3);
+                let l = (l2 as f64).sqrt() * inv_r;
+                let w = 1.0 - l * l * l;
+                let e = [-(d[0] as f64), -(d[1] as f64), -(d[2] as f64)];
                 sw += w;
                 for a in 0..3 {
-                    sm[a] -= w * d[a] as f64;
+                    sm[a] += w * e[a];
                 }
+                s2[0] += w * e[0] * e[0];
+                s2[1] += w * e[1] * e[1];
+                s2[2] += w * e[2] * e[2];
+                s2[3] += w * e[0] * e[1];
+                s2[4] += w * e[0] * e[2];
+                s2[5] += w * e[1] * e[2];
                 count += 1;
             });
             let mean = sm.map(|v| v / sw); // xw - x_i
@@ -275,21 +285,24 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
                 };
                 return (centre, e, true);
             }
-            let mut c = [[0.0f64; 3]; 3];
-            grid.for_each_neighbor::<false>(&sorted, xi, r2, |_, d, l2| {
-                let w = 1.0 - ((l2 as f64).sqrt() / r as f64).powi(3);
-                let e = [0, 1, 2].map(|a| -(d[a] as f64) - mean[a]);
-                for a in 0..3 {
-                    for b in 0..3 {
-                        c[a][b] += w * e[a] * e[b];
-                    }
-                }
-            });
-            for row in c.iter_mut() {
-                for v in row.iter_mut() {
-                    *v /= sw;
-                }
-            }
+            let m = |k: usize| s2[k] / sw;
+            let c = [
+                [
+                    m(0) - mean[0] * mean[0],
+                    m(3) - mean[0] * mean[1],
+                    m(4) - mean[0] * mean[2],
+                ],
+                [
+                    m(3) - mean[0] * mean[1],
+                    m(1) - mean[1] * mean[1],
+                    m(5) - mean[1] * mean[2],
+                ],
+                [
+                    m(4) - mean[0] * mean[2],
+                    m(5) - mean[1] * mean[2],
+                    m(2) - mean[2] * mean[2],
+                ],
+            ];
             let (s, rot) = symmetric_eigen(c);
             let s1 = s[0].max(s[1]).max(s[2]).max(0.0);
             // Sigma's eigenvalues (dimensionless): axis k of the support is 2 h sigma_k.

@@ -17,7 +17,7 @@
 //! **Volume correction.** Each connected component's vertices then move along their normals
 //! by `(V_before - V_after) / A` (A its area after smoothing), which restores the volume the
 //! component enclosed before smoothing to first order (to 1e-4 relative in the tests). The
-//! offset is computed five times (it is first order) and each round is capped at 30% of the
+//! offset is computed up to five times (it is first order; it stops once every component is within 1e-6) and each round is capped at 30% of the
 //! radius of the sphere of the component's volume, so a degenerate component is not blown up.
 //!
 //! **Boundaries and features.** The meshes are closed (marching cubes of a field), so there
@@ -225,6 +225,9 @@ pub fn smooth_with(mesh: &mut Mesh, iterations: u32, lambda: f32, mu: f32) {
     // 1e-4 or better (a 128-triangle droplet that 20 Laplacian steps shrank by 77%: 2e-5).
     for _ in 0..5 {
         let (v1, a1) = volumes_and_areas(mesh, &label, count);
+        if (0..count).all(|c| (v1[c] - v0[c]).abs() <= 1e-6 * v0[c].abs()) {
+            break;
+        }
         let normals = vertex_normals(mesh);
         let offset: Vec<f32> = (0..count)
             .map(|c| {

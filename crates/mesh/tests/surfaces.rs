@@ -85,7 +85,6 @@ fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
     for kernel in [KernelKind::CubicSpline, KernelKind::WendlandC2] {
         for (name, settings) in combinations() {
             let kernel_name = format!("{kernel:?} {name}");
-            let kernel = kernel;
             let centre = [0.37, -1.21, 2.05];
             let f = frame(ball(centre, 1.0, 0.1, 3), kernel);
             let mesh = mesh_frame(&f, &settings).unwrap();
