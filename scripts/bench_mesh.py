@@ -108,7 +108,10 @@ def main():
         dx, h, rho0 = float(meta["spacing"]), float(meta["h"]), float(meta["rho0"])
         r = dx / 2
         ss_out = out / f"{name}_splashsurf.ply"
-        ooze_cmd = [OOZE, "mesh", d, "--cell-size", cube / 2, "--iso", a.iso, "--format", "ply", "--quiet"]
+        # The isotropic, unsmoothed field: the one splashsurf computes (ooze's default adds
+        # anisotropic kernels and smoothing; docs/mesh.md, "Anisotropic kernels and smoothing").
+        ooze_cmd = [OOZE, "mesh", d, "--cell-size", cube / 2, "--iso", a.iso, "--kernel", "isotropic",
+                    "--smoothing-iterations", 0, "--format", "ply", "--quiet"]
         ss_cmd = [splashsurf, "reconstruct", frame, "-r", r, "-l", h / r, "-c", cube, "-t", a.iso,
                   "--rest-density", rho0, "-n", a.threads, "-q", "-o", ss_out]
         best = {"ooze": None, "splashsurf": None}
