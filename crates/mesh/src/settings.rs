@@ -209,6 +209,39 @@ mod tests {
             (true, 0.5, 0.5, 1.0)
         );
         assert_eq!(s.formats, vec![MeshFormat::Ply, MeshFormat::Stl]);
+        assert_eq!(
+            (s.kernel, s.smoothing_iterations, s.smoothing),
+            (KernelShape::Anisotropic, 10, SmoothingKind::Laplacian)
+        );
+        let a = s.anisotropy;
+        assert_eq!((a.lambda, a.k_r, a.k_n, a.n_eps), (0.1, 2.0, 0.5, 10));
+    }
+
+    #[test]
+    fn kernel_and_smoothing_keys_parse_and_validate() {
+        let s: MeshSettings = serde_json::from_str(
+            r#"{"kernel": "isotropic", "smoothing": "taubin", "smoothing_iterations": 3,
+                "anisotropy": {"lambda": 0.9}}"#,
+        )
+        .unwrap();
+        assert_eq!(s.kernel, KernelShape::Isotropic);
+        assert_eq!(
+            (s.smoothing, s.smoothing_iterations),
+            (SmoothingKind::Taubin, 3)
+        );
+        assert_eq!((s.anisotropy.lambda, s.anisotropy.k_r), (0.9, 2.0));
+        let err = serde_json::from_str::<MeshSettings>(r#"{"kernel": "round"}"#).unwrap_err();
+        assert!(err.to_string().contains("round"), "{err}");
+        let mut bad = MeshSettings::default();
+        bad.anisotropy.lambda = 2.0;
+        assert_eq!(
+            bad.validate().unwrap_err(),
+            "mesh.anisotropy.lambda = 2: must be between 0 and 1"
+        );
+        assert_eq!(
+            KernelShape::from_name(" Anisotropic"),
+            Some(KernelShape::Anisotropic)
+        );
     }
 
     #[test]
