@@ -121,6 +121,22 @@ fn main() {
         .map(|p| p.as_vec3().to_array())
         .collect();
     let bunny_frame = frame(pts, dxb as f32);
+    if std::env::var("AXES").is_ok() {
+        for (name, f) in [("sphere", &sphere_frame), ("bunny", &bunny_frame)] {
+            let h = f.meta.h;
+            let k = ooze_mesh::anisotropy::kernels(&f.positions, h, f.meta.spacing, &s.anisotropy);
+            let longest = k
+                .ellipsoids
+                .iter()
+                .flat_map(|e| e.extent)
+                .fold(0.0f32, f32::max);
+            println!(
+                "{name}: largest bounding half-extent {:.3} x 2h, {} sparse particles",
+                longest / (2.0 * h),
+                k.sparse
+            );
+        }
+    }
     if only {
         for _ in 0..repeat {
             std::hint::black_box(mesh_it(&sphere_frame, &s, own.then_some((tl, tm))));

@@ -30,9 +30,10 @@
 //!
 //! **Departure:** the longest axis of an ellipsoid is capped at [`MAX_STRETCH`] times the
 //! isotropic support, so that a particle on a sparse, stretched filament cannot splat over an
-//! unbounded region (the paper does not bound it; with k_r = 4 and lattice-normalised k_s a
-//! surface particle's longest axis is measured at 1.0 to 1.4 support lengths, so the cap is
-//! reached only by stray, stretched neighbourhoods).
+//! unbounded region (the paper does not bound it). Measured on frame 0 of the sphere drop
+//! and the bunny (`surface_quality` example, `AXES=1`): the largest bounding half-extent is
+//! 1.05 and 1.40 support lengths with the defaults (1.05 and 1.35 with k_r = 4), so the cap
+//! is reached only by stray, stretched neighbourhoods.
 
 use glam::Vec3A;
 use ooze_sim::neighbors::Grid;
