@@ -123,6 +123,14 @@ pub struct MeshArgs {
     /// Smoothing length for the field, in units of the simulation's h (default 1).
     #[arg(long)]
     pub support_scale: Option<f32>,
+    /// Kernel shape of the colour field: isotropic or anisotropic (default anisotropic, or
+    /// the run's scene).
+    #[arg(long, value_parser = ooze_pipeline::mesh::parse_kernel)]
+    pub kernel: Option<ooze_mesh::KernelShape>,
+    /// Smoothing iterations on the extracted mesh, volume kept (default 10, or the run's
+    /// scene; 0 = none).
+    #[arg(long)]
+    pub smoothing_iterations: Option<u32>,
     /// Formats to write, comma separated: ply, stl (default both).
     #[arg(long, value_delimiter = ',', value_parser = parse_format)]
     pub format: Option<Vec<MeshFormat>>,
@@ -144,6 +152,8 @@ impl MeshArgs {
             cell_size: self.cell_size,
             iso: self.iso,
             support_scale: self.support_scale,
+            kernel: self.kernel,
+            smoothing_iterations: self.smoothing_iterations,
             formats: self.format.clone(),
             frames: self.frames,
         }

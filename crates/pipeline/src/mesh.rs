@@ -25,6 +25,10 @@ pub struct MeshRequest {
     pub iso: Option<f32>,
     /// Smoothing length for the field, in units of the simulation's h.
     pub support_scale: Option<f32>,
+    /// Kernel shape of the colour field (None: the run's scene).
+    pub kernel: Option<ooze_mesh::KernelShape>,
+    /// Smoothing iterations on the extracted mesh, volume kept (0 = none).
+    pub smoothing_iterations: Option<u32>,
     /// Formats to write.
     pub formats: Option<Vec<MeshFormat>>,
     /// Frames to mesh (None: all).
@@ -82,6 +86,12 @@ pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
 }
 
 /// Parses a mesh format name (`ply`, `stl`).
+/// Parses a colour-field kernel shape: `isotropic` or `anisotropic`.
+pub fn parse_kernel(s: &str) -> Result<ooze_mesh::KernelShape, String> {
+    ooze_mesh::KernelShape::from_name(s)
+        .ok_or_else(|| format!("unknown kernel `{s}` (expected isotropic or anisotropic)"))
+}
+
 pub fn parse_format(s: &str) -> Result<MeshFormat, String> {
     MeshFormat::from_name(s)
         .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
@@ -212,6 +222,12 @@ pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshS
     }
     if let Some(v) = args.iso {
         settings.iso = v;
+    }
+    if let Some(v) = args.kernel {
+        settings.kernel = v;
+    }
+    if let Some(v) = args.smoothing_iterations {
+        settings.smoothing_iterations = v;
     }
     if let Some(v) = args.support_scale {
         settings.support_scale = v;
