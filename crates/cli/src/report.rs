@@ -3,7 +3,7 @@
 
 use crate::scene::{Scene, SceneFile};
 use anyhow::{Context, Result};
-use ooze_sim::{FrameStats, Simulation};
+use ooze_sim::{FrameStats, Simulation, SolverFrame, SolverWarning};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -44,6 +44,16 @@ pub struct RunReport {
     pub mean_neighbors: f64,
     pub dt: DtReport,
     pub frames: Vec<FrameStats>,
+    /// With `solver.pressure = "divergence_free"`: per frame (aligned with `frames`), the
+    /// steps since the previous frame: dt range, iterations of each solve, errors reached.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub solver_frames: Vec<SolverFrame>,
+    /// ... the same over the whole run ...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_totals: Option<SolverFrame>,
+    /// ... and each solve that stopped at `solver.max_iterations` (step, error reached).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub solver_warnings: Vec<SolverWarning>,
     /// Set when the run stopped early.
     pub error: Option<String>,
 }
@@ -68,14 +78,20 @@ impl RunReport {
             mean_neighbors: sim.mean_neighbors(),
             dt: DtReport::default(),
             frames: Vec::new(),
+            solver_frames: Vec::new(),
+            solver_totals: None,
+            solver_warnings: Vec::new(),
             error: None,
         }
     }
 
-    pub fn push_frame(&mut self, sim: &Simulation) {
+    pub fn push_frame(&mut self, sim: &mut Simulation) {
         let mut s = sim.stats();
         s.time = sim.time();
         self.frames.push(s);
+        if let Some(f) = sim.take_solver_frame() {
+            self.solver_frames.push(f);
+        }
     }
 
     pub fn finish(&mut self, sim: &Simulation, wall: f64, error: Option<String>) {
@@ -96,6 +112,8 @@ impl RunReport {
                 .map(|(l, n)| (l.name().to_string(), *n))
                 .collect(),
         };
+        self.solver_totals = sim.solver_totals().cloned();
+        self.solver_warnings = sim.solver_warnings().to_vec();
         self.error = error;
     }
 

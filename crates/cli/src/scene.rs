@@ -6,7 +6,7 @@
 
 use anyhow::{bail, Context, Result};
 use ooze_sim::shapes::{self, Body, Surface};
-use ooze_sim::{Discretisation, Domain, InitialState, Material, SimConfig, TimeSettings};
+use ooze_sim::{Discretisation, Domain, InitialState, Material, SimConfig, Solver, TimeSettings};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -29,6 +29,9 @@ pub struct SceneFile {
     pub particles: Discretisation,
     pub domain: Domain,
     pub time: TimeSettings,
+    /// `[solver]`: the pressure solver (`ooze_sim::Solver`).
+    #[serde(default)]
+    pub solver: Solver,
     /// The bodies of material (`[[body]]`), at least one.
     #[serde(rename = "body")]
     pub bodies: Vec<Body>,
@@ -52,6 +55,7 @@ impl SceneFile {
             particles: self.particles.clone(),
             domain: self.domain.clone(),
             time: self.time.clone(),
+            solver: self.solver.clone(),
         }
     }
 }

@@ -172,6 +172,66 @@ pub enum UnstableDt {
     Adapt,
 }
 
+/// `solver.pressure`: how the pressure is found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureSolver {
+    /// The paper's equation of state p = c^2 (rho - rho0), dt tied to the sound speed.
+    #[default]
+    WeaklyCompressible,
+    /// Bender & Koschier's divergence-free SPH (DFSPH): a constant-density and a
+    /// divergence-free solve per step; dt free of the sound speed (`crate::simulation::dfsph`).
+    DivergenceFree,
+}
+
+impl PressureSolver {
+    /// The scene-file spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            PressureSolver::WeaklyCompressible => "weakly_compressible",
+            PressureSolver::DivergenceFree => "divergence_free",
+        }
+    }
+}
+
+/// `[solver]`: the pressure solver and, for DFSPH, its tolerances.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Solver {
+    #[serde(default)]
+    pub pressure: PressureSolver,
+    /// DFSPH: the constant-density solve stops when the mean compression
+    /// max(rho* - rho0, 0) / rho0 is below this (dimensionless).
+    #[serde(default = "default_tolerance")]
+    pub density_tolerance: f64,
+    /// DFSPH: the divergence-free solve stops when the mean dt max(D rho/Dt, 0) / rho0
+    /// (the compression the velocity would cause in one step) is below this.
+    #[serde(default = "default_tolerance")]
+    pub divergence_tolerance: f64,
+    /// DFSPH: at most this many Jacobi iterations per solve; a solve that stops here is a
+    /// warning in run.json.
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: u32,
+}
+
+fn default_tolerance() -> f64 {
+    1e-3
+}
+fn default_max_iterations() -> u32 {
+    100
+}
+
+impl Default for Solver {
+    fn default() -> Solver {
+        Solver {
+            pressure: PressureSolver::default(),
+            density_tolerance: default_tolerance(),
+            divergence_tolerance: default_tolerance(),
+            max_iterations: default_max_iterations(),
+        }
+    }
+}
+
 /// Everything the solver needs besides the initial particles.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimConfig {
@@ -179,6 +239,8 @@ pub struct SimConfig {
     pub particles: Discretisation,
     pub domain: Domain,
     pub time: TimeSettings,
+    #[serde(default)]
+    pub solver: Solver,
 }
 
 /// A parameter that is out of range: the scene key, its value, and why.
@@ -304,6 +366,16 @@ impl SimConfig {
         }
         if let Some(v) = t.dt {
             positive("time.dt", v)?;
+        }
+        let s = &self.solver;
+        positive("solver.density_tolerance", s.density_tolerance)?;
+        positive("solver.divergence_tolerance", s.divergence_tolerance)?;
+        if s.max_iterations < 2 {
+            return Err(ConfigError::new(
+                "solver.max_iterations",
+                s.max_iterations,
+                "must be at least 2 (the density solve takes two iterations at least)",
+            ));
         }
         Ok(())
     }

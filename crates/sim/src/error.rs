@@ -52,6 +52,19 @@ pub enum SimError {
         limit: &'static str,
         bound: f64,
     },
+    /// A DFSPH pressure solve whose error grew instead of shrinking (`crate::simulation::dfsph`):
+    /// `particle` is the one with the largest residual, `quantity` what it is.
+    #[error("step {step} (t = {time:.6} s): the {solve} solve diverged: particle {particle} has {quantity} {value:.3e} (mean error grew from {start:.3e} to {reached:.3e})")]
+    SolverDiverged {
+        step: u64,
+        time: f64,
+        solve: &'static str,
+        particle: u32,
+        quantity: &'static str,
+        value: f64,
+        start: f64,
+        reached: f64,
+    },
     #[error("the scene has no particles")]
     NoParticles,
 }

@@ -25,12 +25,13 @@ pub mod timestep;
 pub mod walls;
 
 pub use config::{
-    ConfigError, Discretisation, Domain, Material, SimConfig, TimeSettings, UnstableDt,
-    ViscosityForm,
+    ConfigError, Discretisation, Domain, Material, PressureSolver, SimConfig, Solver, TimeSettings,
+    UnstableDt, ViscosityForm,
 };
 pub use error::SimError;
 pub use kernel::KernelKind;
 pub use shapes::{Body, Surface};
+pub use simulation::dfsph::{SolverFrame, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
 pub use timestep::DtLimit;

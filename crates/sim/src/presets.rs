@@ -46,6 +46,7 @@ pub fn sphere_drop(mu: f64, k: f64, resolution: f64) -> (SimConfig, InitialState
             dt: None,
             on_unstable_dt: UnstableDt::Error,
         },
+        solver: Default::default(),
     };
     let body = Body::Sphere {
         center: [0.0, 2.0, 0.0],

@@ -17,7 +17,7 @@
 //! of model.md at the current maximum speed and acceleration.
 
 use crate::boundary::Boundaries;
-use crate::config::{SimConfig, UnstableDt, ViscosityForm};
+use crate::config::{PressureSolver, SimConfig, UnstableDt, ViscosityForm};
 use crate::error::SimError;
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use crate::neighbors::{Grid, NeighborList};
@@ -109,6 +109,8 @@ pub struct Simulation {
     /// Largest eta1 eta(T) of the last update (the viscoplastic viscosity present).
     eta_present: f64,
     dt_stats: DtStats,
+    /// The divergence-free solver's state, with `solver.pressure = "divergence_free"`.
+    dfsph: Option<dfsph::Dfsph>,
 }
 
 /// Runs `$body` with `K` bound to the scene's kernel type.
@@ -129,6 +131,10 @@ macro_rules! with_kernel {
     };
 }
 
+/// The divergence-free pressure solver (a child module: it drives the same state).
+#[path = "dfsph.rs"]
+pub mod dfsph;
+
 impl Simulation {
     /// Validates `config`, places the initial particles and evaluates the initial
     /// accelerations.
@@ -147,10 +153,12 @@ impl Simulation {
         let spacing = config.particles.effective_spacing();
         let h = config.particles.h();
         let t = &config.time;
+        let divergence_free = config.solver.pressure == PressureSolver::DivergenceFree;
         let bounds = StepBounds {
             h,
             cfl: t.cfl,
-            c: m.sound_speed,
+            // DFSPH: every bound but the sound speed's.
+            c: if divergence_free { 0.0 } else { m.sound_speed },
             rho0: m.rho0,
             nu: m.nu,
             mu: m.mu,
@@ -232,6 +240,7 @@ impl Simulation {
         );
         let walls = (n_wall > 0).then(|| Walls::new(n as u32, p.u[n..].to_vec()));
         let config_h_ratio = config.particles.smoothing_ratio;
+        let dfsph = divergence_free.then(|| dfsph::Dfsph::new(&config, n, n + n_wall));
         let mut sim = Simulation {
             config,
             terms,
@@ -251,9 +260,14 @@ impl Simulation {
             max_accel: 0.0,
             eta_present: 0.0,
             dt_stats: DtStats::default(),
+            dfsph,
         };
         sim.sort()?;
-        sim.evaluate(0.0);
+        if sim.dfsph.is_some() {
+            sim.dfsph_init();
+        } else {
+            sim.evaluate(0.0);
+        }
         sim.finish_step(0.0)?;
         if let Some(dt) = sim.config.time.dt {
             sim.check_fixed_dt(dt)?;
@@ -377,8 +391,11 @@ impl Simulation {
         Ok(())
     }
 
-    /// One leapfrog step of size `dt` (s).
+    /// One step of size `dt` (s): leapfrog, or DFSPH's (see [`dfsph`]).
     pub fn step_by(&mut self, dt: f64) -> Result<(), SimError> {
+        if self.dfsph.is_some() {
+            return self.step_divergence_free(dt);
+        }
         let dtr = dt as Real;
         let half = 0.5 * dtr;
         let b = self.boundaries;

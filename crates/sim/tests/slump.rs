@@ -198,6 +198,7 @@ impl Setup {
                 dt: None,
                 on_unstable_dt: UnstableDt::Error,
             },
+            solver: Default::default(),
         }
     }
 }

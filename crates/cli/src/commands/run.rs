@@ -127,7 +127,7 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     let mut report = RunReport::new(&scene, &sim);
     let progress = Progress::new(frames as u64, args.quiet);
     write_particle_frame(&out_dir, &sim, 0)?;
-    report.push_frame(&sim);
+    report.push_frame(&mut sim);
     let mut result = Ok(());
     for f in 1..=frames {
         let target = f as f64 / fps;
@@ -137,7 +137,7 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
             break;
         }
         write_particle_frame(&out_dir, &sim, f)?;
-        report.push_frame(&sim);
+        report.push_frame(&mut sim);
         progress.frame(f as u64);
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
         report.write(&out_dir)?;

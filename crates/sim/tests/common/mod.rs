@@ -45,6 +45,7 @@ pub fn config(mu: f64, k: f64, nu: f64) -> SimConfig {
             dt: None,
             on_unstable_dt: UnstableDt::Error,
         },
+        solver: Default::default(),
     }
 }
 

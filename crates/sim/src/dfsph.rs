@@ -1,0 +1,805 @@
+//! Divergence-free SPH (DFSPH): the pressure solver of Bender & Koschier, "Divergence-free
+//! smoothed particle hydrodynamics" (SCA 2015) and "Divergence-Free SPH for Incompressible
+//! and Viscous Fluids" (IEEE TVCG 23(3), 2017), beside the paper's weakly compressible
+//! equation of state (`solver.pressure = "divergence_free"`; restated for this model in
+//! `shared/docs/dfsph.md`).
+//!
+//! The density is the summation `rho_i = sum_j m_j W_ij` plus the boundaries' share, and
+//! the pressure is what keeps it at rho0: no equation of state, so no sound speed in dt.
+//! One step of size dt from (x, u) with u divergence-free:
+//!
+//! 1. Non-pressure accelerations a at (x, u): gravity, viscosity, and the elastic and
+//!    viscoplastic stresses of eq. 14, through the weakly compressible path's own passes
+//!    with c = 0 (the strain update from grad u of the current velocity is the same code).
+//! 2. v* = u + dt a.
+//! 3. Constant-density solve at x: Jacobi iterations on the pressure-like kappa
+//!    (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of the
+//!    predicted density rho* = rho + dt D rho/Dt(v*) is below `solver.density_tolerance`.
+//! 4. x += dt v* (the floor and box faces clamp as in the other path); new neighbours,
+//!    rho and the stiffness factor alpha.
+//! 5. Divergence-free solve: the same iteration on D rho/Dt(v*) until the mean
+//!    dt max(D rho/Dt, 0)/rho0 is below `solver.divergence_tolerance`; u = v*.
+//!
+//! **Why symplectic Euler and not leapfrog.** Both solves correct the velocity that the
+//! positions then advance with: the density solve makes the *drift velocity* v* such that
+//! the density after x += dt v* is rho0 (to first order), and the divergence solve makes
+//! the velocity carried into the next step divergence-free. Leapfrog drifts with
+//! u + dt/2 a(x_n) and then kicks again with a(x_{n+1}); a pressure in that second kick
+//! would change the velocity after the density was enforced and undo both conditions
+//! (and the solves would have to predict a velocity that depends on the pressure of a
+//! position not yet known). DFSPH's derivation assumes the drift uses the corrected
+//! velocity, which is symplectic Euler; the weakly compressible path keeps leapfrog.
+//!
+//! **Departures, with reasons.**
+//! - No warm start. With the papers' clamped residual (`max(rho* - rho0, 0)`: only
+//!   compression is corrected, so a free surface is not pulled together) an iteration can
+//!   only add pressure, never take back a warm start that overshoots; last step's kappa is
+//!   then re-applied step after step. Measured: with the full warm start a Newtonian sphere
+//!   drop's top speed went from 3.9 to 12.7 m/s after impact and particles left the domain,
+//!   and so did they with a warm start whose excess the iterations may take back; with
+//!   half of it the hydrostatic column kept 11% of its peak kinetic energy.
+//!   Iterating on the signed residual instead (so that kappa can decrease) diverged:
+//!   the Jacobi diagonal alpha underestimates the operator's largest eigenvalue (the
+//!   neighbours' pushes add coherently for modes of wavelength ~2h), even with relaxation
+//!   0.5. Without the warm start each solve starts from zero pressure and is monotone.
+//! - The planes (floor, box faces) add the density of a half-space of rest density behind
+//!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
+//!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
+//!   the material of a lattice resting on the plane ends.
+//! - Wall particles are boundary samples of the fluid's mass rho0 dx^3, moving at their set
+//!   velocity in D rho/Dt; they take part in alpha's first sum (they do not move, so not in
+//!   the second) and mirror each fluid particle's kappa (Akinci et al. 2012, "Versatile
+//!   rigid-fluid coupling for incompressible SPH", eq. 9). Akinci's volume
+//!   Psi_b = rho0 / sum_k W_bk is meant for a single layer; this project's walls are at
+//!   least 2h thick on the fluid's lattice, where it gives the surface layer about 1.7 times
+//!   the mass (measured: 1.5% mean compression in the hydrostatic column at rest, and the
+//!   column was pushed out of its box), while rho0 dx^3 makes a wall the fluid's own lattice.
+//!   The viscous term sees the no-slip mirror velocity of [`crate::walls`], as in the other
+//!   path.
+//! - The pressure the step applied is the sum of both solves' kappa: at rest the
+//!   divergence solve carries the hydrostatic pressure wherever the lattice is below rho0
+//!   (a cubic lattice at h = 1.3 dx sums to 0.9973 rho0), so [`Simulation::pressures`]
+//!   reports p = (kappa + kappa_v) rho.
+//!
+//! Every solve's iterations and the error it reached are recorded per frame
+//! ([`SolverFrame`]); a solve that stops at `solver.max_iterations` is a
+//! [`SolverWarning`]; one whose error grows tenfold, or a non-finite pressure, stops the
+//! run with the step, the particle and the quantity.
+
+use super::*;
+use crate::config::Solver;
+use crate::kernel::Kernel;
+use crate::neighbors::apply_permutation;
+use crate::passes::update_elastic;
+use serde::{Deserialize, Serialize};
+
+/// Minimum work per rayon task.
+const MIN_LEN: usize = 256;
+/// Per-particle errors are summed in chunks of this size, then in order: the same sum for
+/// any thread count.
+const SUM_CHUNK: usize = 4096;
+/// A solve whose mean error exceeds this many times its starting error (or the
+/// tolerance, if larger) has diverged.
+const DIVERGED: f64 = 10.0;
+/// Entries of the half-space table.
+const TABLE: usize = 256;
+
+/// The solves of the steps since the last [`Simulation::take_solver_frame`].
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SolverFrame {
+    pub steps: u64,
+    /// Iterations of the constant-density solves, summed over the steps, and the most in one.
+    pub density_iterations: u64,
+    pub density_iterations_max: u32,
+    /// The same for the divergence-free solves.
+    pub divergence_iterations: u64,
+    pub divergence_iterations_max: u32,
+    /// The largest mean compression max(rho* - rho0, 0)/rho0 a density solve stopped at.
+    pub density_error: f64,
+    /// The largest mean dt max(D rho/Dt, 0)/rho0 a divergence solve stopped at.
+    pub divergence_error: f64,
+    /// Smallest and largest dt of these steps (s).
+    pub dt_min: f64,
+    pub dt_max: f64,
+}
+
+/// A solve that stopped at `solver.max_iterations` above its tolerance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverWarning {
+    pub step: u64,
+    pub time: f64,
+    /// "density" or "divergence".
+    pub solve: String,
+    pub iterations: u32,
+    pub error: f64,
+    pub tolerance: f64,
+}
+
+/// A plane particles rest on: `x[axis]` stays on the `sign` side of `face`.
+#[derive(Clone, Copy, Debug)]
+struct Plane {
+    axis: usize,
+    face: Real,
+    sign: Real,
+}
+
+/// V(d), the integral of W over a half-space at distance d, and A(d) = -V'(d) (the
+/// integral of W over the plane at distance d), tabulated on [0, 2h].
+#[derive(Clone, Debug)]
+pub(crate) struct HalfSpace {
+    step: Real,
+    v: Vec<Real>,
+    a: Vec<Real>,
+}
+
+impl HalfSpace {
+    /// Integrates the kernel in f64: A(z) = 2 pi int_z^2h W(r) r dr, V(d) = int_d^2h A.
+    pub(crate) fn new<K: Kernel>(k: K) -> HalfSpace {
+        let s = k.support() as f64;
+        let fine = 16 * (TABLE - 1);
+        let dz = s / fine as f64;
+        let w = |r: f64| k.w(r as Real) as f64 * r;
+        // A at half steps, from the top down (Simpson per half interval).
+        let half = 2 * fine;
+        let hz = s / half as f64;
+        let mut a = vec![0.0f64; half + 1];
+        for i in (0..half).rev() {
+            let (z0, z1) = (i as f64 * hz, (i + 1) as f64 * hz);
+            let simpson = hz / 6.0 * (w(z0) + 4.0 * w(0.5 * (z0 + z1)) + w(z1));
+            a[i] = a[i + 1] + 2.0 * std::f64::consts::PI * simpson;
+        }
+        let mut v = vec![0.0f64; fine + 1];
+        for i in (0..fine).rev() {
+            v[i] = v[i + 1] + dz / 6.0 * (a[2 * i] + 4.0 * a[2 * i + 1] + a[2 * i + 2]);
+        }
+        HalfSpace {
+            step: (s / (TABLE - 1) as f64) as Real,
+            v: (0..TABLE).map(|i| v[16 * i] as Real).collect(),
+            a: (0..TABLE).map(|i| a[32 * i] as Real).collect(),
+        }
+    }
+
+    /// (V(d), A(d)), linearly interpolated; zero beyond the support.
+    #[inline]
+    pub(crate) fn at(&self, d: Real) -> (Real, Real) {
+        let t = (d.max(0.0)) / self.step;
+        let i = t as usize;
+        if i >= TABLE - 1 {
+            return (0.0, 0.0);
+        }
+        let f = t - i as Real;
+        (
+            self.v[i] + f * (self.v[i + 1] - self.v[i]),
+            self.a[i] + f * (self.a[i + 1] - self.a[i]),
+        )
+    }
+}
+
+/// The solver's state, kept between steps in the particles' sorted order.
+pub(crate) struct Dfsph {
+    settings: Solver,
+    fluid: u32,
+    alpha: Vec<Real>,
+    /// Gradient of the planes' density share, sum rho0 V'(d) n (kg/m^4).
+    plane_grad: Vec<Vec3A>,
+    /// Total kappa of the last density and divergence solves (for the pressure output).
+    kappa: Vec<Real>,
+    kappa_v: Vec<Real>,
+    /// This iteration's kappa increment, and each particle's error (scratch).
+    delta: Vec<Real>,
+    err: Vec<Real>,
+    scratch: Vec<Real>,
+    planes: Vec<Plane>,
+    table: HalfSpace,
+    half_dx: Real,
+    frame: SolverFrame,
+    total: SolverFrame,
+    warnings: Vec<SolverWarning>,
+}
+
+impl Dfsph {
+    pub(crate) fn new(config: &SimConfig, fluid: usize, total: usize) -> Dfsph {
+        let h = config.particles.h() as Real;
+        let table = with_kernel!(config.particles.kernel, h, |k: K| HalfSpace::new::<K>(k));
+        let d = &config.domain;
+        let mut planes = Vec::new();
+        if d.floor {
+            planes.push(Plane {
+                axis: 1,
+                face: 0.0,
+                sign: 1.0,
+            });
+        }
+        if d.walls {
+            for axis in (0..3).filter(|&a| !d.periodic[a]) {
+                if !(axis == 1 && d.floor && d.min[1] >= 0.0) {
+                    planes.push(Plane {
+                        axis,
+                        face: d.min[axis] as Real,
+                        sign: 1.0,
+                    });
+                }
+                planes.push(Plane {
+                    axis,
+                    face: d.max[axis] as Real,
+                    sign: -1.0,
+                });
+            }
+        }
+        Dfsph {
+            settings: config.solver.clone(),
+            fluid: fluid as u32,
+            alpha: vec![0.0; total],
+            plane_grad: vec![Vec3A::ZERO; total],
+            kappa: vec![0.0; total],
+            kappa_v: vec![0.0; total],
+            delta: vec![0.0; total],
+            err: vec![0.0; total],
+            scratch: Vec::new(),
+            planes,
+            table,
+            half_dx: (0.5 * config.particles.effective_spacing()) as Real,
+            frame: SolverFrame::default(),
+            total: SolverFrame::default(),
+            warnings: Vec::new(),
+        }
+    }
+
+    fn record(&mut self, dt: f64, density: (u32, f64), divergence: (u32, f64)) {
+        for f in [&mut self.frame, &mut self.total] {
+            if f.steps == 0 {
+                f.dt_min = dt;
+                f.dt_max = dt;
+            }
+            f.steps += 1;
+            f.dt_min = f.dt_min.min(dt);
+            f.dt_max = f.dt_max.max(dt);
+            f.density_iterations += density.0 as u64;
+            f.density_iterations_max = f.density_iterations_max.max(density.0);
+            f.divergence_iterations += divergence.0 as u64;
+            f.divergence_iterations_max = f.divergence_iterations_max.max(divergence.0);
+            f.density_error = f.density_error.max(density.1);
+            f.divergence_error = f.divergence_error.max(divergence.1);
+        }
+    }
+}
+
+/// The one place the solver reads the neighbour structure: `f(j, x_i - x_j, grad_i W_ij)`
+/// for each neighbour j of the sorted particle i (i itself included, with a zero gradient),
+/// from the list the last scan stored, or from the grid where it overflowed.
+#[inline]
+fn for_each_neighbor<K: Kernel, const P: bool>(
+    grid: &Grid,
+    list: &NeighborList,
+    x: &[Vec3A],
+    kernel: K,
+    i: usize,
+    mut f: impl FnMut(usize, Vec3A, Vec3A),
+) {
+    let xi = x[i];
+    match list.get(i) {
+        Some((js, grads)) => {
+            for (&j, &gr) in js.iter().zip(grads) {
+                let mut d = xi - x[j as usize];
+                if P {
+                    d = grid.min_image(d);
+                }
+                f(j as usize, d, d * gr);
+            }
+        }
+        None => {
+            let s2 = kernel.support() * kernel.support();
+            grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
+                f(j, d, d * kernel.grad_over_r(r2.sqrt()))
+            })
+        }
+    }
+}
+
+/// Sums `v` over `n` values in a thread-count-independent order.
+fn ordered_sum(v: &[Real]) -> f64 {
+    let parts: Vec<f64> = v
+        .par_chunks(SUM_CHUNK)
+        .map(|c| c.iter().map(|&e| e as f64).sum::<f64>())
+        .collect();
+    parts.iter().sum()
+}
+
+impl Simulation {
+    /// Sets up the solver's state after the first sort: summation density, alpha, and the
+    /// initial non-pressure accelerations.
+    pub(super) fn dfsph_init(&mut self) {
+        self.dfsph_density();
+        self.eta_present = self.dfsph_nonpressure(0.0) as f64;
+    }
+
+    /// After a sort: the summation density, the planes' share, alpha; stores the
+    /// neighbours for the solves (one grid scan).
+    fn dfsph_density(&mut self) {
+        let s = self.dfsph.as_mut().expect("DFSPH state");
+        let p = &mut self.p;
+        let rho0 = self.coef.rho0;
+        let (grid, list) = (&self.grid, &mut self.neighbors);
+        let periodic = grid.is_periodic();
+        with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+            if periodic {
+                density_with::<K, true>(p, grid, list, k, s, rho0)
+            } else {
+                density_with::<K, false>(p, grid, list, k, s, rho0)
+            }
+        });
+    }
+
+    /// The non-pressure accelerations into `p.a` (and the strain update with step `dt`);
+    /// returns the largest viscoplastic viscosity, as [`Simulation::evaluate_passes`].
+    fn dfsph_nonpressure(&mut self, dt: Real) -> Real {
+        let (p, grid, list, terms, walls) = (
+            &mut self.p,
+            &self.grid,
+            &mut self.neighbors,
+            self.terms,
+            self.walls.as_ref(),
+        );
+        let visc = match (terms.viscous, self.config.material.viscosity_form) {
+            (false, _) => VISC_NONE,
+            (true, ViscosityForm::Morris) => VISC_MORRIS,
+            (true, ViscosityForm::Laplacian) => VISC_LAPLACIAN,
+        };
+        // No equation of state: c = 0 drops the pressure from the stress tensor.
+        let c = Coefficients {
+            c2: 0.0,
+            ..self.coef
+        };
+        let periodic = grid.is_periodic();
+        with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+            if periodic {
+                nonpressure_with::<K, true>(p, grid, list, k, &c, terms, visc, walls, dt)
+            } else {
+                nonpressure_with::<K, false>(p, grid, list, k, &c, terms, visc, walls, dt)
+            }
+        })
+    }
+
+    /// One DFSPH step of size `dt` (s); see the module documentation.
+    pub(super) fn step_divergence_free(&mut self, dt: f64) -> Result<(), SimError> {
+        let dtr = dt as Real;
+        // 1. Non-pressure accelerations at (x, u); the neighbours stay stored for step 3.
+        self.eta_present = self.dfsph_nonpressure(dtr) as f64;
+        // 2. Predict v* (wall particles move at their set velocity).
+        let walls = self.walls.as_ref();
+        self.p
+            .u
+            .par_iter_mut()
+            .zip(self.p.a.par_iter())
+            .zip(self.p.id.par_iter())
+            .with_min_len(1024)
+            .for_each(|((u, &a), &id)| match walls {
+                Some(w) if w.is_wall(id) => *u = w.velocity_of(id),
+                _ => *u += a * dtr,
+            });
+        // 3. Constant-density solve at x.
+        let density = self.dfsph_solve(dtr, true)?;
+        // 4. Drift with the corrected velocity; the planes clamp as in the other path.
+        let b = self.boundaries;
+        let walls = self.walls.as_ref();
+        self.p
+            .x
+            .par_iter_mut()
+            .zip(self.p.u.par_iter_mut())
+            .zip(self.p.id.par_iter())
+            .with_min_len(1024)
+            .for_each(|((x, u), &id)| match walls {
+                Some(w) if w.is_wall(id) => {
+                    *x += *u * dtr;
+                    b.wrap(x);
+                }
+                _ => {
+                    b.apply(x, u);
+                    *x += *u * dtr;
+                    b.apply(x, u);
+                }
+            });
+        self.step += 1;
+        self.sort()?;
+        {
+            let s = self.dfsph.as_mut().expect("DFSPH state");
+            let perm = self.grid.permutation(self.p.len());
+            apply_permutation(&mut s.kappa, &mut s.scratch, perm);
+            apply_permutation(&mut s.kappa_v, &mut s.scratch, perm);
+        }
+        self.dfsph_density();
+        // 5. Divergence-free solve at the new positions, then the floor's friction.
+        let divergence = self.dfsph_solve(dtr, false)?;
+        let walls = self.walls.as_ref();
+        self.p
+            .x
+            .par_iter_mut()
+            .zip(self.p.u.par_iter_mut())
+            .zip(self.p.id.par_iter())
+            .with_min_len(1024)
+            .for_each(|((x, u), &id)| {
+                if walls.is_none_or(|w| !w.is_wall(id)) {
+                    b.apply(x, u);
+                }
+            });
+        self.dfsph
+            .as_mut()
+            .expect("DFSPH state")
+            .record(dt, density, divergence);
+        self.time += dt;
+        self.finish_step(dt)
+    }
+
+    /// One solve: the constant-density one (`density`) or the divergence-free one, on
+    /// `p.u`. Returns the iterations and the mean error reached.
+    fn dfsph_solve(&mut self, dt: Real, density: bool) -> Result<(u32, f64), SimError> {
+        let mut s = self.dfsph.take().expect("DFSPH state");
+        let result = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+            if self.grid.is_periodic() {
+                self.solve_with::<K, true>(&mut s, k, dt, density)
+            } else {
+                self.solve_with::<K, false>(&mut s, k, dt, density)
+            }
+        });
+        self.dfsph = Some(s);
+        result
+    }
+
+    fn solve_with<K: Kernel, const P: bool>(
+        &mut self,
+        s: &mut Dfsph,
+        k: K,
+        dt: Real,
+        density: bool,
+    ) -> Result<(u32, f64), SimError> {
+        let (tol, min_iter, name) = if density {
+            (s.settings.density_tolerance, 2, "density")
+        } else {
+            (s.settings.divergence_tolerance, 1, "divergence")
+        };
+        let max_iter = s.settings.max_iterations;
+        let rho0 = self.coef.rho0;
+        let n_fluid = self.len().max(1) as f64;
+        let (grid, list, p) = (&self.grid, &self.neighbors, &mut self.p);
+        let (x, rho, id) = (&p.x, &p.rho, &p.id);
+        let fluid = s.fluid;
+        let kappa = if density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
+        let (ms, alpha, pg) = (&p.mass, &s.alpha, &s.plane_grad);
+        // No warm start (departure: see the module documentation); kappa sums this
+        // step's increments, for the pressure output.
+        kappa.fill(0.0);
+        let inv_dt2 = 1.0 / (dt * dt);
+        let mut start = 0.0;
+        let mut error;
+        let mut l = 0u32;
+        loop {
+            // Residual of each fluid particle, the projected kappa update, its error.
+            let u = &p.u;
+            kappa
+                .par_iter_mut()
+                .zip(s.delta.par_iter_mut())
+                .zip(s.err.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, ((kap, del), err))| {
+                    if id[i] >= fluid {
+                        (*del, *err) = (0.0, 0.0);
+                        return;
+                    }
+                    let ui = u[i];
+                    let mut div = ui.dot(pg[i]);
+                    for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+                        div += ms[j] * (ui - u[j]).dot(g);
+                    });
+                    let offset = if density { rho[i] - rho0 } else { 0.0 };
+                    let resid = offset + dt * div;
+                    // The papers' clamp: only compression is corrected, so a free
+                    // surface is not pulled together.
+                    let d = resid.max(0.0) * inv_dt2 * alpha[i];
+                    *kap += d;
+                    *del = d;
+                    *err = resid.max(0.0) / rho0;
+                });
+            error = ordered_sum(&s.err) / n_fluid;
+            if l == 0 {
+                start = error;
+            }
+            if !error.is_finite() || !s.delta.iter().all(|d| d.is_finite()) {
+                let i = (0..p.len())
+                    .filter(|&i| !s.delta[i].is_finite() || !s.err[i].is_finite())
+                    .min_by_key(|&i| id[i])
+                    .unwrap_or(0);
+                return Err(SimError::NonFinite {
+                    step: self.step,
+                    time: self.time,
+                    particle: id[i],
+                    quantity: "pressure",
+                    value: format!("kappa increment {}", s.delta[i]),
+                });
+            }
+            if l >= min_iter && error > DIVERGED * start.max(tol) {
+                let i = (0..p.len())
+                    .max_by(|&a, &b| s.err[a].total_cmp(&s.err[b]))
+                    .unwrap_or(0);
+                return Err(SimError::SolverDiverged {
+                    step: self.step,
+                    time: self.time,
+                    solve: name,
+                    particle: id[i],
+                    quantity: if density {
+                        "predicted compression"
+                    } else {
+                        "compression rate x dt"
+                    },
+                    value: s.err[i] as f64,
+                    start,
+                    reached: error,
+                });
+            }
+            correct::<K, P>(
+                grid, list, x, k, &mut p.u, rho, id, fluid, ms, pg, &s.delta, dt,
+            );
+            l += 1;
+            if l >= min_iter && error <= tol {
+                break;
+            }
+            if l >= max_iter {
+                s.warnings.push(SolverWarning {
+                    step: self.step,
+                    time: self.time,
+                    solve: name.to_string(),
+                    iterations: l,
+                    error,
+                    tolerance: tol,
+                });
+                break;
+            }
+        }
+        Ok((l, error))
+    }
+
+    /// The solver's statistics since the last call (None with the weakly compressible
+    /// solver), and resets them.
+    pub fn take_solver_frame(&mut self) -> Option<SolverFrame> {
+        self.dfsph.as_mut().map(|s| std::mem::take(&mut s.frame))
+    }
+
+    /// The solver's statistics over the whole run (None with the weakly compressible solver).
+    pub fn solver_totals(&self) -> Option<&SolverFrame> {
+        self.dfsph.as_ref().map(|s| &s.total)
+    }
+
+    /// Solves that stopped at `solver.max_iterations`.
+    pub fn solver_warnings(&self) -> &[SolverWarning] {
+        self.dfsph.as_ref().map_or(&[], |s| &s.warnings)
+    }
+
+    /// DFSPH's pressure p = (kappa + kappa_v) rho of the last step's two solves (Pa), per
+    /// fluid particle in id order; None with the weakly compressible solver (whose p = c^2 (rho - rho0)).
+    pub fn pressures(&self) -> Option<Vec<f32>> {
+        let s = self.dfsph.as_ref()?;
+        let mut out = vec![0.0; self.len()];
+        for i in 0..self.p.len() {
+            let id = self.p.id[i] as usize;
+            if id < out.len() {
+                out[id] = (s.kappa[i] + s.kappa_v[i]) * self.p.rho[i];
+            }
+        }
+        Some(out)
+    }
+}
+
+/// v_i -= dt sum_j m_j (dk_i / rho_i + dk_j / rho_j) grad W_ij, plus the planes' share
+/// dt (dk_i / rho_i) grad(rho0 V): the velocity change of the kappa increments `dk` (zero
+/// at wall particles, which do not move).
+#[allow(clippy::too_many_arguments)]
+fn correct<K: Kernel, const P: bool>(
+    grid: &Grid,
+    list: &NeighborList,
+    x: &[Vec3A],
+    k: K,
+    u: &mut [Vec3A],
+    rho: &[Real],
+    id: &[u32],
+    fluid: u32,
+    ms: &[Real],
+    pg: &[Vec3A],
+    dk: &[Real],
+    dt: Real,
+) {
+    u.par_iter_mut()
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .for_each(|(i, ui)| {
+            if id[i] >= fluid {
+                return;
+            }
+            let ki = dk[i] / rho[i];
+            let mut acc = pg[i] * ki;
+            for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+                acc += g * (ms[j] * (ki + dk[j] / rho[j]));
+            });
+            *ui -= acc * dt;
+        });
+}
+
+/// Summation density (fluid, wall samples, planes), alpha and the planes' gradient for
+/// every fluid particle; fills the neighbour list. Wall particles keep rho0.
+fn density_with<K: Kernel, const P: bool>(
+    p: &mut Particles,
+    grid: &Grid,
+    list: &mut NeighborList,
+    k: K,
+    s: &mut Dfsph,
+    rho0: Real,
+) {
+    let s2 = k.support() * k.support();
+    let (x, id) = (&p.x, &p.id);
+    let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
+    // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
+    let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
+    p.rho
+        .par_iter_mut()
+        .zip(s.alpha.par_iter_mut())
+        .zip(s.plane_grad.par_iter_mut())
+        .zip(list.slots_mut())
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .for_each(|(i, (((rho, alpha), pg), (count, (slot, grads))))| {
+            let xi = x[i];
+            let wall = id[i] >= fluid;
+            let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+            let mut n = 0usize;
+            grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
+                let dist = r2.sqrt();
+                let gr = k.grad_over_r(dist);
+                if n < slot.len() {
+                    slot[n] = j as u32;
+                    grads[n] = gr;
+                }
+                n += 1;
+                if !wall {
+                    r += ms[j] * k.w(dist);
+                    let g = d * (ms[j] * gr);
+                    sum += g;
+                    if id[j] < fluid {
+                        sq += g.length_squared();
+                    }
+                }
+            });
+            *count = n as u32;
+            if wall {
+                (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
+                return;
+            }
+            let mut grad = Vec3A::ZERO;
+            for pl in planes {
+                let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
+                let (v, a) = table.at(dist);
+                if v > 0.0 {
+                    r += rho0 * v;
+                    // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
+                    grad[pl.axis] -= rho0 * a * pl.sign;
+                }
+            }
+            sum += grad;
+            let denom = sum.length_squared() + sq;
+            *rho = r;
+            *alpha = if denom > tiny { r / denom } else { 0.0 };
+            *pg = grad;
+        });
+}
+
+/// The non-pressure half of [`evaluate_with`]: pass 1 (grad u; the continuity rate is
+/// discarded, the density is summed), the constitutive update with c = 0 in `c`, the wall
+/// particles' no-slip velocity with no wall pressure, pass 2.
+#[allow(clippy::too_many_arguments)]
+fn nonpressure_with<K: Kernel, const P: bool>(
+    p: &mut Particles,
+    grid: &Grid,
+    list: &mut NeighborList,
+    k: K,
+    c: &Coefficients,
+    terms: Terms,
+    visc: u8,
+    walls: Option<&Walls>,
+    dt: Real,
+) -> Real {
+    if terms.elastic {
+        passes::rates::<K, true, P>(p, grid, list, k);
+    } else {
+        passes::rates::<K, false, P>(p, grid, list, k);
+    }
+    p.drho.fill(0.0);
+    if let Some(w) = walls {
+        w.clear_rates(p);
+    }
+    let eta = match (terms.elastic, terms.plastic) {
+        (true, true) => update_elastic::<true>(p, c, dt),
+        (true, false) => update_elastic::<false>(p, c, dt),
+        _ => {
+            passes::update_fluid(p, c, dt);
+            0.0
+        }
+    };
+    if let Some(w) = walls {
+        // The Shepard mirror velocity for the viscous term; the extrapolated pressure is
+        // not used (c2 = 1 only keeps its density finite): walls carry no stress here,
+        // their pressure is the solves' boundary term.
+        w.extrapolate::<K, P>(p, grid, k, &Coefficients { c2: 1.0, ..*c });
+        for i in 0..p.len() {
+            if w.is_wall(p.id[i]) {
+                p.rho[i] = c.rho0;
+                if p.stress_over_rho2.is_empty() {
+                    p.p_over_rho2[i] = 0.0;
+                } else {
+                    p.stress_over_rho2[i] = Default::default();
+                }
+            }
+        }
+    }
+    match (terms.elastic, visc) {
+        (true, VISC_MORRIS) => passes::momentum::<K, true, VISC_MORRIS, P>(p, grid, list, k, c),
+        (true, VISC_LAPLACIAN) => {
+            passes::momentum::<K, true, VISC_LAPLACIAN, P>(p, grid, list, k, c)
+        }
+        (true, _) => passes::momentum::<K, true, VISC_NONE, P>(p, grid, list, k, c),
+        (false, VISC_MORRIS) => passes::momentum::<K, false, VISC_MORRIS, P>(p, grid, list, k, c),
+        (false, VISC_LAPLACIAN) => {
+            passes::momentum::<K, false, VISC_LAPLACIAN, P>(p, grid, list, k, c)
+        }
+        (false, _) => passes::momentum::<K, false, VISC_NONE, P>(p, grid, list, k, c),
+    }
+    if let Some(w) = walls {
+        w.clear_accelerations(p);
+    }
+    eta
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// V(d) against a direct quadrature of W over the half-space y < -d (midpoint rule in
+    /// cylindrical shells), and V(0) = 1/2 by symmetry.
+    #[test]
+    fn half_space_table_matches_direct_quadrature() {
+        for h in [0.1f32, 1.3] {
+            let k = CubicSpline::new(h);
+            let t = HalfSpace::new(k);
+            let (v0, _) = t.at(0.0);
+            assert!((v0 - 0.5).abs() < 1e-4, "V(0) = {v0}");
+            for frac in [0.1f64, 0.5, 0.9, 1.4] {
+                let d = frac * h as f64;
+                let s = 2.0 * h as f64;
+                let n = 400;
+                let (dz, dr) = ((s - d) / n as f64, s / n as f64);
+                let mut direct = 0.0;
+                for a in 0..n {
+                    let z = d + (a as f64 + 0.5) * dz;
+                    for b in 0..n {
+                        let rr = (b as f64 + 0.5) * dr;
+                        let r = (z * z + rr * rr).sqrt();
+                        direct += k.w(r as f32) as f64 * 2.0 * std::f64::consts::PI * rr * dr * dz;
+                    }
+                }
+                let (v, _) = t.at(d as f32);
+                assert!(
+                    (v as f64 - direct).abs() < 1e-3 * 0.5,
+                    "V({frac} h) = {v}, direct {direct}"
+                );
+                // A = -V' by a central difference of the table.
+                let e = 0.02 * h;
+                let (vp, _) = t.at(d as f32 + e);
+                let (vm, _) = t.at(d as f32 - e);
+                let (_, a) = t.at(d as f32);
+                let fd = -(vp - vm) / (2.0 * e);
+                assert!((a - fd).abs() < 2e-2 * t.at(0.0).1, "A {a} vs -V' {fd}");
+            }
+        }
+    }
+}

@@ -1,0 +1,297 @@
+//! The divergence-free solver (`solver.pressure = "divergence_free"`, issue 11) against
+//! the analytic references the weakly compressible path is held to: a hydrostatic column
+//! between wall particles and on the floor plane, and Poiseuille and Couette start-up.
+
+use glam::DVec3;
+use ooze_sim::config::*;
+use ooze_sim::shapes::{self, Body};
+use ooze_sim::{InitialState, Simulation};
+use std::f64::consts::PI;
+
+mod common;
+use common::config;
+
+fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
+    shapes::sample(
+        &Body::Box {
+            min,
+            max,
+            velocity: [0.0; 3],
+        },
+        dx,
+        None,
+    )
+}
+
+fn divergence_free(cfg: &mut SimConfig) {
+    cfg.solver.pressure = PressureSolver::DivergenceFree;
+    if let Ok(t) = std::env::var("DTOL") {
+        cfg.solver.density_tolerance = t.parse().unwrap();
+        cfg.solver.divergence_tolerance = t.parse().unwrap();
+    }
+}
+
+const DX: f64 = 0.05;
+const G: f64 = 9.81;
+
+/// The column of `walls.rs`: 10 x 20 x 8 particles (periodic along z) in a box of wall
+/// particles on the bottom and the x faces, or (`floor_plane`) on the floor plane y = 0
+/// with the domain's x faces as planes. Returns the config, to be edited, and the particles.
+fn column(nu: f64, c: f64, floor_plane: bool) -> (SimConfig, InitialState) {
+    let (width, height, depth) = (10.0 * DX, 20.0 * DX, 8.0 * DX);
+    let layers = 3.0 * DX;
+    let mut cfg = config(0.0, 0.0, nu);
+    cfg.material.sound_speed = c;
+    cfg.particles.spacing = DX;
+    let positions = lattice([0.0; 3], [width, height, depth], DX);
+    let top = height + 4.0 * DX;
+    let (domain, walls) = if floor_plane {
+        // Particles rest on the planes: the first layer at y = 0, x = 0 and x = width.
+        let d = Domain {
+            min: [0.0, 0.0, 0.0],
+            max: [width - DX, height + 0.5, depth],
+            gravity: [0.0, -G, 0.0],
+            floor: true,
+            friction: 0.5,
+            walls: true,
+            periodic: [false, false, true],
+        };
+        (d, Vec::new())
+    } else {
+        let d = Domain {
+            min: [-layers - DX, -layers - DX, 0.0],
+            max: [width + layers + DX, height + 0.5, depth],
+            gravity: [0.0, -G, 0.0],
+            floor: false,
+            friction: 0.0,
+            walls: false,
+            periodic: [false, false, true],
+        };
+        let w = [
+            lattice([-layers, -layers, 0.0], [width + layers, 0.0, depth], DX),
+            lattice([-layers, 0.0, 0.0], [0.0, top, depth], DX),
+            lattice([width, 0.0, 0.0], [width + layers, top, depth], DX),
+        ]
+        .concat();
+        (d, w)
+    };
+    cfg.domain = domain;
+    let initial = InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions,
+        wall_positions: walls,
+        ..Default::default()
+    };
+    (cfg, initial)
+}
+
+/// Runs the column until its kinetic energy is below 1e-5 of its peak (at most 4 s);
+/// returns the final kinetic energy over the peak, the largest layer-mean pressure
+/// error below the top two layers and the mean dt, printing the profile.
+fn settle_and_profile(mut sim: Simulation, label: &str) -> (f64, f64, f64) {
+    let (mut peak, mut kinetic) = (0.0f64, 0.0);
+    let mut t = 0.0;
+    while t < 4.0 {
+        t += 0.02;
+        sim.advance_to(t, |_| {}).unwrap();
+        kinetic = sim.stats().kinetic;
+        peak = peak.max(kinetic);
+        if std::env::var("KE").is_ok() {
+            let f = sim.take_solver_frame().unwrap();
+            eprintln!(
+                "t {t:.2} ke {kinetic:.3e} maxv {:.3e} dens it {} div it {} err {:.1e} {:.1e}",
+                sim.stats().max_speed,
+                f.density_iterations,
+                f.divergence_iterations,
+                f.density_error,
+                f.divergence_error
+            );
+        }
+        if t > 1.0 && kinetic < 1e-5 * peak {
+            break;
+        }
+    }
+    eprintln!(
+        "{label}: t = {t:.2} s, {} steps, mean dt {:.2e} s, kinetic energy {:.2e} of its peak, warnings {}",
+        sim.steps(),
+        sim.dt_stats().mean(),
+        kinetic / peak,
+        sim.solver_warnings().len()
+    );
+    let s = sim.snapshot();
+    let pressure = sim.pressures().expect("DFSPH pressure");
+    let highest = s
+        .positions
+        .iter()
+        .map(|x| x[1] as f64)
+        .fold(f64::MIN, f64::max);
+    let top: Vec<f64> = s
+        .positions
+        .iter()
+        .map(|x| x[1] as f64)
+        .filter(|&y| y > highest - 0.5 * DX)
+        .collect();
+    let surface = top.iter().sum::<f64>() / top.len() as f64 + 0.5 * DX;
+    let mut layers = vec![(0.0f64, 0.0f64, 0usize); 24];
+    for (x, &p) in s.positions.iter().zip(&pressure) {
+        let d = surface - x[1] as f64;
+        let layer = ((d / DX).floor().max(0.0) as usize).min(layers.len() - 1);
+        let err = p as f64 / (G * d) - 1.0;
+        let l = &mut layers[layer];
+        (l.0, l.1, l.2) = (l.0 + err, l.1.max(err.abs()), l.2 + 1);
+    }
+    let mut profile = 0.0f64;
+    for (k, &(sum, max, n)) in layers.iter().enumerate().filter(|(_, l)| l.2 > 0) {
+        let mean = sum / n as f64;
+        eprintln!(
+            "{label}: layer {:2} (depth {:.3} m): mean error {:+.2}%, largest {:.2}%, {n} particles",
+            k + 1,
+            (k as f64 + 0.5) * DX,
+            100.0 * mean,
+            100.0 * max
+        );
+        if k >= 2 {
+            profile = profile.max(mean.abs());
+        }
+    }
+    (kinetic / peak, profile, sim.dt_stats().mean())
+}
+
+/// The weakly compressible column's step, as `walls.rs` runs it (c = 20 m/s, nu = 0.5 h c).
+fn weakly_compressible_dt() -> f64 {
+    let (cfg, initial) = column(0.5 * 1.3 * DX * 20.0, 20.0, false);
+    let mut sim = Simulation::new(cfg, initial).unwrap();
+    sim.advance_to(0.02, |_| {}).unwrap();
+    sim.dt_stats().mean()
+}
+
+/// Issue 11: with DFSPH the column stands: layer-mean pressure kappa rho within 1% of
+/// rho0 g depth below the top two layers, at a dt at least 5x the weakly compressible
+/// run's. nu = 0.1 (no acoustic modes to damp) puts the viscous bound at 5.3 ms.
+#[test]
+fn dfsph_hydrostatic_column_between_wall_particles() {
+    let wc = weakly_compressible_dt();
+    let (mut cfg, initial) = column(0.1, 20.0, false);
+    divergence_free(&mut cfg);
+    let sim = Simulation::new(cfg, initial).unwrap();
+    let (ke, profile, dt) = settle_and_profile(sim, "dfsph walls");
+    eprintln!(
+        "dt: DFSPH {dt:.2e} s, weakly compressible {wc:.2e} s: {:.1}x",
+        dt / wc
+    );
+    assert!(dt > 5.0 * wc, "dt {dt:e} s, weakly compressible {wc:e} s");
+    assert!(ke < 1e-4, "kinetic energy {ke:e} of its peak");
+    assert!(
+        profile < 0.01,
+        "layer-mean pressure error {:.2}%",
+        100.0 * profile
+    );
+}
+
+/// The channel of `walls.rs`: y in [0, 1] m, 20 particles across, three wall layers on
+/// each side, periodic along x and z; body force `force` along x, the top wall at
+/// `top_speed`. rho0 = 1, nu = 1: one diffusion time is 1 s.
+fn channel(force: f64, top_speed: f64) -> Simulation {
+    let (l, dx) = (1.0, 1.0 / 20.0);
+    let side = 8.0 * dx;
+    let layers = 3.0 * dx;
+    let mut cfg = config(0.0, 0.0, 1.0);
+    divergence_free(&mut cfg);
+    cfg.particles.spacing = dx;
+    cfg.domain = Domain {
+        min: [0.0, -layers - dx, 0.0],
+        max: [side, l + layers + dx, side],
+        gravity: [force, 0.0, 0.0],
+        floor: false,
+        friction: 0.0,
+        walls: false,
+        periodic: [true, false, true],
+    };
+    let positions = lattice([0.0; 3], [side, l, side], dx);
+    let bottom = lattice([0.0, -layers, 0.0], [side, 0.0, side], dx);
+    let top = lattice([0.0, l, 0.0], [side, l + layers, side], dx);
+    let wall_velocities = std::iter::repeat_n(DVec3::ZERO, bottom.len())
+        .chain(std::iter::repeat_n(DVec3::X * top_speed, top.len()))
+        .collect();
+    let initial = InitialState {
+        velocities: vec![DVec3::ZERO; positions.len()],
+        positions,
+        wall_positions: [bottom, top].concat(),
+        wall_velocities,
+        ..Default::default()
+    };
+    Simulation::new(cfg, initial).unwrap()
+}
+
+/// Relative L2 error of the fluid's u_x against `exact(y)`.
+fn l2_error(sim: &Simulation, exact: impl Fn(f64) -> f64) -> f64 {
+    let s = sim.snapshot();
+    let (mut num, mut den) = (0.0, 0.0);
+    for (x, u) in s.positions.iter().zip(&s.velocities) {
+        let want = exact(x[1] as f64);
+        num += (u[0] as f64 - want).powi(2);
+        den += want * want;
+    }
+    (num / den).sqrt()
+}
+
+/// Morris, Fox & Zhu (1997) eq. 21, L = nu = 1.
+fn poiseuille(force: f64, y: f64, t: f64) -> f64 {
+    let transient: f64 = (0..200)
+        .map(|n| {
+            let m = (2 * n + 1) as f64;
+            4.0 * force / (PI.powi(3) * m.powi(3))
+                * (m * PI * y).sin()
+                * (-(m * PI).powi(2) * t).exp()
+        })
+        .sum();
+    0.5 * force * y * (1.0 - y) - transient
+}
+
+/// Couette start-up, L = nu = 1.
+fn couette(speed: f64, y: f64, t: f64) -> f64 {
+    let transient: f64 = (1..2000)
+        .map(|n| {
+            let n = n as f64;
+            let sign = if (n as u64) % 2 == 0 { 1.0 } else { -1.0 };
+            2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
+        })
+        .sum();
+    speed * y + transient
+}
+
+/// Issue 11: Poiseuille start-up with DFSPH within `walls.rs`'s 5% L2 band.
+#[test]
+fn dfsph_poiseuille_start_up_matches_the_series_solution() {
+    let force = 8.0;
+    let mut sim = channel(force, 0.0);
+    for t in [0.2, 0.5, 1.0, 5.0] {
+        sim.advance_to(t, |_| {}).unwrap();
+        let err = l2_error(&sim, |y| poiseuille(force, y, t));
+        eprintln!("dfsph poiseuille t = {t}: L2 error {:.2}%", 100.0 * err);
+        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+    }
+    assert!(
+        sim.solver_warnings().is_empty(),
+        "{:?}",
+        sim.solver_warnings()
+    );
+}
+
+/// Issue 11: Couette start-up with DFSPH within `walls.rs`'s 5% L2 band.
+#[test]
+fn dfsph_couette_start_up_follows_the_moving_wall() {
+    let speed = 1.0;
+    let mut sim = channel(0.0, speed);
+    for t in [0.1, 0.3, 1.0] {
+        sim.advance_to(t, |_| {}).unwrap();
+        let err = l2_error(&sim, |y| couette(speed, y, t));
+        eprintln!("dfsph couette t = {t}: L2 error {:.2}%", 100.0 * err);
+        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+    }
+    assert!(
+        sim.solver_warnings().is_empty(),
+        "{:?}",
+        sim.solver_warnings()
+    );
+}
