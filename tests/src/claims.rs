@@ -12,13 +12,19 @@ use ooze_io::read_frame_file;
 use std::path::PathBuf;
 
 fn run_scene(name: &str) -> (PathBuf, RunReport) {
-    let out = temp_dir(name);
+    run_scene_with(name, &[])
+}
+
+/// As [`run_scene`], with `--set` keys.
+fn run_scene_with(name: &str, set: &[&str]) -> (PathBuf, RunReport) {
+    let out = temp_dir(&format!("{name}{}", set.len()));
     let args = RunArgs {
         scene: Some(root().join(format!("scenes/{name}.toml"))),
         out: Some(out.clone()),
         quiet: true,
         no_mesh: true,
         no_render: true,
+        set: set.iter().map(|s| s.to_string()).collect(),
         ..Default::default()
     };
     let outcome = run(&args).unwrap_or_else(|e| panic!("{name}: {e:#}"));
@@ -139,4 +145,96 @@ fn bunnies_rank_as_the_paper_says() {
     );
     // ... and b's final cloud stays closer to its initial shape.
     assert!(db < da, "shape distance a {da:.4} m, b {db:.4} m");
+}
+
+const DFSPH: &str = "solver.pressure=divergence_free";
+
+/// Issue 11: with DFSPH every frame's mean compression, mean over the particles of
+/// max(rho - rho0, 0) / rho0 from the frame file's densities, is under the solver's
+/// density tolerance (1e-3), no solve stopped at `max_iterations`, and run.json holds the
+/// solver's statistics for every frame.
+fn check_density(name: &str, out: &std::path::Path, report: &RunReport) {
+    assert_eq!(report.solver_frames.len(), report.frames.len(), "{name}");
+    assert!(
+        report.solver_warnings.is_empty(),
+        "{name}: {:?}",
+        report.solver_warnings
+    );
+    let rho0 = report.scene.material.rho0;
+    let tol = report.scene.solver.density_tolerance;
+    let mut worst = 0.0f64;
+    for f in 0..report.frames.len() as u32 {
+        let frame = read_frame_file(&frame_path(out, f)).unwrap();
+        let n = frame.densities.len() as f64;
+        let err: f64 = frame
+            .densities
+            .iter()
+            .map(|&r| (r as f64 - rho0).max(0.0) / rho0)
+            .sum::<f64>()
+            / n;
+        worst = worst.max(err);
+    }
+    eprintln!("{name} (DFSPH): worst frame's mean compression {worst:.2e}, tolerance {tol:e}");
+    assert!(
+        worst < tol,
+        "{name}: mean compression {worst:e} over {tol:e}"
+    );
+}
+
+/// NOT MET yet: the elastic sphere gains energy with DFSPH and particles leave the domain
+/// (sphere_drop_b at t = 1.86 s with the adaptive step, 2.5 s with dt <= 1.2 ms).
+#[test]
+#[ignore = "issue 11 target not met: the elastic sphere drops are unstable with DFSPH"]
+fn sphere_drops_rank_as_the_paper_says_with_dfsph() {
+    let shapes: Vec<Shape> = ["sphere_drop_a", "sphere_drop_b", "sphere_drop_c"]
+        .iter()
+        .map(|name| {
+            let (out, report) = run_scene_with(name, &[DFSPH]);
+            check_density(name, &out, &report);
+            let _ = std::fs::remove_dir_all(out);
+            check_run(name, &report)
+        })
+        .collect();
+    let (a, b, c) = (&shapes[0], &shapes[1], &shapes[2]);
+    eprintln!(
+        "DFSPH final/initial heights a {:.3}, b {:.3}, c {:.3}; recovery b {:.3}, c {:.3}",
+        a.final_over_initial, b.final_over_initial, c.final_over_initial, b.recovery, c.recovery
+    );
+    assert!(
+        c.final_over_initial > b.final_over_initial && b.final_over_initial > a.final_over_initial,
+        "final/initial heights a {:.3}, b {:.3}, c {:.3}",
+        a.final_over_initial,
+        b.final_over_initial,
+        c.final_over_initial
+    );
+    assert!(
+        c.recovery > b.recovery,
+        "recovery b {:.3}, c {:.3}",
+        b.recovery,
+        c.recovery
+    );
+}
+
+/// Not run yet: the bunnies are elastic too (see the sphere drops above).
+#[test]
+#[ignore = "issue 11 target not met: the elastic scenes are unstable with DFSPH"]
+fn bunnies_rank_as_the_paper_says_with_dfsph() {
+    let mut shapes = Vec::new();
+    for name in ["bunny_a", "bunny_b"] {
+        let (out, report) = run_scene_with(name, &[DFSPH]);
+        check_density(name, &out, &report);
+        let _ = std::fs::remove_dir_all(out);
+        shapes.push(check_run(name, &report));
+    }
+    let (a, b) = (&shapes[0], &shapes[1]);
+    eprintln!(
+        "DFSPH bunny final/initial a {:.3}, b {:.3}",
+        a.final_over_initial, b.final_over_initial
+    );
+    assert!(
+        b.final_over_initial > a.final_over_initial,
+        "final/initial a {:.3}, b {:.3}",
+        a.final_over_initial,
+        b.final_over_initial
+    );
 }

@@ -52,6 +52,79 @@ fn run_cases(cases: &[(&str, Edit)]) {
     }
 }
 
+/// The matrix's rows (issue 11), with DFSPH: each runs 0.5 s with no particle below the
+/// floor and finite energies, or stops with the simulator's error (named step, particle,
+/// quantity). Prints each row's outcome and the solves' iterations.
+fn run_cases_dfsph(cases: &[(&str, Edit)]) {
+    for (name, edit) in cases {
+        let (mut cfg, initial) = sphere_drop(edit);
+        cfg.solver.pressure = ooze_sim::PressureSolver::DivergenceFree;
+        let mut sim = match Simulation::new(cfg, initial) {
+            Ok(sim) => sim,
+            Err(e) => {
+                eprintln!("DFSPH {name}: stopped at the start: {e}");
+                continue;
+            }
+        };
+        let mut outcome = String::from("completed");
+        for f in 1..=15 {
+            if let Err(e) = sim.advance_to(f as f64 / 30.0, |_| {}) {
+                let msg = e.to_string();
+                assert!(msg.starts_with("step "), "{name}: {msg}");
+                outcome = format!("stopped: {msg}");
+                break;
+            }
+            let st = sim.stats();
+            assert!(st.bbox_min[1] >= 0.0, "{name}: particle below the floor");
+            assert!(st.kinetic.is_finite() && st.potential.is_finite(), "{name}");
+        }
+        let t = sim.solver_totals().cloned().unwrap_or_default();
+        eprintln!(
+            "DFSPH {name}: {outcome}; {} steps, {:.1} density and {:.1} divergence iterations per step, {} warnings",
+            t.steps,
+            t.density_iterations as f64 / t.steps.max(1) as f64,
+            t.divergence_iterations as f64 / t.steps.max(1) as f64,
+            sim.solver_warnings().len()
+        );
+    }
+}
+
+const MATERIAL_ROWS: [(&str, Edit); 13] = [
+    ("mu = 0", |c| c.material.mu = 0.0),
+    ("mu = 1e4", |c| c.material.mu = 1e4),
+    ("k = 0", |c| c.material.k = 0.0),
+    ("k = 1e3", |c| c.material.k = 1e3),
+    ("D = 0", |c| c.material.yield_strain = 0.0),
+    ("D = 1e3", |c| c.material.yield_strain = 1e3),
+    ("nu = 0", |c| c.material.nu = 0.0),
+    ("n = 0.1", |c| c.material.power_index = 0.1),
+    ("n = 1", |c| c.material.power_index = 1.0),
+    ("n = 2", |c| c.material.power_index = 2.0),
+    ("J = 0", |c| c.material.jump_number = 0.0),
+    ("nu = 1e3", |c| c.material.nu = 1e3),
+    ("J = 1e3", |c| c.material.jump_number = 1e3),
+];
+
+#[test]
+fn extreme_rows_with_dfsph_complete_or_stop_cleanly() {
+    run_cases_dfsph(&MATERIAL_ROWS);
+    run_cases_dfsph(&[
+        ("h = 1.0 dx", |c| c.particles.smoothing_ratio = 1.0),
+        ("h = 2.0 dx", |c| c.particles.smoothing_ratio = 2.0),
+        ("all soft", |c| {
+            c.material.mu = 0.0;
+            c.material.nu = 0.0;
+            c.material.k = 1e3;
+        }),
+        ("all stiff", |c| {
+            c.material.mu = 1e4;
+            c.material.k = 0.0;
+            c.material.yield_strain = 1e3;
+            c.material.nu = 1e3;
+        }),
+    ]);
+}
+
 #[test]
 fn extreme_material_parameters_stay_stable() {
     run_cases(&[

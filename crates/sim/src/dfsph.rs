@@ -351,13 +351,24 @@ impl Simulation {
             ..self.coef
         };
         let periodic = grid.is_periodic();
-        with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+        // The non-pressure terms see rho0, the density the solves hold: the summation
+        // density's deficit at a free surface is kernel truncation (down to 0.5 rho0), and
+        // in S / rho^2 it would make the surface layer up to 4x stiffer. Measured on
+        // sphere_drop_b: with the summation density the elastic sphere gained energy
+        // after the impact and particles left the domain at t = 1.9 s.
+        let s = self.dfsph.as_mut().expect("DFSPH state");
+        s.scratch.clear();
+        s.scratch.resize(p.rho.len(), c.rho0);
+        std::mem::swap(&mut p.rho, &mut s.scratch);
+        let eta = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
                 nonpressure_with::<K, true>(p, grid, list, k, &c, terms, visc, walls, dt)
             } else {
                 nonpressure_with::<K, false>(p, grid, list, k, &c, terms, visc, walls, dt)
             }
-        })
+        });
+        std::mem::swap(&mut p.rho, &mut s.scratch);
+        eta
     }
 
     /// One DFSPH step of size `dt` (s); see the module documentation.
