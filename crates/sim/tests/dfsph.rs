@@ -154,7 +154,8 @@ fn weakly_compressible_dt() -> f64 {
 /// 1% of rho0 g depth below the top two layers, at a dt at least 5x the weakly
 /// compressible run's. nu = 0.1 (no acoustic modes to damp) puts the viscous bound at
 /// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms), but the column does not
-/// settle (kinetic energy 0.25 of its peak after 4 s) and the per-step pressure is noisy.
+/// settle (kinetic energy 0.096 of its peak after 4 s) and the per-step pressure is noisy
+/// (layer means off by 3% to 23% inside, 79% in the bottom layer).
 #[test]
 #[ignore = "issue 11 target not met: the DFSPH column does not settle (see the doc comment)"]
 fn dfsph_hydrostatic_column_between_wall_particles() {
@@ -241,7 +242,11 @@ fn couette(speed: f64, y: f64, t: f64) -> f64 {
     let transient: f64 = (1..2000)
         .map(|n| {
             let n = n as f64;
-            let sign = if (n as u64) % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if (n as u64).is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
             2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
         })
         .sum();
