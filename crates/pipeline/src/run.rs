@@ -118,7 +118,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     let mut report = RunReport::new(&scene, &sim);
     progress.begin(Stage::Simulate, frames as u64);
     write_particle_frame(&dir, &sim, 0)?;
-    report.push_frame(&sim);
+    report.push_frame(&mut sim);
     let mut result = Ok(());
     for f in 1..=frames {
         let target = f as f64 / fps;
@@ -128,7 +128,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             break;
         }
         write_particle_frame(&dir, &sim, f)?;
-        report.push_frame(&sim);
+        report.push_frame(&mut sim);
         progress.advance(Stage::Simulate);
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
         dir.write_report(&report)?;
