@@ -15,7 +15,7 @@
 //! bound.
 
 use glam::{Mat3, Vec3, Vec3A};
-use ooze_cli::scene::Scene;
+use ooze_pipeline::Scene;
 use ooze_sim::boundary::Boundaries;
 use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use ooze_sim::rheology::{eta_tangent_max, plastic_rate, viscoplastic_viscosity};

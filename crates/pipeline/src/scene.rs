@@ -185,9 +185,9 @@ impl Scene {
             plastic: cfg.material.mu > 0.0 && cfg.material.k > 0.0,
             viscous: cfg.material.nu > 0.0,
         };
-        // State, the neighbour lists (index and kernel factor per slot, plus a count), the
-        // f64 initial positions and one output snapshot.
-        let lists = 8 * ooze_sim::simulation::neighbor_capacity(cfg.particles.smoothing_ratio) + 4;
+        // State, the neighbour lists, the f64 initial positions and one output snapshot.
+        let lists =
+            ooze_sim::neighbors::NeighborList::bytes_per_particle(cfg.particles.smoothing_ratio);
         let per = (ooze_sim::particles::Particles::bytes_per_particle(terms) + lists) as f64
             + 48.0
             + 36.0;
@@ -348,7 +348,9 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
     let fail = |e: &dyn std::fmt::Display| {
         anyhow::anyhow!("{}: {key}.path = {mesh:?}: {e}", scene.display())
     };
-    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| fail(&e))?;
+    let m = ooze_mesh::read_mesh_file(&full).map_err(|e| {
+        anyhow::Error::new(e).context(format!("{}: {key}.path = {mesh:?}", scene.display()))
+    })?;
     let t = m.topology();
     if m.triangles.is_empty() {
         return Err(fail(&format!("{}: mesh has no triangles", full.display())));
