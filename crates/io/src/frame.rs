@@ -2,24 +2,31 @@
 //!
 //! Properties, all `float`: `x y z` (m), `vx vy vz` (m/s), `density` (kg/m^3),
 //! `mass` (kg), `strain` (Frobenius norm of the elastic strain epsE, dimensionless; 0 when
-//! the scene has no elasticity). The header carries what a reader needs to rebuild the
+//! the scene has no elasticity), `pressure` (Pa), `plastic_rate` (Frobenius norm of the
+//! plastic rate R, 1/s; 0 without plasticity). The header carries what a reader needs to rebuild the
 //! colour field with the simulation's own kernel, as `comment ooze_KEY VALUE` lines:
 //! `ooze_frame`, `ooze_time` (s), `ooze_kernel` (`cubic_spline` | `wendland_c2`),
 //! `ooze_h` (smoothing length, m), `ooze_spacing` (initial particle spacing, m),
 //! `ooze_rho0` (kg/m^3). splashsurf and ParaView read the file as a point cloud.
 
 use ooze_sim::kernel::KernelKind;
-use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{
-    Addable, ElementDef, Encoding, Ply, Property, PropertyAccess, PropertyAccessResult,
-    PropertyDef, PropertyType, ScalarType,
-};
-use ply_rs_bw::writer::Writer;
-use std::io::{self, BufRead, BufReader, Write};
+use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
 /// The per-vertex properties of a frame, in file order.
-pub const PROPERTIES: [&str; 9] = ["x", "y", "z", "vx", "vy", "vz", "density", "mass", "strain"];
+pub const PROPERTIES: [&str; 11] = [
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "density",
+    "mass",
+    "strain",
+    "pressure",
+    "plastic_rate",
+];
 
 /// What a frame's header says about the run that wrote it.
 #[derive(Clone, Debug, PartialEq)]
@@ -48,6 +55,10 @@ pub struct ParticleFrame {
     pub masses: Vec<f32>,
     /// Frobenius norm of the elastic strain.
     pub strain: Vec<f32>,
+    /// Pressure p = k (rho - rho0) (Pa).
+    pub pressure: Vec<f32>,
+    /// Frobenius norm of the plastic rate R (eq. 11, 1/s); 0 without plasticity.
+    pub plastic_rate: Vec<f32>,
 }
 
 impl ParticleFrame {
@@ -70,7 +81,7 @@ pub enum FrameError {
     Ply { path: PathBuf, message: String },
     #[error("{path}: no `vertex` element")]
     NoVertexElement { path: PathBuf },
-    #[error("{path}: vertex property `{property}` is missing or not `float`")]
+    #[error("{path}: vertex property `{property}` is missing or not a scalar")]
     MissingProperty {
         path: PathBuf,
         property: &'static str,
@@ -95,31 +106,6 @@ pub enum FrameError {
     },
 }
 
-#[derive(Default)]
-struct Row([f32; 9]);
-
-impl PropertyAccess for Row {
-    fn new() -> Self {
-        Row::default()
-    }
-    fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
-        if let (Some(i), Property::Float(v)) =
-            (PROPERTIES.iter().position(|p| *p == name), property)
-        {
-            self.0[i] = v;
-            PropertyAccessResult::Set
-        } else {
-            PropertyAccessResult::Ignored
-        }
-    }
-    fn get_float(&self, name: &str) -> Option<f32> {
-        PROPERTIES
-            .iter()
-            .position(|p| *p == name)
-            .map(|i| self.0[i])
-    }
-}
-
 fn meta_comments(meta: &FrameMeta) -> Vec<String> {
     vec![
         "written by ooze".to_string(),
@@ -132,42 +118,67 @@ fn meta_comments(meta: &FrameMeta) -> Vec<String> {
     ]
 }
 
-/// Writes `frame` as binary little-endian PLY.
-pub fn write_frame<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Result<()> {
-    let mut ply = Ply::<Row>::new();
-    ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments = meta_comments(&frame.meta);
-    let mut vertex = ElementDef::new("vertex".to_string());
-    for p in PROPERTIES {
-        vertex.properties.add(PropertyDef::new(
-            p.to_string(),
-            PropertyType::Scalar(ScalarType::Float),
-        ));
+/// The value of property `k` (index into [`PROPERTIES`]) of particle `i`.
+#[inline]
+pub(crate) fn property_value(frame: &ParticleFrame, k: usize, i: usize) -> f32 {
+    match k {
+        0..=2 => frame.positions[i][k],
+        3..=5 => frame.velocities[i][k - 3],
+        6 => frame.densities[i],
+        7 => frame.masses[i],
+        8 => frame.strain[i],
+        9 => frame.pressure[i],
+        _ => frame.plastic_rate[i],
     }
-    vertex.count = frame.len();
-    ply.header.elements.add(vertex);
-    let rows = (0..frame.len())
-        .map(|i| {
-            let (x, v) = (frame.positions[i], frame.velocities[i]);
-            Row([
-                x[0],
-                x[1],
-                x[2],
-                v[0],
-                v[1],
-                v[2],
-                frame.densities[i],
-                frame.masses[i],
-                frame.strain[i],
-            ])
-        })
-        .collect();
-    ply.payload.insert("vertex".to_string(), rows);
-    Writer::<Row>::new().write_ply(out, &mut ply)?;
-    Ok(())
 }
 
-fn parse_meta<T: std::str::FromStr>(
+/// Checks that every per-particle array has one entry per position.
+pub fn check_lengths(frame: &ParticleFrame) -> io::Result<()> {
+    let n = frame.len();
+    let lens = [
+        ("velocities", frame.velocities.len()),
+        ("densities", frame.densities.len()),
+        ("masses", frame.masses.len()),
+        ("strain", frame.strain.len()),
+        ("pressure", frame.pressure.len()),
+        ("plastic_rate", frame.plastic_rate.len()),
+    ];
+    match lens.iter().find(|(_, l)| *l != n) {
+        Some((name, l)) => Err(io::Error::other(format!(
+            "frame {}: {l} {name} for {n} particles",
+            frame.meta.frame
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Writes `frame` as binary little-endian PLY.
+pub fn write_frame<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Result<()> {
+    check_lengths(frame)?;
+    let mut header = String::from("ply\nformat binary_little_endian 1.0\n");
+    for c in meta_comments(&frame.meta) {
+        header.push_str(&format!("comment {c}\n"));
+    }
+    header.push_str(&format!("element vertex {}\n", frame.len()));
+    for p in PROPERTIES {
+        header.push_str(&format!("property float {p}\n"));
+    }
+    header.push_str("end_header\n");
+    out.write_all(header.as_bytes())?;
+    let mut buf = Vec::with_capacity(1 << 16);
+    for i in 0..frame.len() {
+        for k in 0..PROPERTIES.len() {
+            buf.extend_from_slice(&property_value(frame, k, i).to_le_bytes());
+        }
+        if buf.len() >= (1 << 16) - 64 {
+            out.write_all(&buf)?;
+            buf.clear();
+        }
+    }
+    out.write_all(&buf)
+}
+
+pub(crate) fn parse_meta<T: std::str::FromStr>(
     comments: &[String],
     key: &'static str,
     path: &Path,
@@ -186,97 +197,120 @@ fn parse_meta<T: std::str::FromStr>(
         })
 }
 
-/// Reads a frame written by [`write_frame`]; `path` names the source in errors.
-pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, FrameError> {
-    let ply_err = |e: &dyn std::fmt::Display| FrameError::Ply {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    };
-    let mut reader = Reader::new(source);
-    let parser = Parser::<Row>::new();
-    let header = parser.read_header(&mut reader).map_err(|e| ply_err(&e))?;
-    let vertex = header
-        .elements
-        .get("vertex")
-        .ok_or(FrameError::NoVertexElement {
-            path: path.to_path_buf(),
-        })?;
-    for property in PROPERTIES {
-        match vertex.properties.get(property).map(|p| &p.data_type) {
-            Some(PropertyType::Scalar(ScalarType::Float)) => {}
-            _ => {
-                return Err(FrameError::MissingProperty {
-                    path: path.to_path_buf(),
-                    property,
-                })
-            }
-        }
+/// The run's header comments (`ooze_kernel`, `ooze_h`, ...) as a [`FrameMeta`]; `None`
+/// when the file has no `ooze_h` comment (not written by ooze), an error when it has one
+/// but a value is bad.
+pub fn meta_from_comments(comments: &[String], path: &Path) -> Result<Option<FrameMeta>, FrameError> {
+    if !comments.iter().any(|c| c.starts_with("ooze_h ")) {
+        return Ok(None);
     }
-    let c = &header.comments;
-    let kernel_name: String = parse_meta(c, "kernel", path)?;
-    let meta = FrameMeta {
-        frame: parse_meta(c, "frame", path)?,
-        time: parse_meta(c, "time", path)?,
+    let kernel_name: String = parse_meta(comments, "kernel", path)?;
+    Ok(Some(FrameMeta {
+        frame: parse_meta(comments, "frame", path)?,
+        time: parse_meta(comments, "time", path)?,
         kernel: KernelKind::from_name(&kernel_name).ok_or_else(|| FrameError::BadMeta {
             path: path.to_path_buf(),
             key: "kernel",
             value: kernel_name.clone(),
         })?,
-        h: parse_meta(c, "h", path)?,
-        spacing: parse_meta(c, "spacing", path)?,
-        rho0: parse_meta(c, "rho0", path)?,
-    };
-    let expected = vertex.count;
-    let rows = parser
-        .read_payload_for_element(&mut reader, vertex, &header)
-        .map_err(|e| {
-            // A short binary payload surfaces as an unexpected end of file.
-            let _ = &e;
-            FrameError::Truncated {
-                path: path.to_path_buf(),
-                expected,
-                found: 0,
-            }
-        })?;
-    if rows.len() != expected {
-        return Err(FrameError::Truncated {
+        h: parse_meta(comments, "h", path)?,
+        spacing: parse_meta(comments, "spacing", path)?,
+        rho0: parse_meta(comments, "rho0", path)?,
+    }))
+}
+
+fn from_ply_error(e: crate::ply::PlyError, path: &Path) -> FrameError {
+    match e {
+        crate::ply::PlyError::Truncated { expected, .. } => FrameError::Truncated {
             path: path.to_path_buf(),
             expected,
-            found: rows.len(),
-        });
+            found: 0,
+        },
+        other => FrameError::Ply {
+            path: path.to_path_buf(),
+            message: other.to_string(),
+        },
     }
-    let mut frame = ParticleFrame {
-        meta,
-        positions: Vec::with_capacity(expected),
-        velocities: Vec::with_capacity(expected),
-        densities: Vec::with_capacity(expected),
-        masses: Vec::with_capacity(expected),
-        strain: Vec::with_capacity(expected),
+}
+
+/// Reads a frame written by [`write_frame`] (any numeric property type is accepted;
+/// `pressure` and `plastic_rate`, absent from frames of earlier versions, read as 0);
+/// `path` names the source in errors.
+pub fn read_frame<R: BufRead>(mut source: R, path: &Path) -> Result<ParticleFrame, FrameError> {
+    let mut bytes = Vec::new();
+    source
+        .read_to_end(&mut bytes)
+        .map_err(|source| FrameError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    read_frame_bytes(&bytes, path)
+}
+
+/// [`read_frame`] on bytes in memory.
+pub fn read_frame_bytes(bytes: &[u8], path: &Path) -> Result<ParticleFrame, FrameError> {
+    let (header, _) = crate::ply::parse_header(bytes, path).map_err(|e| from_ply_error(e, path))?;
+    let vertex = header.element("vertex").ok_or(FrameError::NoVertexElement {
+        path: path.to_path_buf(),
+    })?;
+    for property in &PROPERTIES[..9] {
+        if !matches!(
+            vertex.property(property).map(|p| &p.kind),
+            Some(crate::ply::PropertyKind::Scalar(_))
+        ) {
+            return Err(FrameError::MissingProperty {
+                path: path.to_path_buf(),
+                property,
+            });
+        }
+    }
+    let meta = meta_from_comments(&header.comments, path)?.ok_or_else(|| FrameError::BadMeta {
+        path: path.to_path_buf(),
+        key: "h",
+        value: String::new(),
+    })?;
+    let expected = vertex.count;
+    let (_, mut cols) = crate::ply::read_columns(bytes, path, &[("vertex", &PROPERTIES)])
+        .map_err(|e| from_ply_error(e, path))?;
+    let mut column = |k: usize| -> Vec<f64> {
+        cols.take_scalar("vertex", PROPERTIES[k])
+            .unwrap_or_else(|| vec![0.0; expected])
     };
-    for (index, Row(r)) in rows.into_iter().enumerate() {
-        if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+    let c: Vec<Vec<f64>> = (0..PROPERTIES.len()).map(&mut column).collect();
+    for (k, values) in c.iter().enumerate() {
+        if let Some(index) = values.iter().position(|v| !(v.is_finite() && (*v as f32).is_finite())) {
             return Err(FrameError::NonFinite {
                 path: path.to_path_buf(),
                 index,
                 property: PROPERTIES[k],
             });
         }
-        frame.positions.push([r[0], r[1], r[2]]);
-        frame.velocities.push([r[3], r[4], r[5]]);
-        frame.densities.push(r[6]);
-        frame.masses.push(r[7]);
-        frame.strain.push(r[8]);
     }
-    Ok(frame)
+    let f = |k: usize| c[k].iter().map(|&v| v as f32).collect::<Vec<f32>>();
+    let v3 = |k: usize| {
+        (0..expected)
+            .map(|i| [c[k][i] as f32, c[k + 1][i] as f32, c[k + 2][i] as f32])
+            .collect::<Vec<_>>()
+    };
+    Ok(ParticleFrame {
+        meta,
+        positions: v3(0),
+        velocities: v3(3),
+        densities: f(6),
+        masses: f(7),
+        strain: f(8),
+        pressure: f(9),
+        plastic_rate: f(10),
+    })
 }
 
 /// Reads the frame at `path`.
 pub fn read_frame_file(path: &Path) -> Result<ParticleFrame, FrameError> {
-    let file = std::fs::File::open(path).map_err(|source| FrameError::Io {
+    let bytes = std::fs::read(path).map_err(|source| FrameError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    read_frame(BufReader::new(file), path)
+    read_frame_bytes(&bytes, path)
 }
 
 #[cfg(test)]
@@ -299,6 +333,8 @@ mod tests {
             densities: (0..n).map(|i| f(i, 6)).collect(),
             masses: (0..n).map(|i| f(i, 7)).collect(),
             strain: (0..n).map(|i| f(i, 8)).collect(),
+            pressure: (0..n).map(|i| f(i, 9)).collect(),
+            plastic_rate: (0..n).map(|i| f(i, 10)).collect(),
         }
     }
 
@@ -310,9 +346,9 @@ mod tests {
         let text = String::from_utf8_lossy(&buf[..300]);
         assert!(text.contains("format binary_little_endian 1.0"));
         assert!(text.contains("element vertex 1000"));
-        // Header plus 9 little-endian floats per particle, nothing else.
+        // Header plus 11 little-endian floats per particle, nothing else.
         let header_len = buf.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
-        assert_eq!(buf.len() - header_len, 1000 * 9 * 4);
+        assert_eq!(buf.len() - header_len, 1000 * 11 * 4);
         let x0 = f32::from_le_bytes(buf[header_len..header_len + 4].try_into().unwrap());
         assert_eq!(x0, frame.positions[0][0]);
         let back = read_frame(&buf[..], Path::new("mem.ply")).unwrap();

@@ -1,10 +1,16 @@
 //! ooze-io: the file formats of ooze.
 //!
 //! - [`frame`]: particle frames as binary little-endian PLY (read and write);
+//! - [`ply`]: a PLY reader for any file (every numeric type, elements in any order);
+//! - [`vtk`]: particle frames as binary VTU, `.pvd` time collections, VTK readers;
+//! - [`points`]: particle files of other tools (PLY, VTK legacy, VTU, splashsurf's XYZ);
 //! - [`atomic`]: every file ooze writes goes through a temp file and a rename.
 
 pub mod atomic;
 pub mod frame;
+pub mod ply;
+pub mod points;
+pub mod vtk;
 
 pub use atomic::write_atomic;
 pub use frame::{read_frame, read_frame_file, write_frame, FrameError, FrameMeta, ParticleFrame};

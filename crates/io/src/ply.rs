@@ -1,0 +1,573 @@
+//! A PLY reader for any file: ASCII, binary little- or big-endian; every numeric type of
+//! the format (`char`/`int8` .. `double`/`float64`), scalar and list properties, elements
+//! in any order. A property of an unknown type is refused by name.
+//!
+//! The whole file is read into memory and each requested column decoded directly from the
+//! bytes (no per-row allocation), so a 1M-particle frame reads in a fraction of a second.
+
+use std::path::{Path, PathBuf};
+
+/// A PLY scalar type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlyType {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl PlyType {
+    /// Parses a type name, both spellings (`uchar` and `uint8`, `float` and `float32`, ...).
+    pub fn from_name(name: &str) -> Option<PlyType> {
+        Some(match name {
+            "char" | "int8" => PlyType::I8,
+            "uchar" | "uint8" => PlyType::U8,
+            "short" | "int16" => PlyType::I16,
+            "ushort" | "uint16" => PlyType::U16,
+            "int" | "int32" => PlyType::I32,
+            "uint" | "uint32" => PlyType::U32,
+            "float" | "float32" => PlyType::F32,
+            "double" | "float64" => PlyType::F64,
+            _ => return None,
+        })
+    }
+
+    /// Bytes per value.
+    pub fn size(self) -> usize {
+        match self {
+            PlyType::I8 | PlyType::U8 => 1,
+            PlyType::I16 | PlyType::U16 => 2,
+            PlyType::I32 | PlyType::U32 | PlyType::F32 => 4,
+            PlyType::F64 => 8,
+        }
+    }
+
+    #[inline]
+    fn decode(self, b: &[u8], little: bool) -> f64 {
+        macro_rules! num {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b[..$n].try_into().expect("length checked");
+                (if little {
+                    <$t>::from_le_bytes(a)
+                } else {
+                    <$t>::from_be_bytes(a)
+                }) as f64
+            }};
+        }
+        match self {
+            PlyType::I8 => b[0] as i8 as f64,
+            PlyType::U8 => b[0] as f64,
+            PlyType::I16 => num!(i16, 2),
+            PlyType::U16 => num!(u16, 2),
+            PlyType::I32 => num!(i32, 4),
+            PlyType::U32 => num!(u32, 4),
+            PlyType::F32 => num!(f32, 4),
+            PlyType::F64 => num!(f64, 8),
+        }
+    }
+}
+
+/// One property of an element.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PropertyKind {
+    Scalar(PlyType),
+    /// `property list COUNT ITEM name`.
+    List(PlyType, PlyType),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlyProperty {
+    pub name: String,
+    pub kind: PropertyKind,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlyElement {
+    pub name: String,
+    pub count: usize,
+    pub properties: Vec<PlyProperty>,
+}
+
+impl PlyElement {
+    /// The property called `name`.
+    pub fn property(&self, name: &str) -> Option<&PlyProperty> {
+        self.properties.iter().find(|p| p.name == name)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlyFormat {
+    Ascii,
+    BinaryLittleEndian,
+    BinaryBigEndian,
+}
+
+/// A parsed header.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlyHeader {
+    pub format: PlyFormat,
+    pub comments: Vec<String>,
+    pub elements: Vec<PlyElement>,
+}
+
+impl PlyHeader {
+    /// The element called `name`.
+    pub fn element(&self, name: &str) -> Option<&PlyElement> {
+        self.elements.iter().find(|e| e.name == name)
+    }
+}
+
+/// A decoded column.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Column {
+    Scalar(Vec<f64>),
+    /// Row `i` holds `values[offsets[i]..offsets[i + 1]]`.
+    List {
+        offsets: Vec<usize>,
+        values: Vec<i64>,
+    },
+}
+
+/// The requested columns of a file: `(element, property) -> column`.
+#[derive(Clone, Debug, Default)]
+pub struct PlyColumns {
+    columns: Vec<(String, String, Column)>,
+}
+
+impl PlyColumns {
+    /// The column of `element`'s `property`, if it was requested and exists.
+    pub fn get(&self, element: &str, property: &str) -> Option<&Column> {
+        self.columns
+            .iter()
+            .find(|(e, p, _)| e == element && p == property)
+            .map(|(_, _, c)| c)
+    }
+
+    /// A scalar column.
+    pub fn scalar(&self, element: &str, property: &str) -> Option<&[f64]> {
+        match self.get(element, property)? {
+            Column::Scalar(v) => Some(v),
+            Column::List { .. } => None,
+        }
+    }
+
+    /// Takes a scalar column out.
+    pub fn take_scalar(&mut self, element: &str, property: &str) -> Option<Vec<f64>> {
+        let i = self
+            .columns
+            .iter()
+            .position(|(e, p, c)| e == element && p == property && matches!(c, Column::Scalar(_)))?;
+        match self.columns.swap_remove(i).2 {
+            Column::Scalar(v) => Some(v),
+            Column::List { .. } => None,
+        }
+    }
+}
+
+/// Why a PLY file could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum PlyError {
+    #[error("{path}: not a valid PLY file: {message}")]
+    Header { path: PathBuf, message: String },
+    #[error("{path}: property `{property}` of element `{element}` has type `{type_name}`, which PLY does not define (expected char, uchar, short, ushort, int, uint, float, double or int8 .. float64)")]
+    UnknownType {
+        path: PathBuf,
+        element: String,
+        property: String,
+        type_name: String,
+    },
+    #[error("{path}: truncated or corrupt `{element}` data (header promises {expected}, {message})")]
+    Truncated {
+        path: PathBuf,
+        element: String,
+        expected: usize,
+        message: String,
+    },
+}
+
+/// Parses the header; returns it and the offset of the first payload byte.
+pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), PlyError> {
+    let bad = |message: String| PlyError::Header {
+        path: path.to_path_buf(),
+        message,
+    };
+    let end = find(bytes, b"end_header")
+        .ok_or_else(|| bad("no `end_header` line".into()))?;
+    let mut body = end + b"end_header".len();
+    // The header ends with the newline after end_header (\n or \r\n).
+    if bytes.get(body) == Some(&b'\r') {
+        body += 1;
+    }
+    if bytes.get(body) == Some(&b'\n') {
+        body += 1;
+    }
+    let text = std::str::from_utf8(&bytes[..end])
+        .map_err(|_| bad("the header is not ASCII text".into()))?;
+    let mut lines = text.lines();
+    if lines.next().map(str::trim) != Some("ply") {
+        return Err(bad("the first line is not `ply`".into()));
+    }
+    let mut format = None;
+    let mut comments = Vec::new();
+    let mut elements: Vec<PlyElement> = Vec::new();
+    for line in lines {
+        let line = line.trim();
+        let mut words = line.split_whitespace();
+        match words.next() {
+            None => {}
+            Some("format") => {
+                format = Some(match words.next() {
+                    Some("ascii") => PlyFormat::Ascii,
+                    Some("binary_little_endian") => PlyFormat::BinaryLittleEndian,
+                    Some("binary_big_endian") => PlyFormat::BinaryBigEndian,
+                    other => return Err(bad(format!("unknown format {other:?}"))),
+                })
+            }
+            Some("comment") | Some("obj_info") => {
+                comments.push(line.split_once(' ').map_or("", |x| x.1).trim().to_string())
+            }
+            Some("element") => {
+                let name = words.next().ok_or_else(|| bad(format!("bad line `{line}`")))?;
+                let count = words
+                    .next()
+                    .and_then(|c| c.parse().ok())
+                    .ok_or_else(|| bad(format!("bad element count in `{line}`")))?;
+                elements.push(PlyElement {
+                    name: name.to_string(),
+                    count,
+                    properties: Vec::new(),
+                });
+            }
+            Some("property") => {
+                let element = elements
+                    .last_mut()
+                    .ok_or_else(|| bad(format!("`{line}` before any element")))?;
+                let w: Vec<&str> = words.collect();
+                let ty = |name: &str, prop: &str| {
+                    PlyType::from_name(name).ok_or_else(|| PlyError::UnknownType {
+                        path: path.to_path_buf(),
+                        element: element.name.clone(),
+                        property: prop.to_string(),
+                        type_name: name.to_string(),
+                    })
+                };
+                let property = match w[..] {
+                    ["list", c, i, name] => PlyProperty {
+                        name: name.to_string(),
+                        kind: PropertyKind::List(ty(c, name)?, ty(i, name)?),
+                    },
+                    [t, name] if t != "list" => PlyProperty {
+                        name: name.to_string(),
+                        kind: PropertyKind::Scalar(ty(t, name)?),
+                    },
+                    _ => return Err(bad(format!("bad property line `{line}`"))),
+                };
+                element.properties.push(property);
+            }
+            Some(other) => return Err(bad(format!("unknown header keyword `{other}`"))),
+        }
+    }
+    let format = format.ok_or_else(|| bad("no `format` line".into()))?;
+    Ok((
+        PlyHeader {
+            format,
+            comments,
+            elements,
+        },
+        body,
+    ))
+}
+
+fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
+    // The header is short; stop looking after 1 MB.
+    let hay = &hay[..hay.len().min(1 << 20)];
+    hay.windows(needle.len()).position(|w| w == needle)
+}
+
+/// Reads the header and the columns named in `wanted` (`(element, properties)`); elements
+/// and properties not named are skipped. Every element is decoded in file order, so any
+/// element may come before the ones wanted.
+pub fn read_columns(
+    bytes: &[u8],
+    path: &Path,
+    wanted: &[(&str, &[&str])],
+) -> Result<(PlyHeader, PlyColumns), PlyError> {
+    let (header, start) = parse_header(bytes, path)?;
+    let mut out = PlyColumns::default();
+    let mut pos = start;
+    let mut ascii = AsciiTokens {
+        bytes,
+        pos: start,
+    };
+    for element in &header.elements {
+        let want: Vec<bool> = element
+            .properties
+            .iter()
+            .map(|p| {
+                wanted
+                    .iter()
+                    .any(|(e, props)| *e == element.name && props.contains(&p.name.as_str()))
+            })
+            .collect();
+        let trunc = |message: String| PlyError::Truncated {
+            path: path.to_path_buf(),
+            element: element.name.clone(),
+            expected: element.count,
+            message,
+        };
+        let mut cols: Vec<Option<Column>> = element
+            .properties
+            .iter()
+            .zip(&want)
+            .map(|(p, &w)| {
+                w.then(|| match p.kind {
+                    PropertyKind::Scalar(_) => Column::Scalar(Vec::with_capacity(element.count)),
+                    PropertyKind::List(..) => Column::List {
+                        offsets: vec![0],
+                        values: Vec::new(),
+                    },
+                })
+            })
+            .collect();
+        match header.format {
+            PlyFormat::Ascii => {
+                for row in 0..element.count {
+                    for (k, p) in element.properties.iter().enumerate() {
+                        let mut next = || {
+                            ascii.next_number().ok_or_else(|| {
+                                trunc(format!("row {row} property `{}` is missing or not a number", p.name))
+                            })
+                        };
+                        match (&p.kind, &mut cols[k]) {
+                            (PropertyKind::Scalar(_), Some(Column::Scalar(v))) => v.push(next()?),
+                            (PropertyKind::Scalar(_), _) => {
+                                next()?;
+                            }
+                            (PropertyKind::List(..), col) => {
+                                let n = next()?;
+                                if !(n >= 0.0 && n.fract() == 0.0) {
+                                    return Err(trunc(format!("row {row}: list length {n}")));
+                                }
+                                for _ in 0..n as usize {
+                                    let v = next()?;
+                                    if let Some(Column::List { values, .. }) = col {
+                                        values.push(v as i64);
+                                    }
+                                }
+                                if let Some(Column::List { offsets, values }) = col {
+                                    offsets.push(values.len());
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian => {
+                let little = header.format == PlyFormat::BinaryLittleEndian;
+                let fixed: Option<usize> = element
+                    .properties
+                    .iter()
+                    .map(|p| match p.kind {
+                        PropertyKind::Scalar(t) => Some(t.size()),
+                        PropertyKind::List(..) => None,
+                    })
+                    .sum();
+                if let Some(stride) = fixed {
+                    // Fixed rows: decode each wanted column with a stride.
+                    let len = stride * element.count;
+                    if bytes.len() < pos + len {
+                        return Err(trunc(format!(
+                            "the file holds {} of {len} bytes",
+                            bytes.len().saturating_sub(pos)
+                        )));
+                    }
+                    let rows = &bytes[pos..pos + len];
+                    let mut offset = 0;
+                    for (k, p) in element.properties.iter().enumerate() {
+                        let PropertyKind::Scalar(t) = p.kind else {
+                            unreachable!()
+                        };
+                        if let Some(Column::Scalar(v)) = &mut cols[k] {
+                            v.extend(
+                                rows.chunks_exact(stride.max(1))
+                                    .map(|r| t.decode(&r[offset..], little)),
+                            );
+                        }
+                        offset += t.size();
+                    }
+                    pos += len;
+                } else {
+                    for row in 0..element.count {
+                        for (k, p) in element.properties.iter().enumerate() {
+                            let mut take = |t: PlyType| -> Result<f64, PlyError> {
+                                let b = bytes.get(pos..pos + t.size()).ok_or_else(|| {
+                                    trunc(format!("the file ends in row {row}"))
+                                })?;
+                                pos += t.size();
+                                Ok(t.decode(b, little))
+                            };
+                            match (&p.kind, &mut cols[k]) {
+                                (PropertyKind::Scalar(t), Some(Column::Scalar(v))) => {
+                                    v.push(take(*t)?)
+                                }
+                                (PropertyKind::Scalar(t), _) => {
+                                    take(*t)?;
+                                }
+                                (PropertyKind::List(c, i), col) => {
+                                    let n = take(*c)?;
+                                    if n < 0.0 {
+                                        return Err(trunc(format!("row {row}: list length {n}")));
+                                    }
+                                    for _ in 0..n as usize {
+                                        let v = take(*i)?;
+                                        if let Some(Column::List { values, .. }) = col {
+                                            values.push(v as i64);
+                                        }
+                                    }
+                                    if let Some(Column::List { offsets, values }) = col {
+                                        offsets.push(values.len());
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (p, col) in element.properties.iter().zip(cols) {
+            if let Some(c) = col {
+                out.columns.push((element.name.clone(), p.name.clone(), c));
+            }
+        }
+    }
+    Ok((header, out))
+}
+
+struct AsciiTokens<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl AsciiTokens<'_> {
+    fn next_number(&mut self) -> Option<f64> {
+        let b = self.bytes;
+        while self.pos < b.len() && b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        let start = self.pos;
+        while self.pos < b.len() && !b[self.pos].is_ascii_whitespace() {
+            self.pos += 1;
+        }
+        std::str::from_utf8(&b[start..self.pos]).ok()?.parse().ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(format: &str, props: &str, count: usize) -> Vec<u8> {
+        format!("ply\nformat {format} 1.0\ncomment hi there\nelement vertex {count}\n{props}end_header\n")
+            .into_bytes()
+    }
+
+    #[test]
+    fn every_numeric_type_reads_its_value_in_both_byte_orders() {
+        let types = [
+            ("char", PlyType::I8, -5.0f64),
+            ("uchar", PlyType::U8, 200.0),
+            ("int16", PlyType::I16, -300.0),
+            ("ushort", PlyType::U16, 60000.0),
+            ("int", PlyType::I32, -70000.0),
+            ("uint32", PlyType::U32, 4e9),
+            ("float", PlyType::F32, 1.5),
+            ("float64", PlyType::F64, 0.1),
+        ];
+        for little in [true, false] {
+            for (name, ty, value) in types {
+                let mut bytes = header(
+                    if little {
+                        "binary_little_endian"
+                    } else {
+                        "binary_big_endian"
+                    },
+                    &format!("property {name} x\nproperty uchar pad\n"),
+                    2,
+                );
+                for _ in 0..2 {
+                    let raw: Vec<u8> = match ty {
+                        PlyType::I8 => vec![value as i8 as u8],
+                        PlyType::U8 => vec![value as u8],
+                        PlyType::I16 if little => (value as i16).to_le_bytes().to_vec(),
+                        PlyType::I16 => (value as i16).to_be_bytes().to_vec(),
+                        PlyType::U16 if little => (value as u16).to_le_bytes().to_vec(),
+                        PlyType::U16 => (value as u16).to_be_bytes().to_vec(),
+                        PlyType::I32 if little => (value as i32).to_le_bytes().to_vec(),
+                        PlyType::I32 => (value as i32).to_be_bytes().to_vec(),
+                        PlyType::U32 if little => (value as u32).to_le_bytes().to_vec(),
+                        PlyType::U32 => (value as u32).to_be_bytes().to_vec(),
+                        PlyType::F32 if little => (value as f32).to_le_bytes().to_vec(),
+                        PlyType::F32 => (value as f32).to_be_bytes().to_vec(),
+                        PlyType::F64 if little => value.to_le_bytes().to_vec(),
+                        PlyType::F64 => value.to_be_bytes().to_vec(),
+                    };
+                    bytes.extend(raw);
+                    bytes.push(7);
+                }
+                let (_, cols) =
+                    read_columns(&bytes, Path::new("t.ply"), &[("vertex", &["x", "pad"])]).unwrap();
+                assert_eq!(cols.scalar("vertex", "x").unwrap(), &[value, value], "{name}");
+                assert_eq!(cols.scalar("vertex", "pad").unwrap(), &[7.0, 7.0]);
+            }
+        }
+    }
+
+    #[test]
+    fn an_element_before_vertex_and_lists_are_skipped_or_read() {
+        // A `material` element with a list comes first (as some exporters write).
+        let text = "ply\nformat ascii 1.0\nelement material 2\nproperty list uchar int ids\nproperty float shine\n\
+                    element vertex 3\nproperty double x\nproperty double y\nproperty double z\n\
+                    element face 1\nproperty list uchar uint vertex_indices\nend_header\n\
+                    2 1 2 0.5\n0 0.25\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+        let (h, cols) = read_columns(
+            text.as_bytes(),
+            Path::new("m.ply"),
+            &[("vertex", &["x", "y", "z"]), ("face", &["vertex_indices"])],
+        )
+        .unwrap();
+        assert_eq!(h.elements[0].name, "material");
+        assert_eq!(cols.scalar("vertex", "x").unwrap(), &[0.0, 1.0, 0.0]);
+        assert_eq!(
+            cols.get("face", "vertex_indices"),
+            Some(&Column::List {
+                offsets: vec![0, 3],
+                values: vec![0, 1, 2]
+            })
+        );
+        // Binary with a list element before vertex.
+        let mut b = b"ply\nformat binary_little_endian 1.0\nelement junk 2\nproperty list uchar short v\n\
+                      element vertex 1\nproperty int x\nend_header\n"
+            .to_vec();
+        b.extend([1u8, 9, 0, 2, 1, 0, 2, 0]);
+        b.extend(42i32.to_le_bytes());
+        let (_, cols) = read_columns(&b, Path::new("j.ply"), &[("vertex", &["x"])]).unwrap();
+        assert_eq!(cols.scalar("vertex", "x").unwrap(), &[42.0]);
+    }
+
+    #[test]
+    fn unknown_types_and_short_files_are_named() {
+        let bytes = header("ascii", "property float16 x\n", 1);
+        let e = read_columns(&bytes, Path::new("h.ply"), &[]).unwrap_err().to_string();
+        assert!(e.contains("h.ply") && e.contains("float16") && e.contains("`x`"), "{e}");
+        let mut bytes = header("binary_little_endian", "property float x\n", 3);
+        bytes.extend([0u8; 10]);
+        let e = read_columns(&bytes, Path::new("s.ply"), &[("vertex", &["x"])])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.ply") && e.contains("truncated"), "{e}");
+    }
+}
