@@ -42,6 +42,8 @@ fn ball_frame(n: u32, centre: [f32; 3], r: f32) -> ParticleFrame {
         densities: vec![1.0; count],
         masses: vec![DX * DX * DX; count],
         strain: vec![0.0; count],
+        pressure: vec![0.0; count],
+        plastic_rate: vec![0.0; count],
     }
 }
 

@@ -106,6 +106,57 @@ pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Resu
     out.write_all(b"\n  </AppendedData>\n</VTKFile>\n")
 }
 
+/// Writes a triangle surface as binary (appended raw) VTK XML PolyData (`.vtp`): the
+/// points, `Normals` (when given, one per point), one `Float32` point array per entry of
+/// `attributes` (one value per point), and the triangles as `Polys`.
+pub fn write_surface_vtp<W: Write>(
+    out: &mut W,
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    attributes: &[(&str, &[f32])],
+) -> io::Result<()> {
+    let n = points.len();
+    let t = triangles.len();
+    if !normals.is_empty() && normals.len() != n {
+        return Err(io::Error::other("normals and points differ in number"));
+    }
+    if let Some((name, v)) = attributes.iter().find(|(_, v)| v.len() != n) {
+        return Err(io::Error::other(format!(
+            "attribute {name} has {} values for {n} points",
+            v.len()
+        )));
+    }
+    let mut app = Appended {
+        data: Vec::with_capacity(n * 24 + t * 16 + 128),
+    };
+    let mut arrays = String::new();
+    if !normals.is_empty() {
+        let o = app.push(f32s(normals.iter().flatten().copied()), n * 12);
+        arrays.push_str(&format!("        <DataArray type=\"Float32\" Name=\"Normals\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{o}\"/>\n"));
+    }
+    for (name, v) in attributes {
+        let o = app.push(f32s(v.iter().copied()), n * 4);
+        arrays.push_str(&format!("        <DataArray type=\"Float32\" Name=\"{}\" NumberOfComponents=\"1\" format=\"appended\" offset=\"{o}\"/>\n", xml_escape(name)));
+    }
+    let pts = app.push(f32s(points.iter().flatten().copied()), n * 12);
+    let conn = app.push(triangles.iter().flatten().flat_map(|i| (*i as i32).to_le_bytes()), t * 12);
+    let offs = app.push((1..=t as i32).flat_map(|i| (3 * i).to_le_bytes()), t * 4);
+    let mut s = String::from("<?xml version=\"1.0\"?>\n<!-- written by ooze: colour-field surface, marching cubes -->\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <PolyData>\n");
+    let scalars = attributes
+        .first()
+        .map(|(a, _)| format!(" Scalars=\"{}\"", xml_escape(a)))
+        .unwrap_or_default();
+    let nattr = if normals.is_empty() { "" } else { " Normals=\"Normals\"" };
+    s.push_str(&format!("    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{t}\">\n      <PointData{nattr}{scalars}>\n{arrays}      </PointData>\n"));
+    s.push_str(&format!("      <Points>\n        <DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{pts}\"/>\n      </Points>\n"));
+    s.push_str(&format!("      <Polys>\n        <DataArray type=\"Int32\" Name=\"connectivity\" format=\"appended\" offset=\"{conn}\"/>\n        <DataArray type=\"Int32\" Name=\"offsets\" format=\"appended\" offset=\"{offs}\"/>\n      </Polys>\n"));
+    s.push_str("    </Piece>\n  </PolyData>\n  <AppendedData encoding=\"raw\">\n   _");
+    out.write_all(s.as_bytes())?;
+    out.write_all(&app.data)?;
+    out.write_all(b"\n  </AppendedData>\n</VTKFile>\n")
+}
+
 /// Writes a ParaView collection: one `DataSet` per `(time in s, file relative to the
 /// .pvd)`, in the order given.
 pub fn write_pvd<W: Write>(out: &mut W, entries: &[(f64, String)]) -> io::Result<()> {

@@ -45,6 +45,8 @@ fn ball() -> ParticleFrame {
         densities: vec![1000.0; n],
         masses: vec![1000.0 * dx * dx * dx; n],
         strain: vec![0.0; n],
+        pressure: vec![0.0; n],
+        plastic_rate: vec![0.0; n],
     }
 }
 

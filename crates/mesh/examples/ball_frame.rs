@@ -101,6 +101,8 @@ fn run() -> Result<(), String> {
         velocities: vec![[0.0; 3]; count],
         masses: vec![mass; count],
         strain: vec![0.0; count],
+        pressure: vec![0.0; count],
+        plastic_rate: vec![0.0; count],
         densities,
         positions,
     };

@@ -1,15 +1,10 @@
-//! Mesh files: binary little-endian PLY with normals (via `ply-rs-bw`) and binary STL (via
-//! `stl_io`), written to any `impl Write`; and a reader for both that checks what `compare`
-//! needs. Files on disk go through [`ooze_io::write_atomic`].
+//! Mesh files: binary little-endian PLY with normals and per-vertex attributes, binary STL
+//! (via `stl_io`), Wavefront OBJ with normals and binary VTK XML PolyData (`.vtp`) with
+//! normals and attributes, written to any `impl Write`; and a reader for PLY and STL that
+//! checks what `compare` needs. Files on disk go through [`ooze_io::write_atomic`].
 
 use crate::mesh::Mesh;
 use crate::settings::MeshFormat;
-use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{
-    Addable, ElementDef, Encoding, Header, Property, PropertyAccess, PropertyAccessResult,
-    PropertyDef, PropertyType, ScalarType,
-};
-use ply_rs_bw::writer::Writer;
 use std::io::{self, BufRead, BufReader, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
@@ -34,77 +29,140 @@ pub enum MeshIoError {
     UnknownFormat { path: PathBuf },
 }
 
-struct VertexRow([f32; 6]);
-
-impl PropertyAccess for VertexRow {
-    fn new() -> Self {
-        VertexRow([0.0; 6])
-    }
-    fn get_float(&self, name: &str) -> Option<f32> {
-        let i = ["x", "y", "z", "nx", "ny", "nz"]
-            .iter()
-            .position(|p| *p == name)?;
-        Some(self.0[i])
-    }
-}
-
-struct FaceRow([u32; 3]);
-
-impl PropertyAccess for FaceRow {
-    fn new() -> Self {
-        FaceRow([0; 3])
-    }
-    fn get_list_uint(&self, name: &str) -> Option<&[u32]> {
-        (name == "vertex_indices").then_some(&self.0[..])
-    }
-}
-
 /// Writes `mesh` as binary little-endian PLY: `vertex` with `float x y z nx ny nz` (normals
 /// only when the mesh has them) and `face` with `list uchar uint vertex_indices`.
 pub fn write_ply<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
-    let with_normals = mesh.normals.len() == mesh.vertices.len() && !mesh.vertices.is_empty();
-    let mut header = Header::new();
-    header.encoding = Encoding::BinaryLittleEndian;
-    header
-        .comments
-        .push("written by ooze (ooze-mesh): colour-field surface, marching cubes".to_string());
-    let mut vertex = ElementDef::new("vertex".to_string());
-    let names: &[&str] = if with_normals {
-        &["x", "y", "z", "nx", "ny", "nz"]
-    } else {
-        &["x", "y", "z"]
-    };
-    for p in names {
-        vertex.properties.add(PropertyDef::new(
-            p.to_string(),
-            PropertyType::Scalar(ScalarType::Float),
-        ));
+    write_ply_with(out, mesh, &[])
+}
+
+/// [`write_ply`] with per-vertex attributes: one `float` vertex property per entry of
+/// `attributes` (name, one value per vertex), after the normals.
+pub fn write_ply_with<W: Write>(
+    out: &mut W,
+    mesh: &Mesh,
+    attributes: &[(&str, &[f32])],
+) -> io::Result<()> {
+    let n = mesh.vertices.len();
+    let with_normals = mesh.normals.len() == n && n > 0;
+    check_attributes(mesh, attributes)?;
+    let mut header = String::from(
+        "ply\nformat binary_little_endian 1.0\ncomment written by ooze (ooze-mesh): colour-field surface, marching cubes\n",
+    );
+    header.push_str(&format!("element vertex {n}\n"));
+    let mut names = vec!["x", "y", "z"];
+    if with_normals {
+        names.extend(["nx", "ny", "nz"]);
     }
-    vertex.count = mesh.vertices.len();
-    let mut face = ElementDef::new("face".to_string());
-    face.properties.add(PropertyDef::new(
-        "vertex_indices".to_string(),
-        PropertyType::List(ScalarType::UChar, ScalarType::UInt),
+    names.extend(attributes.iter().map(|(a, _)| *a));
+    for p in &names {
+        header.push_str(&format!("property float {p}\n"));
+    }
+    header.push_str(&format!(
+        "element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        mesh.triangles.len()
     ));
-    face.count = mesh.triangles.len();
-    header.elements.add(vertex.clone());
-    header.elements.add(face.clone());
-    let vwriter = Writer::<VertexRow>::new();
-    vwriter.write_header(out, &header)?;
-    let rows: Vec<VertexRow> = (0..mesh.vertices.len())
-        .map(|i| {
-            let (v, n) = (
-                mesh.vertices[i],
-                mesh.normals.get(i).copied().unwrap_or([0.0; 3]),
-            );
-            VertexRow([v[0], v[1], v[2], n[0], n[1], n[2]])
-        })
-        .collect();
-    vwriter.write_payload_of_element(out, &rows, &vertex, &header)?;
-    drop(rows);
-    let faces: Vec<FaceRow> = mesh.triangles.iter().map(|&t| FaceRow(t)).collect();
-    Writer::<FaceRow>::new().write_payload_of_element(out, &faces, &face, &header)?;
-    Ok(())
+    out.write_all(header.as_bytes())?;
+    let mut buf = Vec::with_capacity(1 << 16);
+    for i in 0..n {
+        for c in mesh.vertices[i] {
+            buf.extend_from_slice(&c.to_le_bytes());
+        }
+        if with_normals {
+            for c in mesh.normals[i] {
+                buf.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        for (_, v) in attributes {
+            buf.extend_from_slice(&v[i].to_le_bytes());
+        }
+        if buf.len() > (1 << 16) - 256 {
+            out.write_all(&buf)?;
+            buf.clear();
+        }
+    }
+    for t in &mesh.triangles {
+        buf.push(3);
+        for c in t {
+            buf.extend_from_slice(&c.to_le_bytes());
+        }
+        if buf.len() > (1 << 16) - 256 {
+            out.write_all(&buf)?;
+            buf.clear();
+        }
+    }
+    out.write_all(&buf)
+}
+
+fn check_attributes(mesh: &Mesh, attributes: &[(&str, &[f32])]) -> io::Result<()> {
+    match attributes
+        .iter()
+        .find(|(_, v)| v.len() != mesh.vertices.len())
+    {
+        Some((name, v)) => Err(io::Error::other(format!(
+            "attribute {name} has {} values for {} vertices",
+            v.len(),
+            mesh.vertices.len()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Writes `mesh` as Wavefront OBJ (text): `v x y z`, `vn nx ny nz` (when the mesh has
+/// normals) and `f a//a b//b c//c` (1-based, counter-clockwise seen from outside), which
+/// Blender, Houdini and Maya import with the normals.
+pub fn write_obj<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
+    let n = mesh.vertices.len();
+    let with_normals = mesh.normals.len() == n && n > 0;
+    let mut buf = Vec::with_capacity(1 << 16);
+    writeln!(
+        buf,
+        "# written by ooze (ooze-mesh): colour-field surface, marching cubes\n# {n} vertices, {} triangles",
+        mesh.triangles.len()
+    )?;
+    for v in &mesh.vertices {
+        writeln!(buf, "v {} {} {}", v[0], v[1], v[2])?;
+        if buf.len() > 1 << 16 {
+            out.write_all(&buf)?;
+            buf.clear();
+        }
+    }
+    if with_normals {
+        for v in &mesh.normals {
+            writeln!(buf, "vn {} {} {}", v[0], v[1], v[2])?;
+            if buf.len() > 1 << 16 {
+                out.write_all(&buf)?;
+                buf.clear();
+            }
+        }
+    }
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| i + 1);
+        if with_normals {
+            writeln!(buf, "f {a}//{a} {b}//{b} {c}//{c}")?;
+        } else {
+            writeln!(buf, "f {a} {b} {c}")?;
+        }
+        if buf.len() > 1 << 16 {
+            out.write_all(&buf)?;
+            buf.clear();
+        }
+    }
+    out.write_all(&buf)
+}
+
+/// Writes `mesh` as binary VTK XML PolyData (`.vtp`, ParaView) with its normals and
+/// `attributes` as point arrays.
+pub fn write_vtp<W: Write>(
+    out: &mut W,
+    mesh: &Mesh,
+    attributes: &[(&str, &[f32])],
+) -> io::Result<()> {
+    let normals: &[[f32; 3]] = if mesh.normals.len() == mesh.vertices.len() {
+        &mesh.normals
+    } else {
+        &[]
+    };
+    ooze_io::vtk::write_surface_vtp(out, &mesh.vertices, normals, &mesh.triangles, attributes)
 }
 
 /// Writes `mesh` as binary STL: one facet per triangle with its face normal, 80 zero bytes
@@ -125,87 +183,86 @@ pub fn write_stl<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
 
 /// Writes `mesh` to `path` atomically in `format`.
 pub fn write_mesh_file(path: &Path, mesh: &Mesh, format: MeshFormat) -> io::Result<()> {
+    write_mesh_file_with(path, mesh, &[], format)
+}
+
+/// [`write_mesh_file`] with per-vertex attributes (written in PLY and VTK; STL and OBJ have
+/// no place for them).
+pub fn write_mesh_file_with(
+    path: &Path,
+    mesh: &Mesh,
+    attributes: &[(&str, &[f32])],
+    format: MeshFormat,
+) -> io::Result<()> {
     ooze_io::write_atomic(path, |w| match format {
-        MeshFormat::Ply => write_ply(w, mesh),
+        MeshFormat::Ply => write_ply_with(w, mesh, attributes),
         MeshFormat::Stl => write_stl(w, mesh),
+        MeshFormat::Obj => write_obj(w, mesh),
+        MeshFormat::Vtk => write_vtp(w, mesh, attributes),
     })
 }
 
-#[derive(Default)]
-struct ReadVertex([f64; 3], [f32; 3]);
-
-impl PropertyAccess for ReadVertex {
-    fn new() -> Self {
-        ReadVertex::default()
-    }
-    fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
-        let (slot, normal) = match name {
-            "x" => (0, false),
-            "y" => (1, false),
-            "z" => (2, false),
-            "nx" => (0, true),
-            "ny" => (1, true),
-            "nz" => (2, true),
-            _ => return PropertyAccessResult::Ignored,
-        };
-        let v = match property {
-            Property::Float(v) => v as f64,
-            Property::Double(v) => v,
-            _ => return PropertyAccessResult::Ignored,
-        };
-        if normal {
-            self.1[slot] = v as f32;
-        } else {
-            self.0[slot] = v;
-        }
-        PropertyAccessResult::Set
-    }
+/// Reads a triangle mesh from PLY (ASCII or binary; `x y z` of any numeric type, optional
+/// `nx ny nz`, `face` with `vertex_indices` (or `vertex_index`) of triangles; other
+/// elements, before or after, are skipped). `path` names the source in errors.
+pub fn read_ply<R: BufRead>(mut source: R, path: &Path) -> Result<Mesh, MeshIoError> {
+    let mut bytes = Vec::new();
+    source
+        .read_to_end(&mut bytes)
+        .map_err(|source| MeshIoError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    read_ply_bytes(&bytes, path)
 }
 
-#[derive(Default)]
-struct ReadFace(Vec<i64>);
-
-impl PropertyAccess for ReadFace {
-    fn new() -> Self {
-        ReadFace::default()
-    }
-    fn set_property(&mut self, name: &str, property: Property) -> PropertyAccessResult {
-        if name != "vertex_indices" && name != "vertex_index" {
-            return PropertyAccessResult::Ignored;
-        }
-        self.0 = match property {
-            Property::ListInt(v) => v.into_iter().map(i64::from).collect(),
-            Property::ListUInt(v) => v.into_iter().map(i64::from).collect(),
-            Property::ListShort(v) => v.into_iter().map(i64::from).collect(),
-            Property::ListUShort(v) => v.into_iter().map(i64::from).collect(),
-            Property::ListChar(v) => v.into_iter().map(i64::from).collect(),
-            Property::ListUChar(v) => v.into_iter().map(i64::from).collect(),
-            _ => return PropertyAccessResult::Ignored,
-        };
-        PropertyAccessResult::Set
-    }
+/// Reads a PLY mesh (with its per-vertex scalar properties other than `x y z nx ny nz`,
+/// by name) from bytes in memory.
+pub fn read_ply_with_attributes(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<(Mesh, Vec<(String, Vec<f32>)>), MeshIoError> {
+    read_ply_inner(bytes, path, true)
 }
 
-/// Reads a triangle mesh from PLY (ASCII or binary; `x y z` float or double, optional
-/// `nx ny nz`, `face` with `vertex_indices`). `path` names the source in errors.
-pub fn read_ply<R: BufRead>(source: R, path: &Path) -> Result<Mesh, MeshIoError> {
+/// [`read_ply`] on bytes in memory.
+pub fn read_ply_bytes(bytes: &[u8], path: &Path) -> Result<Mesh, MeshIoError> {
+    read_ply_inner(bytes, path, false).map(|(m, _)| m)
+}
+
+fn read_ply_inner(
+    bytes: &[u8],
+    path: &Path,
+    attributes: bool,
+) -> Result<(Mesh, Vec<(String, Vec<f32>)>), MeshIoError> {
+    use ooze_io::ply::{parse_header, read_columns, Column, PlyError, PropertyKind};
     let p = || path.to_path_buf();
-    let ply_err = |e: &dyn std::fmt::Display| MeshIoError::Ply {
-        path: p(),
-        message: e.to_string(),
+    let conv = |e: PlyError| match e {
+        PlyError::Truncated {
+            element,
+            expected,
+            message,
+            ..
+        } => MeshIoError::Invalid {
+            path: p(),
+            message: format!(
+                "truncated or corrupt `{element}` data (header promises {expected}): {message}"
+            ),
+        },
+        other => MeshIoError::Ply {
+            path: p(),
+            message: other.to_string(),
+        },
     };
-    let mut reader = Reader::new(source);
-    let vparser = Parser::<ReadVertex>::new();
-    let fparser = Parser::<ReadFace>::new();
-    let header = vparser.read_header(&mut reader).map_err(|e| ply_err(&e))?;
-    let has = |element: &str, property: &str| {
+    let (header, _) = parse_header(bytes, path).map_err(conv)?;
+    let scalar = |element: &str, property: &str| {
         header
-            .elements
-            .get(element)
-            .is_some_and(|e| e.properties.get(property).is_some())
+            .element(element)
+            .and_then(|e| e.property(property))
+            .is_some_and(|p| matches!(p.kind, PropertyKind::Scalar(_)))
     };
     for property in ["x", "y", "z"] {
-        if !has("vertex", property) {
+        if !scalar("vertex", property) {
             return Err(MeshIoError::MissingProperty {
                 path: p(),
                 element: "vertex",
@@ -213,67 +270,90 @@ pub fn read_ply<R: BufRead>(source: R, path: &Path) -> Result<Mesh, MeshIoError>
             });
         }
     }
-    if !has("face", "vertex_indices") && !has("face", "vertex_index") {
+    let face_list = ["vertex_indices", "vertex_index"].into_iter().find(|name| {
+        header
+            .element("face")
+            .and_then(|e| e.property(name))
+            .is_some_and(|p| matches!(p.kind, PropertyKind::List(..)))
+    });
+    let Some(face_list) = face_list else {
         return Err(MeshIoError::MissingProperty {
             path: p(),
             element: "face",
             property: "vertex_indices",
         });
-    }
-    let with_normals = ["nx", "ny", "nz"].iter().all(|n| has("vertex", n));
-    let (mut vertices, mut faces) = (Vec::new(), Vec::new());
-    for (_, element) in &header.elements {
-        let expected = element.count;
-        let short = |e: &dyn std::fmt::Display| MeshIoError::Invalid {
-            path: p(),
-            message: format!(
-                "truncated or corrupt `{}` data (header promises {expected}): {e}",
-                element.name
-            ),
-        };
-        match element.name.as_str() {
-            "vertex" => {
-                vertices = vparser
-                    .read_payload_for_element(&mut reader, element, &header)
-                    .map_err(|e| short(&e))?
-            }
-            "face" => {
-                faces = fparser
-                    .read_payload_for_element(&mut reader, element, &header)
-                    .map_err(|e| short(&e))?
-            }
-            // Other elements come after the ones we need in every file we know; stop here.
-            _ => break,
-        }
-    }
-    let n = vertices.len() as i64;
-    let mut mesh = Mesh {
-        vertices: vertices.iter().map(|v| v.0.map(|c| c as f32)).collect(),
-        normals: if with_normals {
-            vertices.iter().map(|v| v.1).collect()
-        } else {
-            Vec::new()
-        },
-        triangles: Vec::with_capacity(faces.len()),
     };
-    for (i, f) in faces.iter().enumerate() {
-        match f.0[..] {
-            [a, b, c] if [a, b, c].iter().all(|v| (0..n).contains(v)) => {
-                mesh.triangles.push([a as u32, b as u32, c as u32])
-            }
-            _ => {
-                return Err(MeshIoError::Invalid {
-                    path: p(),
-                    message: format!(
-                        "face {i} is not a triangle of valid vertex indices: {:?}",
-                        f.0
-                    ),
-                })
+    let with_normals = ["nx", "ny", "nz"].iter().all(|n| scalar("vertex", n));
+    let extra: Vec<&str> = if attributes {
+        header
+            .element("vertex")
+            .map(|e| {
+                e.properties
+                    .iter()
+                    .filter(|p| matches!(p.kind, PropertyKind::Scalar(_)))
+                    .map(|p| p.name.as_str())
+                    .filter(|n| !["x", "y", "z", "nx", "ny", "nz"].contains(n))
+                    .collect()
+            })
+            .unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let mut vertex_props = vec!["x", "y", "z", "nx", "ny", "nz"];
+    vertex_props.extend(&extra);
+    let (_, mut cols) = read_columns(
+        bytes,
+        path,
+        &[("vertex", &vertex_props), ("face", &[face_list])],
+    )
+    .map_err(conv)?;
+    let mut take = |name: &str| cols.take_scalar("vertex", name).unwrap_or_default();
+    let (x, y, z) = (take("x"), take("y"), take("z"));
+    let normals = if with_normals {
+        let (a, b, c) = (take("nx"), take("ny"), take("nz"));
+        (0..a.len())
+            .map(|i| [a[i] as f32, b[i] as f32, c[i] as f32])
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let attrs: Vec<(String, Vec<f32>)> = extra
+        .iter()
+        .map(|name| {
+            (
+                name.to_string(),
+                take(name).into_iter().map(|v| v as f32).collect(),
+            )
+        })
+        .collect();
+    let n = x.len() as i64;
+    let mut mesh = Mesh {
+        vertices: (0..x.len())
+            .map(|i| [x[i] as f32, y[i] as f32, z[i] as f32])
+            .collect(),
+        normals,
+        triangles: Vec::new(),
+    };
+    if let Some(Column::List { offsets, values }) = cols.get("face", face_list) {
+        mesh.triangles.reserve(offsets.len().saturating_sub(1));
+        for (i, w) in offsets.windows(2).enumerate() {
+            match values[w[0]..w[1]] {
+                [a, b, c] if [a, b, c].iter().all(|v| (0..n).contains(v)) => {
+                    mesh.triangles.push([a as u32, b as u32, c as u32])
+                }
+                ref f => {
+                    return Err(MeshIoError::Invalid {
+                        path: p(),
+                        message: format!(
+                            "face {i} is not a triangle of valid vertex indices: {f:?}"
+                        ),
+                    })
+                }
             }
         }
     }
     check_finite(&mesh, path)?;
-    Ok(mesh)
+    Ok((mesh, attrs))
 }
 
 /// Reads a triangle mesh from STL (binary or ASCII), welding vertices with equal coordinates.
@@ -315,14 +395,17 @@ pub fn read_mesh_file(path: &Path) -> Result<Mesh, MeshIoError> {
         .extension()
         .and_then(|e| e.to_str())
         .and_then(MeshFormat::from_name);
-    let format = ext.ok_or_else(|| MeshIoError::UnknownFormat {
-        path: path.to_path_buf(),
-    })?;
+    let format = ext
+        .filter(|f| matches!(f, MeshFormat::Ply | MeshFormat::Stl))
+        .ok_or_else(|| MeshIoError::UnknownFormat {
+            path: path.to_path_buf(),
+        })?;
     let file = std::fs::File::open(path).map_err(|source| MeshIoError::Io {
         path: path.to_path_buf(),
         source,
     })?;
     match format {
+        MeshFormat::Obj | MeshFormat::Vtk => unreachable!("refused above"),
         MeshFormat::Ply => read_ply(BufReader::new(file), path),
         MeshFormat::Stl => {
             let len = file.metadata().map(|m| m.len()).unwrap_or(0);
@@ -437,5 +520,52 @@ mod tests {
             e.contains("x.obj") && e.contains("unknown mesh format"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn integer_coordinates_and_an_element_before_vertex_are_read() {
+        // Issue 15: `int`/`uchar` coordinates were read as zeros, and an element before
+        // `vertex` made the file "have no triangles".
+        let text = "ply\nformat ascii 1.0\nelement material 1\nproperty uchar red\n\
+                    element vertex 4\nproperty int x\nproperty uchar y\nproperty short z\n\
+                    element face 4\nproperty list uchar int vertex_indices\nend_header\n\
+                    255\n0 0 0\n2 0 0\n0 2 0\n0 0 2\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+        let m = read_ply(text.as_bytes(), Path::new("i.ply")).unwrap();
+        assert_eq!(m.vertices[1], [2.0, 0.0, 0.0]);
+        assert_eq!(m.vertices[3], [0.0, 0.0, 2.0]);
+        assert_eq!(m.triangles.len(), 4);
+        assert!((m.signed_volume() - 8.0 / 6.0).abs() < 1e-9);
+        let mut b = b"ply\nformat binary_big_endian 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nelement face 1\nproperty list uchar ushort vertex_indices\nend_header\n".to_vec();
+        for v in [0.0f64, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0] {
+            b.extend(v.to_be_bytes());
+        }
+        b.push(3);
+        for i in [0u16, 1, 2] {
+            b.extend(i.to_be_bytes());
+        }
+        let m = read_ply(&b[..], Path::new("d.ply")).unwrap();
+        assert_eq!(m.vertices[2], [0.0, 1.0, 0.0]);
+        assert_eq!(m.triangles, vec![[0, 1, 2]]);
+        let bad = "ply\nformat ascii 1.0\nelement vertex 1\nproperty half x\nend_header\n";
+        let e = read_ply(bad.as_bytes(), Path::new("h.ply")).unwrap_err().to_string();
+        assert!(e.contains("h.ply") && e.contains("`half`"), "{e}");
+    }
+
+    #[test]
+    fn attributes_round_trip_in_ply_and_obj_counts() {
+        let mesh = tetra();
+        let speed = [1.0f32, 2.0, 3.0, 4.0];
+        let mut buf = Vec::new();
+        write_ply_with(&mut buf, &mesh, &[("speed", &speed)]).unwrap();
+        let (back, attrs) = read_ply_with_attributes(&buf, Path::new("a.ply")).unwrap();
+        assert_eq!(back, mesh);
+        assert_eq!(attrs, vec![("speed".to_string(), speed.to_vec())]);
+        let mut obj = Vec::new();
+        write_obj(&mut obj, &mesh).unwrap();
+        let text = String::from_utf8(obj).unwrap();
+        assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 4);
+        assert_eq!(text.lines().filter(|l| l.starts_with("vn ")).count(), 4);
+        assert!(text.contains("f 1//1 3//3 2//2"), "{text}");
+        assert!(write_ply_with(&mut Vec::new(), &mesh, &[("speed", &speed[..2])]).is_err());
     }
 }

@@ -8,6 +8,7 @@
 //! The whole pipeline for one frame is [`mesh_frame`]; the CLI (`ooze mesh`, `ooze run`)
 //! calls exactly that.
 
+pub mod attributes;
 pub mod compare;
 pub mod field;
 pub mod io;
@@ -18,7 +19,7 @@ pub mod table;
 
 pub use compare::{compare, Comparison, SurfaceStats};
 pub use field::FieldError;
-pub use io::{read_mesh_file, write_mesh_file, MeshIoError};
+pub use io::{read_mesh_file, write_mesh_file, write_mesh_file_with, MeshIoError};
 pub use mesh::{Mesh, Topology};
 pub use settings::{MeshFormat, MeshSettings};
 
@@ -102,4 +103,40 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
     };
     let field = field::sample_with_deep(&input, Some(settings.iso + DEEP_MARGIN))?;
     Ok(marching::extract(&field, settings.iso))
+}
+
+/// The per-vertex attributes `ooze mesh` writes, in file order.
+pub const SURFACE_ATTRIBUTES: [&str; 3] = ["speed", "strain", "plastic_rate"];
+
+/// The particles' speed |u|, strain norm and plastic-rate norm interpolated at the mesh's
+/// vertices with the field's kernel and smoothing length (see [`attributes`]), in
+/// [`SURFACE_ATTRIBUTES`] order.
+pub fn surface_attributes(
+    frame: &ParticleFrame,
+    settings: &MeshSettings,
+    mesh: &Mesh,
+) -> Result<Vec<Vec<f32>>, MeshError> {
+    let volumes = particle_volumes(frame)?;
+    let speed: Vec<f32> = frame
+        .velocities
+        .iter()
+        .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+        .collect();
+    let or_zero = |v: &[f32]| {
+        if v.len() == frame.len() {
+            v.to_vec()
+        } else {
+            vec![0.0; frame.len()]
+        }
+    };
+    let strain = or_zero(&frame.strain);
+    let plastic = or_zero(&frame.plastic_rate);
+    Ok(attributes::interpolate(
+        &frame.positions,
+        &volumes,
+        frame.meta.kernel,
+        frame.meta.h * settings.support_scale,
+        &[&speed, &strain, &plastic],
+        &mesh.vertices,
+    ))
 }

@@ -15,25 +15,50 @@ pub enum MeshFormat {
     Ply,
     /// Binary STL (facet normals only, unwelded): `frame_NNNN.stl`.
     Stl,
+    /// Wavefront OBJ with vertex normals (Blender, Houdini, Maya): `frame_NNNN.obj`.
+    Obj,
+    /// Binary VTK XML PolyData with normals and attributes (ParaView): `frame_NNNN.vtp`,
+    /// listed with their times in `meshes.pvd`. Spelled `vtk` (or `vtp`).
+    #[serde(alias = "vtp")]
+    Vtk,
 }
 
 impl MeshFormat {
     /// All formats, in the order they are written.
-    pub const ALL: [MeshFormat; 2] = [MeshFormat::Ply, MeshFormat::Stl];
+    pub const ALL: [MeshFormat; 4] = [
+        MeshFormat::Ply,
+        MeshFormat::Stl,
+        MeshFormat::Obj,
+        MeshFormat::Vtk,
+    ];
+    /// What is written when nothing is said.
+    pub const DEFAULT: [MeshFormat; 2] = [MeshFormat::Ply, MeshFormat::Stl];
 
-    /// The file extension, which is also the scene-file and command-line spelling.
+    /// The file extension.
     pub fn extension(self) -> &'static str {
         match self {
             MeshFormat::Ply => "ply",
             MeshFormat::Stl => "stl",
+            MeshFormat::Obj => "obj",
+            MeshFormat::Vtk => "vtp",
         }
     }
 
-    /// Parses `ply` or `stl` (case-insensitive).
+    /// The scene-file and command-line spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeshFormat::Vtk => "vtk",
+            other => other.extension(),
+        }
+    }
+
+    /// Parses `ply`, `stl`, `obj` or `vtk` (also `vtp`; case-insensitive).
     pub fn from_name(name: &str) -> Option<Self> {
         match name.trim().to_ascii_lowercase().as_str() {
             "ply" => Some(MeshFormat::Ply),
             "stl" => Some(MeshFormat::Stl),
+            "obj" => Some(MeshFormat::Obj),
+            "vtk" | "vtp" => Some(MeshFormat::Vtk),
             _ => None,
         }
     }
@@ -41,7 +66,7 @@ impl MeshFormat {
 
 impl fmt::Display for MeshFormat {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.extension())
+        f.write_str(self.name())
     }
 }
 
@@ -72,7 +97,8 @@ pub struct MeshSettings {
     /// `support_scale^3` times more to sample; smaller ones show the particles as bumps and,
     /// below about `0.7 dx / h`, break the surface into separate blobs.
     pub support_scale: f32,
-    /// Which files to write per frame. Default both `["ply", "stl"]`.
+    /// Which files to write per frame: any of `"ply"`, `"stl"`, `"obj"`, `"vtk"`. Default
+    /// `["ply", "stl"]`.
     pub formats: Vec<MeshFormat>,
 }
 
@@ -83,7 +109,7 @@ impl Default for MeshSettings {
             cell_size: 0.5,
             iso: 0.5,
             support_scale: 1.0,
-            formats: MeshFormat::ALL.to_vec(),
+            formats: MeshFormat::DEFAULT.to_vec(),
         }
     }
 }
@@ -116,7 +142,7 @@ impl MeshSettings {
         }
         if self.formats.is_empty() {
             return Err(
-                "mesh.formats = []: must name at least one of \"ply\", \"stl\"".to_string(),
+                "mesh.formats = []: must name at least one of \"ply\", \"stl\", \"obj\", \"vtk\"".to_string(),
             );
         }
         Ok(())
@@ -192,7 +218,10 @@ mod tests {
         assert_eq!(back, s);
         let err = serde_json::from_str::<MeshSettings>(r#"{"cellsize": 0.25}"#).unwrap_err();
         assert!(err.to_string().contains("cellsize"), "{err}");
-        let err = serde_json::from_str::<MeshSettings>(r#"{"formats": ["obj"]}"#).unwrap_err();
-        assert!(err.to_string().contains("obj"), "{err}");
+        let err = serde_json::from_str::<MeshSettings>(r#"{"formats": ["dxf"]}"#).unwrap_err();
+        assert!(err.to_string().contains("dxf"), "{err}");
+        let s: MeshSettings =
+            serde_json::from_str(r#"{"formats": ["obj", "vtk", "vtp"]}"#).unwrap();
+        assert_eq!(s.formats, vec![MeshFormat::Obj, MeshFormat::Vtk, MeshFormat::Vtk]);
     }
 }

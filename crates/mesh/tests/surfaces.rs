@@ -22,6 +22,8 @@ fn frame(positions: Vec<[f32; 3]>, kernel: KernelKind) -> ParticleFrame {
         densities: vec![RHO0; n],
         masses: vec![RHO0 * DX * DX * DX; n],
         strain: vec![0.0; n],
+        pressure: vec![0.0; n],
+        plastic_rate: vec![0.0; n],
         positions,
     }
 }

@@ -1,0 +1,191 @@
+//! Particle quantities carried onto the surface, and SPH-summation densities for particle
+//! files that have none.
+//!
+//! A vertex at `x` gets the Shepard-normalised SPH interpolation of a particle quantity `a`
+//! with the field's own kernel and smoothing length:
+//! `a(x) = sum_j V_j a_j W(x - x_j, h) / sum_j V_j W(x - x_j, h)`, `V_j = m_j / rho_j`.
+//! The normalisation makes a constant field exact at the free surface, where the plain SPH
+//! sum would fall to about half (the surface lies where the colour field is `iso`).
+//! A vertex with no particle within the support (possible only for iso levels near 0) gets 0.
+
+use ooze_sim::kernel::KernelKind;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// Particles binned in cubic cells of edge `2h` (the kernel support), for neighbour queries.
+pub struct ParticleGrid<'a> {
+    positions: &'a [[f32; 3]],
+    cell: f32,
+    /// Particle indices sorted by cell.
+    order: Vec<u32>,
+    /// Cell key -> range in `order`.
+    ranges: HashMap<(i32, i32, i32), (u32, u32)>,
+}
+
+impl<'a> ParticleGrid<'a> {
+    /// Bins `positions` in cells of edge `support` (m).
+    pub fn new(positions: &'a [[f32; 3]], support: f32) -> Self {
+        let key = |p: &[f32; 3]| {
+            (
+                (p[0] / support).floor() as i32,
+                (p[1] / support).floor() as i32,
+                (p[2] / support).floor() as i32,
+            )
+        };
+        let mut keyed: Vec<((i32, i32, i32), u32)> = positions
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| (key(p), i as u32))
+            .collect();
+        keyed.par_sort_unstable();
+        let mut ranges = HashMap::new();
+        let mut start = 0;
+        for i in 1..=keyed.len() {
+            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
+                ranges.insert(keyed[start].0, (start as u32, i as u32));
+                start = i;
+            }
+        }
+        ParticleGrid {
+            positions,
+            cell: support,
+            order: keyed.into_iter().map(|(_, i)| i).collect(),
+            ranges,
+        }
+    }
+
+    /// Calls `f(j, r)` for every particle `j` within distance `cell` of `x`.
+    #[inline]
+    pub fn for_each_within(&self, x: [f32; 3], mut f: impl FnMut(usize, f32)) {
+        let c = [
+            (x[0] / self.cell).floor() as i32,
+            (x[1] / self.cell).floor() as i32,
+            (x[2] / self.cell).floor() as i32,
+        ];
+        let r2max = self.cell * self.cell;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(&(a, b)) = self.ranges.get(&(c[0] + dx, c[1] + dy, c[2] + dz))
+                    else {
+                        continue;
+                    };
+                    for &j in &self.order[a as usize..b as usize] {
+                        let p = self.positions[j as usize];
+                        let d = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
+                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        if r2 < r2max {
+                            f(j as usize, r2.sqrt());
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// SPH-summation densities `rho_i = sum_j m W(x_i - x_j, h)` (the particle itself
+/// included), every particle of mass `mass`: what splashsurf computes when a file has no
+/// densities.
+pub fn summation_densities(positions: &[[f32; 3]], mass: f32, kernel: KernelKind, h: f32) -> Vec<f32> {
+    let grid = ParticleGrid::new(positions, 2.0 * h);
+    positions
+        .par_iter()
+        .map(|&x| {
+            let mut rho = 0.0f64;
+            grid.for_each_within(x, |_, r| rho += kernel.w(r, h) as f64);
+            (rho * mass as f64) as f32
+        })
+        .collect()
+}
+
+/// Interpolates each of `quantities` (one value per particle) at each of `points`, with
+/// Shepard normalisation (see the module text). Returns one vector per quantity.
+pub fn interpolate(
+    positions: &[[f32; 3]],
+    volumes: &[f32],
+    kernel: KernelKind,
+    h: f32,
+    quantities: &[&[f32]],
+    points: &[[f32; 3]],
+) -> Vec<Vec<f32>> {
+    let grid = ParticleGrid::new(positions, 2.0 * h);
+    let k = quantities.len();
+    let rows: Vec<Vec<f32>> = points
+        .par_iter()
+        .map(|&x| {
+            let mut acc = vec![0.0f64; k + 1];
+            grid.for_each_within(x, |j, r| {
+                let w = (volumes[j] * kernel.w(r, h)) as f64;
+                acc[k] += w;
+                for (a, q) in acc.iter_mut().zip(quantities) {
+                    *a += w * q[j] as f64;
+                }
+            });
+            let norm = acc[k];
+            acc[..k]
+                .iter()
+                .map(|&a| if norm > 0.0 { (a / norm) as f32 } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    (0..k)
+        .map(|q| rows.iter().map(|r| r[q]).collect())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice(n: i32, dx: f32) -> Vec<[f32; 3]> {
+        let mut p = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    p.push([i as f32 * dx, j as f32 * dx, k as f32 * dx]);
+                }
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn summation_density_matches_a_brute_force_sum() {
+        let dx = 0.1;
+        let mut p = lattice(6, dx);
+        for (i, x) in p.iter_mut().enumerate() {
+            x[0] += 0.013 * ((i * 7919) % 13) as f32 / 13.0;
+        }
+        let h = 1.3 * dx;
+        let m = 2.5;
+        let got = summation_densities(&p, m, KernelKind::CubicSpline, h);
+        for (i, xi) in p.iter().enumerate() {
+            let mut want = 0.0f64;
+            for xj in &p {
+                let r = ((xi[0] - xj[0]).powi(2) + (xi[1] - xj[1]).powi(2) + (xi[2] - xj[2]).powi(2)).sqrt();
+                want += (m * KernelKind::CubicSpline.w(r, h)) as f64;
+            }
+            assert!((got[i] as f64 - want).abs() < 1e-5 * want, "{i}: {} vs {want}", got[i]);
+        }
+    }
+
+    #[test]
+    fn a_linear_field_is_reproduced_inside_and_a_constant_one_everywhere() {
+        let dx = 0.1;
+        let p = lattice(12, dx);
+        let vol = vec![dx * dx * dx; p.len()];
+        let lin: Vec<f32> = p.iter().map(|x| 2.0 * x[0] + 1.0).collect();
+        let one = vec![3.0f32; p.len()];
+        let pts = vec![[0.55, 0.52, 0.61], [0.0, 0.3, 0.3], [-0.05, 0.5, 0.5]];
+        let r = interpolate(&p, &vol, KernelKind::WendlandC2, 1.3 * dx, &[&lin, &one], &pts);
+        // Deep inside, a symmetric lattice reproduces a linear field to well under dx.
+        assert!((r[0][0] - (2.0 * 0.55 + 1.0)).abs() < 0.01, "{}", r[0][0]);
+        for v in &r[1] {
+            assert!((v - 3.0).abs() < 1e-5, "{v}");
+        }
+        // Far outside: no neighbours, 0.
+        let far = interpolate(&p, &vol, KernelKind::WendlandC2, 1.3 * dx, &[&one], &[[5.0, 5.0, 5.0]]);
+        assert_eq!(far[0][0], 0.0);
+    }
+}
