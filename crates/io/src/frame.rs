@@ -200,7 +200,10 @@ pub(crate) fn parse_meta<T: std::str::FromStr>(
 /// The run's header comments (`ooze_kernel`, `ooze_h`, ...) as a [`FrameMeta`]; `None`
 /// when the file has no `ooze_h` comment (not written by ooze), an error when it has one
 /// but a value is bad.
-pub fn meta_from_comments(comments: &[String], path: &Path) -> Result<Option<FrameMeta>, FrameError> {
+pub fn meta_from_comments(
+    comments: &[String],
+    path: &Path,
+) -> Result<Option<FrameMeta>, FrameError> {
     if !comments.iter().any(|c| c.starts_with("ooze_h ")) {
         return Ok(None);
     }
@@ -250,9 +253,11 @@ pub fn read_frame<R: BufRead>(mut source: R, path: &Path) -> Result<ParticleFram
 /// [`read_frame`] on bytes in memory.
 pub fn read_frame_bytes(bytes: &[u8], path: &Path) -> Result<ParticleFrame, FrameError> {
     let (header, _) = crate::ply::parse_header(bytes, path).map_err(|e| from_ply_error(e, path))?;
-    let vertex = header.element("vertex").ok_or(FrameError::NoVertexElement {
-        path: path.to_path_buf(),
-    })?;
+    let vertex = header
+        .element("vertex")
+        .ok_or(FrameError::NoVertexElement {
+            path: path.to_path_buf(),
+        })?;
     for property in &PROPERTIES[..9] {
         if !matches!(
             vertex.property(property).map(|p| &p.kind),
@@ -278,7 +283,10 @@ pub fn read_frame_bytes(bytes: &[u8], path: &Path) -> Result<ParticleFrame, Fram
     };
     let c: Vec<Vec<f64>> = (0..PROPERTIES.len()).map(&mut column).collect();
     for (k, values) in c.iter().enumerate() {
-        if let Some(index) = values.iter().position(|v| !(v.is_finite() && (*v as f32).is_finite())) {
+        if let Some(index) = values
+            .iter()
+            .position(|v| !(v.is_finite() && (*v as f32).is_finite()))
+        {
             return Err(FrameError::NonFinite {
                 path: path.to_path_buf(),
                 index,

@@ -157,10 +157,9 @@ impl PlyColumns {
 
     /// Takes a scalar column out.
     pub fn take_scalar(&mut self, element: &str, property: &str) -> Option<Vec<f64>> {
-        let i = self
-            .columns
-            .iter()
-            .position(|(e, p, c)| e == element && p == property && matches!(c, Column::Scalar(_)))?;
+        let i = self.columns.iter().position(|(e, p, c)| {
+            e == element && p == property && matches!(c, Column::Scalar(_))
+        })?;
         match self.columns.swap_remove(i).2 {
             Column::Scalar(v) => Some(v),
             Column::List { .. } => None,
@@ -180,7 +179,9 @@ pub enum PlyError {
         property: String,
         type_name: String,
     },
-    #[error("{path}: truncated or corrupt `{element}` data (header promises {expected}, {message})")]
+    #[error(
+        "{path}: truncated or corrupt `{element}` data (header promises {expected}, {message})"
+    )]
     Truncated {
         path: PathBuf,
         element: String,
@@ -195,8 +196,7 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
         path: path.to_path_buf(),
         message,
     };
-    let end = find(bytes, b"end_header")
-        .ok_or_else(|| bad("no `end_header` line".into()))?;
+    let end = find(bytes, b"end_header").ok_or_else(|| bad("no `end_header` line".into()))?;
     let mut body = end + b"end_header".len();
     // The header ends with the newline after end_header (\n or \r\n).
     if bytes.get(body) == Some(&b'\r') {
@@ -231,7 +231,9 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
                 comments.push(line.split_once(' ').map_or("", |x| x.1).trim().to_string())
             }
             Some("element") => {
-                let name = words.next().ok_or_else(|| bad(format!("bad line `{line}`")))?;
+                let name = words
+                    .next()
+                    .ok_or_else(|| bad(format!("bad line `{line}`")))?;
                 let count = words
                     .next()
                     .and_then(|c| c.parse().ok())
@@ -299,10 +301,7 @@ pub fn read_columns(
     let (header, start) = parse_header(bytes, path)?;
     let mut out = PlyColumns::default();
     let mut pos = start;
-    let mut ascii = AsciiTokens {
-        bytes,
-        pos: start,
-    };
+    let mut ascii = AsciiTokens { bytes, pos: start };
     for element in &header.elements {
         let want: Vec<bool> = element
             .properties
@@ -339,7 +338,10 @@ pub fn read_columns(
                     for (k, p) in element.properties.iter().enumerate() {
                         let mut next = || {
                             ascii.next_number().ok_or_else(|| {
-                                trunc(format!("row {row} property `{}` is missing or not a number", p.name))
+                                trunc(format!(
+                                    "row {row} property `{}` is missing or not a number",
+                                    p.name
+                                ))
                             })
                         };
                         match (&p.kind, &mut cols[k]) {
@@ -404,9 +406,9 @@ pub fn read_columns(
                     for row in 0..element.count {
                         for (k, p) in element.properties.iter().enumerate() {
                             let mut take = |t: PlyType| -> Result<f64, PlyError> {
-                                let b = bytes.get(pos..pos + t.size()).ok_or_else(|| {
-                                    trunc(format!("the file ends in row {row}"))
-                                })?;
+                                let b = bytes
+                                    .get(pos..pos + t.size())
+                                    .ok_or_else(|| trunc(format!("the file ends in row {row}")))?;
                                 pos += t.size();
                                 Ok(t.decode(b, little))
                             };
@@ -520,7 +522,11 @@ mod tests {
                 }
                 let (_, cols) =
                     read_columns(&bytes, Path::new("t.ply"), &[("vertex", &["x", "pad"])]).unwrap();
-                assert_eq!(cols.scalar("vertex", "x").unwrap(), &[value, value], "{name}");
+                assert_eq!(
+                    cols.scalar("vertex", "x").unwrap(),
+                    &[value, value],
+                    "{name}"
+                );
                 assert_eq!(cols.scalar("vertex", "pad").unwrap(), &[7.0, 7.0]);
             }
         }
@@ -549,9 +555,10 @@ mod tests {
             })
         );
         // Binary with a list element before vertex.
-        let mut b = b"ply\nformat binary_little_endian 1.0\nelement junk 2\nproperty list uchar short v\n\
+        let mut b =
+            b"ply\nformat binary_little_endian 1.0\nelement junk 2\nproperty list uchar short v\n\
                       element vertex 1\nproperty int x\nend_header\n"
-            .to_vec();
+                .to_vec();
         b.extend([1u8, 9, 0, 2, 1, 0, 2, 0]);
         b.extend(42i32.to_le_bytes());
         let (_, cols) = read_columns(&b, Path::new("j.ply"), &[("vertex", &["x"])]).unwrap();
@@ -561,8 +568,13 @@ mod tests {
     #[test]
     fn unknown_types_and_short_files_are_named() {
         let bytes = header("ascii", "property float16 x\n", 1);
-        let e = read_columns(&bytes, Path::new("h.ply"), &[]).unwrap_err().to_string();
-        assert!(e.contains("h.ply") && e.contains("float16") && e.contains("`x`"), "{e}");
+        let e = read_columns(&bytes, Path::new("h.ply"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("h.ply") && e.contains("float16") && e.contains("`x`"),
+            "{e}"
+        );
         let mut bytes = header("binary_little_endian", "property float x\n", 3);
         bytes.extend([0u8; 10]);
         let e = read_columns(&bytes, Path::new("s.ply"), &[("vertex", &["x"])])

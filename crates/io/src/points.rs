@@ -87,7 +87,11 @@ pub fn read_xyz(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
 
 /// Writes positions as splashsurf's `.xyz`.
 pub fn write_xyz<W: std::io::Write>(out: &mut W, positions: &[[f32; 3]]) -> std::io::Result<()> {
-    let bytes: Vec<u8> = positions.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+    let bytes: Vec<u8> = positions
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
     out.write_all(&bytes)
 }
 
@@ -96,9 +100,11 @@ fn read_ply_points(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    let vertex = header.element("vertex").ok_or(FrameError::NoVertexElement {
-        path: path.to_path_buf(),
-    })?;
+    let vertex = header
+        .element("vertex")
+        .ok_or(FrameError::NoVertexElement {
+            path: path.to_path_buf(),
+        })?;
     for property in ["x", "y", "z"] {
         if !matches!(
             vertex.property(property).map(|p| &p.kind),
@@ -116,8 +122,8 @@ fn read_ply_points(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
         .filter(|p| matches!(p.kind, crate::ply::PropertyKind::Scalar(_)))
         .map(|p| p.name.as_str())
         .collect();
-    let (_, mut cols) = crate::ply::read_columns(bytes, path, &[("vertex", &scalars)]).map_err(
-        |e| match e {
+    let (_, mut cols) =
+        crate::ply::read_columns(bytes, path, &[("vertex", &scalars)]).map_err(|e| match e {
             crate::ply::PlyError::Truncated { expected, .. } => FrameError::Truncated {
                 path: path.to_path_buf(),
                 expected,
@@ -127,8 +133,7 @@ fn read_ply_points(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
                 path: path.to_path_buf(),
                 message: other.to_string(),
             },
-        },
-    )?;
+        })?;
     let meta = meta_from_comments(&header.comments, path)?;
     let x = cols.take_scalar("vertex", "x").unwrap_or_default();
     let y = cols.take_scalar("vertex", "y").unwrap_or_default();
@@ -150,7 +155,11 @@ fn read_ply_points(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
     }
     for name in scalars {
         if let Some(v) = cols.take_scalar("vertex", name) {
-            arrays.push((name.to_string(), 1, v.into_iter().map(|x| x as f32).collect()));
+            arrays.push((
+                name.to_string(),
+                1,
+                v.into_iter().map(|x| x as f32).collect(),
+            ));
         }
     }
     Ok(PointSet {
@@ -172,7 +181,9 @@ mod tests {
         write_xyz(&mut buf, &p).unwrap();
         assert_eq!(buf.len(), 24);
         assert_eq!(read_xyz(&buf, Path::new("a.xyz")).unwrap().positions, p);
-        let e = read_xyz(&buf[..23], Path::new("b.xyz")).unwrap_err().to_string();
+        let e = read_xyz(&buf[..23], Path::new("b.xyz"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("b.xyz") && e.contains("23 bytes"), "{e}");
     }
 

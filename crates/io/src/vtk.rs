@@ -87,7 +87,11 @@ pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Resu
     s.push_str(&field("TIME", "Float64", format!("{:e}", m.time)));
     s.push_str(&field("ooze_frame", "Int32", m.frame.to_string()));
     s.push_str(&field("ooze_h", "Float32", format!("{:e}", m.h)));
-    s.push_str(&field("ooze_spacing", "Float32", format!("{:e}", m.spacing)));
+    s.push_str(&field(
+        "ooze_spacing",
+        "Float32",
+        format!("{:e}", m.spacing),
+    ));
     s.push_str(&field("ooze_rho0", "Float32", format!("{:e}", m.rho0)));
     s.push_str(&field(
         "ooze_kernel",
@@ -140,14 +144,24 @@ pub fn write_surface_vtp<W: Write>(
         arrays.push_str(&format!("        <DataArray type=\"Float32\" Name=\"{}\" NumberOfComponents=\"1\" format=\"appended\" offset=\"{o}\"/>\n", xml_escape(name)));
     }
     let pts = app.push(f32s(points.iter().flatten().copied()), n * 12);
-    let conn = app.push(triangles.iter().flatten().flat_map(|i| (*i as i32).to_le_bytes()), t * 12);
+    let conn = app.push(
+        triangles
+            .iter()
+            .flatten()
+            .flat_map(|i| (*i as i32).to_le_bytes()),
+        t * 12,
+    );
     let offs = app.push((1..=t as i32).flat_map(|i| (3 * i).to_le_bytes()), t * 4);
     let mut s = String::from("<?xml version=\"1.0\"?>\n<!-- written by ooze: colour-field surface, marching cubes -->\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <PolyData>\n");
     let scalars = attributes
         .first()
         .map(|(a, _)| format!(" Scalars=\"{}\"", xml_escape(a)))
         .unwrap_or_default();
-    let nattr = if normals.is_empty() { "" } else { " Normals=\"Normals\"" };
+    let nattr = if normals.is_empty() {
+        ""
+    } else {
+        " Normals=\"Normals\""
+    };
     s.push_str(&format!("    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{t}\">\n      <PointData{nattr}{scalars}>\n{arrays}      </PointData>\n"));
     s.push_str(&format!("      <Points>\n        <DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{pts}\"/>\n      </Points>\n"));
     s.push_str(&format!("      <Polys>\n        <DataArray type=\"Int32\" Name=\"connectivity\" format=\"appended\" offset=\"{conn}\"/>\n        <DataArray type=\"Int32\" Name=\"offsets\" format=\"appended\" offset=\"{offs}\"/>\n      </Polys>\n"));
@@ -426,7 +440,9 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
                         .split_whitespace()
                         .map(|t| t.parse::<f64>())
                         .collect::<Result<_, _>>()
-                        .map_err(|_| bad(path, format!("array `{aname}`: a value is not a number")))?,
+                        .map_err(|_| {
+                            bad(path, format!("array `{aname}`: a value is not a number"))
+                        })?,
                     "binary" => {
                         let raw = base64_decode(inline.trim()).ok_or_else(|| {
                             bad(path, format!("array `{aname}`: bad base64 data"))
@@ -437,7 +453,12 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
                     }
                     "appended" => {
                         let data = appended.ok_or_else(|| {
-                            bad(path, format!("array `{aname}` is appended but there is no <AppendedData>"))
+                            bad(
+                                path,
+                                format!(
+                                    "array `{aname}` is appended but there is no <AppendedData>"
+                                ),
+                            )
                         })?;
                         let offset: usize = attr(tag, "offset")
                             .and_then(|v| v.trim().parse().ok())
@@ -446,13 +467,13 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
                         if app_base64 {
                             return Err(bad(path, "base64-encoded <AppendedData> is not supported; use raw or inline binary"));
                         }
-                        let block = data.get(offset + hl..).ok_or_else(|| {
-                            FrameError::Truncated {
-                                path: path.to_path_buf(),
-                                expected: n,
-                                found: 0,
-                            }
-                        })?;
+                        let block =
+                            data.get(offset + hl..)
+                                .ok_or_else(|| FrameError::Truncated {
+                                    path: path.to_path_buf(),
+                                    expected: n,
+                                    found: 0,
+                                })?;
                         decode_block(block, ty, little, expected).ok_or(FrameError::Truncated {
                             path: path.to_path_buf(),
                             expected: n,
@@ -501,7 +522,9 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
     }
     let get = |k: &str| field.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
     set.time = get("TIME");
-    if let (Some(h), Some(spacing), Some(rho0)) = (get("ooze_h"), get("ooze_spacing"), get("ooze_rho0")) {
+    if let (Some(h), Some(spacing), Some(rho0)) =
+        (get("ooze_h"), get("ooze_spacing"), get("ooze_rho0"))
+    {
         set.meta = Some(FrameMeta {
             frame: get("ooze_frame").unwrap_or(0.0) as u32,
             time: set.time.unwrap_or(0.0),
@@ -575,7 +598,9 @@ impl<'a> Legacy<'a> {
                     found: (self.b.len().saturating_sub(self.pos)) / ty.size(),
                 })?;
             self.pos += len;
-            Ok(b.chunks_exact(ty.size()).map(|c| ty.decode(c, false)).collect())
+            Ok(b.chunks_exact(ty.size())
+                .map(|c| ty.decode(c, false))
+                .collect())
         } else {
             let mut out = Vec::with_capacity(count);
             while out.len() < count {
@@ -594,7 +619,10 @@ impl<'a> Legacy<'a> {
                     });
                 }
                 let t = std::str::from_utf8(&self.b[start..self.pos]).unwrap_or("");
-                out.push(t.parse().map_err(|_| bad(self.path, format!("`{t}` is not a number")))?);
+                out.push(
+                    t.parse()
+                        .map_err(|_| bad(self.path, format!("`{t}` is not a number")))?,
+                );
             }
             Ok(out)
         }
@@ -613,21 +641,28 @@ pub fn read_legacy_vtk(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError
     };
     let first = r.line().unwrap_or("");
     if !first.starts_with("# vtk DataFile") {
-        return Err(bad(path, "not a legacy VTK file (no `# vtk DataFile` line)"));
+        return Err(bad(
+            path,
+            "not a legacy VTK file (no `# vtk DataFile` line)",
+        ));
     }
     let _title = r.line();
     match r.keyword_line().map(|l| l.to_ascii_uppercase()) {
         Some(l) if l == "BINARY" => r.binary = true,
         Some(l) if l == "ASCII" => {}
-        other => return Err(bad(path, format!("expected ASCII or BINARY, found {other:?}"))),
+        other => {
+            return Err(bad(
+                path,
+                format!("expected ASCII or BINARY, found {other:?}"),
+            ))
+        }
     }
     let mut set = PointSet::default();
     let mut n = 0usize;
     let mut saw_points = false;
     let mut in_point_data = false;
-    let ty = |s: &str| {
-        VtkType::parse(s).ok_or_else(|| bad(path, format!("unknown data type `{s}`")))
-    };
+    let ty =
+        |s: &str| VtkType::parse(s).ok_or_else(|| bad(path, format!("unknown data type `{s}`")));
     while let Some(line) = r.keyword_line() {
         let w: Vec<&str> = line.split_whitespace().collect();
         let key = w[0].to_ascii_uppercase();
@@ -695,7 +730,10 @@ pub fn read_legacy_vtk(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError
                 }
                 let count = if in_point_data { n } else { 0 };
                 if !in_point_data {
-                    return Err(bad(path, format!("`{line}` outside POINT_DATA is not supported")));
+                    return Err(bad(
+                        path,
+                        format!("`{line}` outside POINT_DATA is not supported"),
+                    ));
                 }
                 let v = r.values(count * comps, t)?;
                 set.arrays
@@ -709,8 +747,10 @@ pub fn read_legacy_vtk(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError
                     let (name, comps, tuples) = match a[..] {
                         [name, c, t, _] => (
                             name.to_string(),
-                            c.parse::<usize>().map_err(|_| bad(path, format!("bad FIELD line `{l}`")))?,
-                            t.parse::<usize>().map_err(|_| bad(path, format!("bad FIELD line `{l}`")))?,
+                            c.parse::<usize>()
+                                .map_err(|_| bad(path, format!("bad FIELD line `{l}`")))?,
+                            t.parse::<usize>()
+                                .map_err(|_| bad(path, format!("bad FIELD line `{l}`")))?,
                         ),
                         _ => return Err(bad(path, format!("bad FIELD line `{l}`"))),
                     };
@@ -795,8 +835,13 @@ mod tests {
         let s = read_legacy_vtk(text.as_bytes(), Path::new("a.vtk")).unwrap();
         assert_eq!(s.positions, vec![[0.0; 3], [1.0, 2.0, 3.0]]);
         assert_eq!(s.array("density", 1).unwrap(), &[5.0, 6.0]);
-        assert_eq!(s.array("velocity", 3).unwrap(), &[1.0, 1.0, 1.0, 2.0, 2.0, 2.0]);
-        let mut b = b"# vtk DataFile Version 5.1\nx\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS 1 double\n".to_vec();
+        assert_eq!(
+            s.array("velocity", 3).unwrap(),
+            &[1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+        );
+        let mut b =
+            b"# vtk DataFile Version 5.1\nx\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS 1 double\n"
+                .to_vec();
         for v in [1.5f64, -2.0, 4.0] {
             b.extend(v.to_be_bytes());
         }

@@ -66,8 +66,7 @@ impl<'a> ParticleGrid<'a> {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    let Some(&(a, b)) = self.ranges.get(&(c[0] + dx, c[1] + dy, c[2] + dz))
-                    else {
+                    let Some(&(a, b)) = self.ranges.get(&(c[0] + dx, c[1] + dy, c[2] + dz)) else {
                         continue;
                     };
                     for &j in &self.order[a as usize..b as usize] {
@@ -87,7 +86,12 @@ impl<'a> ParticleGrid<'a> {
 /// SPH-summation densities `rho_i = sum_j m W(x_i - x_j, h)` (the particle itself
 /// included), every particle of mass `mass`: what splashsurf computes when a file has no
 /// densities.
-pub fn summation_densities(positions: &[[f32; 3]], mass: f32, kernel: KernelKind, h: f32) -> Vec<f32> {
+pub fn summation_densities(
+    positions: &[[f32; 3]],
+    mass: f32,
+    kernel: KernelKind,
+    h: f32,
+) -> Vec<f32> {
     let grid = ParticleGrid::new(positions, 2.0 * h);
     positions
         .par_iter()
@@ -163,10 +167,16 @@ mod tests {
         for (i, xi) in p.iter().enumerate() {
             let mut want = 0.0f64;
             for xj in &p {
-                let r = ((xi[0] - xj[0]).powi(2) + (xi[1] - xj[1]).powi(2) + (xi[2] - xj[2]).powi(2)).sqrt();
+                let r =
+                    ((xi[0] - xj[0]).powi(2) + (xi[1] - xj[1]).powi(2) + (xi[2] - xj[2]).powi(2))
+                        .sqrt();
                 want += (m * KernelKind::CubicSpline.w(r, h)) as f64;
             }
-            assert!((got[i] as f64 - want).abs() < 1e-5 * want, "{i}: {} vs {want}", got[i]);
+            assert!(
+                (got[i] as f64 - want).abs() < 1e-5 * want,
+                "{i}: {} vs {want}",
+                got[i]
+            );
         }
     }
 
@@ -178,14 +188,28 @@ mod tests {
         let lin: Vec<f32> = p.iter().map(|x| 2.0 * x[0] + 1.0).collect();
         let one = vec![3.0f32; p.len()];
         let pts = vec![[0.55, 0.52, 0.61], [0.0, 0.3, 0.3], [-0.05, 0.5, 0.5]];
-        let r = interpolate(&p, &vol, KernelKind::WendlandC2, 1.3 * dx, &[&lin, &one], &pts);
+        let r = interpolate(
+            &p,
+            &vol,
+            KernelKind::WendlandC2,
+            1.3 * dx,
+            &[&lin, &one],
+            &pts,
+        );
         // Deep inside, a symmetric lattice reproduces a linear field to well under dx.
         assert!((r[0][0] - (2.0 * 0.55 + 1.0)).abs() < 0.01, "{}", r[0][0]);
         for v in &r[1] {
             assert!((v - 3.0).abs() < 1e-5, "{v}");
         }
         // Far outside: no neighbours, 0.
-        let far = interpolate(&p, &vol, KernelKind::WendlandC2, 1.3 * dx, &[&one], &[[5.0, 5.0, 5.0]]);
+        let far = interpolate(
+            &p,
+            &vol,
+            KernelKind::WendlandC2,
+            1.3 * dx,
+            &[&one],
+            &[[5.0, 5.0, 5.0]],
+        );
         assert_eq!(far[0][0], 0.0);
     }
 }

@@ -547,7 +547,9 @@ mod tests {
         assert_eq!(m.vertices[2], [0.0, 1.0, 0.0]);
         assert_eq!(m.triangles, vec![[0, 1, 2]]);
         let bad = "ply\nformat ascii 1.0\nelement vertex 1\nproperty half x\nend_header\n";
-        let e = read_ply(bad.as_bytes(), Path::new("h.ply")).unwrap_err().to_string();
+        let e = read_ply(bad.as_bytes(), Path::new("h.ply"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("h.ply") && e.contains("`half`"), "{e}");
     }
 

@@ -142,7 +142,8 @@ impl MeshSettings {
         }
         if self.formats.is_empty() {
             return Err(
-                "mesh.formats = []: must name at least one of \"ply\", \"stl\", \"obj\", \"vtk\"".to_string(),
+                "mesh.formats = []: must name at least one of \"ply\", \"stl\", \"obj\", \"vtk\""
+                    .to_string(),
             );
         }
         Ok(())
@@ -222,6 +223,9 @@ mod tests {
         assert!(err.to_string().contains("dxf"), "{err}");
         let s: MeshSettings =
             serde_json::from_str(r#"{"formats": ["obj", "vtk", "vtp"]}"#).unwrap();
-        assert_eq!(s.formats, vec![MeshFormat::Obj, MeshFormat::Vtk, MeshFormat::Vtk]);
+        assert_eq!(
+            s.formats,
+            vec![MeshFormat::Obj, MeshFormat::Vtk, MeshFormat::Vtk]
+        );
     }
 }

@@ -135,6 +135,65 @@ pub fn contact_sheet(tiles: &[(String, RgbImage)]) -> Result<RgbImage, ComposeEr
     Ok(page)
 }
 
+/// A colour-map legend: a viridis bar from 0 to `hi`, titled.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Legend {
+    pub title: String,
+    pub hi: f64,
+}
+
+/// [`contact_sheet`] with a legend strip underneath when `legend` is given: the title,
+/// the viridis bar, `0` at its left end and `hi` at its right.
+pub fn contact_sheet_with_legend(
+    tiles: &[(String, RgbImage)],
+    legend: Option<&Legend>,
+) -> Result<RgbImage, ComposeError> {
+    let sheet = contact_sheet(tiles)?;
+    let Some(legend) = legend else {
+        return Ok(sheet);
+    };
+    let th = tiles[0].1.height();
+    let px = (th as f32 / 14.0).clamp(11.0, 28.0);
+    let gap = (px * 0.6) as u32;
+    let bar_h = (px * 1.2) as u32;
+    let strip = gap + (px * 1.4) as u32 + bar_h + (px * 1.4) as u32 + gap;
+    let mut page = RgbImage::from_pixel(sheet.width(), sheet.height() + strip, PAPER);
+    overlay(&mut page, &sheet, 0, 0);
+    let bar_w = (sheet.width() - 2 * gap).min(480).max(32);
+    let x0 = (sheet.width() - bar_w) / 2;
+    let y_title = sheet.height() + gap / 2;
+    let tw = text_width(&legend.title, px);
+    draw_text(
+        &mut page,
+        (sheet.width() as i32 - tw as i32) / 2,
+        y_title as i32,
+        px,
+        &legend.title,
+        INK,
+    );
+    let y_bar = y_title + (px * 1.4) as u32;
+    for x in 0..bar_w {
+        let c = crate::colormap::viridis(x as f64 / (bar_w - 1) as f64);
+        let rgb = Rgb(c.map(|v| (v * 255.0).round() as u8));
+        for y in 0..bar_h {
+            page.put_pixel(x0 + x, y_bar + y, rgb);
+        }
+    }
+    let y_lab = (y_bar + bar_h) as i32 + (px * 0.2) as i32;
+    draw_text(&mut page, x0 as i32, y_lab, px, "0", INK);
+    let hi = format!("{:.3}", legend.hi);
+    let hw = text_width(&hi, px);
+    draw_text(
+        &mut page,
+        (x0 + bar_w) as i32 - hw as i32,
+        y_lab,
+        px,
+        &hi,
+        INK,
+    );
+    Ok(page)
+}
+
 /// One row of a figure: its label lines (e.g. the run's name, then its parameters) and
 /// its stage images.
 #[derive(Clone, Debug)]
@@ -294,6 +353,26 @@ mod tests {
             let x = gap + i as u32 * (40 + gap) + 20;
             assert_eq!(s.get_pixel(x, centre_y).0, *want, "tile {i}");
         }
+    }
+
+    #[test]
+    fn legend_adds_a_viridis_bar_under_the_sheet() {
+        let tiles = vec![("a".to_string(), solid(200, 150, [128, 128, 128]))];
+        let plain = contact_sheet(&tiles).unwrap();
+        let legend = Legend {
+            title: "speed (m/s)".into(),
+            hi: 2.5,
+        };
+        let s = contact_sheet_with_legend(&tiles, Some(&legend)).unwrap();
+        assert_eq!(s.width(), plain.width());
+        assert!(s.height() > plain.height());
+        // The bar holds the map's two ends: dark purple left, yellow right.
+        let row: Vec<[u8; 3]> = (plain.height()..s.height())
+            .flat_map(|y| (0..s.width()).map(move |x| (x, y)))
+            .map(|(x, y)| s.get_pixel(x, y).0)
+            .collect();
+        assert!(row.contains(&[68, 1, 84]), "viridis(0)");
+        assert!(row.contains(&[253, 231, 37]), "viridis(1)");
     }
 
     #[test]

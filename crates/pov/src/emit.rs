@@ -50,6 +50,30 @@ pub fn write_frame_inc<W: Write>(
     mesh: &MeshRef<'_>,
     decimals: u8,
 ) -> Result<IncStats, EmitError> {
+    write_frame_inc_colored(w, frame, mesh, decimals, None)
+}
+
+/// [`write_frame_inc`] with per-vertex colours: `levels[i]` (below
+/// [`crate::colormap::LEVELS`]) picks vertex `i`'s colour from a `texture_list` of the
+/// viridis map, each entry `texture { pigment { rgb ... } finish { Fluid_Finish } }`
+/// (`scene.pov` declares `Fluid_Finish` before the include); POV-Ray blends the three
+/// vertex colours across each triangle.
+pub fn write_frame_inc_colored<W: Write>(
+    w: &mut W,
+    frame: u32,
+    mesh: &MeshRef<'_>,
+    decimals: u8,
+    levels: Option<&[u32]>,
+) -> Result<IncStats, EmitError> {
+    if let Some(l) = levels {
+        if l.len() != mesh.vertices.len() {
+            return Err(EmitError::Settings(format!(
+                "{} colour levels for {} vertices",
+                l.len(),
+                mesh.vertices.len()
+            )));
+        }
+    }
     if !(1..=7).contains(&decimals) {
         return Err(EmitError::Settings(format!(
             "render.decimals = {decimals}: must be between 1 and 7"
@@ -150,6 +174,21 @@ pub fn write_frame_inc<W: Write>(
     }
     writeln!(out, "}}")?;
 
+    if levels.is_some() {
+        let k = crate::colormap::LEVELS;
+        writeln!(out, "texture_list {{ {k},")?;
+        for i in 0..k {
+            let c = crate::colormap::viridis(i as f64 / (k - 1) as f64)
+                .map(crate::colormap::srgb_to_linear);
+            writeln!(
+                out,
+                "texture {{ pigment {{ rgb {} }} finish {{ Fluid_Finish }} }}{}",
+                vec3(c, 4),
+                if i + 1 < k { "," } else { "" }
+            )?;
+        }
+        writeln!(out, "}}")?;
+    }
     writeln!(out, "face_indices {{ {},", faces.len())?;
     let mut ibuf = itoa_buf();
     for (i, f) in faces.iter().enumerate() {
@@ -161,6 +200,12 @@ pub fn write_frame_inc<W: Write>(
             push_u32(&mut out, c, &mut ibuf);
         }
         out.push(b'>');
+        if let Some(l) = levels {
+            for &c in f {
+                out.push(b',');
+                push_u32(&mut out, l[c as usize], &mut ibuf);
+            }
+        }
         out.extend_from_slice(if i + 1 < faces.len() { b",\n" } else { b"\n" });
         if out.len() > 1 << 20 {
             w.write_all(&out)?;
@@ -294,6 +339,16 @@ fn vec3(v: [f64; 3], decimals: u8) -> String {
 /// The RGB background colour of every scene (linear, no gamma).
 pub const BACKGROUND: [f64; 3] = [0.70, 0.80, 0.95];
 
+/// The finish of a material preset (used for meshes coloured by an attribute).
+pub fn material_finish(material: Material) -> &'static str {
+    match material {
+        Material::Clay => "ambient .12 diffuse .75 specular .12 roughness .08",
+        Material::Jelly => "ambient .1 diffuse .6 specular .9 roughness .003",
+        Material::Toothpaste => "ambient .15 diffuse .65 specular .6 roughness .01 phong .3",
+        Material::Honey => "ambient .1 diffuse .6 specular .8 roughness .005",
+    }
+}
+
 /// The texture and interior of a material preset with base colour `c`, as POV-Ray 3.6 text.
 pub fn material_text(material: Material, c: [f64; 3]) -> String {
     let rgb = vec3(c, 3);
@@ -342,9 +397,16 @@ pub fn write_scene_pov<W: Write>(
          // Coordinates are POV-Ray's (left-handed): sim z is negated.\n\
          #version 3.6;\n\
          global_settings { assumed_gamma 1.0 max_trace_level 10 }\n\
-         #ifndef (Ooze_Frame) #declare Ooze_Frame = frame_number; #end\n\
-         #include concat(\"frame_\", str(Ooze_Frame, -4, 0), \".inc\")\n",
+         #ifndef (Ooze_Frame) #declare Ooze_Frame = frame_number; #end\n",
     );
+    if settings.color_by.is_some() {
+        // The coloured meshes' texture_list refers to it, so it comes before the include.
+        s.push_str(&format!(
+            "#declare Fluid_Finish = finish {{ {} }}\n",
+            material_finish(settings.material)
+        ));
+    }
+    s.push_str("#include concat(\"frame_\", str(Ooze_Frame, -4, 0), \".inc\")\n");
     s.push_str(&format!(
         "camera {{\n  perspective\n  location {loc}\n  right x*image_width/image_height\n  \
          up y\n  angle {}\n  look_at {at}\n}}\n",
@@ -365,9 +427,14 @@ pub fn write_scene_pov<W: Write>(
         );
     }
     s.push_str(&material_text(settings.material, settings.fluid_color()));
-    s.push_str(
-        "#if (Fluid_Present)\n  object { Fluid texture { Fluid_Texture } interior { Fluid_Interior } }\n#end\n",
-    );
+    if settings.color_by.is_some() {
+        // Opaque, coloured per vertex by the mesh's own texture_list.
+        s.push_str("#if (Fluid_Present)\n  object { Fluid }\n#end\n");
+    } else {
+        s.push_str(
+            "#if (Fluid_Present)\n  object { Fluid texture { Fluid_Texture } interior { Fluid_Interior } }\n#end\n",
+        );
+    }
     w.write_all(s.as_bytes())?;
     Ok(())
 }

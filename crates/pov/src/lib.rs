@@ -8,6 +8,7 @@
 //! - [`compose`]: contact sheets, labelled figures and GIFs from rendered frames.
 
 pub mod camera;
+pub mod colormap;
 pub mod compose;
 pub mod emit;
 pub mod error;
@@ -18,7 +19,10 @@ pub mod settings;
 pub mod shapes;
 
 pub use camera::{to_pov, Bounds, Camera};
-pub use emit::{write_frame_inc, write_scene_ini, write_scene_pov, IncStats, MeshRef};
+pub use colormap::ColorBy;
+pub use emit::{
+    write_frame_inc, write_frame_inc_colored, write_scene_ini, write_scene_pov, IncStats, MeshRef,
+};
 pub use error::{ComposeError, EmitError, PovError, RenderError};
 pub use povray::{povray_available, povray_path, INSTALL_HINT};
 pub use render::{render_frame, RenderedFrame};

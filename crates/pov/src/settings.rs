@@ -137,6 +137,12 @@ pub struct RenderSettings {
     pub material: Material,
     /// Overrides the material's base colour (linear RGB, each in `0..=1`). Default none.
     pub color: Option<[f64; 3]>,
+    /// Colour the surface by a vertex attribute of the meshes (`speed`, `strain`,
+    /// `plastic_rate`; the meshes must carry it, as `ooze mesh` writes them) through the
+    /// viridis map, from 0 to the largest value over the rendered frames (99th percentile
+    /// of each frame), with a legend in the contact sheet. Default none (the material's
+    /// colour). The surface is then opaque with the material's finish.
+    pub color_by: Option<crate::colormap::ColorBy>,
     /// Camera placement. Default `auto`.
     pub camera: CameraPreset,
     /// Draw the checkered floor plane `y = 0`. Default `true`.
@@ -170,6 +176,7 @@ impl Default for RenderSettings {
             antialias_threshold: 0.3,
             material: Material::Clay,
             color: None,
+            color_by: None,
             camera: CameraPreset::Auto,
             floor: true,
             decimals: 4,
