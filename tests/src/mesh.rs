@@ -62,13 +62,8 @@ fn run_dir(name: &str, count: u32) -> PathBuf {
 fn args(dir: &Path) -> MeshArgs {
     MeshArgs {
         run_dir: dir.to_path_buf(),
-        cell_size: None,
-        iso: None,
-        support_scale: None,
-        format: None,
-        frames: None,
         quiet: true,
-        json: false,
+        ..Default::default()
     }
 }
 

@@ -42,6 +42,37 @@ pub struct SceneFile {
     /// `[render]`: POV-Ray scenes and pictures after meshing.
     #[serde(default)]
     pub render: ooze_pov::RenderSettings,
+    /// `[output]`: which particle-frame files `ooze run` writes.
+    #[serde(default)]
+    pub output: OutputSettings,
+}
+
+/// A particle-frame file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ParticleFormat {
+    /// `particles/frame_NNNN.ply`: binary PLY with ooze's header (what `ooze mesh` reads
+    /// fastest; splashsurf reads it too).
+    Ply,
+    /// `particles/frame_NNNN.vtu` (binary VTK XML) and `particles.pvd` (the frames with
+    /// their times), for ParaView.
+    Vtu,
+}
+
+/// `[output]` of a scene file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Particle-frame formats, any of `"ply"`, `"vtu"`. Default both.
+    pub particle_formats: Vec<ParticleFormat>,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        OutputSettings {
+            particle_formats: vec![ParticleFormat::Ply, ParticleFormat::Vtu],
+        }
+    }
 }
 
 impl SceneFile {

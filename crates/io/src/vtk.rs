@@ -5,8 +5,8 @@
 //! A frame's `.vtu` holds one `VTK_VERTEX` cell per particle (so every ParaView
 //! representation shows them), the positions, and the point arrays `velocity` (3
 //! components, m/s), `density` (kg/m^3), `pressure` (Pa), `mass` (kg), `strain` (Frobenius
-//! norm of epsE) and `plastic_rate` (Frobenius norm of R, 1/s), all `Float32`, appended raw
-//! (`header_type="UInt64"`, little-endian). Its field data carry `TIME` (s, which ParaView
+//! norm of epsE) and `plastic_rate` (Frobenius norm of R, 1/s), all `Float32`, inline
+//! binary (base64, `header_type="UInt64"`, little-endian). Its field data carry `TIME` (s, which ParaView
 //! shows), and ooze's header values `ooze_frame`, `ooze_h`, `ooze_spacing`, `ooze_rho0` and
 //! `ooze_kernel` (0 = cubic spline, 1 = Wendland C2), so `ooze mesh` can mesh the file with
 //! the simulation's own kernel.
@@ -33,50 +33,56 @@ fn kernel_code(k: KernelKind) -> i32 {
     }
 }
 
-/// Appended-data blocks, each prefixed by its byte count (UInt64).
+/// Inline binary data arrays: each block is its byte count (UInt64, little-endian) and the
+/// bytes, base64-encoded together, as VTK itself writes them. (Appended raw data would be
+/// a third smaller, but meshio 5.3 mis-reads it whenever a block's base64 offset equals
+/// another block's raw one, which equal-sized arrays make common.)
 struct Appended {
     data: Vec<u8>,
 }
 
 impl Appended {
-    fn push(&mut self, bytes: impl Iterator<Item = u8>, len: usize) -> usize {
-        let offset = self.data.len();
+    /// Encodes a block; returns its text.
+    fn push(&mut self, bytes: impl Iterator<Item = u8>, len: usize) -> String {
+        self.data.clear();
         self.data.extend_from_slice(&(len as u64).to_le_bytes());
         self.data.extend(bytes);
-        debug_assert_eq!(self.data.len(), offset + 8 + len);
-        offset
+        debug_assert_eq!(self.data.len(), 8 + len);
+        base64_encode(&self.data)
     }
+}
+
+/// Standard base64 with padding.
+pub fn base64_encode(bytes: &[u8]) -> String {
+    const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = Vec::with_capacity(bytes.len().div_ceil(3) * 4);
+    for c in bytes.chunks(3) {
+        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
+        let v = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        out.push(T[(v >> 18) as usize & 63]);
+        out.push(T[(v >> 12) as usize & 63]);
+        out.push(if c.len() > 1 { T[(v >> 6) as usize & 63] } else { b'=' });
+        out.push(if c.len() > 2 { T[v as usize & 63] } else { b'=' });
+    }
+    String::from_utf8(out).expect("ascii")
+}
+
+fn data_array(ty: &str, name: Option<&str>, comps: usize, text: &str) -> String {
+    let name = name.map(|n| format!(" Name=\"{}\"", xml_escape(n))).unwrap_or_default();
+    format!("        <DataArray type=\"{ty}\"{name} NumberOfComponents=\"{comps}\" format=\"binary\">{text}</DataArray>\n")
 }
 
 fn f32s<'a>(v: impl Iterator<Item = f32> + 'a) -> impl Iterator<Item = u8> + 'a {
     v.flat_map(f32::to_le_bytes)
 }
 
-/// Writes `frame` as a binary (appended raw) VTU.
+/// Writes `frame` as a binary VTU (inline base64 arrays, `header_type="UInt64"`).
 pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Result<()> {
     crate::frame::check_lengths(frame)?;
     let n = frame.len();
     let mut app = Appended {
-        data: Vec::with_capacity(n * (12 + 12 + 5 * 4 + 9) + 128),
+        data: Vec::with_capacity(n * 12 + 16),
     };
-    let mut arrays = String::new();
-    for (name, comps) in VTU_ARRAYS {
-        let offset = match name {
-            "velocity" => app.push(f32s(frame.velocities.iter().flatten().copied()), n * 12),
-            "density" => app.push(f32s(frame.densities.iter().copied()), n * 4),
-            "pressure" => app.push(f32s(frame.pressure.iter().copied()), n * 4),
-            "mass" => app.push(f32s(frame.masses.iter().copied()), n * 4),
-            "strain" => app.push(f32s(frame.strain.iter().copied()), n * 4),
-            _ => app.push(f32s(frame.plastic_rate.iter().copied()), n * 4),
-        };
-        arrays.push_str(&format!(
-            "        <DataArray type=\"Float32\" Name=\"{name}\" NumberOfComponents=\"{comps}\" format=\"appended\" offset=\"{offset}\"/>\n"
-        ));
-    }
-    let points = app.push(f32s(frame.positions.iter().flatten().copied()), n * 12);
-    let conn = app.push((0..n as i32).flat_map(i32::to_le_bytes), n * 4);
-    let offs = app.push((1..=n as i32).flat_map(i32::to_le_bytes), n * 4);
-    let types = app.push(std::iter::repeat_n(1u8, n), n);
     let m = &frame.meta;
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\"?>\n<!-- written by ooze: one particle frame -->\n");
@@ -87,11 +93,7 @@ pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Resu
     s.push_str(&field("TIME", "Float64", format!("{:e}", m.time)));
     s.push_str(&field("ooze_frame", "Int32", m.frame.to_string()));
     s.push_str(&field("ooze_h", "Float32", format!("{:e}", m.h)));
-    s.push_str(&field(
-        "ooze_spacing",
-        "Float32",
-        format!("{:e}", m.spacing),
-    ));
+    s.push_str(&field("ooze_spacing", "Float32", format!("{:e}", m.spacing)));
     s.push_str(&field("ooze_rho0", "Float32", format!("{:e}", m.rho0)));
     s.push_str(&field(
         "ooze_kernel",
@@ -100,17 +102,34 @@ pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Resu
     ));
     s.push_str("    </FieldData>\n");
     s.push_str(&format!(
-        "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n      <PointData Scalars=\"density\" Vectors=\"velocity\">\n{arrays}      </PointData>\n"
+        "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">\n      <PointData Scalars=\"density\" Vectors=\"velocity\">\n"
     ));
-    s.push_str(&format!("      <Points>\n        <DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{points}\"/>\n      </Points>\n"));
-    s.push_str(&format!("      <Cells>\n        <DataArray type=\"Int32\" Name=\"connectivity\" format=\"appended\" offset=\"{conn}\"/>\n        <DataArray type=\"Int32\" Name=\"offsets\" format=\"appended\" offset=\"{offs}\"/>\n        <DataArray type=\"UInt8\" Name=\"types\" format=\"appended\" offset=\"{types}\"/>\n      </Cells>\n"));
-    s.push_str("    </Piece>\n  </UnstructuredGrid>\n  <AppendedData encoding=\"raw\">\n   _");
     out.write_all(s.as_bytes())?;
-    out.write_all(&app.data)?;
-    out.write_all(b"\n  </AppendedData>\n</VTKFile>\n")
+    for (name, comps) in VTU_ARRAYS {
+        let text = match name {
+            "velocity" => app.push(f32s(frame.velocities.iter().flatten().copied()), n * 12),
+            "density" => app.push(f32s(frame.densities.iter().copied()), n * 4),
+            "pressure" => app.push(f32s(frame.pressure.iter().copied()), n * 4),
+            "mass" => app.push(f32s(frame.masses.iter().copied()), n * 4),
+            "strain" => app.push(f32s(frame.strain.iter().copied()), n * 4),
+            _ => app.push(f32s(frame.plastic_rate.iter().copied()), n * 4),
+        };
+        out.write_all(data_array("Float32", Some(name), comps, &text).as_bytes())?;
+    }
+    out.write_all(b"      </PointData>\n      <Points>\n")?;
+    let text = app.push(f32s(frame.positions.iter().flatten().copied()), n * 12);
+    out.write_all(data_array("Float32", None, 3, &text).as_bytes())?;
+    out.write_all(b"      </Points>\n      <Cells>\n")?;
+    let text = app.push((0..n as i32).flat_map(i32::to_le_bytes), n * 4);
+    out.write_all(data_array("Int32", Some("connectivity"), 1, &text).as_bytes())?;
+    let text = app.push((1..=n as i32).flat_map(i32::to_le_bytes), n * 4);
+    out.write_all(data_array("Int32", Some("offsets"), 1, &text).as_bytes())?;
+    let text = app.push(std::iter::repeat_n(1u8, n), n);
+    out.write_all(data_array("UInt8", Some("types"), 1, &text).as_bytes())?;
+    out.write_all(b"      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n")
 }
 
-/// Writes a triangle surface as binary (appended raw) VTK XML PolyData (`.vtp`): the
+/// Writes a triangle surface as binary (inline base64) VTK XML PolyData (`.vtp`): the
 /// points, `Normals` (when given, one per point), one `Float32` point array per entry of
 /// `attributes` (one value per point), and the triangles as `Polys`.
 pub fn write_surface_vtp<W: Write>(
@@ -132,43 +151,36 @@ pub fn write_surface_vtp<W: Write>(
         )));
     }
     let mut app = Appended {
-        data: Vec::with_capacity(n * 24 + t * 16 + 128),
+        data: Vec::with_capacity(n * 12 + t * 12 + 16),
     };
-    let mut arrays = String::new();
-    if !normals.is_empty() {
-        let o = app.push(f32s(normals.iter().flatten().copied()), n * 12);
-        arrays.push_str(&format!("        <DataArray type=\"Float32\" Name=\"Normals\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{o}\"/>\n"));
-    }
-    for (name, v) in attributes {
-        let o = app.push(f32s(v.iter().copied()), n * 4);
-        arrays.push_str(&format!("        <DataArray type=\"Float32\" Name=\"{}\" NumberOfComponents=\"1\" format=\"appended\" offset=\"{o}\"/>\n", xml_escape(name)));
-    }
-    let pts = app.push(f32s(points.iter().flatten().copied()), n * 12);
-    let conn = app.push(
-        triangles
-            .iter()
-            .flatten()
-            .flat_map(|i| (*i as i32).to_le_bytes()),
-        t * 12,
-    );
-    let offs = app.push((1..=t as i32).flat_map(|i| (3 * i).to_le_bytes()), t * 4);
     let mut s = String::from("<?xml version=\"1.0\"?>\n<!-- written by ooze: colour-field surface, marching cubes -->\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <PolyData>\n");
     let scalars = attributes
         .first()
         .map(|(a, _)| format!(" Scalars=\"{}\"", xml_escape(a)))
         .unwrap_or_default();
-    let nattr = if normals.is_empty() {
-        ""
-    } else {
-        " Normals=\"Normals\""
-    };
-    s.push_str(&format!("    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{t}\">\n      <PointData{nattr}{scalars}>\n{arrays}      </PointData>\n"));
-    s.push_str(&format!("      <Points>\n        <DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"appended\" offset=\"{pts}\"/>\n      </Points>\n"));
-    s.push_str(&format!("      <Polys>\n        <DataArray type=\"Int32\" Name=\"connectivity\" format=\"appended\" offset=\"{conn}\"/>\n        <DataArray type=\"Int32\" Name=\"offsets\" format=\"appended\" offset=\"{offs}\"/>\n      </Polys>\n"));
-    s.push_str("    </Piece>\n  </PolyData>\n  <AppendedData encoding=\"raw\">\n   _");
+    let nattr = if normals.is_empty() { "" } else { " Normals=\"Normals\"" };
+    s.push_str(&format!("    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{t}\">\n      <PointData{nattr}{scalars}>\n"));
     out.write_all(s.as_bytes())?;
-    out.write_all(&app.data)?;
-    out.write_all(b"\n  </AppendedData>\n</VTKFile>\n")
+    if !normals.is_empty() {
+        let text = app.push(f32s(normals.iter().flatten().copied()), n * 12);
+        out.write_all(data_array("Float32", Some("Normals"), 3, &text).as_bytes())?;
+    }
+    for (name, v) in attributes {
+        let text = app.push(f32s(v.iter().copied()), n * 4);
+        out.write_all(data_array("Float32", Some(name), 1, &text).as_bytes())?;
+    }
+    out.write_all(b"      </PointData>\n      <Points>\n")?;
+    let text = app.push(f32s(points.iter().flatten().copied()), n * 12);
+    out.write_all(data_array("Float32", None, 3, &text).as_bytes())?;
+    out.write_all(b"      </Points>\n      <Polys>\n")?;
+    let text = app.push(
+        triangles.iter().flatten().flat_map(|i| (*i as i32).to_le_bytes()),
+        t * 12,
+    );
+    out.write_all(data_array("Int32", Some("connectivity"), 1, &text).as_bytes())?;
+    let text = app.push((1..=t as i32).flat_map(|i| (3 * i).to_le_bytes()), t * 4);
+    out.write_all(data_array("Int32", Some("offsets"), 1, &text).as_bytes())?;
+    out.write_all(b"      </Polys>\n    </Piece>\n  </PolyData>\n</VTKFile>\n")
 }
 
 /// Writes a ParaView collection: one `DataSet` per `(time in s, file relative to the
@@ -823,10 +835,10 @@ mod tests {
         assert_eq!(set.array("pressure", 1).unwrap(), &frame.pressure[..]);
         let v: Vec<f32> = frame.velocities.iter().flatten().copied().collect();
         assert_eq!(set.array("velocity", 3).unwrap(), &v[..]);
-        // Truncated appended data is an error naming the file.
-        let cut = &buf[..buf.len() - 1500];
+        // A cut file is an error naming the file.
+        let cut = &buf[..buf.len() / 2];
         let e = read_vtu(cut, Path::new("cut.vtu")).unwrap_err().to_string();
-        assert!(e.contains("cut.vtu") && e.contains("truncated"), "{e}");
+        assert!(e.contains("cut.vtu"), "{e}");
     }
 
     #[test]
@@ -862,5 +874,9 @@ mod tests {
         assert_eq!(base64_decode("aGVsbG8=").unwrap(), b"hello");
         assert_eq!(base64_decode("aGk=").unwrap(), b"hi");
         assert_eq!(base64_decode("YWJj").unwrap(), b"abc");
+        for s in [&b"hello"[..], b"hi", b"abc", b"", b"\xff\x00\x10\x80"] {
+            assert_eq!(base64_decode(&base64_encode(s)).unwrap(), s);
+        }
+        assert_eq!(base64_encode(b"hello"), "aGVsbG8=");
     }
 }

@@ -603,7 +603,8 @@ impl Simulation {
     }
 
     /// Copies the fluid particles' state into id order: positions, velocities, densities,
-    /// masses and the Frobenius norm of epsE (0 without elasticity). Wall particles are
+    /// masses, the Frobenius norm of epsE (0 without elasticity), the pressure and the
+    /// Frobenius norm of the plastic rate R (0 without plasticity). Wall particles are
     /// not part of it.
     pub fn snapshot(&self) -> Snapshot {
         let n = self.len();
@@ -614,6 +615,8 @@ impl Simulation {
             densities: vec![0.0; n],
             masses: vec![0.0; n],
             strain: vec![0.0; n],
+            pressure: vec![0.0; n],
+            plastic_rate: vec![0.0; n],
         };
         for i in 0..self.p.len() {
             let id = self.p.id[i] as usize;
@@ -626,6 +629,11 @@ impl Simulation {
             s.masses[id] = self.p.mass[i];
             if self.terms.elastic {
                 s.strain[id] = self.p.eps_e[i].norm();
+            }
+            // The equation of state of both update passes (model.md).
+            s.pressure[id] = self.coef.c2 * (self.p.rho[i] - self.coef.rho0);
+            if self.terms.plastic {
+                s.plastic_rate[id] = self.p.plastic_rate[i].norm();
             }
         }
         s
@@ -702,4 +710,8 @@ pub struct Snapshot {
     pub densities: Vec<f32>,
     pub masses: Vec<f32>,
     pub strain: Vec<f32>,
+    /// Pressure p = c^2 (rho - rho0) (Pa).
+    pub pressure: Vec<f32>,
+    /// Frobenius norm of the plastic rate R (1/s); 0 without plasticity.
+    pub plastic_rate: Vec<f32>,
 }

@@ -14,9 +14,11 @@ use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-#[derive(Debug, Args)]
+#[derive(Debug, Args, Default)]
 pub struct MeshArgs {
-    /// Run directory (holds `particles/frame_NNNN.ply`).
+    /// A run directory (holds `particles/frame_NNNN.ply` or `.vtu`), a particle file
+    /// (.ply, .vtk, .vtu, .vtp, .xyz), or a sequence of them with `{}` for the frame
+    /// number (`frame_{}.ply`).
     pub run_dir: PathBuf,
     /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
     #[arg(long)]
@@ -27,9 +29,31 @@ pub struct MeshArgs {
     /// Smoothing length for the field, in units of the simulation's h (default 1).
     #[arg(long)]
     pub support_scale: Option<f32>,
-    /// Formats to write, comma separated: ply, stl (default both).
+    /// Formats to write, comma separated: ply, stl, obj, vtk (default ply,stl).
     #[arg(long, value_delimiter = ',', value_parser = parse_format)]
     pub format: Option<Vec<MeshFormat>>,
+    /// Particle radius r (m) of a file without ooze's header (splashsurf's `-r`); ooze
+    /// takes the particle spacing as 2r.
+    #[arg(long, short = 'r')]
+    pub particle_radius: Option<f32>,
+    /// Smoothing length h in particle radii (splashsurf's `-l`; kernel support 2h).
+    /// Default for files without ooze's header: 2.6 (h = 1.3 spacings).
+    #[arg(long, short = 'l')]
+    pub smoothing_length: Option<f32>,
+    /// Marching-cubes cell edge in particle radii (splashsurf's `-c`; = 2 x --cell-size).
+    #[arg(long, short = 'c')]
+    pub cube_size: Option<f32>,
+    /// Iso level of the colour field (splashsurf's `-t`; the same as --iso).
+    #[arg(long, short = 't')]
+    pub surface_threshold: Option<f32>,
+    /// Rest density (kg/m^3) of a file without ooze's header: particle mass
+    /// rest_density (2r)^3 (default 1000, as splashsurf).
+    #[arg(long)]
+    pub rest_density: Option<f32>,
+    /// Output mesh file of a particle file (format by extension: .ply, .stl, .obj, .vtp), a
+    /// pattern with `{}` for a sequence. Default: beside the input, `NAME_surface.ply`.
+    #[arg(long, short = 'o')]
+    pub output: Option<PathBuf>,
     /// Frames to mesh: `A..B` (inclusive), `A..`, `..B` or `N` (default all).
     #[arg(long, value_parser = parse_frames)]
     pub frames: Option<FrameSpan>,
@@ -50,7 +74,7 @@ pub struct FrameSpan {
 
 fn parse_format(s: &str) -> Result<MeshFormat, String> {
     MeshFormat::from_name(s)
-        .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply or stl)"))
+        .ok_or_else(|| format!("unknown mesh format `{s}` (expected ply, stl, obj or vtk)"))
 }
 
 /// Parses `A..B`, `A..=B`, `A..`, `..B` or `N`.
@@ -90,6 +114,8 @@ pub fn parse_frames(s: &str) -> Result<FrameSpan, String> {
 #[derive(Clone, Debug, Serialize)]
 pub struct FrameMeshStats {
     pub frame: u32,
+    /// Simulated time of the frame (s), when the file records one.
+    pub time: Option<f64>,
     pub particles: usize,
     pub vertices: usize,
     pub triangles: usize,
@@ -124,15 +150,21 @@ pub fn particle_frames(run_dir: &Path) -> anyhow::Result<Vec<(u32, PathBuf)>> {
             entry.with_context(|| format!("{}: cannot list particle frames", dir.display()))?;
         let name = entry.file_name();
         let Some(name) = name.to_str() else { continue };
-        let number = name
-            .strip_prefix("frame_")
-            .and_then(|n| n.strip_suffix(".ply"));
-        if let Some(n) = number.filter(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit())) {
-            frames.push((n.parse::<u32>()?, entry.path()));
+        for (rank, ext) in [(0u8, ".ply"), (1, ".vtu")] {
+            let number = name
+                .strip_prefix("frame_")
+                .and_then(|n| n.strip_suffix(ext));
+            if let Some(n) =
+                number.filter(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit()))
+            {
+                frames.push((n.parse::<u32>()?, rank, entry.path()));
+            }
         }
     }
+    // One file per frame: the PLY where the run wrote both.
     frames.sort();
-    Ok(frames)
+    frames.dedup_by_key(|f| f.0);
+    Ok(frames.into_iter().map(|(n, _, p)| (n, p)).collect())
 }
 
 /// The file name of frame `n`: `frame_NNNN.EXT`.
@@ -217,22 +249,15 @@ pub fn mesh_run(
     );
     let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();
-        let frame = ooze_io::read_frame_file(path)?;
-        let mesh = ooze_mesh::mesh_frame(&frame, settings)
-            .with_context(|| format!("{}", path.display()))?;
-        for &format in &formats {
-            let out = out_dir.join(frame_file_name(*n, format.extension()));
-            ooze_mesh::write_mesh_file(&out, &mesh, format)
-                .with_context(|| format!("{}: cannot write", out.display()))?;
-        }
+        let frame = read_run_frame(path)?;
+        let stats = mesh_and_write(&frame, settings, path, &formats, &all_attributes(), |f| {
+            out_dir.join(frame_file_name(*n, f.extension()))
+        })?;
         bar.inc(1);
         Ok(FrameMeshStats {
             frame: *n,
-            particles: frame.len(),
-            vertices: mesh.vertices.len(),
-            triangles: mesh.triangles.len(),
-            volume: mesh.signed_volume(),
             seconds: t0.elapsed().as_secs_f64(),
+            ..stats
         })
     };
     // Small frames are meshed several at a time; large ones (each already meshed by all
@@ -249,6 +274,9 @@ pub fn mesh_run(
     };
     bar.finish_and_clear();
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+    if formats.contains(&MeshFormat::Vtk) {
+        write_meshes_pvd(run_dir, &frames)?;
+    }
     Ok(MeshSummary {
         meshes_dir: out_dir,
         settings: settings.clone(),
@@ -260,19 +288,19 @@ pub fn mesh_run(
 
 /// `ooze mesh`.
 pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
+    if !args.run_dir.is_dir() {
+        let summary = crate::commands::mesh_files::mesh_files(args)?;
+        print_summary(args, &summary)?;
+        return Ok(summary);
+    }
+    if args.output.is_some() {
+        bail!(
+            "--output is for particle files; a run directory's meshes go to {}",
+            args.run_dir.join("meshes").display()
+        );
+    }
     let mut settings = run_mesh_settings(&args.run_dir)?;
-    if let Some(v) = args.cell_size {
-        settings.cell_size = v;
-    }
-    if let Some(v) = args.iso {
-        settings.iso = v;
-    }
-    if let Some(v) = args.support_scale {
-        settings.support_scale = v;
-    }
-    if let Some(f) = &args.format {
-        settings.formats = f.clone();
-    }
+    apply_flags(args, &mut settings)?;
     let frames = match args.frames {
         None => None,
         Some(FrameSpan { first, last }) => {
@@ -286,8 +314,13 @@ pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
         }
     };
     let summary = mesh_run(&args.run_dir, &settings, frames, args.quiet)?;
+    print_summary(args, &summary)?;
+    Ok(summary)
+}
+
+fn print_summary(args: &MeshArgs, summary: &MeshSummary) -> anyhow::Result<()> {
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        println!("{}", serde_json::to_string_pretty(summary)?);
     } else {
         println!(
             "meshed {} frames into {} ({} triangles in all) in {:.2} s",
@@ -297,7 +330,122 @@ pub fn run(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
             summary.wall_seconds
         );
     }
-    Ok(summary)
+    Ok(())
+}
+
+/// Applies the flags that override mesh settings (`--cell-size`, `--iso`,
+/// `--support-scale`, `--format`, and splashsurf's `--cube-size` and
+/// `--surface-threshold`, which must not contradict them).
+pub fn apply_flags(args: &MeshArgs, settings: &mut MeshSettings) -> anyhow::Result<()> {
+    if let (Some(a), Some(b)) = (args.cell_size, args.cube_size) {
+        if (a * 2.0 - b).abs() > 1e-6 * b.abs() {
+            bail!("--cell-size {a} (spacings) and --cube-size {b} (radii) disagree: give one");
+        }
+    }
+    if let (Some(a), Some(b)) = (args.iso, args.surface_threshold) {
+        if a != b {
+            bail!("--iso {a} and --surface-threshold {b} disagree: give one");
+        }
+    }
+    if let Some(v) = args.cell_size {
+        settings.cell_size = v;
+    }
+    if let Some(c) = args.cube_size {
+        // A particle spacing is two radii.
+        settings.cell_size = c / 2.0;
+    }
+    if let Some(v) = args.iso.or(args.surface_threshold) {
+        settings.iso = v;
+    }
+    if let Some(v) = args.support_scale {
+        settings.support_scale = v;
+    }
+    if let Some(f) = &args.format {
+        settings.formats = f.clone();
+    }
+    Ok(())
+}
+
+/// The surface attributes of a run's meshes: all of [`ooze_mesh::SURFACE_ATTRIBUTES`].
+fn all_attributes() -> Vec<&'static str> {
+    ooze_mesh::SURFACE_ATTRIBUTES.to_vec()
+}
+
+/// Reads one of a run's particle frames, `.ply` or `.vtu` (ooze's own, with its header).
+pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
+    if path.extension().is_some_and(|e| e == "ply") {
+        return Ok(ooze_io::read_frame_file(path)?);
+    }
+    let set = ooze_io::points::read_points_file(path)?;
+    let (frame, _) = crate::commands::mesh_files::frame_from_points(set, path, &Default::default())?;
+    Ok(frame)
+}
+
+/// Meshes `frame` and writes it in each of `formats` to `out(format)`, with the surface
+/// attributes named in `attributes` (interpolated from the particles) in PLY and VTK.
+pub fn mesh_and_write(
+    frame: &ooze_io::ParticleFrame,
+    settings: &MeshSettings,
+    source: &Path,
+    formats: &[MeshFormat],
+    attributes: &[&str],
+    out: impl Fn(MeshFormat) -> PathBuf,
+) -> anyhow::Result<FrameMeshStats> {
+    let t0 = Instant::now();
+    let mesh =
+        ooze_mesh::mesh_frame(frame, settings).with_context(|| format!("{}", source.display()))?;
+    let wants_attributes = formats
+        .iter()
+        .any(|f| matches!(f, MeshFormat::Ply | MeshFormat::Vtk));
+    let values = if wants_attributes && !attributes.is_empty() && !mesh.vertices.is_empty() {
+        ooze_mesh::surface_attributes(frame, settings, &mesh)
+            .with_context(|| format!("{}", source.display()))?
+    } else {
+        Vec::new()
+    };
+    let named: Vec<(&str, &[f32])> = ooze_mesh::SURFACE_ATTRIBUTES
+        .iter()
+        .zip(&values)
+        .filter(|(n, _)| attributes.contains(n))
+        .map(|(n, v)| (*n, &v[..]))
+        .collect();
+    for &format in formats {
+        let path = out(format);
+        ooze_mesh::write_mesh_file_with(&path, &mesh, &named, format)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(FrameMeshStats {
+        frame: frame.meta.frame,
+        time: Some(frame.meta.time),
+        particles: frame.len(),
+        vertices: mesh.vertices.len(),
+        triangles: mesh.triangles.len(),
+        volume: mesh.signed_volume(),
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Writes `RUN_DIR/meshes.pvd`: every `meshes/frame_NNNN.vtp` with its time.
+fn write_meshes_pvd(run_dir: &Path, frames: &[FrameMeshStats]) -> anyhow::Result<()> {
+    let mut entries: Vec<(f64, String)> = Vec::new();
+    // The frames of this call, and those of earlier calls still on disk.
+    let have = crate::commands::render::numbered_files(&run_dir.join("meshes"), "vtp")?;
+    let times: std::collections::BTreeMap<u32, f64> = frames
+        .iter()
+        .filter_map(|f| f.time.map(|t| (f.frame, t)))
+        .collect();
+    let json = crate::commands::render::read_run_json(&run_dir.join("run.json"))?;
+    for (n, _) in have {
+        let t = times
+            .get(&n)
+            .copied()
+            .or_else(|| json.as_ref().and_then(|j| crate::commands::render::frame_time(j, n)))
+            .unwrap_or(n as f64);
+        entries.push((t, format!("meshes/{}", frame_file_name(n, "vtp"))));
+    }
+    let path = run_dir.join("meshes.pvd");
+    ooze_io::write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, &entries))
+        .with_context(|| format!("{}: cannot write", path.display()))
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 pub mod compare;
 pub mod figure;
 pub mod mesh;
+pub mod mesh_files;
 pub mod render;
 pub mod run;
 pub mod study;

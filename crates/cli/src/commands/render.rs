@@ -9,7 +9,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use ooze_io::write_atomic;
-use ooze_pov::compose::{contact_sheet, decode_rgb, encode_png, load_rgb, write_gif};
+use ooze_pov::compose::{contact_sheet_with_legend, decode_rgb, encode_png, load_rgb, write_gif};
 use ooze_pov::{Bounds, Camera, CameraPreset, Material, RenderSettings};
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
@@ -36,6 +36,10 @@ pub struct RenderArgs {
     /// Camera preset: auto, sphere_drop, bunny (overrides render.camera).
     #[arg(long, value_parser = parse_camera)]
     pub camera: Option<CameraPreset>,
+    /// Colour the surface by a mesh vertex attribute: speed, strain, plastic_rate
+    /// (overrides render.color_by), viridis map, legend in the contact sheet.
+    #[arg(long, value_parser = parse_color)]
+    pub color: Option<ooze_pov::ColorBy>,
     /// Turn anti-aliasing off (faster).
     #[arg(long)]
     pub no_antialias: bool,
@@ -64,6 +68,13 @@ fn parse_material(s: &str) -> Result<Material, String> {
     })
 }
 
+fn parse_color(s: &str) -> Result<ooze_pov::ColorBy, String> {
+    ooze_pov::ColorBy::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = ooze_pov::ColorBy::ALL.iter().map(|m| m.name()).collect();
+        format!("unknown colour attribute `{s}` (one of: {})", names.join(", "))
+    })
+}
+
 fn parse_camera(s: &str) -> Result<CameraPreset, String> {
     CameraPreset::from_name(s).ok_or_else(|| {
         let names: Vec<_> = CameraPreset::ALL.iter().map(|m| m.name()).collect();
@@ -71,14 +82,50 @@ fn parse_camera(s: &str) -> Result<CameraPreset, String> {
     })
 }
 
-/// Reads a frame's surface with the mesher's own reader (the format it wrote).
-fn read_surface(path: &Path) -> Result<ooze_pov::shapes::Mesh> {
-    let m = ooze_mesh::io::read_mesh_file(path)?;
-    Ok(ooze_pov::shapes::Mesh {
-        vertices: m.vertices,
-        normals: m.normals,
-        triangles: m.triangles,
-    })
+/// Reads a frame's surface with the mesher's own reader (the format it wrote) and, when `attribute` is given, that vertex property (an error
+/// naming the file when the mesh does not carry it).
+fn read_surface_with(
+    path: &Path,
+    attribute: Option<ooze_pov::ColorBy>,
+) -> Result<(ooze_pov::shapes::Mesh, Vec<f32>)> {
+    let (m, values) = match attribute {
+        None => (ooze_mesh::io::read_mesh_file(path)?, Vec::new()),
+        Some(a) => {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+            let (m, attrs) = ooze_mesh::io::read_ply_with_attributes(&bytes, path)?;
+            let Some((_, v)) = attrs.into_iter().find(|(n, _)| n == a.name()) else {
+                bail!(
+                    "{}: the mesh has no vertex property `{}` to colour by; mesh the run again with this ooze (`ooze mesh RUN_DIR`)",
+                    path.display(),
+                    a.name()
+                );
+            };
+            (m, v)
+        }
+    };
+    Ok((
+        ooze_pov::shapes::Mesh {
+            vertices: m.vertices,
+            normals: m.normals,
+            triangles: m.triangles,
+        },
+        values,
+    ))
+}
+
+/// The 99th percentile of `v` (0 when empty).
+fn percentile99(v: &[f32]) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s: Vec<f32> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return 0.0;
+    }
+    let k = ((s.len() - 1) as f64 * 0.99).round() as usize;
+    let (_, x, _) = s.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    *x
 }
 
 /// What [`render_run`] did.
@@ -95,6 +142,8 @@ pub struct RenderSummary {
     pub pov_dir: PathBuf,
     pub sheet: Option<PathBuf>,
     pub gif: Option<PathBuf>,
+    /// With `--color`: the top of the colour scale (the largest per-frame 99th percentile).
+    pub color_scale: Option<f32>,
 }
 
 /// `ooze render`: settings from `RUN_DIR/run.json` (`scene.render`, defaults if absent),
@@ -115,6 +164,9 @@ pub fn render(args: &RenderArgs) -> Result<RenderSummary> {
     }
     if let Some(v) = args.camera {
         s.camera = v;
+    }
+    if let Some(v) = args.color {
+        s.color_by = Some(v);
     }
     if let Some(v) = args.threads {
         s.threads = v;
@@ -253,6 +305,18 @@ fn write_scenes(
         ..Default::default()
     };
     let auto = settings.camera == CameraPreset::Auto;
+    // With colour by attribute: one scale for the whole run, so frames compare.
+    let scale = match settings.color_by {
+        None => None,
+        Some(a) => {
+            let mut hi = 0.0f32;
+            for (_, path) in &selected {
+                hi = hi.max(percentile99(&read_surface_with(path, Some(a))?.1));
+            }
+            Some(hi)
+        }
+    };
+    summary.color_scale = scale;
     let bar = progress(quiet, all.len() as u64, "scenes");
     let mut bounds: Option<Bounds> = None;
     // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
@@ -262,7 +326,7 @@ fn write_scenes(
         if !wanted && !auto {
             continue;
         }
-        let mesh = read_surface(path)?;
+        let (mesh, values) = read_surface_with(path, settings.color_by.filter(|_| wanted))?;
         if auto {
             if let Some(b) = Bounds::of(&mesh.vertices) {
                 bounds = Some(bounds.map_or(b, |a| a.union(b)));
@@ -272,8 +336,20 @@ fn write_scenes(
             let inc = pov_dir.join(frame_name(*n, "inc"));
             let mut stats = None;
             write_atomic(&inc, |w| {
-                let s = ooze_pov::write_frame_inc(w, *n, &mesh.as_ref(), settings.decimals)
-                    .map_err(std::io::Error::other)?;
+                let levels: Option<Vec<u32>> = scale.map(|hi| {
+                    values
+                        .iter()
+                        .map(|&v| ooze_pov::colormap::level(v, hi))
+                        .collect()
+                });
+                let s = ooze_pov::write_frame_inc_colored(
+                    w,
+                    *n,
+                    &mesh.as_ref(),
+                    settings.decimals,
+                    levels.as_deref(),
+                )
+                .map_err(std::io::Error::other)?;
                 stats = Some(s);
                 Ok(())
             })
@@ -423,7 +499,11 @@ pub fn render_run(
             };
             tiles.push((text, load_rgb(p)?));
         }
-        let png = encode_png(&contact_sheet(&tiles)?)?;
+        let legend = settings.color_by.map(|a| ooze_pov::compose::Legend {
+            title: a.legend_title().to_string(),
+            hi: summary.color_scale.unwrap_or(0.0) as f64,
+        });
+        let png = encode_png(&contact_sheet_with_legend(&tiles, legend.as_ref())?)?;
         write_atomic(&path, |w| std::io::Write::write_all(w, &png))
             .with_context(|| format!("{}: cannot write", path.display()))?;
         summary.sheet = Some(path);

@@ -3,7 +3,7 @@
 use crate::progress::Progress;
 pub use crate::quality::Quality;
 use crate::report::{RunReport, REPORT_FILE};
-use crate::scene::Scene;
+use crate::scene::{ParticleFormat, Scene};
 use anyhow::{Context, Result};
 use clap::Args;
 use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
@@ -126,7 +126,14 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     let frames = (end * fps + 1e-9).floor() as u32;
     let mut report = RunReport::new(&scene, &sim);
     let progress = Progress::new(frames as u64, args.quiet);
-    write_particle_frame(&out_dir, &sim, 0)?;
+    let formats = &scene.file.output.particle_formats;
+    anyhow::ensure!(
+        !formats.is_empty(),
+        "{}: output.particle_formats = []: must name at least one of \"ply\", \"vtu\"",
+        scene_path.display()
+    );
+    let mut pvd = Vec::new();
+    write_particle_frame(&out_dir, &sim, 0, formats, &mut pvd)?;
     report.push_frame(&sim);
     let mut result = Ok(());
     for f in 1..=frames {
@@ -136,7 +143,7 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
             result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
             break;
         }
-        write_particle_frame(&out_dir, &sim, f)?;
+        write_particle_frame(&out_dir, &sim, f, formats, &mut pvd)?;
         report.push_frame(&sim);
         progress.frame(f as u64);
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
@@ -167,8 +174,15 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     Ok(RunOutcome { out_dir, report })
 }
 
-/// Writes the current state of `sim` as frame `index`.
-fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<()> {
+/// Writes the current state of `sim` as frame `index`, in each of `formats`; with VTU,
+/// rewrites `particles.pvd` (every frame so far with its time) after the frame.
+fn write_particle_frame(
+    out_dir: &Path,
+    sim: &Simulation,
+    index: u32,
+    formats: &[ParticleFormat],
+    pvd: &mut Vec<(f64, String)>,
+) -> Result<()> {
     let s = sim.snapshot();
     let cfg = sim.config();
     let frame = ParticleFrame {
@@ -185,10 +199,25 @@ fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<
         densities: s.densities,
         masses: s.masses,
         strain: s.strain,
+        pressure: s.pressure,
+        plastic_rate: s.plastic_rate,
     };
-    let path = frame_path(out_dir, index);
-    write_atomic(&path, |w| write_frame(w, &frame))
-        .with_context(|| format!("cannot write {}", path.display()))
+    if formats.contains(&ParticleFormat::Ply) {
+        let path = frame_path(out_dir, index);
+        write_atomic(&path, |w| write_frame(w, &frame))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if formats.contains(&ParticleFormat::Vtu) {
+        let name = format!("frame_{index:04}.vtu");
+        let path = out_dir.join("particles").join(&name);
+        write_atomic(&path, |w| ooze_io::vtk::write_frame_vtu(w, &frame))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        pvd.push((frame.meta.time, format!("particles/{name}")));
+        let path = out_dir.join("particles.pvd");
+        write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, pvd))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// Removes frames of an earlier run in the same folder, so the folder holds one run.
@@ -199,11 +228,12 @@ fn remove_stale_frames(dir: &Path) -> Result<()> {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        if name.starts_with("frame_") && name.ends_with(".ply") {
+        if name.starts_with("frame_") && (name.ends_with(".ply") || name.ends_with(".vtu")) {
             std::fs::remove_file(&path)
                 .with_context(|| format!("cannot remove stale {}", path.display()))?;
         }
     }
     let _ = std::fs::remove_file(dir.parent().unwrap_or(dir).join(REPORT_FILE));
+    let _ = std::fs::remove_file(dir.parent().unwrap_or(dir).join("particles.pvd"));
     Ok(())
 }
