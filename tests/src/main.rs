@@ -2,6 +2,7 @@
 
 mod bad_input;
 mod claims;
+mod formats;
 mod mesh;
 mod scenes;
 mod stability;

@@ -61,14 +61,24 @@ pub fn base64_encode(bytes: &[u8]) -> String {
         let v = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
         out.push(T[(v >> 18) as usize & 63]);
         out.push(T[(v >> 12) as usize & 63]);
-        out.push(if c.len() > 1 { T[(v >> 6) as usize & 63] } else { b'=' });
-        out.push(if c.len() > 2 { T[v as usize & 63] } else { b'=' });
+        out.push(if c.len() > 1 {
+            T[(v >> 6) as usize & 63]
+        } else {
+            b'='
+        });
+        out.push(if c.len() > 2 {
+            T[v as usize & 63]
+        } else {
+            b'='
+        });
     }
     String::from_utf8(out).expect("ascii")
 }
 
 fn data_array(ty: &str, name: Option<&str>, comps: usize, text: &str) -> String {
-    let name = name.map(|n| format!(" Name=\"{}\"", xml_escape(n))).unwrap_or_default();
+    let name = name
+        .map(|n| format!(" Name=\"{}\"", xml_escape(n)))
+        .unwrap_or_default();
     format!("        <DataArray type=\"{ty}\"{name} NumberOfComponents=\"{comps}\" format=\"binary\">{text}</DataArray>\n")
 }
 
@@ -93,7 +103,11 @@ pub fn write_frame_vtu<W: Write>(out: &mut W, frame: &ParticleFrame) -> io::Resu
     s.push_str(&field("TIME", "Float64", format!("{:e}", m.time)));
     s.push_str(&field("ooze_frame", "Int32", m.frame.to_string()));
     s.push_str(&field("ooze_h", "Float32", format!("{:e}", m.h)));
-    s.push_str(&field("ooze_spacing", "Float32", format!("{:e}", m.spacing)));
+    s.push_str(&field(
+        "ooze_spacing",
+        "Float32",
+        format!("{:e}", m.spacing),
+    ));
     s.push_str(&field("ooze_rho0", "Float32", format!("{:e}", m.rho0)));
     s.push_str(&field(
         "ooze_kernel",
@@ -158,7 +172,11 @@ pub fn write_surface_vtp<W: Write>(
         .first()
         .map(|(a, _)| format!(" Scalars=\"{}\"", xml_escape(a)))
         .unwrap_or_default();
-    let nattr = if normals.is_empty() { "" } else { " Normals=\"Normals\"" };
+    let nattr = if normals.is_empty() {
+        ""
+    } else {
+        " Normals=\"Normals\""
+    };
     s.push_str(&format!("    <Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"{t}\">\n      <PointData{nattr}{scalars}>\n"));
     out.write_all(s.as_bytes())?;
     if !normals.is_empty() {
@@ -174,7 +192,10 @@ pub fn write_surface_vtp<W: Write>(
     out.write_all(data_array("Float32", None, 3, &text).as_bytes())?;
     out.write_all(b"      </Points>\n      <Polys>\n")?;
     let text = app.push(
-        triangles.iter().flatten().flat_map(|i| (*i as i32).to_le_bytes()),
+        triangles
+            .iter()
+            .flatten()
+            .flat_map(|i| (*i as i32).to_le_bytes()),
         t * 12,
     );
     out.write_all(data_array("Int32", Some("connectivity"), 1, &text).as_bytes())?;

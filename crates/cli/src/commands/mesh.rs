@@ -377,7 +377,8 @@ pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
         return Ok(ooze_io::read_frame_file(path)?);
     }
     let set = ooze_io::points::read_points_file(path)?;
-    let (frame, _) = crate::commands::mesh_files::frame_from_points(set, path, &Default::default())?;
+    let (frame, _) =
+        crate::commands::mesh_files::frame_from_points(set, path, &Default::default())?;
     Ok(frame)
 }
 
@@ -439,7 +440,10 @@ fn write_meshes_pvd(run_dir: &Path, frames: &[FrameMeshStats]) -> anyhow::Result
         let t = times
             .get(&n)
             .copied()
-            .or_else(|| json.as_ref().and_then(|j| crate::commands::render::frame_time(j, n)))
+            .or_else(|| {
+                json.as_ref()
+                    .and_then(|j| crate::commands::render::frame_time(j, n))
+            })
             .unwrap_or(n as f64);
         entries.push((t, format!("meshes/{}", frame_file_name(n, "vtp"))));
     }

@@ -131,7 +131,10 @@ pub fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> 
     let text = input.to_string_lossy();
     if !text.contains("{}") {
         if !input.is_file() {
-            bail!("{}: no such particle file or run directory", input.display());
+            bail!(
+                "{}: no such particle file or run directory",
+                input.display()
+            );
         }
         return Ok(vec![(None, input.to_path_buf())]);
     }
@@ -140,14 +143,19 @@ pub fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> 
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let Some((prefix, suffix)) = name.split_once("{}") else {
-        bail!("{}: `{{}}` must be in the file name, not the folder", input.display());
+        bail!(
+            "{}: `{{}}` must be in the file name, not the folder",
+            input.display()
+        );
     };
     let dir = match input.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
     let mut files = Vec::new();
-    for entry in std::fs::read_dir(&dir).with_context(|| format!("{}: cannot list", dir.display()))? {
+    for entry in
+        std::fs::read_dir(&dir).with_context(|| format!("{}: cannot list", dir.display()))?
+    {
         let entry = entry?;
         let n = entry.file_name();
         let n = n.to_string_lossy();
@@ -165,7 +173,12 @@ pub fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> 
 }
 
 /// The output path of input `file` (number `n` in a sequence).
-fn output_path(args: &MeshArgs, file: &Path, n: Option<u32>, sequence: bool) -> anyhow::Result<PathBuf> {
+fn output_path(
+    args: &MeshArgs,
+    file: &Path,
+    n: Option<u32>,
+    sequence: bool,
+) -> anyhow::Result<PathBuf> {
     match &args.output {
         Some(o) => {
             let t = o.to_string_lossy();
@@ -218,7 +231,9 @@ pub fn mesh_files(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
         Some(span) => files
             .into_iter()
             .filter(|(n, _)| {
-                n.is_none_or(|n| span.first.is_none_or(|a| n >= a) && span.last.is_none_or(|b| n <= b))
+                n.is_none_or(|n| {
+                    span.first.is_none_or(|a| n >= a) && span.last.is_none_or(|b| n <= b)
+                })
             })
             .collect(),
     };
@@ -254,8 +269,10 @@ pub fn mesh_files(args: &MeshArgs) -> anyhow::Result<MeshSummary> {
         ProgressBar::new(jobs.len() as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template("meshing {bar:40} {pos}/{len} files [{elapsed_precise}, eta {eta}]")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "meshing {bar:40} {pos}/{len} files [{elapsed_precise}, eta {eta}]",
+        )
+        .expect("valid template"),
     );
     let one = |(n, file, out, format): &(Option<u32>, PathBuf, PathBuf, MeshFormat)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();

@@ -71,7 +71,10 @@ fn parse_material(s: &str) -> Result<Material, String> {
 fn parse_color(s: &str) -> Result<ooze_pov::ColorBy, String> {
     ooze_pov::ColorBy::from_name(s).ok_or_else(|| {
         let names: Vec<_> = ooze_pov::ColorBy::ALL.iter().map(|m| m.name()).collect();
-        format!("unknown colour attribute `{s}` (one of: {})", names.join(", "))
+        format!(
+            "unknown colour attribute `{s}` (one of: {})",
+            names.join(", ")
+        )
     })
 }
 
