@@ -18,6 +18,15 @@ Cases (frames are generated under --out once and reused):
                particles, the simulator's rest densities, h = 1.3 dx), cube 0.5 r
   drop400_sum  the same positions with summation densities (what splashsurf computes)
 
+Foreign files (issue 13: `ooze mesh FILE` with splashsurf's flags, both tools computing
+summation densities from bare positions, r = 0.005 m, -l 2.4, -c 1.0, -t 0.6):
+  xyz_ball50k  the ball50k positions as splashsurf's binary XYZ
+  xyz_ball1m   the ball1m positions as XYZ
+  xyz_dam176k  a jittered dam-break block, 176,000 particles (80 x 55 x 40), as XYZ
+  ply_ball50k  the ball50k positions as a numpy-written PLY (double x y z, an int property,
+               an element before `vertex`); splashsurf, which reads only float
+               coordinates, meshes the XYZ of the same positions
+
 splashsurf recomputes densities from the positions (SPH sum); ooze uses the frame's. For
 the balls and drop400_sum the frame carries the SPH sum, so both see the same colour field;
 for drop400 it carries rho0, so the surfaces differ by design (see docs/mesh.md).
@@ -32,8 +41,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-OOZE = ROOT / "target/release/ooze"
-BALL = ROOT / "target/release/examples/ball_frame"
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+OOZE = TARGET / "release/ooze"
+BALL = TARGET / "release/examples/ball_frame"
 
 
 def sh(cmd, **kw):
@@ -68,6 +78,48 @@ def frame_meta(path):
     return meta
 
 
+def ply_positions(path):
+    """x y z of an ooze frame (binary little-endian float properties)."""
+    import numpy as np
+    raw = Path(path).read_bytes()
+    end = raw.index(b"end_header\n") + len(b"end_header\n")
+    props = [l.split()[2] for l in raw[:end].decode().splitlines() if l.startswith("property float")]
+    n = int(frame_meta(path)["particles"])
+    a = np.frombuffer(raw[end:end + 4 * len(props) * n], dtype="<f4").reshape(n, len(props))
+    return a[:, [props.index("x"), props.index("y"), props.index("z")]].copy()
+
+
+def write_foreign(out, name, ball50k, ball1m):
+    """The foreign-file case `name`: (file for ooze, file for splashsurf, particles)."""
+    import numpy as np
+    d = out / "foreign"
+    d.mkdir(parents=True, exist_ok=True)
+    xyz = d / f"{name}.xyz"
+    if name == "xyz_dam176k":
+        if not xyz.exists():
+            g = np.stack(np.meshgrid(np.arange(80), np.arange(55), np.arange(40), indexing="ij"), -1)
+            p = g.reshape(-1, 3).astype(np.float32) * 0.01
+            p += np.random.default_rng(1).uniform(-0.001, 0.001, p.shape).astype(np.float32)
+            p.astype("<f4").tofile(xyz)
+        return xyz, xyz, 80 * 55 * 40
+    src = ball50k if name.endswith("ball50k") else ball1m
+    p = ply_positions(src)
+    base = d / ("xyz_ball50k.xyz" if name.endswith("ball50k") else "xyz_ball1m.xyz")
+    if not base.exists():
+        p.astype("<f4").tofile(base)
+    if name.startswith("ply_"):
+        ply = d / f"{name}.ply"
+        if not ply.exists():
+            v = np.zeros(len(p), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("id", "<i4")])
+            v["x"], v["y"], v["z"], v["id"] = p[:, 0], p[:, 1], p[:, 2], np.arange(len(p))
+            h = ("ply\nformat binary_little_endian 1.0\ncomment numpy\nelement camera 1\nproperty float fov\n"
+                 f"element vertex {len(p)}\nproperty double x\nproperty double y\nproperty double z\n"
+                 "property int id\nend_header\n")
+            ply.write_bytes(h.encode() + np.float32(1.0).tobytes() + v.tobytes())
+        return ply, base, len(p)
+    return base, base, len(p)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "out/bench_mesh"))
@@ -99,6 +151,37 @@ def main():
     env = dict(os.environ, RAYON_NUM_THREADS=str(a.threads))
     rows = []
     for name in a.cases.split(","):
+        if name in ("xyz_ball50k", "xyz_ball1m", "xyz_dam176k", "ply_ball50k"):
+            for src in ("ball50k", "ball1m"):
+                if name.endswith(src) and not (out / src / "particles/frame_0000.ply").exists():
+                    frames[src](out / src)
+            ours, theirs, count = write_foreign(out, name, out / "ball50k/particles/frame_0000.ply",
+                                                out / "ball1m/particles/frame_0000.ply")
+            r, l, c, t = 0.005, 2.4, 1.0, 0.6
+            o_out, s_out = out / f"{name}_ooze.ply", out / f"{name}_splashsurf.ply"
+            ooze_cmd = [OOZE, "mesh", ours, "-r", r, "-l", l, "-c", c, "-t", t, "-o", o_out, "--quiet"]
+            ss_cmd = [splashsurf, "reconstruct", theirs, "-r", r, "-l", l, "-c", c, "-t", t,
+                      "-n", a.threads, "-q", "-o", s_out]
+            best = {"ooze": None, "splashsurf": None}
+            for _ in range(a.repeat):
+                for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
+                    m = timed(cmd, env)
+                    if best[tool] is None or m[0] < best[tool][0]:
+                        best[tool] = m
+            cmp = subprocess.run([str(OOZE), "compare", str(o_out), str(s_out), "--json"],
+                                 check=True, capture_output=True, text=True)
+            cj = json.loads(cmp.stdout)["comparison"]
+            rows.append({
+                "case": name, "particles": count, "h_over_r": l, "cube_over_r": c,
+                "ooze": {"wall_s": best["ooze"][0], "cpu_s": best["ooze"][1], "peak_mib": best["ooze"][2],
+                         "triangles": cj["a"]["triangles"], "volume": cj["a"]["volume"]},
+                "splashsurf": {"wall_s": best["splashsurf"][0], "cpu_s": best["splashsurf"][1],
+                               "peak_mib": best["splashsurf"][2], "triangles": cj["b"]["triangles"],
+                               "volume": cj["b"]["volume"]},
+                "volume_rel_diff": cj["volume_relative_difference"], "hausdorff_over_dx": cj["hausdorff"] / (2 * r),
+                "commands": {"ooze": " ".join(map(str, ooze_cmd)), "splashsurf": " ".join(map(str, ss_cmd))},
+            })
+            continue
         src, cube = cases[name]
         d = out / src
         frame = d / "particles/frame_0000.ply"

@@ -2,7 +2,10 @@
 # Installs what ooze's tests and scripts use besides the Rust toolchain, where it can:
 #   - POV-Ray (Debian package povray) for `ooze render` and its tests;
 #   - admesh (Debian) and Python trimesh, the independent mesh checkers of the scripts;
-#   - with --bench: splashsurf 0.14.1 (cargo), the peer of scripts/bench_mesh.py.
+#   - Python vtk (the library ParaView uses) and meshio, the readers that check ooze's
+#     VTU/VTP/PVD files (tests/src/formats.rs, scripts/check_vtk.py);
+#   - splashsurf 0.14.1 (cargo), the peer of scripts/bench_mesh.py and of the foreign-file
+#     test; it builds for a few minutes, once (`--no-splashsurf` skips it).
 # Idempotent: installs only what is missing. Without root or apt it says what is missing
 # and goes on (tests that need a missing tool say so when they run).
 set -uo pipefail
@@ -29,9 +32,12 @@ if have python3 && ! python3 -c "import trimesh" >/dev/null 2>&1; then
   echo "setup: installing trimesh (pip)"
   python3 -m pip install -q trimesh numpy >/dev/null 2>&1 || echo "setup: could not install trimesh" >&2
 fi
-# The peer for scripts/bench_mesh.py, only when asked (it builds for a few minutes):
-#   scripts/setup.sh --bench
-if [ "${1:-}" = "--bench" ] && ! have splashsurf; then
+if have python3 && ! python3 -c "import vtk, meshio" >/dev/null 2>&1; then
+  echo "setup: installing vtk and meshio (pip)"
+  python3 -m pip install -q vtk meshio numpy >/dev/null 2>&1 || echo "setup: could not install vtk, meshio" >&2
+fi
+# The peer for scripts/bench_mesh.py and tests/src/formats.rs (a few minutes to build).
+if [ "${1:-}" != "--no-splashsurf" ] && ! have splashsurf; then
   if have cargo; then
     echo "setup: installing splashsurf 0.14.1 (cargo)"
     cargo install splashsurf --version 0.14.1 --locked >/dev/null 2>&1 || echo "setup: could not install splashsurf" >&2

@@ -8,7 +8,7 @@
 //! sum would fall to about half (the surface lies where the colour field is `iso`).
 //! A vertex with no particle within the support (possible only for iso levels near 0) gets 0.
 
-use ooze_sim::kernel::KernelKind;
+use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -92,13 +92,21 @@ pub fn summation_densities(
     kernel: KernelKind,
     h: f32,
 ) -> Vec<f32> {
-    let grid = ParticleGrid::new(positions, 2.0 * h);
+    match kernel {
+        KernelKind::CubicSpline => summation_with(positions, mass, CubicSpline::new(h)),
+        KernelKind::WendlandC2 => summation_with(positions, mass, WendlandC2::new(h)),
+    }
+}
+
+fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, k: K) -> Vec<f32> {
+    let grid = ParticleGrid::new(positions, k.support());
     positions
         .par_iter()
+        .with_min_len(1024)
         .map(|&x| {
-            let mut rho = 0.0f64;
-            grid.for_each_within(x, |_, r| rho += kernel.w(r, h) as f64);
-            (rho * mass as f64) as f32
+            let mut rho = 0.0f32;
+            grid.for_each_within(x, |_, r| rho += k.w(r));
+            rho * mass
         })
         .collect()
 }
@@ -113,14 +121,33 @@ pub fn interpolate(
     quantities: &[&[f32]],
     points: &[[f32; 3]],
 ) -> Vec<Vec<f32>> {
-    let grid = ParticleGrid::new(positions, 2.0 * h);
+    match kernel {
+        KernelKind::CubicSpline => {
+            interpolate_with(positions, volumes, CubicSpline::new(h), quantities, points)
+        }
+        KernelKind::WendlandC2 => {
+            interpolate_with(positions, volumes, WendlandC2::new(h), quantities, points)
+        }
+    }
+}
+
+fn interpolate_with<K: Kernel>(
+    positions: &[[f32; 3]],
+    volumes: &[f32],
+    kernel: K,
+    quantities: &[&[f32]],
+    points: &[[f32; 3]],
+) -> Vec<Vec<f32>> {
+    let grid = ParticleGrid::new(positions, kernel.support());
     let k = quantities.len();
+    let mut out = vec![vec![0.0f32; points.len()]; k];
     let rows: Vec<Vec<f32>> = points
         .par_iter()
+        .with_min_len(1024)
         .map(|&x| {
             let mut acc = vec![0.0f64; k + 1];
             grid.for_each_within(x, |j, r| {
-                let w = (volumes[j] * kernel.w(r, h)) as f64;
+                let w = (volumes[j] * kernel.w(r)) as f64;
                 acc[k] += w;
                 for (a, q) in acc.iter_mut().zip(quantities) {
                     *a += w * q[j] as f64;
@@ -133,9 +160,12 @@ pub fn interpolate(
                 .collect()
         })
         .collect();
-    (0..k)
-        .map(|q| rows.iter().map(|r| r[q]).collect())
-        .collect()
+    for (i, r) in rows.iter().enumerate() {
+        for q in 0..k {
+            out[q][i] = r[q];
+        }
+    }
+    out
 }
 
 #[cfg(test)]
