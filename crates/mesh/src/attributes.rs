@@ -12,6 +12,34 @@ use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
+/// A multiplicative hash for cell keys (the default SipHash costs more than the lookup).
+#[derive(Clone, Copy, Default)]
+pub struct BuildCellHasher;
+
+impl std::hash::BuildHasher for BuildCellHasher {
+    type Hasher = CellHasher;
+    fn build_hasher(&self) -> CellHasher {
+        CellHasher(0)
+    }
+}
+
+/// See [`BuildCellHasher`].
+pub struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(5) ^ b as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.0 = (self.0.rotate_left(5) ^ v as u32 as u64).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
 /// Particles binned in cubic cells of edge `2h` (the kernel support), for neighbour queries.
 pub struct ParticleGrid<'a> {
     positions: &'a [[f32; 3]],
@@ -19,7 +47,7 @@ pub struct ParticleGrid<'a> {
     /// Particle indices sorted by cell.
     order: Vec<u32>,
     /// Cell key -> range in `order`.
-    ranges: HashMap<(i32, i32, i32), (u32, u32)>,
+    ranges: HashMap<(i32, i32, i32), (u32, u32), BuildCellHasher>,
 }
 
 impl<'a> ParticleGrid<'a> {
@@ -38,7 +66,7 @@ impl<'a> ParticleGrid<'a> {
             .map(|(i, p)| (key(p), i as u32))
             .collect();
         keyed.par_sort_unstable();
-        let mut ranges = HashMap::new();
+        let mut ranges = HashMap::with_capacity_and_hasher(keyed.len() / 8, BuildCellHasher);
         let mut start = 0;
         for i in 1..=keyed.len() {
             if i == keyed.len() || keyed[i].0 != keyed[start].0 {
@@ -100,15 +128,48 @@ pub fn summation_densities(
 
 fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, k: K) -> Vec<f32> {
     let grid = ParticleGrid::new(positions, k.support());
-    positions
+    // Cell by cell: the 27 neighbour cells are looked up once per cell, not per particle.
+    let cells: Vec<(&(i32, i32, i32), &(u32, u32))> = grid.ranges.iter().collect();
+    let r2max = grid.cell * grid.cell;
+    let per_cell: Vec<Vec<(u32, f32)>> = cells
         .par_iter()
-        .with_min_len(1024)
-        .map(|&x| {
-            let mut rho = 0.0f32;
-            grid.for_each_within(x, |_, r| rho += k.w(r));
-            rho * mass
+        .with_min_len(64)
+        .map(|(c, &(a, b))| {
+            let mut near: Vec<&[u32]> = Vec::with_capacity(27);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(&(s, e)) = grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
+                            near.push(&grid.order[s as usize..e as usize]);
+                        }
+                    }
+                }
+            }
+            grid.order[a as usize..b as usize]
+                .iter()
+                .map(|&i| {
+                    let x = positions[i as usize];
+                    let mut rho = 0.0f32;
+                    for list in &near {
+                        for &j in *list {
+                            let p = positions[j as usize];
+                            let d = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
+                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            if r2 < r2max {
+                                rho += k.w(r2.sqrt());
+                            }
+                        }
+                    }
+                    (i, rho * mass)
+                })
+                .collect()
         })
-        .collect()
+        .collect();
+    let mut out = vec![0.0; positions.len()];
+    for (i, rho) in per_cell.into_iter().flatten() {
+        out[i as usize] = rho;
+    }
+    out
 }
 
 /// Interpolates each of `quantities` (one value per particle) at each of `points`, with
