@@ -66,7 +66,7 @@ pub fn read_points(bytes: &[u8], path: &Path, format: PointFormat) -> Result<Poi
 
 /// splashsurf's `.xyz`: packed little-endian f32 triples.
 pub fn read_xyz(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
-    if bytes.len() % 12 != 0 {
+    if !bytes.len().is_multiple_of(12) {
         return Err(FrameError::Ply {
             path: path.to_path_buf(),
             message: format!(

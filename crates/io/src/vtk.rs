@@ -427,14 +427,14 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
             .unwrap_or("");
         match name {
             "Points" | "PointData" | "CellData" | "Cells" | "FieldData" | "Verts" | "Lines"
-            | "Strips" | "Polys" => {
-                if !tag.ends_with('/') {
-                    section = match name {
-                        "Points" => "Points",
-                        "PointData" => "PointData",
-                        "FieldData" => "FieldData",
-                        _ => "other",
-                    }
+            | "Strips" | "Polys"
+                if !tag.ends_with('/') =>
+            {
+                section = match name {
+                    "Points" => "Points",
+                    "PointData" => "PointData",
+                    "FieldData" => "FieldData",
+                    _ => "other",
                 }
             }
             "/Points" | "/PointData" | "/CellData" | "/Cells" | "/FieldData" | "/Verts"

@@ -12,6 +12,9 @@ use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
+/// A cell key and its range of particles.
+type CellRange<'a> = (&'a (i32, i32, i32), &'a (u32, u32));
+
 /// A multiplicative hash for cell keys (the default SipHash costs more than the lookup).
 #[derive(Clone, Copy, Default)]
 pub struct BuildCellHasher;
@@ -129,7 +132,7 @@ pub fn summation_densities(
 fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, k: K) -> Vec<f32> {
     let grid = ParticleGrid::new(positions, k.support());
     // Cell by cell: the 27 neighbour cells are looked up once per cell, not per particle.
-    let cells: Vec<(&(i32, i32, i32), &(u32, u32))> = grid.ranges.iter().collect();
+    let cells: Vec<CellRange<'_>> = grid.ranges.iter().collect();
     let r2max = grid.cell * grid.cell;
     let per_cell: Vec<Vec<(u32, f32)>> = cells
         .par_iter()

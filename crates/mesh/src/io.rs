@@ -216,12 +216,15 @@ pub fn read_ply<R: BufRead>(mut source: R, path: &Path) -> Result<Mesh, MeshIoEr
     read_ply_bytes(&bytes, path)
 }
 
+/// Per-vertex scalar properties by name, one value per vertex.
+pub type VertexAttributes = Vec<(String, Vec<f32>)>;
+
 /// Reads a PLY mesh (with its per-vertex scalar properties other than `x y z nx ny nz`,
 /// by name) from bytes in memory.
 pub fn read_ply_with_attributes(
     bytes: &[u8],
     path: &Path,
-) -> Result<(Mesh, Vec<(String, Vec<f32>)>), MeshIoError> {
+) -> Result<(Mesh, VertexAttributes), MeshIoError> {
     read_ply_inner(bytes, path, true)
 }
 
@@ -234,7 +237,7 @@ fn read_ply_inner(
     bytes: &[u8],
     path: &Path,
     attributes: bool,
-) -> Result<(Mesh, Vec<(String, Vec<f32>)>), MeshIoError> {
+) -> Result<(Mesh, VertexAttributes), MeshIoError> {
     use ooze_io::ply::{parse_header, read_columns, Column, PlyError, PropertyKind};
     let p = || path.to_path_buf();
     let conv = |e: PlyError| match e {
@@ -317,7 +320,7 @@ fn read_ply_inner(
     } else {
         Vec::new()
     };
-    let attrs: Vec<(String, Vec<f32>)> = extra
+    let attrs: VertexAttributes = extra
         .iter()
         .map(|name| {
             (

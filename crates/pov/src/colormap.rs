@@ -59,7 +59,7 @@ const VIRIDIS: [[f64; 3]; 9] = [
     [0.164, 0.471, 0.558],
     [0.128, 0.567, 0.551],
     [0.135, 0.659, 0.518],
-    [0.478, 0.821, 0.318],
+    [0.4775, 0.8214, 0.3182],
     [0.993, 0.906, 0.144],
 ];
 
@@ -95,7 +95,7 @@ pub const LEVELS: usize = 32;
 
 /// The colour level (0..LEVELS) of `v` on the scale `0..=hi`.
 pub fn level(v: f32, hi: f32) -> u32 {
-    if !(hi > 0.0) || !v.is_finite() {
+    if hi.is_nan() || hi <= 0.0 || !v.is_finite() {
         return 0;
     }
     ((v / hi).clamp(0.0, 1.0) * (LEVELS - 1) as f32).round() as u32

@@ -159,7 +159,7 @@ pub fn contact_sheet_with_legend(
     let strip = gap + (px * 1.4) as u32 + bar_h + (px * 1.4) as u32 + gap;
     let mut page = RgbImage::from_pixel(sheet.width(), sheet.height() + strip, PAPER);
     overlay(&mut page, &sheet, 0, 0);
-    let bar_w = (sheet.width() - 2 * gap).min(480).max(32);
+    let bar_w = (sheet.width() - 2 * gap).clamp(32, 480);
     let x0 = (sheet.width() - bar_w) / 2;
     let y_title = sheet.height() + gap / 2;
     let tw = text_width(&legend.title, px);
