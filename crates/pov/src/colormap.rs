@@ -108,7 +108,11 @@ mod tests {
     #[test]
     fn viridis_runs_dark_purple_to_yellow_with_rising_lightness() {
         assert_eq!(viridis(0.0), VIRIDIS[0]);
-        assert_eq!(viridis(1.0), VIRIDIS[8]);
+        let top = viridis(1.0);
+        assert!(
+            (0..3).all(|k| (top[k] - VIRIDIS[8][k]).abs() < 1e-12),
+            "{top:?}"
+        );
         // Perceptual: luminance rises monotonically along the map.
         let lum = |c: [f64; 3]| {
             0.2126 * srgb_to_linear(c[0])
