@@ -112,7 +112,9 @@ impl RunArgs {
 
 #[derive(Debug, Args)]
 pub struct MeshArgs {
-    /// Run directory (holds `particles/frame_NNNN.ply`).
+    /// A run directory (holds `particles/frame_NNNN.ply` or `.vtu`), a particle file
+    /// (.ply, .vtk, .vtu, .vtp, .xyz), or a sequence of them with `{}` for the frame
+    /// number (`frame_{}.ply`).
     pub run_dir: PathBuf,
     /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
     #[arg(long)]
@@ -131,9 +133,31 @@ pub struct MeshArgs {
     /// scene; 0 = none).
     #[arg(long)]
     pub smoothing_iterations: Option<u32>,
-    /// Formats to write, comma separated: ply, stl (default both).
+    /// Formats to write, comma separated: ply, stl, obj, vtk (default ply,stl).
     #[arg(long, value_delimiter = ',', value_parser = parse_format)]
     pub format: Option<Vec<MeshFormat>>,
+    /// Particle radius r (m) of a file without ooze's header (splashsurf's `-r`); ooze
+    /// takes the particle spacing as 2r.
+    #[arg(long, short = 'r')]
+    pub particle_radius: Option<f32>,
+    /// Smoothing length h in particle radii (splashsurf's `-l`; kernel support 2h).
+    /// Default for files without ooze's header: 2.6 (h = 1.3 spacings).
+    #[arg(long, short = 'l')]
+    pub smoothing_length: Option<f32>,
+    /// Marching-cubes cell edge in particle radii (splashsurf's `-c`; = 2 x --cell-size).
+    #[arg(long, short = 'c')]
+    pub cube_size: Option<f32>,
+    /// Iso level of the colour field (splashsurf's `-t`; the same as --iso).
+    #[arg(long, short = 't')]
+    pub surface_threshold: Option<f32>,
+    /// Rest density (kg/m^3) of a file without ooze's header: particle mass
+    /// rest_density (2r)^3 (default 1000, as splashsurf).
+    #[arg(long)]
+    pub rest_density: Option<f32>,
+    /// Output mesh file of a particle file (format by extension: .ply, .stl, .obj, .vtp), a
+    /// pattern with `{}` for a sequence. Default: beside the input, `NAME_surface.ply`.
+    #[arg(long, short = 'o')]
+    pub output: Option<PathBuf>,
     /// Frames to mesh: `A..B` (inclusive), `A..`, `..B` or `N` (default all).
     #[arg(long, value_parser = parse_frames)]
     pub frames: Option<FrameSpan>,
@@ -155,6 +179,12 @@ impl MeshArgs {
             kernel: self.kernel,
             smoothing_iterations: self.smoothing_iterations,
             formats: self.format.clone(),
+            particle_radius: self.particle_radius,
+            smoothing_length: self.smoothing_length,
+            cube_size: self.cube_size,
+            surface_threshold: self.surface_threshold,
+            rest_density: self.rest_density,
+            output: self.output.clone(),
             frames: self.frames,
         }
     }
@@ -199,6 +229,10 @@ pub struct RenderArgs {
     /// Camera preset: auto, sphere_drop, bunny (overrides render.camera).
     #[arg(long, value_parser = parse_camera)]
     pub camera: Option<CameraPreset>,
+    /// Colour the surface by a mesh vertex attribute: speed, strain, plastic_rate
+    /// (overrides render.color_by), viridis map, legend in the contact sheet.
+    #[arg(long, value_parser = ooze_pipeline::render::parse_color)]
+    pub color: Option<ooze_pov::ColorBy>,
     /// Turn anti-aliasing off (faster).
     #[arg(long)]
     pub no_antialias: bool,
@@ -227,6 +261,7 @@ impl RenderArgs {
             quality: self.quality,
             material: self.material,
             camera: self.camera,
+            color: self.color,
             no_antialias: self.no_antialias,
             threads: self.threads,
             scene_only: self.scene_only,

@@ -28,6 +28,8 @@ fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
         densities: vec![1.0; n],
         masses: vec![dx * dx * dx; n],
         strain: vec![0.0; n],
+        pressure: vec![0.0; n],
+        plastic_rate: vec![0.0; n],
         positions,
     }
 }

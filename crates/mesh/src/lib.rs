@@ -9,6 +9,7 @@
 //! calls exactly that.
 
 pub mod anisotropy;
+pub mod attributes;
 pub mod compare;
 pub mod field;
 pub mod io;
@@ -20,7 +21,7 @@ pub mod table;
 
 pub use compare::{compare, Comparison, SurfaceStats};
 pub use field::FieldError;
-pub use io::{read_mesh_file, write_mesh_file, MeshIoError};
+pub use io::{read_mesh_file, write_mesh_file, write_mesh_file_with, MeshIoError};
 pub use mesh::{Mesh, Topology};
 pub use settings::{KernelShape, MeshFormat, MeshSettings, SmoothingKind};
 
@@ -128,4 +129,40 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
     }
     smoothing::smooth(&mut mesh, settings.smoothing_iterations, settings.smoothing);
     Ok(mesh)
+}
+
+/// The per-vertex attributes `ooze mesh` writes, in file order.
+pub const SURFACE_ATTRIBUTES: [&str; 3] = ["speed", "strain", "plastic_rate"];
+
+/// The particles' speed |u|, strain norm and plastic-rate norm interpolated at the mesh's
+/// vertices with the field's kernel and smoothing length (see [`attributes`]), in
+/// [`SURFACE_ATTRIBUTES`] order.
+pub fn surface_attributes(
+    frame: &ParticleFrame,
+    settings: &MeshSettings,
+    mesh: &Mesh,
+) -> Result<Vec<Vec<f32>>, MeshError> {
+    let volumes = particle_volumes(frame)?;
+    let speed: Vec<f32> = frame
+        .velocities
+        .iter()
+        .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+        .collect();
+    let or_zero = |v: &[f32]| {
+        if v.len() == frame.len() {
+            v.to_vec()
+        } else {
+            vec![0.0; frame.len()]
+        }
+    };
+    let strain = or_zero(&frame.strain);
+    let plastic = or_zero(&frame.plastic_rate);
+    Ok(attributes::interpolate(
+        &frame.positions,
+        &volumes,
+        frame.meta.kernel,
+        frame.meta.h * settings.support_scale,
+        &[&speed, &strain, &plastic],
+        &mesh.vertices,
+    ))
 }

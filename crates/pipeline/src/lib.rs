@@ -11,6 +11,7 @@
 pub mod compare;
 pub mod figure;
 pub mod mesh;
+pub mod mesh_files;
 pub mod plot;
 pub mod progress;
 pub mod quality;

@@ -14,10 +14,13 @@ use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// `ooze mesh`: which run, and what to change of the settings it was made with.
+/// `ooze mesh`: which run (or particle files), and what to change of the settings it was
+/// made with.
 #[derive(Clone, Debug, Default)]
 pub struct MeshRequest {
-    /// Run directory (holds `particles/frame_NNNN.ply`).
+    /// A run directory (holds `particles/frame_NNNN.ply` or `.vtu`), a particle file
+    /// (.ply, .vtk, .vtu, .vtp, .xyz), or a sequence of them with `{}` for the frame
+    /// number (`frame_{}.ply`).
     pub run_dir: PathBuf,
     /// Marching-cubes cell edge, in particle spacings.
     pub cell_size: Option<f32>,
@@ -31,6 +34,20 @@ pub struct MeshRequest {
     pub smoothing_iterations: Option<u32>,
     /// Formats to write.
     pub formats: Option<Vec<MeshFormat>>,
+    /// Particle radius r (m) of a file without ooze's header (splashsurf's `-r`); ooze
+    /// takes the particle spacing as 2r.
+    pub particle_radius: Option<f32>,
+    /// Smoothing length h in particle radii (splashsurf's `-l`; kernel support 2h).
+    pub smoothing_length: Option<f32>,
+    /// Marching-cubes cell edge in particle radii (splashsurf's `-c`; = 2 x cell_size).
+    pub cube_size: Option<f32>,
+    /// Iso level of the colour field (splashsurf's `-t`; the same as `iso`).
+    pub surface_threshold: Option<f32>,
+    /// Rest density (kg/m^3) of a file without ooze's header.
+    pub rest_density: Option<f32>,
+    /// Output mesh file of a particle file (format by extension), a pattern with `{}` for
+    /// a sequence. Default: beside the input, `NAME_surface.ply`.
+    pub output: Option<PathBuf>,
     /// Frames to mesh (None: all).
     pub frames: Option<FrameSpan>,
 }
@@ -101,6 +118,8 @@ pub fn parse_format(s: &str) -> Result<MeshFormat, String> {
 #[derive(Clone, Debug, Serialize)]
 pub struct FrameMeshStats {
     pub frame: u32,
+    /// Simulated time of the frame (s), when the file records one.
+    pub time: Option<f64>,
     pub particles: usize,
     pub vertices: usize,
     pub triangles: usize,
@@ -171,22 +190,15 @@ pub fn mesh_run(
     progress.begin(Stage::Mesh, todo.len() as u64);
     let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();
-        let frame = ooze_io::read_frame_file(path)?;
-        let mesh = ooze_mesh::mesh_frame(&frame, settings)
-            .with_context(|| format!("{}", path.display()))?;
-        for &format in &formats {
-            let out = dir.mesh_frame(*n, format.extension());
-            ooze_mesh::write_mesh_file(&out, &mesh, format)
-                .with_context(|| format!("{}: cannot write", out.display()))?;
-        }
+        let frame = read_run_frame(path)?;
+        let stats = mesh_and_write(&frame, settings, path, &formats, &all_attributes(), |f| {
+            dir.mesh_frame(*n, f.extension())
+        })?;
         progress.advance(Stage::Mesh);
         Ok(FrameMeshStats {
             frame: *n,
-            particles: frame.len(),
-            vertices: mesh.vertices.len(),
-            triangles: mesh.triangles.len(),
-            volume: mesh.signed_volume(),
             seconds: t0.elapsed().as_secs_f64(),
+            ..stats
         })
     };
     // Small frames are meshed several at a time; large ones (each already meshed by all
@@ -203,6 +215,9 @@ pub fn mesh_run(
     };
     progress.end(Stage::Mesh);
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+    if formats.contains(&MeshFormat::Vtk) {
+        write_meshes_pvd(run_dir, &frames)?;
+    }
     Ok(MeshSummary {
         meshes_dir: out_dir,
         settings: settings.clone(),
@@ -213,28 +228,21 @@ pub fn mesh_run(
 }
 
 /// `ooze mesh`: meshes the run with the settings in its `run.json` (`scene.mesh`, else
-/// the defaults), changed as `args` says.
+/// the defaults), changed as `args` says; or, when `args.run_dir` is not a directory, the
+/// particle files it names.
 pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
+    if !args.run_dir.is_dir() {
+        return crate::mesh_files::mesh_files(args, progress);
+    }
+    if args.output.is_some() {
+        bail!(
+            "--output is for particle files; a run directory's meshes go to {}",
+            RunDir::new(&args.run_dir).meshes_dir().display()
+        );
+    }
     let dir = RunDir::new(&args.run_dir);
     let mut settings = dir.mesh_settings()?;
-    if let Some(v) = args.cell_size {
-        settings.cell_size = v;
-    }
-    if let Some(v) = args.iso {
-        settings.iso = v;
-    }
-    if let Some(v) = args.kernel {
-        settings.kernel = v;
-    }
-    if let Some(v) = args.smoothing_iterations {
-        settings.smoothing_iterations = v;
-    }
-    if let Some(v) = args.support_scale {
-        settings.support_scale = v;
-    }
-    if let Some(f) = &args.formats {
-        settings.formats = f.clone();
-    }
+    apply_flags(args, &mut settings)?;
     let frames = match args.frames {
         None => None,
         Some(FrameSpan { first, last }) => {
@@ -248,6 +256,123 @@ pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshS
         }
     };
     mesh_run(&args.run_dir, &settings, frames, progress)
+}
+
+/// Applies the flags that override mesh settings (`--cell-size`, `--iso`,
+/// `--support-scale`, `--format`, and splashsurf's `--cube-size` and
+/// `--surface-threshold`, which must not contradict them).
+pub fn apply_flags(args: &MeshRequest, settings: &mut MeshSettings) -> anyhow::Result<()> {
+    if let (Some(a), Some(b)) = (args.cell_size, args.cube_size) {
+        if (a * 2.0 - b).abs() > 1e-6 * b.abs() {
+            bail!("--cell-size {a} (spacings) and --cube-size {b} (radii) disagree: give one");
+        }
+    }
+    if let (Some(a), Some(b)) = (args.iso, args.surface_threshold) {
+        if a != b {
+            bail!("--iso {a} and --surface-threshold {b} disagree: give one");
+        }
+    }
+    if let Some(v) = args.cell_size {
+        settings.cell_size = v;
+    }
+    if let Some(c) = args.cube_size {
+        // A particle spacing is two radii.
+        settings.cell_size = c / 2.0;
+    }
+    if let Some(v) = args.iso.or(args.surface_threshold) {
+        settings.iso = v;
+    }
+    if let Some(v) = args.support_scale {
+        settings.support_scale = v;
+    }
+    if let Some(f) = &args.formats {
+        settings.formats = f.clone();
+    }
+    Ok(())
+}
+
+/// The surface attributes of a run's meshes: all of [`ooze_mesh::SURFACE_ATTRIBUTES`].
+fn all_attributes() -> Vec<&'static str> {
+    ooze_mesh::SURFACE_ATTRIBUTES.to_vec()
+}
+
+/// Reads one of a run's particle frames, `.ply` or `.vtu` (ooze's own, with its header).
+pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
+    if path.extension().is_some_and(|e| e == "ply") {
+        return Ok(ooze_io::read_frame_file(path)?);
+    }
+    let set = ooze_io::points::read_points_file(path)?;
+    let (frame, _) =
+        crate::mesh_files::frame_from_points(set, path, &Default::default())?;
+    Ok(frame)
+}
+
+/// Meshes `frame` and writes it in each of `formats` to `out(format)`, with the surface
+/// attributes named in `attributes` (interpolated from the particles) in PLY and VTK.
+pub fn mesh_and_write(
+    frame: &ooze_io::ParticleFrame,
+    settings: &MeshSettings,
+    source: &Path,
+    formats: &[MeshFormat],
+    attributes: &[&str],
+    out: impl Fn(MeshFormat) -> PathBuf,
+) -> anyhow::Result<FrameMeshStats> {
+    let t0 = Instant::now();
+    let mesh =
+        ooze_mesh::mesh_frame(frame, settings).with_context(|| format!("{}", source.display()))?;
+    let wants_attributes = formats
+        .iter()
+        .any(|f| matches!(f, MeshFormat::Ply | MeshFormat::Vtk));
+    let values = if wants_attributes && !attributes.is_empty() && !mesh.vertices.is_empty() {
+        ooze_mesh::surface_attributes(frame, settings, &mesh)
+            .with_context(|| format!("{}", source.display()))?
+    } else {
+        Vec::new()
+    };
+    let named: Vec<(&str, &[f32])> = ooze_mesh::SURFACE_ATTRIBUTES
+        .iter()
+        .zip(&values)
+        .filter(|(n, _)| attributes.contains(n))
+        .map(|(n, v)| (*n, &v[..]))
+        .collect();
+    for &format in formats {
+        let path = out(format);
+        ooze_mesh::write_mesh_file_with(&path, &mesh, &named, format)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+    }
+    Ok(FrameMeshStats {
+        frame: frame.meta.frame,
+        time: Some(frame.meta.time),
+        particles: frame.len(),
+        vertices: mesh.vertices.len(),
+        triangles: mesh.triangles.len(),
+        volume: mesh.signed_volume(),
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Writes `RUN_DIR/meshes.pvd`: every `meshes/frame_NNNN.vtp` with its time.
+fn write_meshes_pvd(run_dir: &Path, frames: &[FrameMeshStats]) -> anyhow::Result<()> {
+    let dir = RunDir::new(run_dir);
+    // The frames of this call, and those of earlier calls still on disk.
+    let have = dir.mesh_frames_of("vtp")?;
+    let times: std::collections::BTreeMap<u32, f64> = frames
+        .iter()
+        .filter_map(|f| f.time.map(|t| (f.frame, t)))
+        .collect();
+    let info = dir.read_info()?;
+    let mut entries: Vec<(f64, String)> = Vec::new();
+    for (n, _) in have {
+        let t = times
+            .get(&n)
+            .copied()
+            .or_else(|| info.as_ref().and_then(|i| i.frame_time(n)))
+            .unwrap_or(n as f64);
+        entries.push((t, format!("meshes/{}", crate::run_dir::frame_file_name(n, "vtp"))));
+    }
+    let path = dir.meshes_pvd_path();
+    ooze_io::write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, &entries))
+        .with_context(|| format!("{}: cannot write", path.display()))
 }
 
 #[cfg(test)]

@@ -10,7 +10,7 @@ use crate::progress::{Event, Progress, Stage};
 use crate::run_dir::{stages, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
-use ooze_pov::compose::{contact_sheet, decode_rgb, encode_png, load_rgb, write_gif};
+use ooze_pov::compose::{contact_sheet_with_legend, decode_rgb, encode_png, load_rgb, write_gif};
 use ooze_pov::{Bounds, Camera, CameraPreset, Material, RenderSettings};
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
@@ -32,6 +32,9 @@ pub struct RenderRequest {
     pub material: Option<Material>,
     /// Camera preset (`render.camera`).
     pub camera: Option<CameraPreset>,
+    /// Colour the surface by a mesh vertex attribute (`render.color_by`): speed, strain,
+    /// plastic_rate; viridis map, legend in the contact sheet.
+    pub color: Option<ooze_pov::ColorBy>,
     /// Turn anti-aliasing off.
     pub no_antialias: bool,
     /// POV-Ray render threads (0: POV-Ray's default).
@@ -63,6 +66,17 @@ pub fn parse_material(s: &str) -> Result<Material, String> {
     })
 }
 
+/// Parses a colour attribute name: speed, strain, plastic_rate.
+pub fn parse_color(s: &str) -> Result<ooze_pov::ColorBy, String> {
+    ooze_pov::ColorBy::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = ooze_pov::ColorBy::ALL.iter().map(|m| m.name()).collect();
+        format!(
+            "unknown colour attribute `{s}` (one of: {})",
+            names.join(", ")
+        )
+    })
+}
+
 /// Parses a camera preset name.
 pub fn parse_camera(s: &str) -> Result<CameraPreset, String> {
     CameraPreset::from_name(s).ok_or_else(|| {
@@ -71,14 +85,50 @@ pub fn parse_camera(s: &str) -> Result<CameraPreset, String> {
     })
 }
 
-/// Reads a frame's surface with the mesher's own reader (the format it wrote).
-fn read_surface(path: &Path) -> Result<ooze_pov::shapes::Mesh> {
-    let m = ooze_mesh::io::read_mesh_file(path)?;
-    Ok(ooze_pov::shapes::Mesh {
-        vertices: m.vertices,
-        normals: m.normals,
-        triangles: m.triangles,
-    })
+/// Reads a frame's surface with the mesher's own reader (the format it wrote) and, when `attribute` is given, that vertex property (an error
+/// naming the file when the mesh does not carry it).
+fn read_surface_with(
+    path: &Path,
+    attribute: Option<ooze_pov::ColorBy>,
+) -> Result<(ooze_pov::shapes::Mesh, Vec<f32>)> {
+    let (m, values) = match attribute {
+        None => (ooze_mesh::io::read_mesh_file(path)?, Vec::new()),
+        Some(a) => {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+            let (m, attrs) = ooze_mesh::io::read_ply_with_attributes(&bytes, path)?;
+            let Some((_, v)) = attrs.into_iter().find(|(n, _)| n == a.name()) else {
+                bail!(
+                    "{}: the mesh has no vertex property `{}` to colour by; mesh the run again with this ooze (`ooze mesh RUN_DIR`)",
+                    path.display(),
+                    a.name()
+                );
+            };
+            (m, v)
+        }
+    };
+    Ok((
+        ooze_pov::shapes::Mesh {
+            vertices: m.vertices,
+            normals: m.normals,
+            triangles: m.triangles,
+        },
+        values,
+    ))
+}
+
+/// The 99th percentile of `v` (0 when empty).
+fn percentile99(v: &[f32]) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mut s: Vec<f32> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return 0.0;
+    }
+    let k = ((s.len() - 1) as f64 * 0.99).round() as usize;
+    let (_, x, _) = s.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    *x
 }
 
 /// What [`render_run`] did.
@@ -95,6 +145,8 @@ pub struct RenderSummary {
     pub pov_dir: PathBuf,
     pub sheet: Option<PathBuf>,
     pub gif: Option<PathBuf>,
+    /// With `--color`: the top of the colour scale (the largest per-frame 99th percentile).
+    pub color_scale: Option<f32>,
 }
 
 /// `ooze render`: settings from `RUN_DIR/run.json` (`scene.render`, defaults if absent),
@@ -115,6 +167,9 @@ pub fn render(request: &RenderRequest, progress: &dyn Progress) -> Result<Render
     }
     if let Some(v) = request.camera {
         s.camera = v;
+    }
+    if let Some(v) = request.color {
+        s.color_by = Some(v);
     }
     if let Some(v) = request.threads {
         s.threads = v;
@@ -169,6 +224,18 @@ fn write_scenes(
         ..Default::default()
     };
     let auto = settings.camera == CameraPreset::Auto;
+    // With colour by attribute: one scale for the whole run, so frames compare.
+    let scale = match settings.color_by {
+        None => None,
+        Some(a) => {
+            let mut hi = 0.0f32;
+            for (_, path) in &selected {
+                hi = hi.max(percentile99(&read_surface_with(path, Some(a))?.1));
+            }
+            Some(hi)
+        }
+    };
+    summary.color_scale = scale;
     progress.begin(Stage::Scenes, all.len() as u64);
     let mut bounds: Option<Bounds> = None;
     // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
@@ -178,7 +245,7 @@ fn write_scenes(
         if !wanted && !auto {
             continue;
         }
-        let mesh = read_surface(path)?;
+        let (mesh, values) = read_surface_with(path, settings.color_by.filter(|_| wanted))?;
         if auto {
             if let Some(b) = Bounds::of(&mesh.vertices) {
                 bounds = Some(bounds.map_or(b, |a| a.union(b)));
@@ -188,8 +255,20 @@ fn write_scenes(
             let inc = dir.pov_frame(*n);
             let mut stats = None;
             write_atomic(&inc, |w| {
-                let s = ooze_pov::write_frame_inc(w, *n, &mesh.as_ref(), settings.decimals)
-                    .map_err(std::io::Error::other)?;
+                let levels: Option<Vec<u32>> = scale.map(|hi| {
+                    values
+                        .iter()
+                        .map(|&v| ooze_pov::colormap::level(v, hi))
+                        .collect()
+                });
+                let s = ooze_pov::write_frame_inc_colored(
+                    w,
+                    *n,
+                    &mesh.as_ref(),
+                    settings.decimals,
+                    levels.as_deref(),
+                )
+                .map_err(std::io::Error::other)?;
                 stats = Some(s);
                 Ok(())
             })
@@ -321,7 +400,11 @@ pub fn render_run(
             };
             tiles.push((text, load_rgb(p)?));
         }
-        let png = encode_png(&contact_sheet(&tiles)?)?;
+        let legend = settings.color_by.map(|a| ooze_pov::compose::Legend {
+            title: a.legend_title().to_string(),
+            hi: summary.color_scale.unwrap_or(0.0) as f64,
+        });
+        let png = encode_png(&contact_sheet_with_legend(&tiles, legend.as_ref())?)?;
         write_atomic(&path, |w| std::io::Write::write_all(w, &png))
             .with_context(|| format!("{}: cannot write", path.display()))?;
         summary.sheet = Some(path);

@@ -6,8 +6,8 @@ use crate::progress::{Progress, Stage};
 pub use crate::quality::Quality;
 use crate::render::render_run;
 use crate::report::RunReport;
-use crate::run_dir::RunDir;
-use crate::scene::Scene;
+use crate::run_dir::{frame_file_name, RunDir};
+use crate::scene::{ParticleFormat, Scene};
 use anyhow::{Context, Result};
 use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
 use ooze_sim::Simulation;
@@ -117,7 +117,14 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     let frames = (end * fps + 1e-9).floor() as u32;
     let mut report = RunReport::new(&scene, &sim);
     progress.begin(Stage::Simulate, frames as u64);
-    write_particle_frame(&dir, &sim, 0)?;
+    let formats = &scene.file.output.particle_formats;
+    anyhow::ensure!(
+        !formats.is_empty(),
+        "{}: output.particle_formats = []: must name at least one of \"ply\", \"vtu\"",
+        scene_path.display()
+    );
+    let mut pvd = Vec::new();
+    write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;
     report.push_frame(&mut sim);
     let mut result = Ok(());
     for f in 1..=frames {
@@ -127,7 +134,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
             break;
         }
-        write_particle_frame(&dir, &sim, f)?;
+        write_particle_frame(&dir, &sim, f, formats, &mut pvd)?;
         report.push_frame(&mut sim);
         progress.advance(Stage::Simulate);
         report.finish(&sim, started.elapsed().as_secs_f64(), None);
@@ -158,8 +165,15 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     Ok(RunOutcome { out_dir, report })
 }
 
-/// Writes the current state of `sim` as frame `index`.
-fn write_particle_frame(dir: &RunDir, sim: &Simulation, index: u32) -> Result<()> {
+/// Writes the current state of `sim` as frame `index`, in each of `formats`; with VTU,
+/// rewrites `particles.pvd` (every frame so far with its time) after the frame.
+fn write_particle_frame(
+    dir: &RunDir,
+    sim: &Simulation,
+    index: u32,
+    formats: &[ParticleFormat],
+    pvd: &mut Vec<(f64, String)>,
+) -> Result<()> {
     let s = sim.snapshot();
     let cfg = sim.config();
     let frame = ParticleFrame {
@@ -176,8 +190,23 @@ fn write_particle_frame(dir: &RunDir, sim: &Simulation, index: u32) -> Result<()
         densities: s.densities,
         masses: s.masses,
         strain: s.strain,
+        pressure: s.pressure,
+        plastic_rate: s.plastic_rate,
     };
-    let path = dir.particle_frame(index);
-    write_atomic(&path, |w| write_frame(w, &frame))
-        .with_context(|| format!("cannot write {}", path.display()))
+    if formats.contains(&ParticleFormat::Ply) {
+        let path = dir.particle_frame(index);
+        write_atomic(&path, |w| write_frame(w, &frame))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if formats.contains(&ParticleFormat::Vtu) {
+        let name = frame_file_name(index, "vtu");
+        let path = dir.particles_dir().join(&name);
+        write_atomic(&path, |w| ooze_io::vtk::write_frame_vtu(w, &frame))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        pvd.push((frame.meta.time, format!("particles/{name}")));
+        let path = dir.particles_pvd_path();
+        write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, pvd))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
 }

@@ -124,9 +124,28 @@ impl RunDir {
         self.frames_dir().join(frame_file_name(n, "png"))
     }
 
-    /// The particle frames, by number.
+    /// `particles.pvd`: the particle frames' VTU files with their times (ParaView).
+    pub fn particles_pvd_path(&self) -> PathBuf {
+        self.root.join("particles.pvd")
+    }
+
+    /// `meshes.pvd`: the meshes' VTP files with their times (ParaView).
+    pub fn meshes_pvd_path(&self) -> PathBuf {
+        self.root.join("meshes.pvd")
+    }
+
+    /// The particle frames, by number: `frame_NNNN.ply`, or `.vtu` where a frame has no PLY
+    /// (a run whose `output.particle_formats` holds only `vtu`).
     pub fn particle_frames(&self) -> Result<Vec<(u32, PathBuf)>> {
-        list_frames(&self.particles_dir(), "ply")
+        let mut frames: std::collections::BTreeMap<u32, PathBuf> =
+            list_frames(&self.particles_dir(), "vtu")?.into_iter().collect();
+        frames.extend(list_frames(&self.particles_dir(), "ply")?);
+        Ok(frames.into_iter().collect())
+    }
+
+    /// The surface meshes of one format (`ply`, `stl`, `obj`, `vtp`), by number.
+    pub fn mesh_frames_of(&self, ext: &str) -> Result<Vec<(u32, PathBuf)>> {
+        list_frames(&self.meshes_dir(), ext)
     }
 
     /// The PLY surface meshes, by number.
@@ -146,10 +165,13 @@ impl RunDir {
         let dir = self.particles_dir();
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create {}", dir.display()))?;
-        for (_, path) in self.particle_frames()? {
-            std::fs::remove_file(&path)
-                .with_context(|| format!("cannot remove stale {}", path.display()))?;
+        for ext in ["ply", "vtu"] {
+            for (_, path) in list_frames(&dir, ext)? {
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("cannot remove stale {}", path.display()))?;
+            }
         }
+        let _ = std::fs::remove_file(self.particles_pvd_path());
         let _ = std::fs::remove_file(self.report_path());
         Ok(())
     }
