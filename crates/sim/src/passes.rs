@@ -495,3 +495,124 @@ impl SharedSlice {
         unsafe { *self.0.add(k) -= v };
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::CubicSpline;
+    use crate::particles::{Scratch, Terms};
+
+    /// A jittered 9 x 9 x 9 lattice with varied velocities, densities and stresses, sorted
+    /// by the grid.
+    fn cloud() -> (Particles, Grid, CubicSpline, Coefficients) {
+        let (side, dx, h) = (9usize, 0.1f32, 0.13f32);
+        let n = side * side * side;
+        let terms = Terms {
+            elastic: true,
+            plastic: false,
+            viscous: true,
+        };
+        let mut p = Particles::with_terms(n, terms);
+        let mut s = 12345u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        for i in 0..n {
+            let (a, b, c) = (i % side, (i / side) % side, i / (side * side));
+            p.x[i] = Vec3A::new(a as f32, b as f32, c as f32) * dx
+                + Vec3A::new(rnd(), rnd(), rnd()) * (0.3 * dx)
+                + Vec3A::splat(0.2);
+            p.u[i] = Vec3A::new(rnd(), rnd(), rnd());
+            p.mass[i] = 1e-3 * (1.0 + 0.2 * rnd());
+            p.rho[i] = 1.0 + 0.1 * rnd();
+        }
+        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(1.4), 2.0 * h, n);
+        grid.sort(&p.x).unwrap();
+        let perm = grid.permutation(n).to_vec();
+        p.permute(&perm, &mut Scratch::default());
+        grid.store_positions(&p.x);
+        for i in 0..n {
+            let t = Sym3 {
+                xx: rnd(),
+                yy: rnd(),
+                zz: rnd(),
+                xy: rnd(),
+                xz: rnd(),
+                yz: rnd(),
+            };
+            p.stress_over_rho2[i] = Sym3A::from(t);
+        }
+        let c = Coefficients {
+            rho0: 1.0,
+            c2: 1.0,
+            nu: 0.7,
+            mu: 1.0,
+            k: 0.0,
+            yield_strain: 0.0,
+            j: 0.0,
+            n: 1.0,
+            eta1: 0.0,
+            rate1: 1.0,
+            gravity: Vec3A::new(0.0, -9.81, 0.0),
+        };
+        (p, grid, CubicSpline::new(h), c)
+    }
+
+    /// Pass 2's accelerations with `slots` list slots per particle; and whether a list
+    /// overflowed (so the grid fallback ran).
+    fn accelerations(slots: usize) -> (Vec<Vec3A>, bool) {
+        let (mut p, grid, k, c) = cloud();
+        let mut list = NeighborList::new(p.len(), slots);
+        let stress = p.stress_over_rho2.clone();
+        rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k);
+        p.stress_over_rho2 = stress;
+        momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &list, k, &c);
+        let overflowed = (0..p.len()).any(|i| list.get(i).is_none());
+        (p.a, overflowed)
+    }
+
+    /// Each pair once, scattered to both particles, against eq. 14 summed over every
+    /// neighbour of every particle directly, in f64 (the independent reference); and the
+    /// grid fallback of an overflowing list giving the very same result as the list.
+    #[test]
+    fn momentum_pass_matches_the_direct_double_sum() {
+        let (p, _, k, c) = cloud();
+        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3));
+        assert!(!overflowed);
+        let eps_h2 = 0.01 * (k.h() as f64).powi(2);
+        let mut worst = 0.0f64;
+        let mut scale = 0.0f64;
+        for (i, ai) in a.iter().enumerate() {
+            let mut want = c.gravity.as_dvec3();
+            for j in 0..p.len() {
+                let d = (p.x[i] - p.x[j]).as_dvec3();
+                let r = d.length();
+                if j == i || r >= k.support() as f64 {
+                    continue;
+                }
+                let g = d * k.grad_over_r(r as f32) as f64;
+                let (si, sj) = (p.stress_over_rho2[i], p.stress_over_rho2[j]);
+                let s = |t: Sym3A| {
+                    let (dg, o) = (t.diag.as_dvec3(), t.off.as_dvec3());
+                    glam::DMat3::from_cols_array(&[dg.x, o.x, o.y, o.x, dg.y, o.z, o.y, o.z, dg.z])
+                };
+                let mj = p.mass[j] as f64;
+                want += (s(si) + s(sj)) * g * mj;
+                let du = (p.u[i] - p.u[j]).as_dvec3();
+                let rr = p.rho[i] as f64 * p.rho[j] as f64;
+                want += du * (2.0 * c.nu as f64 * mj * d.dot(g) / (rr * (r * r + eps_h2)));
+            }
+            worst = worst.max((ai.as_dvec3() - want).length());
+            scale = scale.max(want.length());
+        }
+        // Measured: 2.92e-5 of 185.8 (1.6e-7, f32 round-off); 1.5x that.
+        assert!(worst < 2.4e-7 * scale, "worst {worst} of {scale}");
+        // Two slots per particle on average: the lists overflow and pass 2 scans the grid.
+        let (b, overflowed) = accelerations(2);
+        assert!(overflowed);
+        assert_eq!(a, b);
+    }
+}
