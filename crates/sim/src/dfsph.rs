@@ -1,8 +1,8 @@
 //! Divergence-free SPH (DFSPH): the pressure solver of Bender & Koschier, "Divergence-free
 //! smoothed particle hydrodynamics" (SCA 2015) and "Divergence-Free SPH for Incompressible
 //! and Viscous Fluids" (IEEE TVCG 23(3), 2017), beside the paper's weakly compressible
-//! equation of state (`solver.pressure = "divergence_free"`; restated for this model in
-//! `shared/docs/dfsph.md`).
+//! equation of state (`solver.pressure = "divergence_free"`; docs/model.md, "Divergence-free
+//! solver", states what it is and how far it works).
 //!
 //! The density is the summation `rho_i = sum_j m_j W_ij` plus the boundaries' share, and
 //! the pressure is what keeps it at rho0: no equation of state, so no sound speed in dt.

@@ -1,9 +1,10 @@
 //! ooze-sim: the unified particle model of Sun & Han (2010) for non-Newtonian fluids.
 //!
 //! Weakly compressible SPH whose momentum equation carries an elastic strain tensor with
-//! a von Mises yield and a viscoplastic stress. The physics follows
-//! `shared/docs/model.md`, which restates the paper and fixes its typos; each module
-//! cites the paper's equation numbers and model.md's decisions.
+//! a von Mises yield and a viscoplastic stress. The physics is written down in the
+//! repository's `docs/model.md` (the paper restated, its typos fixed, every departure with
+//! its measured reason); each module cites the paper's equation numbers and model.md's
+//! sections.
 //!
 //! Physics only: no command line, no file formats. Parameters and initial positions in
 //! ([`SimConfig`], [`InitialState`]), state out ([`Simulation::snapshot`]).
