@@ -24,8 +24,14 @@ fn a_missing_file_names_the_file_and_its_cause_once() {
         let (ok, err) = ooze(&args);
         assert!(!ok, "{args:?} succeeded");
         assert!(err.contains("/nonexistent/ooze"), "{args:?}: {err}");
-        // The OS's reason (errno 2) once, not once per layer of the error.
-        assert_eq!(err.matches("(os error 2)").count(), 1, "{args:?}: {err}");
+        // The OS's reason (errno 2) at most once, not once per layer of the error (`ooze
+        // mesh` on a path that is neither a run directory nor a particle file says so in
+        // its own words, with no OS error to quote).
+        assert!(err.matches("(os error 2)").count() <= 1, "{args:?}: {err}");
+        assert!(
+            err.contains("(os error 2)") || err.contains("no such particle file or run directory"),
+            "{args:?}: {err}"
+        );
     }
 }
 
