@@ -2,12 +2,15 @@
 # Installs what ooze's tests and scripts use besides the Rust toolchain, where it can:
 #   - POV-Ray (Debian package povray) for `ooze render` and its tests;
 #   - admesh (Debian) and Python trimesh, the independent mesh checkers of the scripts;
-#   - with --bench: splashsurf 0.14.1 (cargo), the peer of scripts/bench_mesh.py.
-# Idempotent: installs only what is missing. Without root or apt it says what is missing
-# and goes on (tests that need a missing tool say so when they run).
+#   - with --bench: splashsurf 0.14.1 (cargo), the peer of scripts/bench_mesh.py;
+#   - with --fuzz: cargo-fuzz (cargo), for scripts/fuzz.sh (needs a nightly toolchain).
+# Idempotent: installs only what is missing. Outside CI, without root or apt it says what is
+# missing and goes on (the tests that need a missing tool then say so). Under CI=true any
+# tool that is still missing at the end makes it exit 1: CI never runs without its checkers.
 set -uo pipefail
 
 have() { command -v "$1" >/dev/null 2>&1; }
+failed=()
 
 apt_packages=()
 have povray || apt_packages+=(povray)
@@ -24,11 +27,15 @@ if [ ${#apt_packages[@]} -gt 0 ]; then
     echo "setup: missing ${apt_packages[*]}; install with: sudo apt-get install ${apt_packages[*]}" >&2
   fi
 fi
+have povray || failed+=(povray)
+have admesh || failed+=(admesh)
 
 if have python3 && ! python3 -c "import trimesh" >/dev/null 2>&1; then
   echo "setup: installing trimesh (pip)"
   python3 -m pip install -q trimesh numpy >/dev/null 2>&1 || echo "setup: could not install trimesh" >&2
 fi
+python3 -c "import trimesh" >/dev/null 2>&1 || failed+=(python3-trimesh)
+
 # The peer for scripts/bench_mesh.py, only when asked (it builds for a few minutes):
 #   scripts/setup.sh --bench
 if [ "${1:-}" = "--bench" ] && ! have splashsurf; then
@@ -37,6 +44,25 @@ if [ "${1:-}" = "--bench" ] && ! have splashsurf; then
     cargo install splashsurf --version 0.14.1 --locked >/dev/null 2>&1 || echo "setup: could not install splashsurf" >&2
   else
     echo "setup: missing splashsurf; install with: cargo install splashsurf --version 0.14.1 --locked" >&2
+  fi
+  have splashsurf || failed+=(splashsurf)
+fi
+# The fuzzer driver for scripts/fuzz.sh, only when asked: scripts/setup.sh --fuzz
+if [ "${1:-}" = "--fuzz" ] && ! cargo fuzz --version >/dev/null 2>&1; then
+  if have cargo; then
+    echo "setup: installing cargo-fuzz (cargo)"
+    cargo install cargo-fuzz --locked >/dev/null 2>&1 || echo "setup: could not install cargo-fuzz" >&2
+  else
+    echo "setup: missing cargo-fuzz; install with: cargo install cargo-fuzz" >&2
+  fi
+  cargo fuzz --version >/dev/null 2>&1 || failed+=(cargo-fuzz)
+fi
+
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "setup: still missing: ${failed[*]}" >&2
+  if [ "${CI:-}" = true ]; then
+    echo "setup: CI=true and an independent checker is missing: failing" >&2
+    exit 1
   fi
 fi
 exit 0

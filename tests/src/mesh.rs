@@ -78,6 +78,16 @@ fn have(tool: &str, probe: &[&str]) -> bool {
         .unwrap_or(false)
 }
 
+/// An independent checker that is not installed: outside CI the check is skipped with a
+/// note; under CI=true the test fails, so a CI run never passes without the checker.
+fn missing_checker(tool: &str) {
+    assert!(
+        std::env::var("CI").as_deref() != Ok("true"),
+        "{tool} is not installed and CI=true: the independent mesh check cannot run (scripts/setup.sh installs it)"
+    );
+    eprintln!("skipped: {tool} not installed (scripts/setup.sh); under CI=true this fails");
+}
+
 #[test]
 fn meshes_are_written_and_read_back_by_independent_readers() {
     let dir = run_dir("mesh-readback", 3);
@@ -126,7 +136,7 @@ fn meshes_are_written_and_read_back_by_independent_readers() {
                 );
             }
         } else {
-            eprintln!("skipped: python3 with trimesh not installed (scripts/setup.sh)");
+            missing_checker("python3 with trimesh");
         }
         // admesh (C): the STL's facets, one part, nothing to fix.
         if have("admesh", &["--version"]) {
@@ -160,7 +170,7 @@ fn meshes_are_written_and_read_back_by_independent_readers() {
                 assert_eq!(field(zero)[0], "0", "admesh `{zero}`:\n{text}");
             }
         } else {
-            eprintln!("skipped: admesh not installed (scripts/setup.sh)");
+            missing_checker("admesh");
         }
     }
 }

@@ -1,5 +1,6 @@
 //! `ooze render` and `ooze figure` end to end, with the real POV-Ray.
-//! Set OOZE_SKIP_POVRAY=1 to skip where POV-Ray cannot be installed.
+//! Set OOZE_SKIP_POVRAY=1 to skip where POV-Ray cannot be installed (refused under CI=true:
+//! there a missing POV-Ray fails the run).
 
 use ooze_cli::commands::render::render_run;
 use ooze_pov::shapes::{uv_sphere, Mesh};
@@ -16,6 +17,10 @@ impl Drop for Dir {
 
 fn skip() -> bool {
     if std::env::var_os("OOZE_SKIP_POVRAY").is_some() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "OOZE_SKIP_POVRAY is refused under CI=true: POV-Ray must be installed (scripts/setup.sh)"
+        );
         eprintln!("OOZE_SKIP_POVRAY set: skipping");
         return true;
     }

@@ -1,5 +1,7 @@
 //! The emitted POV-Ray text: golden files for a tiny mesh, and the emitter's guarantees.
-//! Regenerate the golden files with OOZE_BLESS=1 (then read the diff).
+//! The golden files are committed and written by hand-checked runs only: `OOZE_BLESS=1`
+//! rewrites them and then fails the test (a blessed run compares nothing, so it must not
+//! pass), and is refused under CI=true. Read the diff before committing.
 
 use ooze_pov::shapes::uv_sphere;
 use ooze_pov::{write_frame_inc, write_scene_ini, write_scene_pov, EmitError, MeshRef};
@@ -34,7 +36,15 @@ fn golden(name: &str, got: &str) {
         .join("tests/golden")
         .join(name);
     if std::env::var_os("OOZE_BLESS").is_some() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "OOZE_BLESS is refused under CI=true: the golden files are committed, not generated"
+        );
         std::fs::write(&path, got).unwrap();
+        panic!(
+            "blessed {}: rerun without OOZE_BLESS to compare (and read the diff)",
+            path.display()
+        );
     }
     let want = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("{}: {e} (run with OOZE_BLESS=1 to create)", path.display()));

@@ -232,6 +232,14 @@ fn finite3(key: &str, v: [f64; 3]) -> Result<(), ConfigError> {
     }
 }
 
+/// The cells of edge 2h along a periodic axis from `min` to `max`, as the neighbour grid
+/// computes them (`Grid::with_periodic`: f32 corners and cell, `floor(extent / cell)`).
+pub fn periodic_cells(min: f64, max: f64, h: f64) -> usize {
+    let extent = max as crate::Real - min as crate::Real;
+    let cell = 2.0 * h as crate::Real;
+    ((extent / cell).floor() as usize).max(1)
+}
+
 impl SimConfig {
     /// Checks every parameter; the error names the first bad key and its value.
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -272,8 +280,9 @@ impl SimConfig {
             ));
         }
         for a in 0..3 {
-            let cells = (d.max[a] - d.min[a]) / (2.0 * p.h());
-            if d.periodic[a] && cells < 3.0 {
+            // Counted exactly as the grid counts them (neighbors.rs: f32 extent and cell,
+            // floor): an extent of exactly 3 x 2h can round to 2.9999998 cells there.
+            if d.periodic[a] && periodic_cells(d.min[a], d.max[a], p.h()) < 3 {
                 return Err(ConfigError::new(
                     "domain.periodic",
                     format!("{:?}", d.periodic),
@@ -306,5 +315,42 @@ impl SimConfig {
             positive("time.dt", v)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbors::Grid;
+    use glam::Vec3A;
+
+    /// Issue 15: a periodic extent of exactly 3 x 2h passed the f64 check and tripped the
+    /// grid's f32 assert. Now both count the same cells: the config refuses what the grid
+    /// would, and whatever the config accepts builds a grid.
+    #[test]
+    fn the_periodic_check_counts_cells_as_the_grid_does() {
+        let mut found = 0;
+        for i in 1..2000 {
+            let h = 0.01 + 0.000137 * i as f64;
+            let min = -0.3 * i as f64 / 1000.0;
+            let max = min + 6.0 * h;
+            let cells = periodic_cells(min, max, h);
+            // The old check, in f64.
+            if (max - min) / (2.0 * h) >= 3.0 && cells < 3 {
+                found += 1;
+            }
+            if cells < 3 {
+                continue;
+            }
+            let (lo, hi) = (
+                Vec3A::new(min as f32, 0.0, 0.0),
+                Vec3A::new(max as f32, 1.0, 1.0),
+            );
+            let grid = Grid::with_periodic(lo, hi, 2.0 * h as f32, 1, [true, false, false]);
+            assert_eq!(grid.dims()[0], cells);
+        }
+        // Extents of 3 x 2h that the f64 check passed and the grid's f32 count put below 3
+        // cells (the panic found by the audit) are among the cases.
+        assert!(found > 0, "no extent of 3 x 2h the old check passed rounds below 3 cells");
     }
 }

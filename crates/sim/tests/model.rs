@@ -338,8 +338,9 @@ fn shear_amplitude(sim: &Simulation, k: f64) -> f64 {
     2.0 * sum / p.len() as f64
 }
 
-/// Issue 5: u_x = A sin(2 pi y / L) decays as exp(-(nu / rho0) (2 pi / L)^2 t); within 5% at
-/// 20 particles per wavelength with the default (Morris) viscosity.
+/// Issue 5: u_x = A sin(2 pi y / L) decays as exp(-(nu / rho0) (2 pi / L)^2 t) at 20
+/// particles per wavelength with the default (Morris) viscosity: measured -1.77%, asserted
+/// within 2.7% (1.5x, issue 15).
 #[test]
 fn viscous_shear_wave_decays_at_the_analytic_rate() {
     let (nu, amp) = (0.05, 0.01);
@@ -363,14 +364,14 @@ fn viscous_shear_wave_decays_at_the_analytic_rate() {
         100.0 * (literal / want - 1.0)
     );
     assert!(
-        (rate / want - 1.0).abs() < 0.05,
+        (rate / want - 1.0).abs() < 0.027,
         "decay rate {rate:.4} 1/s, analytic {want:.4} 1/s"
     );
 }
 
 /// Issue 5: a standing elastic shear wave (nu = k = 0) oscillates with period L / c_s,
-/// c_s = sqrt(mu / (2 rho0)), within 5%; its amplitude does not grow and the particles do
-/// not clump.
+/// c_s = sqrt(mu / (2 rho0)): measured +2.91%, asserted within 4.4% (1.5x, issue 15); its
+/// amplitude does not grow and the particles do not clump.
 #[test]
 fn elastic_shear_wave_oscillates_with_the_shear_wave_period() {
     let (mu, amp) = (2.0, 0.01);
@@ -407,7 +408,7 @@ fn elastic_shear_wave_oscillates_with_the_shear_wave_period() {
     let measured = 2.0 * (t2 - t1);
     eprintln!("elastic shear wave: period {measured:.4} s, analytic {period:.4} s, error {:+.2}%, late max amplitude {:.3} A0", 100.0 * (measured / period - 1.0), max_late / a0);
     assert!(
-        (measured / period - 1.0).abs() < 0.05,
+        (measured / period - 1.0).abs() < 0.044,
         "period {measured:.4} s, analytic {period:.4} s"
     );
     assert!(max_late <= 1.02 * a0, "amplitude grew: {max_late} > {a0}");

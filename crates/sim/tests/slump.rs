@@ -348,54 +348,74 @@ fn report(t: f64, setup: &Setup, o: &Outcome) {
     );
 }
 
-/// Issue 5, the Bingham slump (module doc). Pashias within 15% for every t is not reached
-/// at a single resolution (the table in the module doc), so this asserts what holds at every
-/// resolution measured: a larger yield stress slumps less, by more than half a particle
-/// spacing each time, and every height lies within the 40% band that the lattice scatter
-/// spans (a slip floor, friction 0, falls out of it at t = 0.1 and 0.2: -39%).
+/// Issues 5 and 15, the Bingham slump (module doc). Pashias within 15% for every t is not
+/// reached at any single resolution (the table in the module doc: at 12 across +32%, -1%,
+/// -15%), so no per-run band is asserted (the old 40% band was only what the code gave).
+/// What is asserted is what was measured to hold across the four lattices 10, 12, 14, 16
+/// across H:
+///
+/// - at every resolution each cylinder slumped (0.1 H < height < 0.95 H) and stopped, and a
+///   larger yield stress slumps less, by more than half a particle spacing each time;
+/// - the mean height over the four lattices is within 15% of Pashias for each t (measured
+///   +12.6%, -4.2%, -13.6%): the lattice scatter averages out, the pinned contact line of
+///   the high-yield cases does not (module doc).
 #[test]
-fn a_larger_yield_stress_slumps_less_and_near_pashias() {
-    let setup = Setup::REFERENCE;
+fn a_larger_yield_stress_slumps_less_and_the_lattice_mean_is_near_pashias() {
     let ts = [0.05, 0.1, 0.2];
-    let outcomes: Vec<Outcome> = ts
-        .iter()
-        .map(|&t| {
-            let o = slump(t, &setup);
-            report(t, &setup, &o);
-            o
-        })
-        .collect();
-    for (&t, o) in ts.iter().zip(&outcomes) {
-        // It slumped and it stopped (not merely ran out of time).
-        assert!(
-            o.height < 0.95 && o.height > 0.1,
-            "t = {t}: final height {:.3} H",
-            o.height
-        );
-        assert!(
-            o.kinetic < 1e-5,
-            "t = {t}: still moving, KE {:.1e} M g H",
-            o.kinetic
-        );
-        let err = o.height / pashias(t) - 1.0;
-        let tolerance = 0.4;
-        assert!(
-            err.abs() < tolerance,
-            "t = {t}: height {:.3} H, Pashias {:.3} H: {:+.1}% (tolerance {:.0}%)",
-            o.height,
-            pashias(t),
-            100.0 * err,
-            100.0 * tolerance
-        );
+    let lattices = [10, 12, 14, 16];
+    let mut sums = [0.0; 3];
+    for across in lattices {
+        let setup = Setup {
+            across,
+            ..Setup::REFERENCE
+        };
+        let outcomes: Vec<Outcome> = ts
+            .iter()
+            .map(|&t| {
+                let o = slump(t, &setup);
+                eprint!("{across} across: ");
+                report(t, &setup, &o);
+                o
+            })
+            .collect();
+        for (i, (&t, o)) in ts.iter().zip(&outcomes).enumerate() {
+            // It slumped and it stopped (not merely ran out of time).
+            assert!(
+                o.height < 0.95 && o.height > 0.1,
+                "{across} across, t = {t}: final height {:.3} H",
+                o.height
+            );
+            assert!(
+                o.kinetic < 1e-5,
+                "{across} across, t = {t}: still moving, KE {:.1e} M g H",
+                o.kinetic
+            );
+            sums[i] += o.height;
+        }
+        // Monotonic, by more than the measurement's granularity (one particle: dx / H).
+        let dx = 1.0 / across as f64;
+        for w in outcomes.windows(2) {
+            assert!(
+                w[1].height > w[0].height + 0.5 * dx,
+                "{across} across: a larger yield stress did not slump less: {:.3} then {:.3} H",
+                w[0].height,
+                w[1].height
+            );
+        }
     }
-    // Monotonic, by more than the measurement's granularity (one particle: dx / H).
-    let dx = 1.0 / setup.across as f64;
-    for w in outcomes.windows(2) {
+    for (i, &t) in ts.iter().enumerate() {
+        let mean = sums[i] / lattices.len() as f64;
+        let err = mean / pashias(t) - 1.0;
+        eprintln!(
+            "t = {t}: mean height over {lattices:?} across {mean:.3} H, Pashias {:.3} H ({:+.1}%)",
+            pashias(t),
+            100.0 * err
+        );
         assert!(
-            w[1].height > w[0].height + 0.5 * dx,
-            "a larger yield stress did not slump less: {:.3} then {:.3} H",
-            w[0].height,
-            w[1].height
+            err.abs() < 0.15,
+            "t = {t}: mean height {mean:.3} H, Pashias {:.3} H: {:+.1}% (tolerance 15%)",
+            pashias(t),
+            100.0 * err
         );
     }
 }
@@ -403,7 +423,8 @@ fn a_larger_yield_stress_slumps_less_and_near_pashias() {
 /// The control for the slump's floor: a layer of thickness H/2 on the same no-slip floor,
 /// gravity tilted by sin(theta) (periodic in x and z), with t = 0.1. Below yield (basal
 /// stress rho0 g (H/2) sin(theta) = tau_y / 2) it stands still; above (2 tau_y) its top
-/// moves at the Bingham plug speed rho0 g sin(theta) y_p^2 / (2 nu_B), y_p = H/4.
+/// moves at the Bingham plug speed rho0 g sin(theta) y_p^2 / (2 nu_B), y_p = H/4: measured
+/// 18% below it, asserted within 27% (1.5x, issue 15).
 #[test]
 fn a_layer_on_the_tilted_floor_flows_only_above_the_yield_stress() {
     let setup = Setup::REFERENCE;
@@ -472,7 +493,7 @@ fn a_layer_on_the_tilted_floor_flows_only_above_the_yield_stress() {
         "below yield the layer flows: {below:.2e} m/s"
     );
     assert!(
-        (above / bingham - 1.0).abs() < 0.3,
+        (above / bingham - 1.0).abs() < 0.27,
         "above yield: {above:.3e} m/s, Bingham {bingham:.3e} m/s"
     );
 }

@@ -105,8 +105,8 @@ fn couette(speed: f64, y: f64, t: f64) -> f64 {
     speed * y + transient
 }
 
-/// Issue 5: L2 velocity error under 5% at 20 particles across, at 0.2, 0.5, 1 and 5
-/// diffusion times, with no-slip wall particles.
+/// Issue 5: L2 velocity error at 20 particles across, at 0.2, 0.5, 1 and 5 diffusion times,
+/// with no-slip wall particles: measured at most 1.69%, asserted under 2.5% (1.5x, issue 15).
 #[test]
 fn poiseuille_start_up_matches_the_series_solution() {
     // F = 8 gives a steady centre-line speed F L^2 / (8 nu) = 1 m/s: Re = 1, Mach 0.05.
@@ -120,13 +120,14 @@ fn poiseuille_start_up_matches_the_series_solution() {
             "poiseuille t = {t} L^2/nu: L2 error {:.2}%, max cross-flow {cross:.2e} m/s",
             100.0 * err
         );
-        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+        assert!(err < 0.025, "t = {t}: L2 error {:.2}%", 100.0 * err);
         worst = worst.max(err);
     }
     eprintln!("poiseuille: worst L2 error {:.2}%", 100.0 * worst);
 }
 
-/// A moving wall: the top wall slides at U = 1 m/s from t = 0 and drags the fluid.
+/// A moving wall: the top wall slides at U = 1 m/s from t = 0 and drags the fluid. L2 error
+/// measured at most 0.58% (at 0.1 diffusion times), asserted under 0.9% (1.5x, issue 15).
 #[test]
 fn couette_start_up_follows_the_moving_wall() {
     let speed = 1.0;
@@ -138,7 +139,7 @@ fn couette_start_up_follows_the_moving_wall() {
             "couette t = {t} L^2/nu: L2 error {:.2}%, max cross-flow {cross:.2e} m/s",
             100.0 * err
         );
-        assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
+        assert!(err < 0.009, "t = {t}: L2 error {:.2}%", 100.0 * err);
     }
 }
 
