@@ -1,5 +1,6 @@
 //! End-to-end tests of ooze: one test binary, one module per concern.
 
+mod audit;
 mod bad_input;
 mod claims;
 mod mesh;

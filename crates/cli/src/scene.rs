@@ -361,14 +361,34 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
             t.misoriented_edges
         )));
     }
-    Ok(Some(Surface {
+    let mut surface = Surface {
         vertices: m
             .vertices
             .iter()
             .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
             .collect(),
         triangles: m.triangles,
-    }))
+    };
+    // A closed mesh wound consistently inward has a negative volume: the particle estimate
+    // (and so the memory guard) would see a negative count. Turn it outward.
+    let volume = surface.volume();
+    if !(volume.is_finite() && volume != 0.0) {
+        return Err(fail(&format!(
+            "{}: the closed mesh encloses volume {volume}: it has no inside",
+            full.display()
+        )));
+    }
+    if volume < 0.0 {
+        for t in &mut surface.triangles {
+            t.swap(1, 2);
+        }
+        eprintln!(
+            "note: {}: {key}.path = {mesh:?}: {}: the mesh is wound inward (volume {volume:.4e}); turned outward",
+            scene.display(),
+            full.display()
+        );
+    }
+    Ok(Some(surface))
 }
 
 /// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it

@@ -87,6 +87,16 @@ pub enum FrameError {
         expected: usize,
         found: usize,
     },
+    #[error("{path}: cannot read the {expected} particles the header promises: {message}")]
+    BadPayload {
+        path: PathBuf,
+        expected: usize,
+        message: String,
+    },
+    #[error(
+        "{path}: element `{first}` comes before `vertex`: a frame's first element is `vertex`"
+    )]
+    VertexNotFirst { path: PathBuf, first: String },
     #[error("{path}: particle {index} has a non-finite {property}")]
     NonFinite {
         path: PathBuf,
@@ -226,17 +236,59 @@ pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, F
         spacing: parse_meta(c, "spacing", path)?,
         rho0: parse_meta(c, "rho0", path)?,
     };
+    if let Some((first, _)) = header
+        .elements
+        .first()
+        .filter(|(name, _)| *name != "vertex")
+    {
+        return Err(FrameError::VertexNotFirst {
+            path: path.to_path_buf(),
+            first: first.clone(),
+        });
+    }
     let expected = vertex.count;
+    // The payload, whole: its length says how many particles it can hold before the
+    // parser allocates for the header's count (which may be anything).
+    let mut payload = Vec::new();
+    reader
+        .get_mut()
+        .read_to_end(&mut payload)
+        .map_err(|source| FrameError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let ascii = header.encoding == Encoding::Ascii;
+    let row_min: usize = vertex
+        .properties
+        .values()
+        .map(|p| match (&p.data_type, ascii) {
+            (_, true) => 2, // at least one digit and a separator
+            (PropertyType::Scalar(s), false) => scalar_bytes(s),
+            (PropertyType::List(count, _), false) => scalar_bytes(count),
+        })
+        .sum::<usize>()
+        .max(1);
+    if (expected as u128) * (row_min as u128) > payload.len() as u128 {
+        let found = if ascii {
+            payload
+                .split(|&b| b == b'\n')
+                .filter(|l| l.iter().any(|b| !b.is_ascii_whitespace()))
+                .count()
+        } else {
+            payload.len() / row_min
+        };
+        return Err(FrameError::Truncated {
+            path: path.to_path_buf(),
+            expected,
+            found,
+        });
+    }
     let rows = parser
-        .read_payload_for_element(&mut reader, vertex, &header)
-        .map_err(|e| {
-            // A short binary payload surfaces as an unexpected end of file.
-            let _ = &e;
-            FrameError::Truncated {
-                path: path.to_path_buf(),
-                expected,
-                found: 0,
-            }
+        .read_payload_for_element(&mut Reader::new(&payload[..]), vertex, &header)
+        .map_err(|e| FrameError::BadPayload {
+            path: path.to_path_buf(),
+            expected,
+            message: e.to_string(),
         })?;
     if rows.len() != expected {
         return Err(FrameError::Truncated {
@@ -268,6 +320,16 @@ pub fn read_frame<R: BufRead>(source: R, path: &Path) -> Result<ParticleFrame, F
         frame.strain.push(r[8]);
     }
     Ok(frame)
+}
+
+/// Bytes of one binary PLY scalar.
+fn scalar_bytes(s: &ScalarType) -> usize {
+    match s {
+        ScalarType::Char | ScalarType::UChar => 1,
+        ScalarType::Short | ScalarType::UShort => 2,
+        ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+        ScalarType::Double => 8,
+    }
 }
 
 /// Reads the frame at `path`.
@@ -329,6 +391,55 @@ mod tests {
         assert!(
             msg.contains("cut.ply") && msg.contains("truncated"),
             "{msg}"
+        );
+        // Issue 15: it said "file holds 0" whatever it held. 10 particles less 5 bytes
+        // hold 9 whole ones.
+        assert!(
+            msg.contains("header promises 10 particles, file holds 9"),
+            "{msg}"
+        );
+        // A count far beyond the payload is refused before anything is allocated for it.
+        let mut big = Vec::new();
+        write_frame(&mut big, &sample(3)).unwrap();
+        let text = String::from_utf8_lossy(&big).replacen(
+            "element vertex 3",
+            "element vertex 4000000000",
+            1,
+        );
+        let mut bytes = text.into_bytes();
+        let header_end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        bytes.truncate(header_end);
+        bytes.extend_from_slice(&big[big.len() - 3 * 36..]);
+        let msg = read_frame(&bytes[..], Path::new("big.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("big.ply: truncated: header promises 4000000000 particles, file holds 3"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn an_element_before_vertex_is_refused_by_name() {
+        let text = "ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\nelement vertex 1\nproperty float x\nend_header\n";
+        // The properties are checked first; with all of them the order is named.
+        let full = text.replace(
+            "property float x\n",
+            &PROPERTIES.map(|p| format!("property float {p}\n")).concat(),
+        );
+        let full = full.replace(
+            "end_header\n",
+            "comment ooze_frame 0\ncomment ooze_time 0\ncomment ooze_kernel cubic_spline\ncomment ooze_h 1\ncomment ooze_spacing 1\ncomment ooze_rho0 1\nend_header\n1 2 3 4 5 6 7 8 9\n",
+        );
+        let err = read_frame(full.as_bytes(), Path::new("order.ply")).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("element `face` comes before `vertex`"),
+            "{err}"
         );
     }
 

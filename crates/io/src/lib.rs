@@ -1,10 +1,13 @@
 //! ooze-io: the file formats of ooze.
 //!
 //! - [`frame`]: particle frames as binary little-endian PLY (read and write);
-//! - [`atomic`]: every file ooze writes goes through a temp file and a rename.
+//! - [`atomic`]: every file ooze writes goes through a temp file and a rename;
+//! - [`checkpoint`]: the whole simulation state, for `ooze run --resume`.
 
 pub mod atomic;
+pub mod checkpoint;
 pub mod frame;
 
 pub use atomic::write_atomic;
+pub use checkpoint::{read_checkpoint_file, write_checkpoint, Checkpoint, CheckpointError};
 pub use frame::{read_frame, read_frame_file, write_frame, FrameError, FrameMeta, ParticleFrame};

@@ -41,6 +41,32 @@ pub enum FieldError {
     },
     #[error("the particles, the cell size and the arrays disagree: {0}")]
     Inconsistent(String),
+    /// The grid would not fit in memory (checked before it is built).
+    #[error("a grid of cell {cell} m around particles with kernel support {support} m needs up to {blocks:.3e} blocks of {BLOCK}^3 points ({gib:.1} GiB), more than the {avail_gib:.1} GiB of memory available (raise mesh.cell_size / --cell-size, or check the frame's smoothing length ooze_h)")]
+    TooLarge {
+        cell: f32,
+        support: f32,
+        blocks: f64,
+        gib: f64,
+        avail_gib: f64,
+    },
+}
+
+/// Bytes one stored block costs: its values plus its key, index entry and bookkeeping.
+const BLOCK_BYTES: f64 = (BLOCK_POINTS * 4 + 64) as f64;
+
+/// MemAvailable from /proc/meminfo (bytes), or 8 GiB where it cannot be read.
+pub fn available_memory_bytes() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map(|kb| kb * 1024.0)
+        .unwrap_or(8.0 * f64::from(1u32 << 30))
 }
 
 /// What to sample: particle positions (m) and volumes m/rho (m^3), the kernel and its
@@ -321,6 +347,54 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
     })
 }
 
+/// The particle blocks' support boxes, in blocks: `[b0, b1]` per axis, as the active set
+/// below computes them.
+fn support_blocks(pos: &[[f32; 3]], cell: f32, support: f32) -> ([i64; 3], [i64; 3]) {
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in pos {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let b0 = [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
+    let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
+    (b0, b1)
+}
+
+/// Refuses, before anything is allocated, a grid whose stored blocks could exceed the
+/// memory available: the bound is the smaller of the sum of the particle blocks' support
+/// boxes and the box around all of them (issue 15: a frame with a huge `ooze_h`, or a tiny
+/// cell size, grew without bound or aborted on an allocation).
+fn check_size(binned: &Binned, cell: f32, support: f32) -> Result<(), FieldError> {
+    let count = |b0: [i64; 3], b1: [i64; 3]| -> f64 {
+        (0..3).map(|a| (b1[a] - b0[a] + 1) as f64).product()
+    };
+    let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+    let mut sum = 0.0;
+    for &(_, s, e) in &binned.list {
+        let (b0, b1) = support_blocks(&binned.pos[s as usize..e as usize], cell, support);
+        sum += count(b0, b1);
+        for a in 0..3 {
+            lo[a] = lo[a].min(b0[a]);
+            hi[a] = hi[a].max(b1[a]);
+        }
+    }
+    let blocks = sum.min(count(lo, hi));
+    let avail = available_memory_bytes();
+    if !(blocks * BLOCK_BYTES <= avail) {
+        let gib = f64::from(1u32 << 30);
+        return Err(FieldError::TooLarge {
+            cell,
+            support,
+            blocks,
+            gib: blocks * BLOCK_BYTES / gib,
+            avail_gib: avail / gib,
+        });
+    }
+    Ok(())
+}
+
 fn sample_with<K: RowKernel>(
     kernel: K,
     input: &FieldInput<'_>,
@@ -346,6 +420,7 @@ fn sample_with<K: RowKernel>(
     let block_len = cell * BLOCK as f32;
     let support = kernel.support();
     let binned = bin(input, block_len)?;
+    check_size(&binned, cell, support)?;
 
     // Stored blocks: those overlapping the support box of some particle block's particles,
     // grown by one cell downwards (see the module doc).
@@ -353,16 +428,7 @@ fn sample_with<K: RowKernel>(
         .list
         .par_iter()
         .flat_map_iter(|&(_, s, e)| {
-            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-            for p in &binned.pos[s as usize..e as usize] {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
-                }
-            }
-            let b0 =
-                [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
-            let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
+            let (b0, b1) = support_blocks(&binned.pos[s as usize..e as usize], cell, support);
             let mut keys = Vec::new();
             for x in b0[0]..=b1[0] {
                 for y in b0[1]..=b1[1] {
@@ -741,5 +807,52 @@ mod tests {
             sample(&far).unwrap_err(),
             FieldError::OutOfRange { index: 0, .. }
         ));
+    }
+
+    /// Issue 15: a frame whose smoothing length is huge for its spacing (`ooze_h 50` at
+    /// dx = 0.1) grew past 1 GB, and a tiny cell (`--cell-size 0.001`) aborted on a 2.2 GB
+    /// allocation. Both are refused before any grid is allocated, naming the keys.
+    #[test]
+    fn a_grid_too_large_for_memory_is_refused_before_it_is_built() {
+        let positions: Vec<[f32; 3]> = (0..80)
+            .map(|i| {
+                [
+                    0.1 * (i % 4) as f32,
+                    0.1 * ((i / 4) % 4) as f32,
+                    0.1 * (i / 16) as f32,
+                ]
+            })
+            .collect();
+        let volumes = vec![1e-3; positions.len()];
+        let huge_h = FieldInput {
+            positions: &positions,
+            volumes: &volumes,
+            kernel: KernelKind::CubicSpline,
+            h: 50.0,
+            cell: 0.05,
+        };
+        let err = sample(&huge_h).unwrap_err();
+        assert!(matches!(err, FieldError::TooLarge { .. }), "{err}");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("mesh.cell_size") && msg.contains("ooze_h"),
+            "{msg}"
+        );
+        let tiny_cell = FieldInput {
+            h: 0.13,
+            cell: 0.0001,
+            ..huge_h
+        };
+        assert!(matches!(
+            sample(&tiny_cell).unwrap_err(),
+            FieldError::TooLarge { .. }
+        ));
+        // The same particles at the default settings are meshed.
+        let fine = FieldInput {
+            h: 0.13,
+            cell: 0.05,
+            ..huge_h
+        };
+        assert!(!sample(&fine).unwrap().blocks.is_empty());
     }
 }

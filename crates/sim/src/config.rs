@@ -351,6 +351,9 @@ mod tests {
         }
         // Extents of 3 x 2h that the f64 check passed and the grid's f32 count put below 3
         // cells (the panic found by the audit) are among the cases.
-        assert!(found > 0, "no extent of 3 x 2h the old check passed rounds below 3 cells");
+        assert!(
+            found > 0,
+            "no extent of 3 x 2h the old check passed rounds below 3 cells"
+        );
     }
 }

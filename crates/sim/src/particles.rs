@@ -20,7 +20,7 @@ pub struct Terms {
 }
 
 /// Struct-of-arrays particle storage, kept sorted by grid cell.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Particles {
     /// Original index of each particle (the order of the initial set and of output).
     pub id: Vec<u32>,

@@ -703,3 +703,6 @@ pub struct Snapshot {
     pub masses: Vec<f32>,
     pub strain: Vec<f32>,
 }
+
+/// The whole state out and back in (issue 15: checkpoint and resume).
+pub mod checkpoint;

@@ -128,7 +128,13 @@ pub fn particle_frames(run_dir: &Path) -> anyhow::Result<Vec<(u32, PathBuf)>> {
             .strip_prefix("frame_")
             .and_then(|n| n.strip_suffix(".ply"));
         if let Some(n) = number.filter(|n| n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit())) {
-            frames.push((n.parse::<u32>()?, entry.path()));
+            let number = n.parse::<u32>().with_context(|| {
+                format!(
+                    "{}: frame number {n} is not a 32-bit frame number",
+                    entry.path().display()
+                )
+            })?;
+            frames.push((number, entry.path()));
         }
     }
     frames.sort();

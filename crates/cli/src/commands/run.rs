@@ -47,6 +47,10 @@ pub struct RunArgs {
     /// (dotted key path; repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Run even when the run would write more than `MAX_FRAMES` (100000) frames or take
+    /// more than `MAX_STEPS` (1e8) steps (estimated before the run from the first step).
+    #[arg(long)]
+    pub allow_large: bool,
     /// Scene keys set by a caller (`ooze study`), after `--quality` and `--set`.
     #[arg(skip)]
     pub overrides: Vec<(String, toml::Value)>,
@@ -72,6 +76,68 @@ impl RunArgs {
 pub struct RunOutcome {
     pub out_dir: PathBuf,
     pub report: RunReport,
+}
+
+/// The most frames a run writes without `--allow-large` (each frame is a file; 1e5 frames of
+/// the paper scenes are about 10 GB).
+pub const MAX_FRAMES: u64 = 100_000;
+/// The most time steps a run takes without `--allow-large`, estimated before the run as
+/// `end / dt` of the first step (about a day for a scene of a few thousand particles).
+pub const MAX_STEPS: f64 = 1e8;
+
+/// Refuses a frame count above [`MAX_FRAMES`] (unless `allow`) or above the frame file
+/// names' range, before any work; the message names `time.fps` and the limit.
+pub fn check_frames(scene: &Scene, end: f64, allow: bool) -> Result<u32> {
+    let fps = scene.file.time.fps;
+    let frames = (end * fps + 1e-9).floor();
+    let hard = u32::MAX as f64 - 1.0;
+    if frames > hard || (!allow && frames > MAX_FRAMES as f64) {
+        anyhow::bail!(
+            "{}: time.fps = {fps}: a run to t = {end} s would write {frames:.3e} frames, more than the limit of {}{}",
+            scene.path.display(),
+            if frames > hard { hard } else { MAX_FRAMES as f64 },
+            if frames > hard {
+                " (frame numbers are 32-bit)"
+            } else {
+                " (lower time.fps, or pass --allow-large if you mean it)"
+            }
+        );
+    }
+    Ok(frames as u32)
+}
+
+/// Refuses a run whose estimated step count `end / dt` (the first step's dt, plus up to two
+/// landing steps per frame) exceeds [`MAX_STEPS`] unless `allow`; the message names the
+/// scene key that sets dt.
+pub fn check_steps(
+    scene: &Scene,
+    sim: &Simulation,
+    end: f64,
+    frames: u32,
+    allow: bool,
+) -> Result<()> {
+    let (dt, limit) = sim.next_dt();
+    let steps = end / dt + 2.0 * frames as f64;
+    if allow || steps <= MAX_STEPS {
+        return Ok(());
+    }
+    let t = &scene.file.time;
+    let key = match limit {
+        ooze_sim::DtLimit::Fixed => format!("time.dt = {}", t.dt.unwrap_or(dt)),
+        ooze_sim::DtLimit::Cap => format!("time.dt_max = {}", t.dt_max.unwrap_or(dt)),
+        ooze_sim::DtLimit::Cfl => format!(
+            "time.cfl = {} (with material.sound_speed and particles.spacing)",
+            t.cfl
+        ),
+        ooze_sim::DtLimit::Viscous => format!("material.nu = {}", scene.file.material.nu),
+        ooze_sim::DtLimit::Plastic => format!("material.k = {}", scene.file.material.k),
+        other => format!("the {} bound", other.name()),
+    };
+    anyhow::bail!(
+        "{}: {key}: the first step is dt = {dt:.3e} s ({} bound), so a run to t = {end} s takes about {steps:.3e} steps, more than the limit of {MAX_STEPS:.0e} (pass --allow-large if you mean it)",
+        scene.path.display(),
+        limit.name()
+    )
 }
 
 /// The particle frame file of frame `index` in `run_dir`.
@@ -110,11 +176,13 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
     let end = args.until.unwrap_or(scene.file.time.end);
+    let frames = check_frames(&scene, end, args.allow_large)?;
 
     let started = Instant::now();
     let initial = scene.initial_state();
     let mut sim = Simulation::new(scene.file.sim_config(), initial)
         .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+    check_steps(&scene, &sim, end, frames, args.allow_large)?;
 
     // Only now, with the scene known to be good, touch the output folder.
     let particles_dir = out_dir.join("particles");
@@ -123,7 +191,6 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
     remove_stale_frames(&particles_dir)?;
 
     let fps = scene.file.time.fps;
-    let frames = (end * fps + 1e-9).floor() as u32;
     let mut report = RunReport::new(&scene, &sim);
     let progress = Progress::new(frames as u64, args.quiet);
     write_particle_frame(&out_dir, &sim, 0)?;

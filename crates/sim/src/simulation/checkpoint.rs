@@ -1,0 +1,118 @@
+//! Checkpoints: the whole state of a simulation between two steps, out and back in, so a
+//! run continued from one takes exactly the steps the uninterrupted run takes (issue 15).
+//!
+//! The state is everything a step reads that an earlier step wrote: the particle arrays in
+//! their grid-sorted order (the order sets the summation order, hence the rounding), the
+//! acceleration of the last evaluation (the next kick's), the plastic rate, the step and
+//! time, the maximum speed and acceleration and the viscoplastic viscosity the next dt
+//! depends on, and the dt statistics. The rates and stresses a pass recomputes before it
+//! reads them are carried too (the arrays are copied whole; it costs disk, not care). The
+//! file format is `ooze_io::checkpoint`'s; this module is physics only.
+
+use super::{DtStats, InitialState, Simulation};
+use crate::config::SimConfig;
+use crate::error::SimError;
+use crate::particles::Particles;
+
+/// The state of a [`Simulation`] between two steps.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct State {
+    /// Simulated time (s).
+    pub time: f64,
+    /// Steps taken.
+    pub step: u64,
+    /// Largest speed (m/s) and acceleration (m/s^2) of the last step, for the next dt.
+    pub max_speed: f64,
+    pub max_accel: f64,
+    /// Largest eta1 eta(T) of the last update (Pa s), for the next dt.
+    pub eta_present: f64,
+    pub dt_stats: DtStats,
+    /// Every particle array, fluid and wall particles, in grid-sorted order.
+    pub particles: Particles,
+}
+
+/// Why a state does not fit a simulation.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("the checkpoint does not fit this scene: {0}")]
+pub struct StateMismatch(pub String);
+
+impl Simulation {
+    /// A copy of the whole state (see the module doc).
+    pub fn state(&self) -> State {
+        State {
+            time: self.time,
+            step: self.step,
+            max_speed: self.max_speed,
+            max_accel: self.max_accel,
+            eta_present: self.eta_present,
+            dt_stats: self.dt_stats.clone(),
+            particles: self.p.clone(),
+        }
+    }
+
+    /// The simulation of `config` and `initial` (as [`Simulation::new`] builds it), then
+    /// put into `state`: the steps that follow are the steps the simulation that wrote
+    /// `state` would have taken. The particle counts and the stored arrays (which terms
+    /// are on) must match the scene's.
+    pub fn restore(
+        config: SimConfig,
+        initial: InitialState,
+        state: State,
+    ) -> Result<Simulation, RestoreError> {
+        let mut sim = Simulation::new(config, initial)?;
+        let (want, got) = (&sim.p, &state.particles);
+        let n = want.len();
+        let lens = |p: &Particles| {
+            [
+                p.id.len(),
+                p.x.len(),
+                p.u.len(),
+                p.a.len(),
+                p.mass.len(),
+                p.rho.len(),
+                p.drho.len(),
+                p.p_over_rho2.len(),
+                p.eps_e.len(),
+                p.strain_rate.len(),
+                p.plastic_rate.len(),
+                p.stress_over_rho2.len(),
+            ]
+        };
+        if lens(want) != lens(got) {
+            return Err(RestoreError::Mismatch(StateMismatch(format!(
+                "the scene has {n} particles (arrays {:?}), the checkpoint {} (arrays {:?})",
+                lens(want),
+                got.len(),
+                lens(got)
+            ))));
+        }
+        let mut seen = vec![false; n];
+        for &id in &got.id {
+            if (id as usize) >= n || std::mem::replace(&mut seen[id as usize], true) {
+                return Err(RestoreError::Mismatch(StateMismatch(format!(
+                    "particle id {id} is out of range or repeated"
+                ))));
+            }
+        }
+        sim.time = state.time;
+        sim.step = state.step;
+        sim.max_speed = state.max_speed;
+        sim.max_accel = state.max_accel;
+        sim.eta_present = state.eta_present;
+        sim.dt_stats = state.dt_stats;
+        sim.p = state.particles;
+        if let Some(w) = &mut sim.walls {
+            w.refresh(&sim.p.id);
+        }
+        Ok(sim)
+    }
+}
+
+/// Why [`Simulation::restore`] failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RestoreError {
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    #[error(transparent)]
+    Mismatch(#[from] StateMismatch),
+}
