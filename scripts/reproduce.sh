@@ -12,7 +12,7 @@ ooze=target/release/ooze
 mkdir -p "$OUT" docs/img
 for s in sphere_drop_a sphere_drop_b sphere_drop_c bunny_a bunny_b; do
   echo "reproduce: $s"
-  "$ooze" run "scenes/$s.toml" --out "$OUT/$s" --no-render --quiet
+  "$ooze" run "scenes/$s.toml" --out "$OUT/$s" --force --no-render --quiet
   last=$(ls "$OUT/$s/meshes" | sed -n 's/^frame_\([0-9]*\)\.ply$/\1/p' | sort -n | tail -1)
   last=$((10#$last))
   camera=sphere_drop

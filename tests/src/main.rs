@@ -3,6 +3,7 @@
 mod audit;
 mod bad_input;
 mod claims;
+mod fuzz_corpus;
 mod mesh;
 mod scenes;
 mod stability;

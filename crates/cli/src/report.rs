@@ -1,5 +1,6 @@
 //! `run.json`: the scene as parsed, the version, steps, times, the time-step statistics
-//! and per-frame statistics. Rewritten atomically after every frame.
+//! and per-frame statistics, the run's status and resume history. Rewritten atomically
+//! after every frame.
 
 use crate::scene::{Scene, SceneFile};
 use anyhow::{Context, Result};
@@ -19,6 +20,35 @@ pub struct DtReport {
     pub dominant: Option<String>,
     /// Steps per bound.
     pub limited_by: BTreeMap<String, u64>,
+}
+
+/// Where a run stands. A run killed outright cannot say so: its run.json keeps `running`,
+/// which `ooze run --resume` records as `interrupted` in the resume history.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunStatus {
+    /// Simulating (or killed while it was).
+    #[default]
+    Running,
+    /// Every frame to the end time (or `--until`) is written.
+    Complete,
+    /// Stopped with an error (`error` says which).
+    Failed,
+    /// Stopped before the end and not running: a `running` run found by `--resume`.
+    Interrupted,
+}
+
+/// One `ooze run --resume`: where it continued from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Resume {
+    /// The checkpoint's frame, time (s) and step.
+    pub from_frame: u32,
+    pub from_time: f64,
+    pub from_step: u64,
+    /// The status run.json held before the resume (`running` read as `interrupted`).
+    pub previous_status: RunStatus,
+    /// The end time of the resumed run (s).
+    pub until: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -46,6 +76,20 @@ pub struct RunReport {
     pub frames: Vec<FrameStats>,
     /// Set when the run stopped early.
     pub error: Option<String>,
+    #[serde(default)]
+    pub status: RunStatus,
+    /// `--until` (s), when given.
+    #[serde(default)]
+    pub until: Option<f64>,
+    /// The scene keys the run set (`--quality`, `--set`, a study's), in order, and
+    /// `--resolution`: what `--resume` applies again.
+    #[serde(default)]
+    pub overrides: Vec<(String, toml::Value)>,
+    #[serde(default)]
+    pub resolution: Option<f64>,
+    /// Every `--resume` of this run, oldest first.
+    #[serde(default)]
+    pub resumes: Vec<Resume>,
 }
 
 impl RunReport {
@@ -69,6 +113,11 @@ impl RunReport {
             dt: DtReport::default(),
             frames: Vec::new(),
             error: None,
+            status: RunStatus::Running,
+            until: None,
+            overrides: Vec::new(),
+            resolution: None,
+            resumes: Vec::new(),
         }
     }
 

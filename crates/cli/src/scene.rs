@@ -42,6 +42,31 @@ pub struct SceneFile {
     /// `[render]`: POV-Ray scenes and pictures after meshing.
     #[serde(default)]
     pub render: ooze_pov::RenderSettings,
+    /// `[output]`: what `ooze run` writes besides the frames.
+    #[serde(default, skip_serializing_if = "OutputSettings::is_default")]
+    pub output: OutputSettings,
+}
+
+/// `[output]`: checkpoints for `ooze run --resume`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSettings {
+    /// Write a checkpoint (`checkpoint.bin`, the whole state) every this many frames
+    /// (>= 1); one is always written after the last frame. Default: a quarter of the
+    /// run's frames (at least 1), i.e. about four per run.
+    #[serde(default)]
+    pub checkpoint_every: Option<u32>,
+}
+
+impl OutputSettings {
+    fn is_default(&self) -> bool {
+        *self == OutputSettings::default()
+    }
+
+    /// The checkpoint interval (frames) for a run of `frames` frames.
+    pub fn checkpoint_interval(&self, frames: u32) -> u32 {
+        self.checkpoint_every.unwrap_or(frames.div_ceil(4)).max(1)
+    }
 }
 
 impl SceneFile {
@@ -133,6 +158,12 @@ impl Scene {
         file.sim_config()
             .validate()
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        if file.output.checkpoint_every == Some(0) {
+            bail!(
+                "{}: output.checkpoint_every = 0: must be at least 1 (frames)",
+                path.display()
+            );
+        }
         if file.bodies.is_empty() {
             bail!(
                 "{}: body: the scene needs at least one [[body]]",

@@ -382,7 +382,7 @@ fn check_size(binned: &Binned, cell: f32, support: f32) -> Result<(), FieldError
     }
     let blocks = sum.min(count(lo, hi));
     let avail = available_memory_bytes();
-    if !(blocks * BLOCK_BYTES <= avail) {
+    if !blocks.is_finite() || blocks * BLOCK_BYTES > avail {
         let gib = f64::from(1u32 << 30);
         return Err(FieldError::TooLarge {
             cell,

@@ -2,7 +2,7 @@
 
 use crate::progress::Progress;
 pub use crate::quality::Quality;
-use crate::report::{RunReport, REPORT_FILE};
+use crate::report::{Resume, RunReport, RunStatus, REPORT_FILE};
 use crate::scene::Scene;
 use anyhow::{Context, Result};
 use clap::Args;
@@ -47,6 +47,14 @@ pub struct RunArgs {
     /// (dotted key path; repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Continue the run in this folder from its latest checkpoint (its scene, `--set`
+    /// keys and `--until` are taken from its run.json; a changed scene is refused).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Replace an earlier run in the output folder (its particles, meshes, pov, frames,
+    /// run.json and checkpoint are removed first). Without it such a folder is refused.
+    #[arg(long)]
+    pub force: bool,
     /// Run even when the run would write more than `MAX_FRAMES` (100000) frames or take
     /// more than `MAX_STEPS` (1e8) steps (estimated before the run from the first step).
     #[arg(long)]
@@ -158,45 +166,300 @@ pub fn run(args: &RunArgs) -> Result<RunOutcome> {
     pool.install(|| run_in_pool(args))
 }
 
+/// The checkpoint file of a run folder (the latest; replaced atomically).
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+
+/// The folders of a run's outputs that `--force` clears.
+const OUTPUT_DIRS: [&str; 4] = ["particles", "meshes", "pov", "frames"];
+
+/// The scene as parsed, as the checkpoint and its hash see it.
+fn scene_json(scene: &Scene) -> Result<String> {
+    Ok(serde_json::to_string(&scene.file)?)
+}
+
+/// The dotted keys whose values differ between two JSON trees (`material.nu`,
+/// `body.0.radius`), for naming what changed in a scene.
+pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+    use serde_json::Value;
+    fn walk(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
+        let key = |k: &str| {
+            if prefix.is_empty() {
+                k.to_string()
+            } else {
+                format!("{prefix}.{k}")
+            }
+        };
+        match (a, b) {
+            (Value::Object(x), Value::Object(y)) => {
+                let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let null = Value::Null;
+                    walk(
+                        x.get(k).unwrap_or(&null),
+                        y.get(k).unwrap_or(&null),
+                        &key(k),
+                        out,
+                    );
+                }
+            }
+            (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
+                // A numeric array is one value ([x, y, z]); an array of tables is walked.
+                if x.iter().chain(y).all(|v| !v.is_object()) {
+                    if x != y {
+                        out.push(prefix.to_string());
+                    }
+                } else {
+                    for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                        walk(p, q, &key(&i.to_string()), out);
+                    }
+                }
+            }
+            _ if a != b => out.push(prefix.to_string()),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk(a, b, "", &mut out);
+    out
+}
+
+/// Whether `dir` holds the outputs of an earlier run, and what says so.
+fn earlier_run(dir: &Path) -> Option<String> {
+    if let Ok(r) = RunReport::read(dir) {
+        return Some(format!(
+            "{} (status {:?}, {} frames)",
+            REPORT_FILE,
+            r.status,
+            r.frames.len()
+        ));
+    }
+    if dir.join(REPORT_FILE).exists() {
+        return Some(REPORT_FILE.to_string());
+    }
+    if dir.join(CHECKPOINT_FILE).exists() {
+        return Some(CHECKPOINT_FILE.to_string());
+    }
+    OUTPUT_DIRS
+        .iter()
+        .find(|d| std::fs::read_dir(dir.join(d)).is_ok_and(|mut e| e.next().is_some()))
+        .map(|d| format!("{d}/"))
+}
+
+/// `--force`: removes an earlier run's outputs from `dir` (only ooze's own names).
+fn clear_earlier_run(dir: &Path) -> Result<()> {
+    for d in OUTPUT_DIRS {
+        let path = dir.join(d);
+        if path.exists() {
+            std::fs::remove_dir_all(&path)
+                .with_context(|| format!("--force: cannot remove {}", path.display()))?;
+        }
+    }
+    for f in [REPORT_FILE, CHECKPOINT_FILE] {
+        let path = dir.join(f);
+        if path.exists() {
+            std::fs::remove_file(&path)
+                .with_context(|| format!("--force: cannot remove {}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Removes the temp files a killed writer left in a run folder and its output folders.
+fn remove_stale_temps(dir: &Path) -> Result<()> {
+    for d in std::iter::once(dir.to_path_buf()).chain(OUTPUT_DIRS.iter().map(|d| dir.join(d))) {
+        ooze_io::atomic::remove_stale_temps(&d)
+            .with_context(|| format!("cannot clear stale temp files in {}", d.display()))?;
+    }
+    Ok(())
+}
+
+/// What `--resume` continues from.
+struct ResumePoint {
+    report: RunReport,
+    checkpoint: ooze_io::Checkpoint,
+}
+
 fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
-    let scene_path = args
-        .scene
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
-    let overrides = args.scene_overrides()?;
-    let scene = Scene::load_with_overrides(&scene_path, args.resolution, &overrides)?;
-    if let Some(t) = args.until {
+    // --resume DIR: the earlier run's report and checkpoint, its scene and overrides.
+    let resume = match &args.resume {
+        None => None,
+        Some(dir) => {
+            anyhow::ensure!(
+                args.out.is_none() || args.out.as_deref() == Some(dir.as_path()),
+                "--resume {} --out {}: a resumed run writes into its own folder",
+                dir.display(),
+                args.out.as_ref().unwrap().display()
+            );
+            let report = RunReport::read(dir)
+                .with_context(|| format!("--resume {}: no run to resume", dir.display()))?;
+            let path = dir.join(CHECKPOINT_FILE);
+            let checkpoint = ooze_io::read_checkpoint_file(&path).with_context(|| {
+                format!(
+                    "--resume {}: no checkpoint to resume from (status {:?})",
+                    dir.display(),
+                    report.status
+                )
+            })?;
+            Some(ResumePoint { report, checkpoint })
+        }
+    };
+    let scene_path = match (&args.scene, &resume) {
+        (Some(p), _) => p.clone(),
+        (None, Some(r)) => PathBuf::from(&r.report.scene_file),
+        (None, None) => PathBuf::from(DEFAULT_SCENE),
+    };
+    let mut overrides = resume
+        .as_ref()
+        .map(|r| r.report.overrides.clone())
+        .unwrap_or_default();
+    overrides.extend(args.scene_overrides()?);
+    let resolution = args
+        .resolution
+        .or(resume.as_ref().and_then(|r| r.report.resolution));
+    let scene = Scene::load_with_overrides(&scene_path, resolution, &overrides)?;
+    let until = args.until.or(resume.as_ref().and_then(|r| r.report.until));
+    if let Some(t) = until {
         anyhow::ensure!(
             t.is_finite() && t >= 0.0,
             "--until = {t}: must be zero or positive, and finite"
         );
     }
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
-    let end = args.until.unwrap_or(scene.file.time.end);
+    let out_dir = match (&args.resume, &args.out) {
+        (Some(d), _) => d.clone(),
+        (None, Some(o)) => o.clone(),
+        (None, None) => PathBuf::from("out").join(scene.name()),
+    };
+    let end = until.unwrap_or(scene.file.time.end);
     let frames = check_frames(&scene, end, args.allow_large)?;
+    let json = scene_json(&scene)?;
+    let hash = ooze_io::checkpoint::scene_hash(&json);
+
+    if let Some(r) = &resume {
+        let c = &r.checkpoint;
+        if c.scene_hash != hash {
+            let old: serde_json::Value =
+                serde_json::from_str(&c.scene_json).with_context(|| {
+                    format!("{}: corrupt scene", out_dir.join(CHECKPOINT_FILE).display())
+                })?;
+            let new: serde_json::Value = serde_json::from_str(&json)?;
+            let keys = changed_keys(&old, &new);
+            anyhow::bail!(
+                "--resume {}: the scene changed since the checkpoint ({}: {}); rerun with --force to start over",
+                out_dir.display(),
+                scene_path.display(),
+                if keys.is_empty() {
+                    "its hash differs".to_string()
+                } else {
+                    format!("changed keys {}", keys.join(", "))
+                }
+            );
+        }
+        if c.frame >= frames {
+            anyhow::bail!(
+                "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
+                out_dir.display(),
+                c.frame,
+                c.state.time,
+                r.report.status
+            );
+        }
+    } else if let Some(what) = earlier_run(&out_dir) {
+        if !args.force {
+            anyhow::bail!(
+                "{}: holds an earlier run ({what}); pass --force to replace it (its particles, meshes, pov and frames are removed), or --resume {} to continue it",
+                out_dir.display(),
+                out_dir.display()
+            );
+        }
+    }
 
     let started = Instant::now();
     let initial = scene.initial_state();
-    let mut sim = Simulation::new(scene.file.sim_config(), initial)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
-    check_steps(&scene, &sim, end, frames, args.allow_large)?;
+    let (mut sim, first) = match &resume {
+        None => {
+            let sim = Simulation::new(scene.file.sim_config(), initial)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+            (sim, 0)
+        }
+        Some(r) => {
+            let sim =
+                Simulation::restore(scene.file.sim_config(), initial, r.checkpoint.state.clone())
+                    .map_err(|e| anyhow::anyhow!("--resume {}: {e}", out_dir.display()))?;
+            (sim, r.checkpoint.frame)
+        }
+    };
+    check_steps(
+        &scene,
+        &sim,
+        end - sim.time(),
+        frames - first,
+        args.allow_large,
+    )?;
 
     // Only now, with the scene known to be good, touch the output folder.
+    if resume.is_none() && args.force {
+        clear_earlier_run(&out_dir)?;
+    }
     let particles_dir = out_dir.join("particles");
     std::fs::create_dir_all(&particles_dir)
         .with_context(|| format!("cannot create {}", particles_dir.display()))?;
-    remove_stale_frames(&particles_dir)?;
+    remove_stale_temps(&out_dir)?;
 
     let fps = scene.file.time.fps;
-    let mut report = RunReport::new(&scene, &sim);
-    let progress = Progress::new(frames as u64, args.quiet);
-    write_particle_frame(&out_dir, &sim, 0)?;
-    report.push_frame(&sim);
+    let every = scene.file.output.checkpoint_interval(frames);
+    let (mut report, wall_before) = match resume {
+        None => {
+            let mut report = RunReport::new(&scene, &sim);
+            report.until = args.until;
+            report.overrides = overrides.clone();
+            report.resolution = resolution;
+            (report, 0.0)
+        }
+        Some(r) => {
+            let mut report = r.report;
+            let previous_status = match report.status {
+                RunStatus::Running => RunStatus::Interrupted,
+                s => s,
+            };
+            report.frames.truncate(first as usize + 1);
+            report.resumes.push(Resume {
+                from_frame: first,
+                from_time: sim.time(),
+                from_step: sim.steps(),
+                previous_status,
+                until: end,
+            });
+            report.until = until;
+            report.error = None;
+            let wall = report.wall_time_s;
+            (report, wall)
+        }
+    };
+    report.status = RunStatus::Running;
+    let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
+        let c = ooze_io::Checkpoint {
+            scene_json: json.clone(),
+            scene_hash: hash.clone(),
+            frame,
+            state: sim.state(),
+        };
+        let path = out_dir.join(CHECKPOINT_FILE);
+        write_atomic(&path, |w| ooze_io::write_checkpoint(w, &c))
+            .with_context(|| format!("cannot write {}", path.display()))
+    };
+    let progress = Progress::new((frames - first) as u64, args.quiet);
+    if first == 0 {
+        write_particle_frame(&out_dir, &sim, 0)?;
+        // So that a run killed before its first interval still resumes.
+        checkpoint(&sim, 0)?;
+        report.push_frame(&sim);
+    }
+    report.finish(&sim, wall_before, None);
+    report.write(&out_dir)?;
     let mut result = Ok(());
-    for f in 1..=frames {
+    for f in first + 1..=frames {
         let target = f as f64 / fps;
         let step = sim.advance_to(target, |s| progress.step(s.time(), s.steps()));
         if let Err(e) = step {
@@ -204,14 +467,22 @@ fn run_in_pool(args: &RunArgs) -> Result<RunOutcome> {
             break;
         }
         write_particle_frame(&out_dir, &sim, f)?;
+        if f % every == 0 || f == frames {
+            checkpoint(&sim, f)?;
+        }
         report.push_frame(&sim);
-        progress.frame(f as u64);
-        report.finish(&sim, started.elapsed().as_secs_f64(), None);
+        progress.frame((f - first) as u64);
+        report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), None);
         report.write(&out_dir)?;
     }
     progress.done();
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
-    report.finish(&sim, started.elapsed().as_secs_f64(), error);
+    report.status = if error.is_some() {
+        RunStatus::Failed
+    } else {
+        RunStatus::Complete
+    };
+    report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), error);
     report.write(&out_dir)?;
     result?;
     let meshed = scene.file.mesh.enabled && !args.no_mesh;
@@ -256,21 +527,4 @@ fn write_particle_frame(out_dir: &Path, sim: &Simulation, index: u32) -> Result<
     let path = frame_path(out_dir, index);
     write_atomic(&path, |w| write_frame(w, &frame))
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-/// Removes frames of an earlier run in the same folder, so the folder holds one run.
-fn remove_stale_frames(dir: &Path) -> Result<()> {
-    for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
-        let path = entry?.path();
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        if name.starts_with("frame_") && name.ends_with(".ply") {
-            std::fs::remove_file(&path)
-                .with_context(|| format!("cannot remove stale {}", path.display()))?;
-        }
-    }
-    let _ = std::fs::remove_file(dir.parent().unwrap_or(dir).join(REPORT_FILE));
-    Ok(())
 }

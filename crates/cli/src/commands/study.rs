@@ -505,6 +505,8 @@ pub fn study(args: &StudyArgs) -> Result<StudyOutcome> {
             no_mesh: true,
             no_render: true,
             overrides: p.overrides.clone(),
+            // The study owns its run folders: a rerun of the study replaces them.
+            force: true,
             ..RunArgs::default()
         };
         // A run that fails (a NaN, a particle leaving the domain) is a result, not the end of

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Fuzzes ooze's input readers with cargo-fuzz (libFuzzer; needs a nightly toolchain and
+# cargo-fuzz: scripts/setup.sh --fuzz installs cargo-fuzz). Targets (fuzz/fuzz_targets/):
+# scene (scene files), set (--set KEY=VALUE lines), ply (mesh bodies), stl, frame (particle
+# frames). Usage:
+#   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]    (default 600 s, every target)
+#   scripts/fuzz.sh --smoke                             (each target 5 s: a check that it builds and runs)
+# Each run is bounded: -rss_limit_mb=2048 (a larger resident set is a failure), and
+# -max_len=65536. New inputs it keeps go into fuzz/corpus/TARGET (commit the useful ones);
+# a crash is written to fuzz/artifacts/TARGET/ and fails the script: copy it into
+# fuzz/corpus/TARGET/ so tests/src/fuzz_corpus.rs (the normal suite) keeps it as a
+# regression test once fixed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+secs=600
+if [ "${1:-}" = "--smoke" ]; then secs=5; shift; elif [[ "${1:-}" =~ ^[0-9]+$ ]]; then secs=$1; shift; fi
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(scene set ply stl frame)
+if ! cargo +nightly --version >/dev/null 2>&1; then
+  echo "fuzz.sh: no nightly toolchain (rustup toolchain install nightly)" >&2; exit 1
+fi
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  echo "fuzz.sh: cargo-fuzz is missing (scripts/setup.sh --fuzz)" >&2; exit 1
+fi
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/fuzz/target}"
+for t in "${targets[@]}"; do
+  echo "fuzz.sh: $t for $secs s"
+  # The seed corpus is read, and new finds added, in fuzz/corpus/$t.
+  cargo +nightly fuzz run --fuzz-dir fuzz "$t" "fuzz/corpus/$t" -- \
+    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=65536 -timeout=20 -print_final_stats=1
+done
+echo "fuzz.sh: no crash in ${targets[*]} (${secs} s each)"
