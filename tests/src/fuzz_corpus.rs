@@ -15,7 +15,11 @@ fn corpus(target: &str, run: fn(&[u8])) {
         let path = e.unwrap().path();
         let data = std::fs::read(&path).unwrap();
         let ok = std::panic::catch_unwind(|| run(&data));
-        assert!(ok.is_ok(), "fuzz target {target} panics on {}", path.display());
+        assert!(
+            ok.is_ok(),
+            "fuzz target {target} panics on {}",
+            path.display()
+        );
         n += 1;
     }
     assert!(n >= 2, "{}: only {n} inputs", dir.display());
