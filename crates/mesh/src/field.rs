@@ -303,8 +303,13 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
-            let b = [0, 1, 2].map(|a| (p[a] / block_len).floor() as i64);
-            if b.iter().any(|v| v.abs() >= KEY_LIMIT - 4) || p.iter().any(|v| !v.is_finite()) {
+            // Checked in floating point: a finite coordinate far from the origin divides to
+            // infinity, which saturates to i64::MIN, whose abs() overflows (found by fuzzing).
+            let f = [0, 1, 2].map(|a| (p[a] / block_len).floor());
+            let b = f.map(|v| v as i64);
+            if f.iter().any(|v| !(v.abs() < (KEY_LIMIT - 4) as f32))
+                || p.iter().any(|v| !v.is_finite())
+            {
                 return Err(FieldError::OutOfRange {
                     index: i,
                     position: *p,
@@ -805,6 +810,17 @@ mod tests {
         };
         assert!(matches!(
             sample(&far).unwrap_err(),
+            FieldError::OutOfRange { index: 0, .. }
+        ));
+        // Issue 15, found by fuzzing the frame reader: a finite coordinate whose block index
+        // overflows (-3e38 / 0.8 is -inf in f32) panicked on i64::MIN.abs().
+        let overflow = FieldInput {
+            positions: &[[-3e38, 0.0, 0.0], [0.0, 3.4e38, 0.0]],
+            volumes: &[1.0, 1.0],
+            ..none
+        };
+        assert!(matches!(
+            sample(&overflow).unwrap_err(),
             FieldError::OutOfRange { index: 0, .. }
         ));
     }
