@@ -362,7 +362,13 @@ fn support_blocks(pos: &[[f32; 3]], cell: f32, support: f32) -> ([i64; 3], [i64;
             hi[a] = hi[a].max(p[a]);
         }
     }
-    let b0 = [0, 1, 2].map(|a| (((lo[a] - support) / cell).floor() as i64 - 1).div_euclid(B));
+    // Saturating: a huge support (a frame's h) must reach the size check, not overflow
+    // (found by fuzzing).
+    let b0 = [0, 1, 2].map(|a| {
+        (((lo[a] - support) / cell).floor() as i64)
+            .saturating_sub(1)
+            .div_euclid(B)
+    });
     let b1 = [0, 1, 2].map(|a| (((hi[a] + support) / cell).ceil() as i64).div_euclid(B));
     (b0, b1)
 }
@@ -373,7 +379,7 @@ fn support_blocks(pos: &[[f32; 3]], cell: f32, support: f32) -> ([i64; 3], [i64;
 /// cell size, grew without bound or aborted on an allocation).
 fn check_size(binned: &Binned, cell: f32, support: f32) -> Result<(), FieldError> {
     let count = |b0: [i64; 3], b1: [i64; 3]| -> f64 {
-        (0..3).map(|a| (b1[a] - b0[a] + 1) as f64).product()
+        (0..3).map(|a| b1[a] as f64 - b0[a] as f64 + 1.0).product()
     };
     let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
     let mut sum = 0.0;
@@ -854,6 +860,12 @@ mod tests {
             msg.contains("mesh.cell_size") && msg.contains("ooze_h"),
             "{msg}"
         );
+        // Found by fuzzing: a support so large its block range overflows i64.
+        let overflow = FieldInput { h: 1e30, ..huge_h };
+        assert!(matches!(
+            sample(&overflow).unwrap_err(),
+            FieldError::TooLarge { .. }
+        ));
         let tiny_cell = FieldInput {
             h: 0.13,
             cell: 0.0001,
