@@ -1,7 +1,9 @@
 //! End-to-end tests of ooze: one test binary, one module per concern.
 
+mod audit;
 mod bad_input;
 mod claims;
+mod fuzz_corpus;
 mod mesh;
 mod scenes;
 mod stability;

@@ -1,11 +1,12 @@
-//! `ooze run`: simulate a scene, writing particle frames and `run.json`, then mesh and
-//! render as the scene says.
+//! `ooze run`: simulate a scene, writing particle frames, checkpoints and `run.json`, then
+//! mesh and render as the scene says. A run killed at any point continues from its latest
+//! checkpoint with [`RunSettings::resume`].
 
 use crate::mesh::mesh_run;
 use crate::progress::{Progress, Stage};
 pub use crate::quality::Quality;
 use crate::render::render_run;
-use crate::report::RunReport;
+use crate::report::{Resume, RunReport, RunStatus};
 use crate::run_dir::RunDir;
 use crate::scene::Scene;
 use anyhow::{Context, Result};
@@ -20,9 +21,10 @@ pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
 /// What to run and how.
 #[derive(Debug, Clone, Default)]
 pub struct RunSettings {
-    /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
+    /// Scene file (TOML). Default: scenes/sphere_drop_b.toml, or with `resume` the resumed
+    /// run's.
     pub scene: Option<PathBuf>,
-    /// Output directory. Default: out/<scene name>.
+    /// Output directory. Default: out/<scene name>, or with `resume` that folder.
     pub out: Option<PathBuf>,
     /// Stop at this simulated time (s) instead of the scene's time.end.
     pub until: Option<f64>,
@@ -40,6 +42,15 @@ pub struct RunSettings {
     /// Scene keys set for this run (`--set`, or a caller such as `ooze study`), after the
     /// preset.
     pub overrides: Vec<(String, toml::Value)>,
+    /// Continue the run in this folder from its latest checkpoint (its scene, scene keys,
+    /// `--resolution` and `--until` are taken from its run.json; a changed scene is refused).
+    pub resume: Option<PathBuf>,
+    /// Replace an earlier run in the output folder (its particles, meshes, pov, frames,
+    /// run.json and checkpoint are removed first). Without it such a folder is refused.
+    pub force: bool,
+    /// Run even when the run would write more than [`MAX_FRAMES`] frames or take more than
+    /// [`MAX_STEPS`] steps (estimated before the run from the first step).
+    pub allow_large: bool,
 }
 
 impl RunSettings {
@@ -68,6 +79,122 @@ pub struct RunOutcome {
     pub report: RunReport,
 }
 
+/// The most frames a run writes without `--allow-large` (each frame is a file; 1e5 frames of
+/// the paper scenes are about 10 GB).
+pub const MAX_FRAMES: u64 = 100_000;
+/// The most time steps a run takes without `--allow-large`, estimated before the run as
+/// `end / dt` of the first step (about a day for a scene of a few thousand particles).
+pub const MAX_STEPS: f64 = 1e8;
+
+/// Refuses a frame count above [`MAX_FRAMES`] (unless `allow`) or above the frame file
+/// names' range, before any work; the message names `time.fps` and the limit.
+pub fn check_frames(scene: &Scene, end: f64, allow: bool) -> Result<u32> {
+    let fps = scene.file.time.fps;
+    let frames = (end * fps + 1e-9).floor();
+    let hard = u32::MAX as f64 - 1.0;
+    if frames > hard || (!allow && frames > MAX_FRAMES as f64) {
+        anyhow::bail!(
+            "{}: time.fps = {fps}: a run to t = {end} s would write {frames:.3e} frames, more than the limit of {}{}",
+            scene.path.display(),
+            if frames > hard { hard } else { MAX_FRAMES as f64 },
+            if frames > hard {
+                " (frame numbers are 32-bit)"
+            } else {
+                " (lower time.fps, or pass --allow-large if you mean it)"
+            }
+        );
+    }
+    Ok(frames as u32)
+}
+
+/// Refuses a run whose estimated step count `end / dt` (the first step's dt, plus up to two
+/// landing steps per frame) exceeds [`MAX_STEPS`] unless `allow`; the message names the
+/// scene key that sets dt.
+pub fn check_steps(
+    scene: &Scene,
+    sim: &Simulation,
+    end: f64,
+    frames: u32,
+    allow: bool,
+) -> Result<()> {
+    let (dt, limit) = sim.next_dt();
+    let steps = end / dt + 2.0 * frames as f64;
+    if allow || steps <= MAX_STEPS {
+        return Ok(());
+    }
+    let t = &scene.file.time;
+    let key = match limit {
+        ooze_sim::DtLimit::Fixed => format!("time.dt = {}", t.dt.unwrap_or(dt)),
+        ooze_sim::DtLimit::Cap => format!("time.dt_max = {}", t.dt_max.unwrap_or(dt)),
+        ooze_sim::DtLimit::Cfl => format!(
+            "time.cfl = {} (with material.sound_speed and particles.spacing)",
+            t.cfl
+        ),
+        ooze_sim::DtLimit::Viscous => format!("material.nu = {}", scene.file.material.nu),
+        ooze_sim::DtLimit::Plastic => format!("material.k = {}", scene.file.material.k),
+        other => format!("the {} bound", other.name()),
+    };
+    anyhow::bail!(
+        "{}: {key}: the first step is dt = {dt:.3e} s ({} bound), so a run to t = {end} s takes about {steps:.3e} steps, more than the limit of {MAX_STEPS:.0e} (pass --allow-large if you mean it)",
+        scene.path.display(),
+        limit.name()
+    )
+}
+
+
+/// The scene as parsed, as the checkpoint and its hash see it.
+fn scene_json(scene: &Scene) -> Result<String> {
+    Ok(serde_json::to_string(&scene.file)?)
+}
+
+/// The dotted keys whose values differ between two JSON trees (`material.nu`,
+/// `body.0.radius`), for naming what changed in a scene.
+pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+    use serde_json::Value;
+    fn walk(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
+        let key = |k: &str| {
+            if prefix.is_empty() {
+                k.to_string()
+            } else {
+                format!("{prefix}.{k}")
+            }
+        };
+        match (a, b) {
+            (Value::Object(x), Value::Object(y)) => {
+                let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+                keys.sort();
+                keys.dedup();
+                for k in keys {
+                    let null = Value::Null;
+                    walk(
+                        x.get(k).unwrap_or(&null),
+                        y.get(k).unwrap_or(&null),
+                        &key(k),
+                        out,
+                    );
+                }
+            }
+            (Value::Array(x), Value::Array(y)) if x.len() == y.len() => {
+                // A numeric array is one value ([x, y, z]); an array of tables is walked.
+                if x.iter().chain(y).all(|v| !v.is_object()) {
+                    if x != y {
+                        out.push(prefix.to_string());
+                    }
+                } else {
+                    for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                        walk(p, q, &key(&i.to_string()), out);
+                    }
+                }
+            }
+            _ if a != b => out.push(prefix.to_string()),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk(a, b, "", &mut out);
+    out
+}
+
 /// The particle frame file of frame `index` in `run_dir` ([`RunDir::particle_frame`]).
 pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
     RunDir::new(run_dir).particle_frame(index)
@@ -85,42 +212,190 @@ pub fn run(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
     pool.install(|| run_in_pool(args, progress))
 }
 
+/// What `--resume` continues from.
+struct ResumePoint {
+    report: RunReport,
+    checkpoint: ooze_io::Checkpoint,
+}
+
 fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
-    let scene_path = args
-        .scene
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
-    let overrides = args.scene_overrides();
-    let scene = Scene::load_with_overrides(&scene_path, args.resolution, &overrides)?;
-    if let Some(t) = args.until {
+    // --resume DIR: the earlier run's report and checkpoint, its scene and overrides.
+    let resume = match &args.resume {
+        None => None,
+        Some(d) => {
+            anyhow::ensure!(
+                args.out.is_none() || args.out.as_deref() == Some(d.as_path()),
+                "--resume {} --out {}: a resumed run writes into its own folder",
+                d.display(),
+                args.out.as_ref().unwrap().display()
+            );
+            let rd = RunDir::new(d);
+            let report = rd
+                .read_report()
+                .with_context(|| format!("--resume {}: no run to resume", d.display()))?;
+            let checkpoint = rd.read_checkpoint().with_context(|| {
+                format!(
+                    "--resume {}: no checkpoint to resume from (status {:?})",
+                    d.display(),
+                    report.status
+                )
+            })?;
+            Some(ResumePoint { report, checkpoint })
+        }
+    };
+    let scene_path = match (&args.scene, &resume) {
+        (Some(p), _) => p.clone(),
+        (None, Some(r)) => PathBuf::from(&r.report.scene_file),
+        (None, None) => PathBuf::from(DEFAULT_SCENE),
+    };
+    let mut overrides = resume
+        .as_ref()
+        .map(|r| r.report.overrides.clone())
+        .unwrap_or_default();
+    overrides.extend(args.scene_overrides());
+    let resolution = args
+        .resolution
+        .or(resume.as_ref().and_then(|r| r.report.resolution));
+    let scene = Scene::load_with_overrides(&scene_path, resolution, &overrides)?;
+    let until = args.until.or(resume.as_ref().and_then(|r| r.report.until));
+    if let Some(t) = until {
         anyhow::ensure!(
             t.is_finite() && t >= 0.0,
             "--until = {t}: must be zero or positive, and finite"
         );
     }
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(scene.name()));
+    let out_dir = match (&args.resume, &args.out) {
+        (Some(d), _) => d.clone(),
+        (None, Some(o)) => o.clone(),
+        (None, None) => PathBuf::from("out").join(scene.name()),
+    };
     let dir = RunDir::new(&out_dir);
-    let end = args.until.unwrap_or(scene.file.time.end);
+    let end = until.unwrap_or(scene.file.time.end);
+    let frames = check_frames(&scene, end, args.allow_large)?;
+    let json = scene_json(&scene)?;
+    let hash = ooze_io::checkpoint::scene_hash(&json);
+
+    if let Some(r) = &resume {
+        let c = &r.checkpoint;
+        if c.scene_hash != hash {
+            let old: serde_json::Value = serde_json::from_str(&c.scene_json)
+                .with_context(|| format!("{}: corrupt scene", dir.checkpoint_path().display()))?;
+            let new: serde_json::Value = serde_json::from_str(&json)?;
+            let keys = changed_keys(&old, &new);
+            anyhow::bail!(
+                "--resume {}: the scene changed since the checkpoint ({}: {}); rerun with --force to start over",
+                out_dir.display(),
+                scene_path.display(),
+                if keys.is_empty() {
+                    "its hash differs".to_string()
+                } else {
+                    format!("changed keys {}", keys.join(", "))
+                }
+            );
+        }
+        if c.frame >= frames {
+            anyhow::bail!(
+                "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
+                out_dir.display(),
+                c.frame,
+                c.state.time,
+                r.report.status
+            );
+        }
+    } else if let Some(what) = dir.earlier_run() {
+        if !args.force {
+            anyhow::bail!(
+                "{}: holds an earlier run ({what}); pass --force to replace it (its particles, meshes, pov and frames are removed), or --resume {} to continue it",
+                out_dir.display(),
+                out_dir.display()
+            );
+        }
+    }
 
     let started = Instant::now();
     let initial = scene.initial_state();
-    let mut sim = Simulation::new(scene.file.sim_config(), initial)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+    let (mut sim, first) = match &resume {
+        None => {
+            let sim = Simulation::new(scene.file.sim_config(), initial)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+            (sim, 0)
+        }
+        Some(r) => {
+            let sim =
+                Simulation::restore(scene.file.sim_config(), initial, r.checkpoint.state.clone())
+                    .map_err(|e| anyhow::anyhow!("--resume {}: {e}", out_dir.display()))?;
+            (sim, r.checkpoint.frame)
+        }
+    };
+    check_steps(
+        &scene,
+        &sim,
+        end - sim.time(),
+        frames - first,
+        args.allow_large,
+    )?;
 
     // Only now, with the scene known to be good, touch the output folder.
-    dir.prepare_particles()?;
+    if resume.is_none() && args.force {
+        dir.clear_earlier_run()?;
+    }
+    let particles_dir = dir.particles_dir();
+    std::fs::create_dir_all(&particles_dir)
+        .with_context(|| format!("cannot create {}", particles_dir.display()))?;
+    dir.remove_stale_temps()?;
 
     let fps = scene.file.time.fps;
-    let frames = (end * fps + 1e-9).floor() as u32;
-    let mut report = RunReport::new(&scene, &sim);
-    progress.begin(Stage::Simulate, frames as u64);
-    write_particle_frame(&dir, &sim, 0)?;
-    report.push_frame(&mut sim);
+    let every = scene.file.output.checkpoint_interval(frames);
+    let (mut report, wall_before) = match resume {
+        None => {
+            let mut report = RunReport::new(&scene, &sim);
+            report.until = args.until;
+            report.overrides = overrides.clone();
+            report.resolution = resolution;
+            (report, 0.0)
+        }
+        Some(r) => {
+            let mut report = r.report;
+            let previous_status = match report.status {
+                RunStatus::Running => RunStatus::Interrupted,
+                s => s,
+            };
+            report.frames.truncate(first as usize + 1);
+            // DFSPH's per-frame statistics are aligned with `frames`.
+            report.solver_frames.truncate(first as usize + 1);
+            report.resumes.push(Resume {
+                from_frame: first,
+                from_time: sim.time(),
+                from_step: sim.steps(),
+                previous_status,
+                until: end,
+            });
+            report.until = until;
+            report.error = None;
+            let wall = report.wall_time_s;
+            (report, wall)
+        }
+    };
+    report.status = RunStatus::Running;
+    let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
+        dir.write_checkpoint(&ooze_io::Checkpoint {
+            scene_json: json.clone(),
+            scene_hash: hash.clone(),
+            frame,
+            state: sim.state(),
+        })
+    };
+    progress.begin(Stage::Simulate, (frames - first) as u64);
+    if first == 0 {
+        write_particle_frame(&dir, &sim, 0)?;
+        // So that a run killed before its first interval still resumes.
+        checkpoint(&sim, 0)?;
+        report.push_frame(&mut sim);
+    }
+    report.finish(&sim, wall_before, None);
+    dir.write_report(&report)?;
     let mut result = Ok(());
-    for f in 1..=frames {
+    for f in first + 1..=frames {
         let target = f as f64 / fps;
         let step = sim.advance_to(target, |s| progress.simulated(s.time(), s.steps()));
         if let Err(e) = step {
@@ -128,14 +403,22 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             break;
         }
         write_particle_frame(&dir, &sim, f)?;
+        if f % every == 0 || f == frames {
+            checkpoint(&sim, f)?;
+        }
         report.push_frame(&mut sim);
         progress.advance(Stage::Simulate);
-        report.finish(&sim, started.elapsed().as_secs_f64(), None);
+        report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), None);
         dir.write_report(&report)?;
     }
     progress.end(Stage::Simulate);
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
-    report.finish(&sim, started.elapsed().as_secs_f64(), error);
+    report.status = if error.is_some() {
+        RunStatus::Failed
+    } else {
+        RunStatus::Complete
+    };
+    report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), error);
     dir.write_report(&report)?;
     result?;
     let meshed = scene.file.mesh.enabled && !args.no_mesh;

@@ -51,6 +51,31 @@ pub struct SceneFile {
     /// `[render]`: POV-Ray scenes and pictures after meshing.
     #[serde(default)]
     pub render: ooze_pov::RenderSettings,
+    /// `[output]`: what `ooze run` writes besides the frames.
+    #[serde(default, skip_serializing_if = "OutputSettings::is_default")]
+    pub output: OutputSettings,
+}
+
+/// `[output]`: checkpoints for `ooze run --resume`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSettings {
+    /// Write a checkpoint (`checkpoint.bin`, the whole state) every this many frames
+    /// (>= 1); one is always written after the last frame. Default: a quarter of the
+    /// run's frames (at least 1), i.e. about four per run.
+    #[serde(default)]
+    pub checkpoint_every: Option<u32>,
+}
+
+impl OutputSettings {
+    fn is_default(&self) -> bool {
+        *self == OutputSettings::default()
+    }
+
+    /// The checkpoint interval (frames) for a run of `frames` frames.
+    pub fn checkpoint_interval(&self, frames: u32) -> u32 {
+        self.checkpoint_every.unwrap_or(frames.div_ceil(4)).max(1)
+    }
 }
 
 impl SceneFile {
@@ -167,6 +192,13 @@ impl Scene {
                 why: e.reason,
             })
         })?;
+        if file.output.checkpoint_every == Some(0) {
+            return Err(invalid(Bad::new(
+                "output.checkpoint_every",
+                0,
+                "must be at least 1 (frames)",
+            )));
+        }
         if file.bodies.is_empty() {
             return Err(SceneError::Missing {
                 file: path.to_path_buf(),
@@ -404,14 +436,33 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
             t.misoriented_edges
         )));
     }
-    Ok(Some(Surface {
+    let mut surface = Surface {
         vertices: m
             .vertices
             .iter()
             .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
             .collect(),
         triangles: m.triangles,
-    }))
+    };
+    // A closed mesh wound consistently inward has a negative volume: the particle estimate
+    // (and so the memory guard) would see a negative count. Turn it outward.
+    let volume = surface.volume();
+    if !(volume.is_finite() && volume != 0.0) {
+        return Err(fail(format!(
+            "the closed mesh encloses volume {volume}: it has no inside"
+        )));
+    }
+    if volume < 0.0 {
+        for t in &mut surface.triangles {
+            t.swap(1, 2);
+        }
+        eprintln!(
+            "note: {}: {key} = {mesh:?}: {}: the mesh is wound inward (volume {volume:.4e}); turned outward",
+            scene.display(),
+            full.display()
+        );
+    }
+    Ok(Some(surface))
 }
 
 /// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it
