@@ -3,11 +3,11 @@
 //! `tiny_dt`).
 
 use crate::util::{root, temp_dir};
+use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
+use ooze_mesh::MeshSettings;
 use ooze_pipeline::mesh::mesh_run;
 use ooze_pipeline::run::{check_frames, MAX_FRAMES};
 use ooze_pipeline::{NoProgress, RunDir, Scene};
-use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
-use ooze_mesh::MeshSettings;
 use ooze_sim::KernelKind;
 use std::path::Path;
 
@@ -141,7 +141,10 @@ fn a_mesh_grid_beyond_memory_is_refused_naming_the_file() {
         cell_size: 0.001,
         ..MeshSettings::default()
     };
-    let err = format!("{:#}", mesh_run(&dir, &tiny, None, &NoProgress).unwrap_err());
+    let err = format!(
+        "{:#}",
+        mesh_run(&dir, &tiny, None, &NoProgress).unwrap_err()
+    );
     assert!(err.contains("mesh.cell_size"), "{err}");
     // The same frame meshes at the defaults.
     mesh_run(&dir, &MeshSettings::default(), None, &NoProgress).unwrap();

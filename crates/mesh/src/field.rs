@@ -209,6 +209,34 @@ pub fn sample_with_deep(
     }
 }
 
+/// Refuses, before any work, a field whose isotropic kernels (support `input.h`'s) would
+/// need more memory than is available (the check [`sample_with_deep`] makes). The
+/// anisotropic path runs it before computing its kernels, whose neighbour search would
+/// otherwise take the whole frame at that support (issue 15's huge `ooze_h`).
+pub fn check_isotropic_size(input: &FieldInput<'_>) -> Result<(), FieldError> {
+    let cell = input.cell;
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(FieldError::BadCellSize(cell));
+    }
+    if !(input.h.is_finite() && input.h > 0.0) {
+        return Err(FieldError::BadSmoothingLength(input.h));
+    }
+    if input.positions.is_empty() {
+        return Ok(());
+    }
+    let binned = bin(input, cell * BLOCK as f32)?;
+    match input.kernel {
+        KernelKind::CubicSpline => {
+            let k = Iso(RowCubic::new(input.h));
+            check_size(&binned, &k, cell, k.reach())
+        }
+        KernelKind::WendlandC2 => {
+            let k = Iso(RowWendland::new(input.h));
+            check_size(&binned, &k, cell, k.reach())
+        }
+    }
+}
+
 /// Samples the anisotropic colour field `c(x) = sum_j V_j det(G_j) sigma P(|G_j (x - xbar_j)|)`
 /// (Yu & Turk 2013; [`crate::anisotropy`]): `input.positions` are the kernel centres `xbar`,
 /// `ellipsoids[j]` particle j's kernel; `input.h` sets only the coarse stride of the deep

@@ -106,6 +106,27 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
     let field = match settings.kernel {
         KernelShape::Isotropic => field::sample_with_deep(&input, deep)?,
         KernelShape::Anisotropic => {
+            field::check_isotropic_size(&input)?;
+            // The kernels' neighbour search is a dense grid of cells 2h over the particles'
+            // bounding box: refused when it would not fit (a particle far from the rest).
+            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+            for p in &frame.positions {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(p[a]);
+                    hi[a] = hi[a].max(p[a]);
+                }
+            }
+            let r = 2.0 * input.h as f64;
+            let cells: f64 = (0..3)
+                .map(|a| ((hi[a] as f64 - lo[a] as f64) / r).floor() + 3.0)
+                .product();
+            let avail = field::available_memory_bytes();
+            if !frame.positions.is_empty() && !(cells.is_finite() && cells * 8.0 <= avail) {
+                return Err(bad(format!(
+                    "the anisotropic kernels' neighbour grid (cells of 2h = {r:.3e} m over the particles' box {lo:?} to {hi:?} m) would need {cells:.3e} cells, more than the {:.1} GiB of memory available (a particle far from the rest? or use mesh.kernel = \"isotropic\")",
+                    avail / f64::from(1u32 << 30)
+                )));
+            }
             let k = anisotropy::kernels(
                 &frame.positions,
                 input.h,

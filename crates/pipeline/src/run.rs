@@ -141,7 +141,6 @@ pub fn check_steps(
     )
 }
 
-
 /// The scene as parsed, as the checkpoint and its hash see it.
 fn scene_json(scene: &Scene) -> Result<String> {
     Ok(serde_json::to_string(&scene.file)?)
