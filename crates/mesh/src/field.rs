@@ -495,7 +495,8 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
             // infinity, which saturates to i64::MIN, whose abs() overflows (found by fuzzing).
             let f = [0, 1, 2].map(|a| (p[a] / block_len).floor());
             let b = f.map(|v| v as i64);
-            if f.iter().any(|v| !(v.abs() < (KEY_LIMIT - 4) as f32))
+            if f.iter()
+                .any(|v| v.is_nan() || v.abs() >= (KEY_LIMIT - 4) as f32)
                 || p.iter().any(|v| !v.is_finite())
             {
                 return Err(FieldError::OutOfRange {

@@ -121,7 +121,8 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
                 .map(|a| ((hi[a] as f64 - lo[a] as f64) / r).floor() + 3.0)
                 .product();
             let avail = field::available_memory_bytes();
-            if !frame.positions.is_empty() && !(cells.is_finite() && cells * 8.0 <= avail) {
+            let fits = cells.is_finite() && cells * 8.0 <= avail;
+            if !frame.positions.is_empty() && !fits {
                 return Err(bad(format!(
                     "the anisotropic kernels' neighbour grid (cells of 2h = {r:.3e} m over the particles' box {lo:?} to {hi:?} m) would need {cells:.3e} cells, more than the {:.1} GiB of memory available (a particle far from the rest? or use mesh.kernel = \"isotropic\")",
                     avail / f64::from(1u32 << 30)
