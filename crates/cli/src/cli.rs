@@ -73,6 +73,18 @@ pub struct RunArgs {
     /// (dotted key path; repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Continue the run in this folder from its latest checkpoint (its scene, `--set`
+    /// keys and `--until` are taken from its run.json; a changed scene is refused).
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// Replace an earlier run in the output folder (its particles, meshes, pov, frames,
+    /// run.json and checkpoint are removed first). Without it such a folder is refused.
+    #[arg(long)]
+    pub force: bool,
+    /// Run even when the run would write more than 100000 frames or take more than 1e8
+    /// steps (estimated before the run from the first step).
+    #[arg(long)]
+    pub allow_large: bool,
 }
 
 /// A speed/accuracy preset (`ooze_pipeline::Quality`).
@@ -106,6 +118,9 @@ impl RunArgs {
                 QualityArg::High => Quality::High,
             }),
             overrides,
+            resume: self.resume.clone(),
+            force: self.force,
+            allow_large: self.allow_large,
         })
     }
 }

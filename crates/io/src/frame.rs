@@ -98,6 +98,12 @@ pub enum FrameError {
         expected: usize,
         found: usize,
     },
+    #[error("{path}: cannot read the {expected} particles the header promises: {message}")]
+    BadPayload {
+        path: PathBuf,
+        expected: usize,
+        message: String,
+    },
     #[error("{path}: particle {index} has a non-finite {property}")]
     NonFinite {
         path: PathBuf,
@@ -224,10 +230,12 @@ pub fn meta_from_comments(
 
 fn from_ply_error(e: crate::ply::PlyError, path: &Path) -> FrameError {
     match e {
-        crate::ply::PlyError::Truncated { expected, .. } => FrameError::Truncated {
+        crate::ply::PlyError::Truncated {
+            expected, found, ..
+        } => FrameError::Truncated {
             path: path.to_path_buf(),
             expected,
-            found: 0,
+            found,
         },
         other => FrameError::Ply {
             path: path.to_path_buf(),
@@ -372,6 +380,35 @@ mod tests {
         let msg = err.to_string();
         assert!(
             msg.contains("cut.ply") && msg.contains("truncated"),
+            "{msg}"
+        );
+        // Issue 15: it said "file holds 0" whatever it held. 10 particles less 5 bytes
+        // hold 9 whole ones.
+        assert!(
+            msg.contains("header promises 10 particles, file holds 9"),
+            "{msg}"
+        );
+        // A count far beyond the payload is refused before anything is allocated for it.
+        let mut big = Vec::new();
+        write_frame(&mut big, &sample(3)).unwrap();
+        let text = String::from_utf8_lossy(&big).replacen(
+            "element vertex 3",
+            "element vertex 4000000000",
+            1,
+        );
+        let mut bytes = text.into_bytes();
+        let header_end = bytes
+            .windows(11)
+            .position(|w| w == b"end_header\n")
+            .unwrap()
+            + 11;
+        bytes.truncate(header_end);
+        bytes.extend_from_slice(&big[big.len() - 3 * 4 * PROPERTIES.len()..]);
+        let msg = read_frame(&bytes[..], Path::new("big.ply"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("big.ply: truncated: header promises 4000000000 particles, file holds 3"),
             "{msg}"
         );
     }

@@ -186,6 +186,8 @@ pub enum PlyError {
         path: PathBuf,
         element: String,
         expected: usize,
+        /// Whole rows of the element the file holds.
+        found: usize,
         message: String,
     },
 }
@@ -312,19 +314,23 @@ pub fn read_columns(
                     .any(|(e, props)| *e == element.name && props.contains(&p.name.as_str()))
             })
             .collect();
-        let trunc = |message: String| PlyError::Truncated {
+        let trunc = |found: usize, message: String| PlyError::Truncated {
             path: path.to_path_buf(),
             element: element.name.clone(),
             expected: element.count,
+            found,
             message,
         };
+        // Every row takes at least one byte, so no element holds more rows than the file
+        // has bytes: a header's count alone never makes the reader allocate.
+        let capacity = element.count.min(bytes.len());
         let mut cols: Vec<Option<Column>> = element
             .properties
             .iter()
             .zip(&want)
             .map(|(p, &w)| {
                 w.then(|| match p.kind {
-                    PropertyKind::Scalar(_) => Column::Scalar(Vec::with_capacity(element.count)),
+                    PropertyKind::Scalar(_) => Column::Scalar(Vec::with_capacity(capacity)),
                     PropertyKind::List(..) => Column::List {
                         offsets: vec![0],
                         values: Vec::new(),
@@ -338,7 +344,7 @@ pub fn read_columns(
                     for (k, p) in element.properties.iter().enumerate() {
                         let mut next = || {
                             ascii.next_number().ok_or_else(|| {
-                                trunc(format!(
+                                trunc(row, format!(
                                     "row {row} property `{}` is missing or not a number",
                                     p.name
                                 ))
@@ -352,7 +358,7 @@ pub fn read_columns(
                             (PropertyKind::List(..), col) => {
                                 let n = next()?;
                                 if !(n >= 0.0 && n.fract() == 0.0) {
-                                    return Err(trunc(format!("row {row}: list length {n}")));
+                                    return Err(trunc(row, format!("row {row}: list length {n}")));
                                 }
                                 for _ in 0..n as usize {
                                     let v = next()?;
@@ -382,7 +388,9 @@ pub fn read_columns(
                     // Fixed rows: decode each wanted column with a stride.
                     let len = stride * element.count;
                     if bytes.len() < pos + len {
-                        return Err(trunc(format!(
+                        return Err(trunc(
+                            bytes.len().saturating_sub(pos) / stride.max(1),
+                            format!(
                             "the file holds {} of {len} bytes",
                             bytes.len().saturating_sub(pos)
                         )));
@@ -408,7 +416,7 @@ pub fn read_columns(
                             let mut take = |t: PlyType| -> Result<f64, PlyError> {
                                 let b = bytes
                                     .get(pos..pos + t.size())
-                                    .ok_or_else(|| trunc(format!("the file ends in row {row}")))?;
+                                    .ok_or_else(|| trunc(row, format!("the file ends in row {row}")))?;
                                 pos += t.size();
                                 Ok(t.decode(b, little))
                             };
@@ -422,7 +430,7 @@ pub fn read_columns(
                                 (PropertyKind::List(c, i), col) => {
                                     let n = take(*c)?;
                                     if n < 0.0 {
-                                        return Err(trunc(format!("row {row}: list length {n}")));
+                                        return Err(trunc(row, format!("row {row}: list length {n}")));
                                     }
                                     for _ in 0..n as usize {
                                         let v = take(*i)?;

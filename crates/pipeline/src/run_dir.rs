@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! RUN_DIR/run.json               the run report (RunReport)
+//! RUN_DIR/checkpoint.bin         the latest checkpoint (for `--resume`)
 //! RUN_DIR/particles/frame_NNNN.ply
 //! RUN_DIR/meshes/frame_NNNN.{ply,stl}
 //! RUN_DIR/pov/frame_NNNN.inc, scene.pov, scene.ini
@@ -22,6 +23,12 @@ use std::path::{Path, PathBuf};
 /// The run report's file name.
 pub const REPORT_FILE: &str = "run.json";
 
+/// The checkpoint's file name (the latest; replaced atomically).
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+
+/// The folders of a run's outputs (what `--force` clears).
+const OUTPUT_DIRS: [&str; 4] = ["particles", "meshes", "pov", "frames"];
+
 /// The file name of frame `n`: `frame_NNNN.EXT`.
 pub fn frame_file_name(n: u32, ext: &str) -> String {
     format!("frame_{n:04}.{ext}")
@@ -38,15 +45,30 @@ pub fn frame_number(name: &str, ext: &str) -> Option<u32> {
     }
 }
 
-/// The `frame_NNNN.EXT` files in `dir`, by frame number.
+/// The digits of a file named `frame_NNNN.EXT` (four or more), parsed or not.
+fn frame_number_digits<'a>(name: &'a str, ext: &str) -> Option<&'a str> {
+    let digits = name.strip_prefix("frame_")?.strip_suffix(ext)?;
+    let digits = digits.strip_suffix('.')?;
+    (digits.len() >= 4 && digits.bytes().all(|b| b.is_ascii_digit())).then_some(digits)
+}
+
+/// The `frame_NNNN.EXT` files in `dir`, by frame number; a frame number beyond 32 bits is
+/// an error naming the file.
 pub fn list_frames(dir: &Path, ext: &str) -> Result<Vec<(u32, PathBuf)>> {
     let cannot = || format!("{}: cannot list the folder", dir.display());
     let mut frames = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(cannot)? {
         let entry = entry.with_context(cannot)?;
         let name = entry.file_name();
-        if let Some(n) = name.to_str().and_then(|n| frame_number(n, ext)) {
+        let Some(name) = name.to_str() else { continue };
+        if let Some(n) = frame_number(name, ext) {
             frames.push((n, entry.path()));
+        } else if frame_number_digits(name, ext).is_some() {
+            anyhow::bail!(
+                "{}: frame number {} is not a 32-bit frame number",
+                entry.path().display(),
+                frame_number_digits(name, ext).unwrap_or_default()
+            );
         }
     }
     frames.sort();
@@ -174,6 +196,76 @@ impl RunDir {
         let _ = std::fs::remove_file(self.particles_pvd_path());
         let _ = std::fs::remove_file(self.report_path());
         Ok(())
+    }
+
+    /// `checkpoint.bin`.
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.root.join(CHECKPOINT_FILE)
+    }
+
+    /// The output folders (particles, meshes, pov, frames).
+    fn output_dirs(&self) -> impl Iterator<Item = PathBuf> + '_ {
+        OUTPUT_DIRS.iter().map(|d| self.root.join(d))
+    }
+
+    /// Whether the folder holds the outputs of an earlier run, and what says so.
+    pub fn earlier_run(&self) -> Option<String> {
+        if let Ok(r) = self.read_report() {
+            return Some(format!(
+                "{} (status {:?}, {} frames)",
+                REPORT_FILE,
+                r.status,
+                r.frames.len()
+            ));
+        }
+        if self.report_path().exists() {
+            return Some(REPORT_FILE.to_string());
+        }
+        if self.checkpoint_path().exists() {
+            return Some(CHECKPOINT_FILE.to_string());
+        }
+        OUTPUT_DIRS
+            .iter()
+            .find(|d| std::fs::read_dir(self.root.join(d)).is_ok_and(|mut e| e.next().is_some()))
+            .map(|d| format!("{d}/"))
+    }
+
+    /// `--force`: removes an earlier run's outputs (only ooze's own names).
+    pub fn clear_earlier_run(&self) -> Result<()> {
+        for path in self.output_dirs() {
+            if path.exists() {
+                std::fs::remove_dir_all(&path)
+                    .with_context(|| format!("--force: cannot remove {}", path.display()))?;
+            }
+        }
+        for path in [self.report_path(), self.checkpoint_path()] {
+            if path.exists() {
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("--force: cannot remove {}", path.display()))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Removes the temp files a killed writer left in the folder and its output folders.
+    pub fn remove_stale_temps(&self) -> Result<()> {
+        for d in std::iter::once(self.root.clone()).chain(self.output_dirs()) {
+            ooze_io::atomic::remove_stale_temps(&d)
+                .with_context(|| format!("cannot clear stale temp files in {}", d.display()))?;
+        }
+        Ok(())
+    }
+
+    /// Writes `checkpoint.bin` atomically.
+    pub fn write_checkpoint(&self, c: &ooze_io::Checkpoint) -> Result<()> {
+        let path = self.checkpoint_path();
+        ooze_io::write_atomic(&path, |w| ooze_io::write_checkpoint(w, c))
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Reads `checkpoint.bin`.
+    pub fn read_checkpoint(&self) -> Result<ooze_io::Checkpoint> {
+        Ok(ooze_io::read_checkpoint_file(&self.checkpoint_path())?)
     }
 
     /// Writes `run.json` atomically.

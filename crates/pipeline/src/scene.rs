@@ -51,7 +51,7 @@ pub struct SceneFile {
     /// `[render]`: POV-Ray scenes and pictures after meshing.
     #[serde(default)]
     pub render: ooze_pov::RenderSettings,
-    /// `[output]`: which particle-frame files `ooze run` writes.
+    /// `[output]`: which particle-frame files `ooze run` writes, and its checkpoints.
     #[serde(default)]
     pub output: OutputSettings,
 }
@@ -74,13 +74,25 @@ pub enum ParticleFormat {
 pub struct OutputSettings {
     /// Particle-frame formats, any of `"ply"`, `"vtu"`. Default both.
     pub particle_formats: Vec<ParticleFormat>,
+    /// Write a checkpoint (`checkpoint.bin`, the whole state) every this many frames
+    /// (>= 1); one is always written after the last frame. Default: a quarter of the
+    /// run's frames (at least 1), i.e. about four per run.
+    pub checkpoint_every: Option<u32>,
 }
 
 impl Default for OutputSettings {
     fn default() -> Self {
         OutputSettings {
             particle_formats: vec![ParticleFormat::Ply, ParticleFormat::Vtu],
+            checkpoint_every: None,
         }
+    }
+}
+
+impl OutputSettings {
+    /// The checkpoint interval (frames) for a run of `frames` frames.
+    pub fn checkpoint_interval(&self, frames: u32) -> u32 {
+        self.checkpoint_every.unwrap_or(frames.div_ceil(4)).max(1)
     }
 }
 
@@ -198,6 +210,13 @@ impl Scene {
                 why: e.reason,
             })
         })?;
+        if file.output.checkpoint_every == Some(0) {
+            return Err(invalid(Bad::new(
+                "output.checkpoint_every",
+                0,
+                "must be at least 1 (frames)",
+            )));
+        }
         if file.bodies.is_empty() {
             return Err(SceneError::Missing {
                 file: path.to_path_buf(),
@@ -435,14 +454,33 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
             t.misoriented_edges
         )));
     }
-    Ok(Some(Surface {
+    let mut surface = Surface {
         vertices: m
             .vertices
             .iter()
             .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
             .collect(),
         triangles: m.triangles,
-    }))
+    };
+    // A closed mesh wound consistently inward has a negative volume: the particle estimate
+    // (and so the memory guard) would see a negative count. Turn it outward.
+    let volume = surface.volume();
+    if !(volume.is_finite() && volume != 0.0) {
+        return Err(fail(format!(
+            "the closed mesh encloses volume {volume}: it has no inside"
+        )));
+    }
+    if volume < 0.0 {
+        for t in &mut surface.triangles {
+            t.swap(1, 2);
+        }
+        eprintln!(
+            "note: {}: {key} = {mesh:?}: {}: the mesh is wound inward (volume {volume:.4e}); turned outward",
+            scene.display(),
+            full.display()
+        );
+    }
+    Ok(Some(surface))
 }
 
 /// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it

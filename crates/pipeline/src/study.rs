@@ -462,6 +462,8 @@ pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutco
             no_mesh: true,
             no_render: true,
             overrides: p.overrides.clone(),
+            // The study owns its run folders: a rerun of the study replaces them.
+            force: true,
             ..RunSettings::new(&scene_path, &run_dir)
         };
         // A run that fails (a NaN, a particle leaving the domain) is a result, not the end of

@@ -727,3 +727,6 @@ pub struct Snapshot {
     /// Frobenius norm of the plastic rate R (1/s); 0 without plasticity.
     pub plastic_rate: Vec<f32>,
 }
+
+/// The whole state out and back in (issue 15: checkpoint and resume).
+pub mod checkpoint;
