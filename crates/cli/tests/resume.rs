@@ -232,7 +232,8 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(files(&whole.join("particles")).len(), 3);
+    // Frames 0..=2 as PLY and VTU: what the earlier run left is gone.
+    assert_eq!(files(&whole.join("particles")).len(), 6);
     assert!(
         !whole.join("meshes/frame_0099.ply").exists(),
         "a stale mesh survived --force"
