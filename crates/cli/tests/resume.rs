@@ -167,7 +167,11 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
     // 25 frames, each as PLY and VTU (output.particle_formats' default).
     let particles = files(&whole.join("particles"));
     for ext in [".ply", ".vtu"] {
-        assert_eq!(particles.iter().filter(|n| n.ends_with(ext)).count(), 25, "{ext}");
+        assert_eq!(
+            particles.iter().filter(|n| n.ends_with(ext)).count(),
+            25,
+            "{ext}"
+        );
     }
     let report = run_json(&cut);
     assert_eq!(report["status"], "complete");

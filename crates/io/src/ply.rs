@@ -344,10 +344,13 @@ pub fn read_columns(
                     for (k, p) in element.properties.iter().enumerate() {
                         let mut next = || {
                             ascii.next_number().ok_or_else(|| {
-                                trunc(row, format!(
-                                    "row {row} property `{}` is missing or not a number",
-                                    p.name
-                                ))
+                                trunc(
+                                    row,
+                                    format!(
+                                        "row {row} property `{}` is missing or not a number",
+                                        p.name
+                                    ),
+                                )
                             })
                         };
                         match (&p.kind, &mut cols[k]) {
@@ -391,9 +394,10 @@ pub fn read_columns(
                         return Err(trunc(
                             bytes.len().saturating_sub(pos) / stride.max(1),
                             format!(
-                            "the file holds {} of {len} bytes",
-                            bytes.len().saturating_sub(pos)
-                        )));
+                                "the file holds {} of {len} bytes",
+                                bytes.len().saturating_sub(pos)
+                            ),
+                        ));
                     }
                     let rows = &bytes[pos..pos + len];
                     let mut offset = 0;
@@ -414,9 +418,9 @@ pub fn read_columns(
                     for row in 0..element.count {
                         for (k, p) in element.properties.iter().enumerate() {
                             let mut take = |t: PlyType| -> Result<f64, PlyError> {
-                                let b = bytes
-                                    .get(pos..pos + t.size())
-                                    .ok_or_else(|| trunc(row, format!("the file ends in row {row}")))?;
+                                let b = bytes.get(pos..pos + t.size()).ok_or_else(|| {
+                                    trunc(row, format!("the file ends in row {row}"))
+                                })?;
                                 pos += t.size();
                                 Ok(t.decode(b, little))
                             };
@@ -430,7 +434,10 @@ pub fn read_columns(
                                 (PropertyKind::List(c, i), col) => {
                                     let n = take(*c)?;
                                     if n < 0.0 {
-                                        return Err(trunc(row, format!("row {row}: list length {n}")));
+                                        return Err(trunc(
+                                            row,
+                                            format!("row {row}: list length {n}"),
+                                        ));
                                     }
                                     for _ in 0..n as usize {
                                         let v = take(*i)?;

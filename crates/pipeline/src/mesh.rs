@@ -302,8 +302,7 @@ pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
         return Ok(ooze_io::read_frame_file(path)?);
     }
     let set = ooze_io::points::read_points_file(path)?;
-    let (frame, _) =
-        crate::mesh_files::frame_from_points(set, path, &Default::default())?;
+    let (frame, _) = crate::mesh_files::frame_from_points(set, path, &Default::default())?;
     Ok(frame)
 }
 
@@ -368,7 +367,10 @@ fn write_meshes_pvd(run_dir: &Path, frames: &[FrameMeshStats]) -> anyhow::Result
             .copied()
             .or_else(|| info.as_ref().and_then(|i| i.frame_time(n)))
             .unwrap_or(n as f64);
-        entries.push((t, format!("meshes/{}", crate::run_dir::frame_file_name(n, "vtp"))));
+        entries.push((
+            t,
+            format!("meshes/{}", crate::run_dir::frame_file_name(n, "vtp")),
+        ));
     }
     let path = dir.meshes_pvd_path();
     ooze_io::write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, &entries))

@@ -398,7 +398,12 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         .enumerate()
         .take(first as usize + 1)
         .filter(|_| first > 0)
-        .map(|(n, f)| (f.time, format!("particles/{}", frame_file_name(n as u32, "vtu"))))
+        .map(|(n, f)| {
+            (
+                f.time,
+                format!("particles/{}", frame_file_name(n as u32, "vtu")),
+            )
+        })
         .collect();
     if first == 0 {
         write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;

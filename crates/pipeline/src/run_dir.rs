@@ -160,7 +160,9 @@ impl RunDir {
     /// (a run whose `output.particle_formats` holds only `vtu`).
     pub fn particle_frames(&self) -> Result<Vec<(u32, PathBuf)>> {
         let mut frames: std::collections::BTreeMap<u32, PathBuf> =
-            list_frames(&self.particles_dir(), "vtu")?.into_iter().collect();
+            list_frames(&self.particles_dir(), "vtu")?
+                .into_iter()
+                .collect();
         frames.extend(list_frames(&self.particles_dir(), "ply")?);
         Ok(frames.into_iter().collect())
     }

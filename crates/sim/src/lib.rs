@@ -32,8 +32,8 @@ pub use config::{
 pub use error::SimError;
 pub use kernel::KernelKind;
 pub use shapes::{Body, Surface};
-pub use simulation::dfsph::{SolverFrame, SolverWarning};
 pub use simulation::checkpoint::{RestoreError, State};
+pub use simulation::dfsph::{SolverFrame, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
 pub use timestep::DtLimit;
