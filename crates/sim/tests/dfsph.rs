@@ -4,24 +4,11 @@
 
 use glam::DVec3;
 use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
 use ooze_sim::{InitialState, Simulation};
-use std::f64::consts::PI;
 
 mod common;
+use common::channel::{channel, couette, l2_error, lattice, poiseuille};
 use common::config;
-
-fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
-    shapes::sample(
-        &Body::Box {
-            min,
-            max,
-            velocity: [0.0; 3],
-        },
-        dx,
-        None,
-    )
-}
 
 fn divergence_free(cfg: &mut SimConfig) {
     cfg.solver.pressure = PressureSolver::DivergenceFree;
@@ -177,90 +164,21 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
     );
 }
 
-/// The channel of `walls.rs`: y in [0, 1] m, 20 particles across, three wall layers on
-/// each side, periodic along x and z; body force `force` along x, the top wall at
-/// `top_speed`. rho0 = 1, nu = 1: one diffusion time is 1 s.
-fn channel(force: f64, top_speed: f64) -> Simulation {
-    let (l, dx) = (1.0, 1.0 / 20.0);
-    let side = 8.0 * dx;
-    let layers = 3.0 * dx;
+/// The channel of `walls.rs` with DFSPH (rho0 = 1, nu = 1: one diffusion time is 1 s).
+fn dfsph_channel(force: f64, top_speed: f64) -> Simulation {
     let mut cfg = config(0.0, 0.0, 1.0);
     divergence_free(&mut cfg);
-    cfg.particles.spacing = dx;
-    cfg.domain = Domain {
-        min: [0.0, -layers - dx, 0.0],
-        max: [side, l + layers + dx, side],
-        gravity: [force, 0.0, 0.0],
-        floor: false,
-        friction: 0.0,
-        walls: false,
-        periodic: [true, false, true],
-    };
-    let positions = lattice([0.0; 3], [side, l, side], dx);
-    let bottom = lattice([0.0, -layers, 0.0], [side, 0.0, side], dx);
-    let top = lattice([0.0, l, 0.0], [side, l + layers, side], dx);
-    let wall_velocities = std::iter::repeat_n(DVec3::ZERO, bottom.len())
-        .chain(std::iter::repeat_n(DVec3::X * top_speed, top.len()))
-        .collect();
-    let initial = InitialState {
-        velocities: vec![DVec3::ZERO; positions.len()],
-        positions,
-        wall_positions: [bottom, top].concat(),
-        wall_velocities,
-        ..Default::default()
-    };
-    Simulation::new(cfg, initial).unwrap()
-}
-
-/// Relative L2 error of the fluid's u_x against `exact(y)`.
-fn l2_error(sim: &Simulation, exact: impl Fn(f64) -> f64) -> f64 {
-    let s = sim.snapshot();
-    let (mut num, mut den) = (0.0, 0.0);
-    for (x, u) in s.positions.iter().zip(&s.velocities) {
-        let want = exact(x[1] as f64);
-        num += (u[0] as f64 - want).powi(2);
-        den += want * want;
-    }
-    (num / den).sqrt()
-}
-
-/// Morris, Fox & Zhu (1997) eq. 21, L = nu = 1.
-fn poiseuille(force: f64, y: f64, t: f64) -> f64 {
-    let transient: f64 = (0..200)
-        .map(|n| {
-            let m = (2 * n + 1) as f64;
-            4.0 * force / (PI.powi(3) * m.powi(3))
-                * (m * PI * y).sin()
-                * (-(m * PI).powi(2) * t).exp()
-        })
-        .sum();
-    0.5 * force * y * (1.0 - y) - transient
-}
-
-/// Couette start-up, L = nu = 1.
-fn couette(speed: f64, y: f64, t: f64) -> f64 {
-    let transient: f64 = (1..2000)
-        .map(|n| {
-            let n = n as f64;
-            let sign = if (n as u64).is_multiple_of(2) {
-                1.0
-            } else {
-                -1.0
-            };
-            2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
-        })
-        .sum();
-    speed * y + transient
+    channel(cfg, force, top_speed)
 }
 
 /// Issue 11: Poiseuille start-up with DFSPH within `walls.rs`'s 5% L2 band.
 #[test]
 fn dfsph_poiseuille_start_up_matches_the_series_solution() {
     let force = 8.0;
-    let mut sim = channel(force, 0.0);
+    let mut sim = dfsph_channel(force, 0.0);
     for t in [0.2, 0.5, 1.0, 5.0] {
         sim.advance_to(t, |_| {}).unwrap();
-        let err = l2_error(&sim, |y| poiseuille(force, y, t));
+        let (err, _) = l2_error(&sim, |y| poiseuille(force, y, t));
         eprintln!("dfsph poiseuille t = {t}: L2 error {:.2}%", 100.0 * err);
         assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
     }
@@ -275,10 +193,10 @@ fn dfsph_poiseuille_start_up_matches_the_series_solution() {
 #[test]
 fn dfsph_couette_start_up_follows_the_moving_wall() {
     let speed = 1.0;
-    let mut sim = channel(0.0, speed);
+    let mut sim = dfsph_channel(0.0, speed);
     for t in [0.1, 0.3, 1.0] {
         sim.advance_to(t, |_| {}).unwrap();
-        let err = l2_error(&sim, |y| couette(speed, y, t));
+        let (err, _) = l2_error(&sim, |y| couette(speed, y, t));
         eprintln!("dfsph couette t = {t}: L2 error {:.2}%", 100.0 * err);
         assert!(err < 0.05, "t = {t}: L2 error {:.2}%", 100.0 * err);
     }

@@ -3,106 +3,17 @@
 
 use glam::DVec3;
 use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
 use ooze_sim::{InitialState, Simulation};
-use std::f64::consts::PI;
 
 mod common;
+use common::channel::{channel, couette, l2_error, lattice, poiseuille};
 use common::config;
 
-/// Lattice points of the box `min..max` at spacing `dx`.
-fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
-    shapes::sample(
-        &Body::Box {
-            min,
-            max,
-            velocity: [0.0; 3],
-        },
-        dx,
-        None,
-    )
-}
-
-/// Flow between two walls, y in [0, L] with L = 1 m, periodic along x and z: 20 particles
-/// across, three wall layers (more than the kernel support 2h = 2.6 dx) on each side.
-/// Body force `force` along x; the top wall moves at `top_speed` along x. rho0 = 1, nu = 1,
-/// so one diffusion time L^2 / nu is 1 s.
-fn channel(force: f64, top_speed: f64, c: f64) -> Simulation {
-    let (l, dx) = (1.0, 1.0 / 20.0);
-    let side = 8.0 * dx; // 3 cells of 2h along each periodic axis
-    let layers = 3.0 * dx;
+/// The channel's material: rho0 = 1, nu = 1 (one diffusion time is 1 s), sound speed `c`.
+fn config_c(c: f64) -> SimConfig {
     let mut cfg = config(0.0, 0.0, 1.0);
     cfg.material.sound_speed = c;
-    cfg.particles.spacing = dx;
-    cfg.domain = Domain {
-        min: [0.0, -layers - dx, 0.0],
-        max: [side, l + layers + dx, side],
-        gravity: [force, 0.0, 0.0],
-        floor: false,
-        friction: 0.0,
-        walls: false,
-        periodic: [true, false, true],
-    };
-    let positions = lattice([0.0; 3], [side, l, side], dx);
-    let bottom = lattice([0.0, -layers, 0.0], [side, 0.0, side], dx);
-    let top = lattice([0.0, l, 0.0], [side, l + layers, side], dx);
-    let wall_velocities = std::iter::repeat_n(DVec3::ZERO, bottom.len())
-        .chain(std::iter::repeat_n(DVec3::X * top_speed, top.len()))
-        .collect();
-    let initial = InitialState {
-        velocities: vec![DVec3::ZERO; positions.len()],
-        positions,
-        wall_positions: [bottom, top].concat(),
-        wall_velocities,
-        ..Default::default()
-    };
-    Simulation::new(cfg, initial).unwrap()
-}
-
-/// Relative L2 error of the fluid's u_x against `exact(y)`, and the largest |u_y|, |u_z|.
-fn l2_error(sim: &Simulation, exact: impl Fn(f64) -> f64) -> (f64, f64) {
-    let s = sim.snapshot();
-    let (mut num, mut den, mut cross) = (0.0, 0.0, 0.0f64);
-    for (x, u) in s.positions.iter().zip(&s.velocities) {
-        let want = exact(x[1] as f64);
-        num += (u[0] as f64 - want).powi(2);
-        den += want * want;
-        cross = cross.max(u[1].abs().max(u[2].abs()) as f64);
-    }
-    ((num / den).sqrt(), cross)
-}
-
-/// Poiseuille start-up (Morris, Fox & Zhu 1997, eq. 21): from rest under a body force F,
-/// u(y, t) = F/(2 nu) y (L - y) - sum_n 4 F L^2 / (nu pi^3 (2n+1)^3) sin((2n+1) pi y / L)
-/// exp(-(2n+1)^2 pi^2 nu t / L^2).
-fn poiseuille(force: f64, y: f64, t: f64) -> f64 {
-    let steady = 0.5 * force * y * (1.0 - y);
-    let transient: f64 = (0..200)
-        .map(|n| {
-            let m = (2 * n + 1) as f64;
-            4.0 * force / (PI.powi(3) * m.powi(3))
-                * (m * PI * y).sin()
-                * (-(m * PI).powi(2) * t).exp()
-        })
-        .sum();
-    steady - transient
-}
-
-/// Couette start-up, the top wall moving at U from t = 0:
-/// u(y, t) = U y / L + sum_n 2 U (-1)^n / (n pi) sin(n pi y / L) exp(-n^2 pi^2 nu t / L^2).
-fn couette(speed: f64, y: f64, t: f64) -> f64 {
-    let transient: f64 = (1..2000)
-        .map(|n| {
-            let n = n as f64;
-            let sign = if (n as u64).is_multiple_of(2) {
-                1.0
-            } else {
-                -1.0
-            };
-            2.0 * speed * sign / (n * PI) * (n * PI * y).sin() * (-(n * PI).powi(2) * t).exp()
-        })
-        .sum();
-    speed * y + transient
+    cfg
 }
 
 /// Issue 5: L2 velocity error at 20 particles across, at 0.2, 0.5, 1 and 5 diffusion times,
@@ -111,7 +22,7 @@ fn couette(speed: f64, y: f64, t: f64) -> f64 {
 fn poiseuille_start_up_matches_the_series_solution() {
     // F = 8 gives a steady centre-line speed F L^2 / (8 nu) = 1 m/s: Re = 1, Mach 0.05.
     let force = 8.0;
-    let mut sim = channel(force, 0.0, 20.0);
+    let mut sim = channel(config_c(20.0), force, 0.0);
     let mut worst: f64 = 0.0;
     for t in [0.2, 0.5, 1.0, 5.0] {
         sim.advance_to(t, |_| {}).unwrap();
@@ -131,7 +42,7 @@ fn poiseuille_start_up_matches_the_series_solution() {
 #[test]
 fn couette_start_up_follows_the_moving_wall() {
     let speed = 1.0;
-    let mut sim = channel(0.0, speed, 20.0);
+    let mut sim = channel(config_c(20.0), 0.0, speed);
     for t in [0.1, 0.3, 1.0] {
         sim.advance_to(t, |_| {}).unwrap();
         let (err, cross) = l2_error(&sim, |y| couette(speed, y, t));

@@ -1,6 +1,8 @@
 //! Helpers shared by the simulator's integration tests.
 #![allow(dead_code)]
 
+pub mod channel;
+
 use glam::DVec3;
 use ooze_sim::config::*;
 use ooze_sim::{InitialState, KernelKind, Simulation};
