@@ -32,7 +32,7 @@ if [ -n "$scaling" ]; then
   s=${scenes[0]:-sphere_drop_b}
   [ ${#until_arg[@]} -gt 0 ] || until_arg=(--until 0.1)
   for r in $scaling; do
-    "$target/release/ooze" run "scenes/$s.toml" --no-mesh --no-render --quiet --threads "$threads" \
+    "$target/release/ooze" run "scenes/$s.toml" --no-mesh --no-render --quiet --force --threads "$threads" \
       --resolution "$r" --out "$out/scaling_$s/$r" "${until_arg[@]}" >/dev/null
   done
   python3 - "$out/scaling_$s" $scaling <<'PY'
@@ -59,7 +59,7 @@ printf '%-14s %-6s %9s %12s %10s %8s %s\n' scene code particles "sim_s/wall_s" m
 for s in "${scenes[@]}"; do
   scene=scenes/$s.toml
   [ -f "$scene" ] || { echo "bench_paper.sh: no scene $scene" >&2; exit 2; }
-  "$target/release/ooze" run "$scene" --no-mesh --no-render --quiet --threads "$threads" \
+  "$target/release/ooze" run "$scene" --no-mesh --no-render --quiet --force --threads "$threads" \
     --out "$out/$s" "${until_arg[@]}" >/dev/null
   python3 - "$out/$s/run.json" "$s" <<'PY'
 import json, sys
