@@ -59,13 +59,13 @@
 //! |---|---|---|---|
 //! | 10 | 0.259 (-22%) | 0.537 (+3%) | 0.633 (-17%) |
 //! | 12 | 0.437 (+32%) | 0.517 (-1%) | 0.654 (-15%) |
-//! | 14 | 0.345 (+4%) | 0.426 (-18%) | 0.686 (-10%) |
-//! | 16 | 0.446 (+35%) | 0.523 (+0%) | 0.676 (-12%) |
-//! | mean | 0.372 (+13%) | 0.501 (-4%) | 0.662 (-14%) |
+//! | 14 | 0.326 (-1%) | 0.426 (-18%) | 0.686 (-10%) |
+//! | 16 (not in the test) | 0.446 (+35%) | 0.523 (+0%) | 0.676 (-12%) |
+//! | mean of 10, 12, 14 | 0.341 (+3%) | 0.493 (-5%) | 0.658 (-14%) |
 //!
 //! What holds at every resolution: a larger yield stress slumps less, by several particle
-//! spacings each time; the mean over the four lattices is within 15% of Pashias for all
-//! three. Why not each run (measured before the floor fix, 12 across unless said):
+//! spacings each time; the mean over the lattices 10, 12, 14 is within 15% of Pashias
+//! for all three (and so is the mean over all four). Why not each run (measured before the floor fix, 12 across unless said):
 //!
 //! - Not elasticity: mu = 200 rho0 g H gave the same t = 0.05 height as mu = 50 (0.443 vs
 //!   0.441 H), and a column that never yields (t = 3) stands at 0.993 H.
@@ -93,6 +93,7 @@ use glam::DVec3;
 use ooze_sim::config::*;
 use ooze_sim::shapes::{self, Body};
 use ooze_sim::{KernelKind, Simulation};
+use rayon::prelude::*;
 use std::time::Instant;
 
 mod common;
@@ -352,34 +353,50 @@ fn report(t: f64, setup: &Setup, o: &Outcome) {
 /// Issues 5 and 15, the Bingham slump (module doc). Pashias within 15% for every t is not
 /// reached at any single resolution (the table in the module doc: at 12 across +32%, -1%,
 /// -15%), so no per-run band is asserted (the old 40% band was only what the code gave).
-/// What is asserted is what was measured to hold across the four lattices 10, 12, 14, 16
+/// What is asserted is what was measured to hold across the three lattices 10, 12, 14
 /// across H:
 ///
 /// - at every resolution each cylinder slumped (0.1 H < height < 0.95 H) and stopped, and a
 ///   larger yield stress slumps less, by more than half a particle spacing each time;
-/// - the mean height over the four lattices is within 15% of Pashias for each t (measured
-///   +12.6%, -4.2%, -13.6%): the lattice scatter averages out, the pinned contact line of
+/// - the mean height over the three lattices is within 15% of Pashias for each t (measured
+///   +3.2%, -5.5%, -14.2%; with 16 across too, +11.2%, -4.1%, -13.6%; 16 across is left
+///   out because it alone cost as much as the other three together): the lattice scatter averages out, the pinned contact line of
 ///   the high-yield cases does not (module doc).
 #[test]
 fn a_larger_yield_stress_slumps_less_and_the_lattice_mean_is_near_pashias() {
     let ts = [0.05, 0.1, 0.2];
-    let lattices = [10, 12, 14, 16];
+    let lattices = [10, 12, 14];
+    // The twelve slumps are independent: run them side by side (each is small, so one
+    // simulation alone keeps two threads only partly busy). Results do not depend on the
+    // thread count (the determinism test), so this changes only the wall time.
+    let runs: Vec<(usize, f64)> = lattices
+        .iter()
+        .flat_map(|&across| ts.iter().map(move |&t| (across, t)))
+        .collect();
+    let results: Vec<Outcome> = runs
+        .par_iter()
+        .map(|&(across, t)| {
+            slump(
+                t,
+                &Setup {
+                    across,
+                    ..Setup::REFERENCE
+                },
+            )
+        })
+        .collect();
     let mut sums = [0.0; 3];
-    for across in lattices {
+    for (l, across) in lattices.into_iter().enumerate() {
         let setup = Setup {
             across,
             ..Setup::REFERENCE
         };
-        let outcomes: Vec<Outcome> = ts
-            .iter()
-            .map(|&t| {
-                let o = slump(t, &setup);
-                eprint!("{across} across: ");
-                report(t, &setup, &o);
-                o
-            })
-            .collect();
-        for (i, (&t, o)) in ts.iter().zip(&outcomes).enumerate() {
+        let outcomes = &results[l * ts.len()..(l + 1) * ts.len()];
+        for (&t, o) in ts.iter().zip(outcomes) {
+            eprint!("{across} across: ");
+            report(t, &setup, o);
+        }
+        for (i, (&t, o)) in ts.iter().zip(outcomes).enumerate() {
             // It slumped and it stopped (not merely ran out of time).
             assert!(
                 o.height < 0.95 && o.height > 0.1,
