@@ -5,8 +5,12 @@
 # frames). Usage:
 #   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]    (default 600 s, every target)
 #   scripts/fuzz.sh --smoke                             (each target 5 s: a check that it builds and runs)
-# Each run is bounded: -rss_limit_mb=2048 (a larger resident set is a failure), and
-# -max_len=65536. New inputs it keeps go into fuzz/corpus/TARGET (commit the useful ones);
+# Each run is bounded: -rss_limit_mb=2048 (a larger resident set, or one allocation
+# above it, is a failure; FUZZ_RSS_MB overrides), and -max_len=65536. New inputs it keeps
+# go into fuzz/corpus/TARGET, or into FUZZ_WORK/TARGET when FUZZ_WORK is set (the repo's
+# corpus is then only read); keep the repo's corpus small with
+#   cargo +nightly fuzz cmin --fuzz-dir fuzz TARGET fuzz/corpus/TARGET
+# libFuzzer's final stats (stat::number_of_executed_units, stat::peak_rss_mb) end each run;
 # a crash is written to fuzz/artifacts/TARGET/ and fails the script: copy it into
 # fuzz/corpus/TARGET/ so tests/src/fuzz_corpus.rs (the normal suite) keeps it as a
 # regression test once fixed.
@@ -26,7 +30,9 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/fuzz/target}"
 for t in "${targets[@]}"; do
   echo "fuzz.sh: $t for $secs s"
   # The seed corpus is read, and new finds added, in fuzz/corpus/$t.
-  cargo +nightly fuzz run --fuzz-dir fuzz "$t" "fuzz/corpus/$t" -- \
-    -max_total_time="$secs" -rss_limit_mb=2048 -max_len=65536 -timeout=20 -print_final_stats=1
+  corpora=("fuzz/corpus/$t")
+  if [ -n "${FUZZ_WORK:-}" ]; then mkdir -p "$FUZZ_WORK/$t"; corpora=("$FUZZ_WORK/$t" "fuzz/corpus/$t"); fi
+  cargo +nightly fuzz run --fuzz-dir fuzz "$t" "${corpora[@]}" -- \
+    -max_total_time="$secs" -rss_limit_mb="${FUZZ_RSS_MB:-2048}" -max_len=65536 -timeout=20 -print_final_stats=1
 done
 echo "fuzz.sh: no crash in ${targets[*]} (${secs} s each)"
