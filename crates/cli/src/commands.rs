@@ -9,7 +9,14 @@ use ooze_pipeline::{compare, figure, mesh, render, run, study};
 pub fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => {
-            let outcome = run::run(&args.settings()?, &Bars::new(args.quiet))?;
+            let settings = args.settings()?;
+            crate::signals::install();
+            let bars = Bars::new(args.quiet);
+            let progress = ooze_pipeline::cancel::WithCancel {
+                inner: &bars,
+                flag: &crate::signals::CANCEL,
+            };
+            let outcome = run::run(&settings, &progress)?;
             if !args.quiet {
                 let r = &outcome.report;
                 println!(

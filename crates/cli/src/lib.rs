@@ -1,10 +1,11 @@
 //! The `ooze` command: clap arguments (`cli`), turned into `ooze_pipeline` settings, the
-//! results printed (`commands`), progress bars (`progress`). `main` only calls
+//! results printed (`commands`), progress bars (`progress`), SIGINT/SIGTERM during `ooze run` (`signals`). `main` only calls
 //! [`main_with_args`].
 
 pub mod cli;
 pub mod commands;
 pub mod progress;
+pub mod signals;
 
 use clap::Parser;
 use std::ffi::OsString;
@@ -26,6 +27,11 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> ExitCode {
     };
     match commands::dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<ooze_pipeline::cancel::Interrupted>() => {
+            let (name, code) = signals::caught().unwrap_or(("a signal", 130));
+            eprintln!("ooze run: {name}: {e}");
+            ExitCode::from(code)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -8,6 +8,7 @@
 //! - [`report`]: `run.json` ([`RunReport`]).
 //! - [`run`], [`mesh`], [`render`], [`compare`], [`study`], [`figure`]: the stages.
 
+pub mod cancel;
 pub mod compare;
 pub mod figure;
 pub mod mesh;

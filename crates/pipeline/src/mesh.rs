@@ -189,6 +189,9 @@ pub fn mesh_run(
     let formats = settings.unique_formats();
     progress.begin(Stage::Mesh, todo.len() as u64);
     let one = |(n, path): &(u32, PathBuf)| -> anyhow::Result<FrameMeshStats> {
+        if progress.cancelled() {
+            bail!("cancelled before meshing frame {n}");
+        }
         let t0 = Instant::now();
         let frame = read_run_frame(path)?;
         let stats = mesh_and_write(&frame, settings, path, &formats, &all_attributes(), |f| {

@@ -66,6 +66,14 @@ pub trait Progress: Sync {
     fn note(&self, message: String) {
         self.event(Event::Note(message));
     }
+
+    /// Whether the caller wants the work stopped (`ooze run` on SIGINT/SIGTERM). Asked at
+    /// each step boundary of a run's simulation and before each frame is meshed or
+    /// rendered; the run then stops as [`crate::cancel::Interrupted`]. Never, by default;
+    /// [`crate::cancel::WithCancel`] asks an `AtomicBool`.
+    fn cancelled(&self) -> bool {
+        false
+    }
 }
 
 /// Ignores every event.

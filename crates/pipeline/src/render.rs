@@ -367,6 +367,9 @@ pub fn render_run(
         .with_context(|| format!("{}: cannot create the folder", frames_dir.display()))?;
     progress.begin(Stage::Render, selected.len() as u64);
     for &n in &selected {
+        if progress.cancelled() {
+            bail!("cancelled before rendering frame {n}");
+        }
         let out = ooze_pov::render_frame(&povray, &frames_dir, n, settings)
             .with_context(|| format!("rendering {}", dir.pov_frame(n).display()))?;
         for w in out.warnings {

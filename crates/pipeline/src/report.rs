@@ -30,8 +30,21 @@ pub enum RunStatus {
     Complete,
     /// Stopped with an error (`error` says which).
     Failed,
-    /// Stopped before the end and not running: a `running` run found by `--resume`.
+    /// Stopped before the end and not running: stopped by SIGINT/SIGTERM (`interrupted`
+    /// says where), or a `running` run found by `--resume`.
     Interrupted,
+}
+
+/// Where a run stopped on SIGINT/SIGTERM (a [`crate::Progress`] that said
+/// [`crate::Progress::cancelled`]): the stage, the simulated time (s) and step reached
+/// (those of the checkpoint), and the last particle frame written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interruption {
+    /// `simulate`, `mesh` or `render`.
+    pub stage: String,
+    pub time: f64,
+    pub step: u64,
+    pub frame: u32,
 }
 
 /// One `ooze run --resume`: where it continued from.
@@ -96,6 +109,9 @@ pub struct RunReport {
     /// Every `--resume` of this run, oldest first.
     #[serde(default)]
     pub resumes: Vec<Resume>,
+    /// With status `interrupted` by a signal: where it stopped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interrupted: Option<Interruption>,
 }
 
 impl RunReport {
@@ -127,6 +143,7 @@ impl RunReport {
             overrides: Vec::new(),
             resolution: None,
             resumes: Vec::new(),
+            interrupted: None,
         }
     }
 

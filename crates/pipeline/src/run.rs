@@ -2,11 +2,12 @@
 //! mesh and render as the scene says. A run killed at any point continues from its latest
 //! checkpoint with [`RunSettings::resume`].
 
+use crate::cancel::Interrupted;
 use crate::mesh::mesh_run;
 use crate::progress::{Progress, Stage};
 pub use crate::quality::Quality;
 use crate::render::render_run;
-use crate::report::{Resume, RunReport, RunStatus};
+use crate::report::{Interruption, Resume, RunReport, RunStatus};
 use crate::run_dir::{frame_file_name, RunDir};
 use crate::scene::{ParticleFormat, Scene};
 use anyhow::{Context, Result};
@@ -292,7 +293,13 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
                 }
             );
         }
-        if c.frame >= frames {
+        // A run interrupted after its simulation (meshing, rendering) resumes there.
+        let after_sim = r.report.status == RunStatus::Interrupted
+            && r.report
+                .interrupted
+                .as_ref()
+                .is_some_and(|i| i.stage != "simulate");
+        if c.frame >= frames && !after_sim {
             anyhow::bail!(
                 "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
                 out_dir.display(),
@@ -371,6 +378,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             });
             report.until = until;
             report.error = None;
+            report.interrupted = None;
             let wall = report.wall_time_s;
             (report, wall)
         }
@@ -414,12 +422,26 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     report.finish(&sim, wall_before, None);
     dir.write_report(&report)?;
     let mut result = Ok(());
+    let mut stopped = false;
     for f in first + 1..=frames {
         let target = f as f64 / fps;
-        let step = sim.advance_to(target, |s| progress.simulated(s.time(), s.steps()));
-        if let Err(e) = step {
-            result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
-            break;
+        let step = sim.advance_to_or_stop(
+            target,
+            |s| progress.simulated(s.time(), s.steps()),
+            || progress.cancelled(),
+        );
+        match step {
+            Err(e) => {
+                result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
+                break;
+            }
+            Ok(false) => {
+                // Cancelled at a step boundary: the state so far, after frame f - 1.
+                checkpoint(&sim, f - 1)?;
+                stopped = true;
+                break;
+            }
+            Ok(true) => {}
         }
         write_particle_frame(&dir, &sim, f, formats, &mut pvd)?;
         if f % every == 0 || f == frames {
@@ -431,6 +453,11 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         dir.write_report(&report)?;
     }
     progress.end(Stage::Simulate);
+    let wall = || wall_before + started.elapsed().as_secs_f64();
+    if stopped {
+        report.finish(&sim, wall(), None);
+        return Err(interrupt(&dir, &mut report, Stage::Simulate)?.into());
+    }
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
     report.status = if error.is_some() {
         RunStatus::Failed
@@ -440,9 +467,20 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), error);
     dir.write_report(&report)?;
     result?;
+    // Cancelled while meshing or rendering (SIGINT also stops POV-Ray, an error then).
+    let stop = |report: &mut RunReport, stage, e: anyhow::Error| -> anyhow::Error {
+        if !progress.cancelled() {
+            return e;
+        }
+        match interrupt(&dir, report, stage) {
+            Ok(i) => i.into(),
+            Err(e) => e,
+        }
+    };
     let meshed = scene.file.mesh.enabled && !args.no_mesh;
     if meshed {
-        mesh_run(&out_dir, &scene.file.mesh, None, progress)?;
+        mesh_run(&out_dir, &scene.file.mesh, None, progress)
+            .map_err(|e| stop(&mut report, Stage::Mesh, e))?;
     }
     if scene.file.render.enabled && !args.no_render {
         if !meshed {
@@ -454,10 +492,37 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
                 dir.meshes_dir().display()
             ));
         } else {
-            render_run(&out_dir, &scene.file.render, None, progress)?;
+            render_run(&out_dir, &scene.file.render, None, progress)
+                .map_err(|e| stop(&mut report, Stage::Render, e))?;
         }
     }
     Ok(RunOutcome { out_dir, report })
+}
+
+/// Records in `run.json` that the run stopped in `stage` on a cancel (status
+/// `interrupted`, where it stopped); the checkpoint is already written.
+fn interrupt(dir: &RunDir, report: &mut RunReport, stage: Stage) -> Result<Interrupted> {
+    let i = Interrupted {
+        run_dir: dir.root().to_path_buf(),
+        stage,
+        time: report.simulated_time,
+        step: report.steps,
+        frame: report.frames.len().saturating_sub(1) as u32,
+    };
+    report.status = RunStatus::Interrupted;
+    report.interrupted = Some(Interruption {
+        stage: match stage {
+            Stage::Simulate => "simulate",
+            Stage::Mesh => "mesh",
+            _ => "render",
+        }
+        .to_string(),
+        time: i.time,
+        step: i.step,
+        frame: i.frame,
+    });
+    dir.write_report(report)?;
+    Ok(i)
 }
 
 /// Writes the current state of `sim` as frame `index`, in each of `formats`; with VTU,

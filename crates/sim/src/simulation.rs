@@ -367,9 +367,27 @@ impl Simulation {
     pub fn advance_to(
         &mut self,
         target: f64,
-        mut progress: impl FnMut(&Simulation),
+        progress: impl FnMut(&Simulation),
     ) -> Result<(), SimError> {
+        self.advance_to_or_stop(target, progress, || false)
+            .map(|_| ())
+    }
+
+    /// [`Simulation::advance_to`], stopping early at a step boundary when `stop` says so
+    /// (asked before each step): Ok(true) when `target` is reached, Ok(false) when stopped
+    /// before. The state stopped at is a whole step's, as a checkpoint needs: advancing it
+    /// later to `target` takes the same steps as an uninterrupted advance (each step
+    /// depends only on the state and `target`).
+    pub fn advance_to_or_stop(
+        &mut self,
+        target: f64,
+        mut progress: impl FnMut(&Simulation),
+        stop: impl Fn() -> bool,
+    ) -> Result<bool, SimError> {
         while self.time < target {
+            if stop() {
+                return Ok(false);
+            }
             let (mut dt, mut limit) = self.next_dt();
             if self.config.time.dt.is_some() && limit == DtLimit::Fixed {
                 self.check_fixed_dt(dt)?;
@@ -390,7 +408,7 @@ impl Simulation {
             }
             progress(self);
         }
-        Ok(())
+        Ok(true)
     }
 
     /// One step of size `dt` (s): leapfrog, or DFSPH's (see [`dfsph`]).
