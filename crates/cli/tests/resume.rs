@@ -243,3 +243,215 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
         "a stale mesh survived --force"
     );
 }
+
+/// Sends `sig` (TERM, INT) to `child`.
+fn signal(child: &std::process::Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([format!("-{sig}"), child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success(), "kill -{sig} failed");
+}
+
+/// `ooze run SCENE --out DIR ARGS`, started.
+fn start(scene: &Path, out: &Path, args: &[&str]) -> std::process::Child {
+    Command::new(OOZE)
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until `ready()` (the run still going), at most 300 s.
+fn wait_for(child: &mut std::process::Child, what: &str, ready: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !ready() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run finished before {what}"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(300), "no {what}");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The files in `dir/sub` that are not byte-identical to `reference/sub`'s of the same name
+/// (or have none), and the temp files there.
+fn not_whole(dir: &Path, reference: &Path, sub: &str) -> Vec<String> {
+    files(&dir.join(sub))
+        .into_iter()
+        .filter(|n| {
+            n.ends_with(".tmp")
+                || std::fs::read(dir.join(sub).join(n)).ok()
+                    != std::fs::read(reference.join(sub).join(n)).ok()
+        })
+        .collect()
+}
+
+fn count(dir: &Path, ext: &str) -> usize {
+    std::fs::read_dir(dir)
+        .map(|d| {
+            d.filter(|e| {
+                e.as_ref()
+                    .is_ok_and(|e| e.file_name().to_string_lossy().ends_with(ext))
+            })
+            .count()
+        })
+        .unwrap_or(0)
+}
+
+/// SIGTERM while simulating, SIGINT while meshing: `ooze run` exits 143 / 130, run.json
+/// says `interrupted` (stage, time and step reached), every file it left is whole, and
+/// `--resume` completes it to the bytes of an uninterrupted run (the reference: that run).
+#[test]
+fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() {
+    let tmp = Dir(std::env::temp_dir().join(format!("ooze-signal-{}", std::process::id())));
+    std::fs::create_dir_all(&tmp.0).unwrap();
+    let scene = tmp.0.join("resume.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let (whole, term, int) = (tmp.0.join("whole"), tmp.0.join("term"), tmp.0.join("int"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let flags = ["--quiet", "--no-render"];
+    let out = start(&scene, &whole, &flags).wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // SIGTERM after a frame between 2 and 17 of 24.
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as usize;
+    let at = 2 + nanos % 16;
+    let mut child = start(&scene, &term, &flags);
+    wait_for(&mut child, &format!("frame {at}"), || frames_in(&term) > at);
+    signal(&child, "TERM");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(143), "{err}");
+    assert!(
+        err.contains("SIGTERM") && err.contains(&format!("ooze run --resume {}", s(&term))),
+        "{err}"
+    );
+    let report = run_json(&term);
+    assert_eq!(report["status"], "interrupted");
+    let i = &report["interrupted"];
+    assert_eq!(i["stage"], "simulate", "{i}");
+    // The checkpoint is at or after the last frame on disk, and run.json says where.
+    let last = frames_in(&term) - 1;
+    assert_eq!(i["frame"], last as u64, "{i}");
+    assert_eq!(report["frames"].as_array().unwrap().len(), last + 1);
+    let t_last = report["frames"][last]["time"].as_f64().unwrap();
+    let t_stop = i["time"].as_f64().unwrap();
+    assert!(
+        t_stop >= t_last && t_stop < t_last + 1.0 / 40.0,
+        "{i}, frame {last} at {t_last}"
+    );
+    assert_eq!(i["step"], report["steps"]);
+    assert!(not_whole(&term, &whole, "particles").is_empty());
+
+    let out = ooze(&["run", "--resume", &s(&term), "--quiet", "--no-render"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = run_json(&term);
+    assert_eq!(report["status"], "complete");
+    let r = &report["resumes"][0];
+    assert_eq!(r["previous_status"], "interrupted");
+    // The resume started from the checkpoint the signal wrote.
+    assert_eq!((&r["from_time"], &r["from_step"]), (&i["time"], &i["step"]));
+    assert!(report.get("interrupted").is_none());
+    for sub in ["particles", "meshes"] {
+        assert_eq!(files(&whole.join(sub)), files(&term.join(sub)), "{sub}");
+        assert_eq!(not_whole(&term, &whole, sub), Vec::<String>::new(), "{sub}");
+    }
+
+    // SIGINT once the first mesh is written: meshing stops before the next frame.
+    let mut child = start(&scene, &int, &flags);
+    wait_for(&mut child, "the first mesh", || {
+        count(&int.join("meshes"), ".ply") > 0
+    });
+    signal(&child, "INT");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    let report = run_json(&int);
+    assert_eq!(report["status"], "interrupted");
+    assert_eq!(report["interrupted"]["stage"], "mesh");
+    let meshed = count(&int.join("meshes"), ".ply");
+    eprintln!("SIGINT left {meshed} of 25 meshes");
+    assert!(
+        meshed < 25,
+        "every frame was meshed before the signal took effect"
+    );
+    // No half-written mesh: each one there is the uninterrupted run's, byte for byte.
+    assert_eq!(not_whole(&int, &whole, "meshes"), Vec::<String>::new());
+    let out = ooze(&["run", "--resume", &s(&int), "--quiet", "--no-render"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(run_json(&int)["status"], "complete");
+    assert_eq!(files(&whole.join("meshes")), files(&int.join("meshes")));
+    assert_eq!(not_whole(&int, &whole, "meshes"), Vec::<String>::new());
+}
+
+/// SIGINT while POV-Ray renders: exit 130, status `interrupted` at stage `render`, every
+/// picture there whole (decodes at the asked size). Needs POV-Ray (skipped only with
+/// OOZE_SKIP_POVRAY=1, refused under CI=true).
+#[test]
+fn sigint_while_rendering_leaves_whole_pictures_and_an_interrupted_run() {
+    if std::env::var_os("OOZE_SKIP_POVRAY").is_some() {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "OOZE_SKIP_POVRAY under CI=true"
+        );
+        return;
+    }
+    let tmp = Dir(std::env::temp_dir().join(format!("ooze-signal-render-{}", std::process::id())));
+    std::fs::create_dir_all(&tmp.0).unwrap();
+    let scene = tmp.0.join("resume.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let dir = tmp.0.join("run");
+    let args = [
+        "--quiet",
+        "--until",
+        "0.2",
+        "--set",
+        "render.width=64",
+        "--set",
+        "render.height=48",
+    ];
+    let mut child = start(&scene, &dir, &args);
+    wait_for(&mut child, "the first picture", || {
+        count(&dir.join("frames"), ".png") > 0
+    });
+    signal(&child, "INT");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    let report = run_json(&dir);
+    assert_eq!(report["status"], "interrupted");
+    assert_eq!(report["interrupted"]["stage"], "render");
+    let pictures = files(&dir.join("frames"));
+    assert!(
+        pictures.len() < 9,
+        "every frame was rendered before the signal: {pictures:?}"
+    );
+    for p in &pictures {
+        let dims = image::image_dimensions(dir.join("frames").join(p));
+        assert!(matches!(dims, Ok((64, 48))), "frames/{p}: {dims:?}");
+    }
+}
