@@ -464,7 +464,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     } else {
         RunStatus::Complete
     };
-    report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), error);
+    report.finish(&sim, wall(), error);
     dir.write_report(&report)?;
     result?;
     // Cancelled while meshing or rendering (SIGINT also stops POV-Ray, an error then).
