@@ -240,6 +240,11 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
                     .next()
                     .and_then(|c| c.parse().ok())
                     .ok_or_else(|| bad(format!("bad element count in `{line}`")))?;
+                // Readers look elements and properties up by name (fuzzing found two
+                // `element vertex` lines read as columns of different lengths).
+                if elements.iter().any(|e| e.name == name) {
+                    return Err(bad(format!("element `{name}` is declared twice")));
+                }
                 elements.push(PlyElement {
                     name: name.to_string(),
                     count,
@@ -270,6 +275,12 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
                     },
                     _ => return Err(bad(format!("bad property line `{line}`"))),
                 };
+                if element.properties.iter().any(|q| q.name == property.name) {
+                    return Err(bad(format!(
+                        "property `{}` of element `{}` is declared twice",
+                        property.name, element.name
+                    )));
+                }
                 element.properties.push(property);
             }
             Some(other) => return Err(bad(format!("unknown header keyword `{other}`"))),
@@ -490,6 +501,26 @@ mod tests {
     fn header(format: &str, props: &str, count: usize) -> Vec<u8> {
         format!("ply\nformat {format} 1.0\ncomment hi there\nelement vertex {count}\n{props}end_header\n")
             .into_bytes()
+    }
+
+    /// Found by fuzzing (fuzz/corpus/ply/crash-duplicate-vertex-element.ply): two `vertex`
+    /// elements gave x, y and z columns of different lengths and the mesh reader indexed
+    /// past one. A name declared twice is refused, naming it.
+    #[test]
+    fn an_element_or_property_declared_twice_is_refused_by_name() {
+        let p = Path::new("twice.ply");
+        let twice = b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nelement vertex 1\nproperty float y\nend_header\n0\n1\n2\n";
+        let e = parse_header(twice, p).unwrap_err().to_string();
+        assert!(
+            e.contains("twice.ply") && e.contains("element `vertex` is declared twice"),
+            "{e}"
+        );
+        let twice = header("ascii", "property float x\nproperty float x\n", 1);
+        let e = parse_header(&twice, p).unwrap_err().to_string();
+        assert!(
+            e.contains("property `x` of element `vertex` is declared twice"),
+            "{e}"
+        );
     }
 
     #[test]
