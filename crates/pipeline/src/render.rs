@@ -198,24 +198,7 @@ fn write_scenes(
         .map_err(|e| anyhow::anyhow!("invalid render settings: {e}"))?;
     let dir = RunDir::new(run_dir);
     let all = dir.mesh_frames()?;
-    if all.is_empty() {
-        bail!("{}: no frame_NNNN.ply meshes", dir.meshes_dir().display());
-    }
-    let selected: Vec<&(u32, PathBuf)> = all
-        .iter()
-        .filter(|(n, _)| frames.as_ref().is_none_or(|r| r.contains(n)))
-        .collect();
-    if selected.is_empty() {
-        let r = frames.unwrap();
-        bail!(
-            "{}: no mesh frame in {}..={} (the run has frames {}..={})",
-            dir.meshes_dir().display(),
-            r.start(),
-            r.end(),
-            all[0].0,
-            all[all.len() - 1].0
-        );
-    }
+    let selected = select_frames(&dir, &all, frames.as_ref())?;
     let pov_dir = dir.pov_dir();
     std::fs::create_dir_all(&pov_dir)
         .with_context(|| format!("{}: cannot create the folder", pov_dir.display()))?;
@@ -224,22 +207,11 @@ fn write_scenes(
         ..Default::default()
     };
     let auto = settings.camera == CameraPreset::Auto;
-    // With colour by attribute: one scale for the whole run, so frames compare.
-    let scale = match settings.color_by {
-        None => None,
-        Some(a) => {
-            let mut hi = 0.0f32;
-            for (_, path) in &selected {
-                hi = hi.max(percentile99(&read_surface_with(path, Some(a))?.1));
-            }
-            Some(hi)
-        }
-    };
+    let scale = color_scale(settings, &selected)?;
     summary.color_scale = scale;
     progress.begin(Stage::Scenes, all.len() as u64);
     let mut bounds: Option<Bounds> = None;
-    // Frames with zero-area triangles left out, how many in all, the largest share (per mille).
-    let mut dropped = (0usize, 0usize, 0usize);
+    let mut dropped = Dropped::default();
     for (n, path) in &all {
         let wanted = frames.as_ref().is_none_or(|r| r.contains(n));
         if !wanted && !auto {
@@ -252,34 +224,7 @@ fn write_scenes(
             }
         }
         if wanted {
-            let inc = dir.pov_frame(*n);
-            let mut stats = None;
-            write_atomic(&inc, |w| {
-                let levels: Option<Vec<u32>> = scale.map(|hi| {
-                    values
-                        .iter()
-                        .map(|&v| ooze_pov::colormap::level(v, hi))
-                        .collect()
-                });
-                let s = ooze_pov::write_frame_inc_colored(
-                    w,
-                    *n,
-                    &mesh.as_ref(),
-                    settings.decimals,
-                    levels.as_deref(),
-                )
-                .map_err(std::io::Error::other)?;
-                stats = Some(s);
-                Ok(())
-            })
-            .with_context(|| {
-                format!(
-                    "{}: cannot write the scene of {}",
-                    inc.display(),
-                    path.display()
-                )
-            })?;
-            let stats = stats.expect("written");
+            let stats = write_frame_scene(&dir, *n, path, &mesh, &values, scale, settings)?;
             if stats.empty {
                 summary.empty_frames.push(*n);
                 warn(
@@ -291,33 +236,140 @@ fn write_scenes(
                     ),
                 );
             } else if stats.dropped_degenerate > 0 {
-                dropped.0 += 1;
-                dropped.1 += stats.dropped_degenerate;
-                dropped.2 = dropped
-                    .2
-                    .max(stats.dropped_degenerate * 1000 / mesh.triangles.len());
+                dropped.add(stats.dropped_degenerate, mesh.triangles.len());
             }
             summary.scenes.push(*n);
         }
         progress.advance(Stage::Scenes);
     }
     progress.end(Stage::Scenes);
-    if dropped.0 > 0 {
-        // Marching cubes makes slivers; once rounded to render.decimals some have no area,
-        // and POV-Ray would warn about each. One line for the whole run.
-        warn(
-            &mut summary,
-            progress,
-            format!(
-                "left out {} triangles that have zero area at render.decimals = {} \
-                 ({} frames; at most {:.1}% of a frame's triangles)",
-                dropped.1,
-                settings.decimals,
-                dropped.0,
-                dropped.2 as f64 / 10.0
-            ),
+    if dropped.frames > 0 {
+        warn(&mut summary, progress, dropped.message(settings.decimals));
+    }
+    write_camera_and_ini(&dir, settings, bounds, all[0].0, all[all.len() - 1].0)?;
+    let selected = selected.iter().map(|(n, _)| *n).collect();
+    Ok((summary, selected))
+}
+
+/// The mesh frames of `all` in `frames` (all of them for None); an error when there are
+/// none.
+fn select_frames<'a>(
+    dir: &RunDir,
+    all: &'a [(u32, PathBuf)],
+    frames: Option<&RangeInclusive<u32>>,
+) -> Result<Vec<&'a (u32, PathBuf)>> {
+    if all.is_empty() {
+        bail!("{}: no frame_NNNN.ply meshes", dir.meshes_dir().display());
+    }
+    let selected: Vec<&(u32, PathBuf)> = all
+        .iter()
+        .filter(|(n, _)| frames.is_none_or(|r| r.contains(n)))
+        .collect();
+    if selected.is_empty() {
+        let r = frames.expect("only a range selects nothing");
+        bail!(
+            "{}: no mesh frame in {}..={} (the run has frames {}..={})",
+            dir.meshes_dir().display(),
+            r.start(),
+            r.end(),
+            all[0].0,
+            all[all.len() - 1].0
         );
     }
+    Ok(selected)
+}
+
+/// With colour by attribute: one scale for the whole run, so frames compare (the largest
+/// per-frame 99th percentile). None without `color_by`.
+fn color_scale(settings: &RenderSettings, selected: &[&(u32, PathBuf)]) -> Result<Option<f32>> {
+    let Some(a) = settings.color_by else {
+        return Ok(None);
+    };
+    let mut hi = 0.0f32;
+    for (_, path) in selected {
+        hi = hi.max(percentile99(&read_surface_with(path, Some(a))?.1));
+    }
+    Ok(Some(hi))
+}
+
+/// Writes `pov/frame_NNNN.inc` for mesh frame `n` (read from `path`).
+fn write_frame_scene(
+    dir: &RunDir,
+    n: u32,
+    path: &Path,
+    mesh: &ooze_pov::shapes::Mesh,
+    values: &[f32],
+    scale: Option<f32>,
+    settings: &RenderSettings,
+) -> Result<ooze_pov::IncStats> {
+    let inc = dir.pov_frame(n);
+    let mut stats = None;
+    write_atomic(&inc, |w| {
+        let levels: Option<Vec<u32>> = scale.map(|hi| {
+            values
+                .iter()
+                .map(|&v| ooze_pov::colormap::level(v, hi))
+                .collect()
+        });
+        let s = ooze_pov::write_frame_inc_colored(
+            w,
+            n,
+            &mesh.as_ref(),
+            settings.decimals,
+            levels.as_deref(),
+        )
+        .map_err(std::io::Error::other)?;
+        stats = Some(s);
+        Ok(())
+    })
+    .with_context(|| {
+        format!(
+            "{}: cannot write the scene of {}",
+            inc.display(),
+            path.display()
+        )
+    })?;
+    Ok(stats.expect("written"))
+}
+
+/// Zero-area triangles left out of the scenes: in how many frames, how many in all, the
+/// largest share of a frame's triangles (per mille).
+#[derive(Default)]
+struct Dropped {
+    frames: usize,
+    triangles: usize,
+    worst_per_mille: usize,
+}
+
+impl Dropped {
+    fn add(&mut self, dropped: usize, of: usize) {
+        self.frames += 1;
+        self.triangles += dropped;
+        self.worst_per_mille = self.worst_per_mille.max(dropped * 1000 / of);
+    }
+
+    /// Marching cubes makes slivers; once rounded to render.decimals some have no area,
+    /// and POV-Ray would warn about each. One line for the whole run.
+    fn message(&self, decimals: u8) -> String {
+        format!(
+            "left out {} triangles that have zero area at render.decimals = {} \
+             ({} frames; at most {:.1}% of a frame's triangles)",
+            self.triangles,
+            decimals,
+            self.frames,
+            self.worst_per_mille as f64 / 10.0
+        )
+    }
+}
+
+/// Writes `scene.pov` (the camera framing `bounds`) and `scene.ini` (frames `first..=last`).
+fn write_camera_and_ini(
+    dir: &RunDir,
+    settings: &RenderSettings,
+    bounds: Option<Bounds>,
+    first: u32,
+    last: u32,
+) -> Result<()> {
     let aspect = settings.width as f64 / settings.height as f64;
     let camera = Camera::from_preset(settings.camera, bounds, aspect);
     let pov = dir.scene_pov_path();
@@ -326,13 +378,11 @@ fn write_scenes(
     })
     .with_context(|| format!("{}: cannot write", pov.display()))?;
     let ini = dir.scene_ini_path();
-    let (first, last) = (all[0].0, all[all.len() - 1].0);
     write_atomic(&ini, |w| {
         ooze_pov::write_scene_ini(w, settings, first, last).map_err(std::io::Error::other)
     })
     .with_context(|| format!("{}: cannot write", ini.display()))?;
-    let selected = selected.iter().map(|(n, _)| *n).collect();
-    Ok((summary, selected))
+    Ok(())
 }
 
 fn warn(summary: &mut RenderSummary, progress: &dyn Progress, message: String) {
@@ -362,24 +412,7 @@ pub fn render_run(
     };
     let (mut summary, selected) = write_scenes(run_dir, settings, frames, progress)?;
     let dir = RunDir::new(run_dir);
-    let frames_dir = dir.frames_dir();
-    std::fs::create_dir_all(&frames_dir)
-        .with_context(|| format!("{}: cannot create the folder", frames_dir.display()))?;
-    progress.begin(Stage::Render, selected.len() as u64);
-    for &n in &selected {
-        let out = ooze_pov::render_frame(&povray, &frames_dir, n, settings)
-            .with_context(|| format!("rendering {}", dir.pov_frame(n).display()))?;
-        for w in out.warnings {
-            warn(&mut summary, progress, format!("frame {n}: POV-Ray: {w}"));
-        }
-        let png = dir.picture(n);
-        decode_rgb(&out.png, &png).context("POV-Ray wrote an unreadable image")?;
-        write_atomic(&png, |w| std::io::Write::write_all(w, &out.png))
-            .with_context(|| format!("{}: cannot write", png.display()))?;
-        summary.rendered.push(n);
-        progress.advance(Stage::Render);
-    }
-    progress.end(Stage::Render);
+    render_pictures(&dir, &povray, &selected, settings, &mut summary, progress)?;
 
     // Sheet and GIF from every mesh frame rendered so far (this call's and earlier ones).
     let meshes: std::collections::BTreeSet<u32> =
@@ -390,36 +423,86 @@ pub fn render_run(
         .filter(|(n, _)| meshes.contains(n))
         .collect();
     if settings.sheet && !pictures.is_empty() {
-        let path = dir.sheet_path();
-        let info = dir.read_info()?;
-        let mut tiles = Vec::new();
-        for (label, (n, p)) in stages(&pictures) {
-            let text = match info.as_ref().and_then(|i| i.frame_time(*n)) {
-                Some(t) => format!("{label}: t = {t:.2} s (frame {n})"),
-                None => format!("{label} (frame {n})"),
-            };
-            tiles.push((text, load_rgb(p)?));
-        }
-        let legend = settings.color_by.map(|a| ooze_pov::compose::Legend {
-            title: a.legend_title().to_string(),
-            hi: summary.color_scale.unwrap_or(0.0) as f64,
-        });
-        let png = encode_png(&contact_sheet_with_legend(&tiles, legend.as_ref())?)?;
-        write_atomic(&path, |w| std::io::Write::write_all(w, &png))
-            .with_context(|| format!("{}: cannot write", path.display()))?;
-        summary.sheet = Some(path);
+        summary.sheet = Some(write_sheet(&dir, &pictures, settings, summary.color_scale)?);
     }
     if settings.gif && !pictures.is_empty() {
-        let path = dir.gif_path();
-        let images = pictures.iter().map(|(_, p)| load_rgb(p));
-        write_atomic(&path, |w| {
-            write_gif(w, images, settings.gif_width, settings.gif_frame_ms)
-                .map_err(std::io::Error::other)
-        })
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-        summary.gif = Some(path);
+        summary.gif = Some(write_animation(&dir, &pictures, settings)?);
     }
     Ok(summary)
+}
+
+/// Runs POV-Ray on each of `selected` into `frames/frame_NNNN.png`.
+fn render_pictures(
+    dir: &RunDir,
+    povray: &Path,
+    selected: &[u32],
+    settings: &RenderSettings,
+    summary: &mut RenderSummary,
+    progress: &dyn Progress,
+) -> Result<()> {
+    let frames_dir = dir.frames_dir();
+    std::fs::create_dir_all(&frames_dir)
+        .with_context(|| format!("{}: cannot create the folder", frames_dir.display()))?;
+    progress.begin(Stage::Render, selected.len() as u64);
+    for &n in selected {
+        let out = ooze_pov::render_frame(povray, &frames_dir, n, settings)
+            .with_context(|| format!("rendering {}", dir.pov_frame(n).display()))?;
+        for w in out.warnings {
+            warn(summary, progress, format!("frame {n}: POV-Ray: {w}"));
+        }
+        let png = dir.picture(n);
+        decode_rgb(&out.png, &png).context("POV-Ray wrote an unreadable image")?;
+        write_atomic(&png, |w| std::io::Write::write_all(w, &out.png))
+            .with_context(|| format!("{}: cannot write", png.display()))?;
+        summary.rendered.push(n);
+        progress.advance(Stage::Render);
+    }
+    progress.end(Stage::Render);
+    Ok(())
+}
+
+/// `sheet.png`: the initial, middle and final of `pictures`, labelled with their times,
+/// and the colour legend when colouring by an attribute.
+fn write_sheet(
+    dir: &RunDir,
+    pictures: &[(u32, PathBuf)],
+    settings: &RenderSettings,
+    color_scale: Option<f32>,
+) -> Result<PathBuf> {
+    let path = dir.sheet_path();
+    let info = dir.read_info()?;
+    let mut tiles = Vec::new();
+    for (label, (n, p)) in stages(pictures) {
+        let text = match info.as_ref().and_then(|i| i.frame_time(*n)) {
+            Some(t) => format!("{label}: t = {t:.2} s (frame {n})"),
+            None => format!("{label} (frame {n})"),
+        };
+        tiles.push((text, load_rgb(p)?));
+    }
+    let legend = settings.color_by.map(|a| ooze_pov::compose::Legend {
+        title: a.legend_title().to_string(),
+        hi: color_scale.unwrap_or(0.0) as f64,
+    });
+    let png = encode_png(&contact_sheet_with_legend(&tiles, legend.as_ref())?)?;
+    write_atomic(&path, |w| std::io::Write::write_all(w, &png))
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(path)
+}
+
+/// `animation.gif` of `pictures`.
+fn write_animation(
+    dir: &RunDir,
+    pictures: &[(u32, PathBuf)],
+    settings: &RenderSettings,
+) -> Result<PathBuf> {
+    let path = dir.gif_path();
+    let images = pictures.iter().map(|(_, p)| load_rgb(p));
+    write_atomic(&path, |w| {
+        write_gif(w, images, settings.gif_width, settings.gif_frame_ms)
+            .map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(path)
 }
 
 #[cfg(test)]
