@@ -143,22 +143,13 @@ pub struct MeshSummary {
 /// Frames larger than this (about 230k particles) are meshed one at a time.
 const LARGE_FRAME_BYTES: u64 = 8 << 20;
 
-/// Meshes the frames of `run_dir` (all, or those in `frames`, each of which must exist) with
-/// `settings`, writing `run_dir/meshes/frame_NNNN.{ply,stl}`.
-pub fn mesh_run(
-    run_dir: &Path,
-    settings: &MeshSettings,
-    frames: Option<RangeInclusive<u32>>,
-    progress: &dyn Progress,
-) -> anyhow::Result<MeshSummary> {
-    let start = Instant::now();
-    let dir = RunDir::new(run_dir);
-    settings
-        .validate()
-        .map_err(anyhow::Error::msg)
-        .context("invalid mesh settings")?;
+/// The particle frames of `dir` in `frames` (all for None), each of which must exist.
+fn frames_to_mesh(
+    dir: &RunDir,
+    frames: Option<&RangeInclusive<u32>>,
+) -> anyhow::Result<Vec<(u32, PathBuf)>> {
     let available = dir.particle_frames()?;
-    let todo: Vec<(u32, PathBuf)> = match &frames {
+    let todo: Vec<(u32, PathBuf)> = match frames {
         None => available,
         Some(range) => {
             let have: std::collections::BTreeMap<u32, PathBuf> = available.into_iter().collect();
@@ -183,6 +174,24 @@ pub fn mesh_run(
             dir.particles_dir().display()
         );
     }
+    Ok(todo)
+}
+
+/// Meshes the frames of `run_dir` (all, or those in `frames`, each of which must exist) with
+/// `settings`, writing `run_dir/meshes/frame_NNNN.{ply,stl}`.
+pub fn mesh_run(
+    run_dir: &Path,
+    settings: &MeshSettings,
+    frames: Option<RangeInclusive<u32>>,
+    progress: &dyn Progress,
+) -> anyhow::Result<MeshSummary> {
+    let start = Instant::now();
+    let dir = RunDir::new(run_dir);
+    settings
+        .validate()
+        .map_err(anyhow::Error::msg)
+        .context("invalid mesh settings")?;
+    let todo = frames_to_mesh(&dir, frames.as_ref())?;
     let out_dir = dir.meshes_dir();
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("{}: cannot create", out_dir.display()))?;
@@ -201,18 +210,7 @@ pub fn mesh_run(
             ..stats
         })
     };
-    // Small frames are meshed several at a time; large ones (each already meshed by all
-    // threads) one after the other, so memory stays at one large frame's worth.
-    let largest = todo
-        .iter()
-        .filter_map(|(_, p)| std::fs::metadata(p).ok())
-        .map(|m| m.len())
-        .max();
-    let results: Vec<anyhow::Result<FrameMeshStats>> = if largest.unwrap_or(0) > LARGE_FRAME_BYTES {
-        todo.iter().map(one).collect()
-    } else {
-        todo.par_iter().map(one).collect()
-    };
+    let results = for_each_frame(&todo, one);
     progress.end(Stage::Mesh);
     let frames = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     if formats.contains(&MeshFormat::Vtk) {
@@ -225,6 +223,24 @@ pub fn mesh_run(
         frames,
         wall_seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// Runs `one` on every frame: small frames several at a time; large ones (each already
+/// meshed by all threads) one after the other, so memory stays at one large frame's worth.
+fn for_each_frame<T: Send>(
+    todo: &[(u32, PathBuf)],
+    one: impl Fn(&(u32, PathBuf)) -> T + Sync + Send,
+) -> Vec<T> {
+    let largest = todo
+        .iter()
+        .filter_map(|(_, p)| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .max();
+    if largest.unwrap_or(0) > LARGE_FRAME_BYTES {
+        todo.iter().map(one).collect()
+    } else {
+        todo.par_iter().map(one).collect()
+    }
 }
 
 /// `ooze mesh`: meshes the run with the settings in its `run.json` (`scene.mesh`, else

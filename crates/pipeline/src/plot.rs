@@ -85,13 +85,9 @@ fn tick_label(v: f64) -> String {
     }
 }
 
-fn draw<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    points: &[Point],
-    error_label: &str,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    root.fill(&WHITE)?;
+/// The points that can be drawn on log axes (not the reference, positive and finite), and
+/// the title with what is left out.
+fn drawable<'a>(title: &str, points: &'a [Point]) -> (Vec<&'a Point>, String) {
     let shown: Vec<&Point> = points
         .iter()
         .filter(|p| {
@@ -118,14 +114,40 @@ fn draw<DB: DrawingBackend>(
     if zero > 0 {
         hidden.push(format!("{zero} with zero error"));
     }
-    let xr = log_range(shown.iter().map(|p| p.cost));
-    let xr2 = xr.clone();
-    let yr = log_range(shown.iter().map(|p| p.error));
     let caption = if hidden.is_empty() {
         title.to_string()
     } else {
         format!("{title} (not drawn: {})", hidden.join(", "))
     };
+    (shown, caption)
+}
+
+/// Where the label of front point `k` goes: right of its marker, or left of it in the right
+/// half of the plot (`lx..hx`, log cost), where it would run off the edge (about 7 px a
+/// character at 14 px); alternately above and below so neighbours on the front do not
+/// overprint.
+fn label_offset(p: &Point, k: usize, lx: f64, hx: f64) -> (i32, i32) {
+    let right_half = (p.cost.ln() - lx) / (hx - lx) > 0.5;
+    let dx = if right_half {
+        -10 - 7 * p.label.chars().count() as i32
+    } else {
+        10
+    };
+    let dy = if k % 2 == 0 { -20 } else { 6 };
+    (dx, dy)
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    points: &[Point],
+    error_label: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let (shown, caption) = drawable(title, points);
+    let xr = log_range(shown.iter().map(|p| p.cost));
+    let xr2 = xr.clone();
+    let yr = log_range(shown.iter().map(|p| p.error));
     let mut chart = ChartBuilder::on(root)
         .caption(caption, ("sans-serif", 22))
         .margin(20)
@@ -171,18 +193,10 @@ fn draw<DB: DrawingBackend>(
             .iter()
             .map(|p| Circle::new((p.cost, p.error), 7, red.stroke_width(2))),
     )?;
-    // Labels right of their marker, or left of it in the right half of the plot, where they
-    // would run off the edge (about 7 px a character at 14 px).
+    // Labels beside their markers (see `label_offset`).
     let (lx, hx) = (xr.start.ln(), xr.end.ln());
     chart.draw_series(front.iter().enumerate().map(|(k, p)| {
-        let right_half = (p.cost.ln() - lx) / (hx - lx) > 0.5;
-        let dx = if right_half {
-            -10 - 7 * p.label.chars().count() as i32
-        } else {
-            10
-        };
-        // Alternate above and below so neighbours on the front do not overprint.
-        let dy = if k % 2 == 0 { -20 } else { 6 };
+        let (dx, dy) = label_offset(p, k, lx, hx);
         EmptyElement::at((p.cost, p.error))
             + Text::new(p.label.clone(), (dx, dy), ("sans-serif", 14).into_font())
     }))?;

@@ -218,51 +218,14 @@ struct ResumePoint {
 }
 
 fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
-    // --resume DIR: the earlier run's report and checkpoint, its scene and overrides.
-    let resume = match &args.resume {
-        None => None,
-        Some(d) => {
-            anyhow::ensure!(
-                args.out.is_none() || args.out.as_deref() == Some(d.as_path()),
-                "--resume {} --out {}: a resumed run writes into its own folder",
-                d.display(),
-                args.out.as_ref().unwrap().display()
-            );
-            let rd = RunDir::new(d);
-            let report = rd
-                .read_report()
-                .with_context(|| format!("--resume {}: no run to resume", d.display()))?;
-            let checkpoint = rd.read_checkpoint().with_context(|| {
-                format!(
-                    "--resume {}: no checkpoint to resume from (status {:?})",
-                    d.display(),
-                    report.status
-                )
-            })?;
-            Some(ResumePoint { report, checkpoint })
-        }
-    };
-    let scene_path = match (&args.scene, &resume) {
-        (Some(p), _) => p.clone(),
-        (None, Some(r)) => PathBuf::from(&r.report.scene_file),
-        (None, None) => PathBuf::from(DEFAULT_SCENE),
-    };
-    let mut overrides = resume
-        .as_ref()
-        .map(|r| r.report.overrides.clone())
-        .unwrap_or_default();
-    overrides.extend(args.scene_overrides());
-    let resolution = args
-        .resolution
-        .or(resume.as_ref().and_then(|r| r.report.resolution));
-    let scene = Scene::load_with_overrides(&scene_path, resolution, &overrides)?;
-    let until = args.until.or(resume.as_ref().and_then(|r| r.report.until));
-    if let Some(t) = until {
-        anyhow::ensure!(
-            t.is_finite() && t >= 0.0,
-            "--until = {t}: must be zero or positive, and finite"
-        );
-    }
+    let resume = read_resume(args)?;
+    let RunScene {
+        scene_path,
+        overrides,
+        resolution,
+        scene,
+        until,
+    } = load_run_scene(args, resume.as_ref())?;
     let out_dir = match (&args.resume, &args.out) {
         (Some(d), _) => d.clone(),
         (None, Some(o)) => o.clone(),
@@ -274,58 +237,15 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     let json = scene_json(&scene)?;
     let hash = ooze_io::checkpoint::scene_hash(&json);
 
-    if let Some(r) = &resume {
-        let c = &r.checkpoint;
-        if c.scene_hash != hash {
-            let old: serde_json::Value = serde_json::from_str(&c.scene_json)
-                .with_context(|| format!("{}: corrupt scene", dir.checkpoint_path().display()))?;
-            let new: serde_json::Value = serde_json::from_str(&json)?;
-            let keys = changed_keys(&old, &new);
-            anyhow::bail!(
-                "--resume {}: the scene changed since the checkpoint ({}: {}); rerun with --force to start over",
-                out_dir.display(),
-                scene_path.display(),
-                if keys.is_empty() {
-                    "its hash differs".to_string()
-                } else {
-                    format!("changed keys {}", keys.join(", "))
-                }
-            );
-        }
-        if c.frame >= frames {
-            anyhow::bail!(
-                "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
-                out_dir.display(),
-                c.frame,
-                c.state.time,
-                r.report.status
-            );
-        }
-    } else if let Some(what) = dir.earlier_run() {
-        if !args.force {
-            anyhow::bail!(
-                "{}: holds an earlier run ({what}); pass --force to replace it (its particles, meshes, pov and frames are removed), or --resume {} to continue it",
-                out_dir.display(),
-                out_dir.display()
-            );
-        }
+    match &resume {
+        Some(r) => check_resume(r, &hash, &json, frames, &out_dir, &scene_path)?,
+        None => check_no_earlier_run(&dir, args.force)?,
     }
 
     let started = Instant::now();
     let initial = scene.initial_state();
-    let (mut sim, first) = match &resume {
-        None => {
-            let sim = Simulation::new(scene.file.sim_config(), initial)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
-            (sim, 0)
-        }
-        Some(r) => {
-            let sim =
-                Simulation::restore(scene.file.sim_config(), initial, r.checkpoint.state.clone())
-                    .map_err(|e| anyhow::anyhow!("--resume {}: {e}", out_dir.display()))?;
-            (sim, r.checkpoint.frame)
-        }
-    };
+    let (mut sim, first) =
+        start_simulation(&scene, initial, resume.as_ref(), &scene_path, &out_dir)?;
     check_steps(
         &scene,
         &sim,
@@ -335,13 +255,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     )?;
 
     // Only now, with the scene known to be good, touch the output folder.
-    if resume.is_none() && args.force {
-        dir.clear_earlier_run()?;
-    }
-    let particles_dir = dir.particles_dir();
-    std::fs::create_dir_all(&particles_dir)
-        .with_context(|| format!("cannot create {}", particles_dir.display()))?;
-    dir.remove_stale_temps()?;
+    prepare_out_dir(&dir, resume.is_none() && args.force)?;
 
     let fps = scene.file.time.fps;
     let every = scene.file.output.checkpoint_interval(frames);
@@ -353,27 +267,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             report.resolution = resolution;
             (report, 0.0)
         }
-        Some(r) => {
-            let mut report = r.report;
-            let previous_status = match report.status {
-                RunStatus::Running => RunStatus::Interrupted,
-                s => s,
-            };
-            report.frames.truncate(first as usize + 1);
-            // DFSPH's per-frame statistics are aligned with `frames`.
-            report.solver_frames.truncate(first as usize + 1);
-            report.resumes.push(Resume {
-                from_frame: first,
-                from_time: sim.time(),
-                from_step: sim.steps(),
-                previous_status,
-                until: end,
-            });
-            report.until = until;
-            report.error = None;
-            let wall = report.wall_time_s;
-            (report, wall)
-        }
+        Some(r) => resumed_report(r.report, &sim, first, end, until),
     };
     report.status = RunStatus::Running;
     let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
@@ -391,20 +285,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         "{}: output.particle_formats = []: must name at least one of \"ply\", \"vtu\"",
         scene_path.display()
     );
-    // particles.pvd lists every VTU frame so far; a resumed run starts from those it kept.
-    let mut pvd: Vec<(f64, String)> = report
-        .frames
-        .iter()
-        .enumerate()
-        .take(first as usize + 1)
-        .filter(|_| first > 0)
-        .map(|(n, f)| {
-            (
-                f.time,
-                format!("particles/{}", frame_file_name(n as u32, "vtu")),
-            )
-        })
-        .collect();
+    let mut pvd = kept_pvd_entries(&report, first);
     if first == 0 {
         write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;
         // So that a run killed before its first interval still resumes.
@@ -440,9 +321,226 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), error);
     dir.write_report(&report)?;
     result?;
+    mesh_and_render(&scene, args, &out_dir, progress)?;
+    Ok(RunOutcome { out_dir, report })
+}
+
+/// The scene a run simulates and what it was loaded with.
+struct RunScene {
+    scene_path: PathBuf,
+    /// The resumed run's overrides, then this call's.
+    overrides: Vec<(String, toml::Value)>,
+    resolution: Option<f64>,
+    scene: Scene,
+    until: Option<f64>,
+}
+
+/// Loads the scene of `args` (or of the resumed run), its keys set.
+fn load_run_scene(args: &RunSettings, resume: Option<&ResumePoint>) -> Result<RunScene> {
+    let scene_path = match (&args.scene, resume) {
+        (Some(p), _) => p.clone(),
+        (None, Some(r)) => PathBuf::from(&r.report.scene_file),
+        (None, None) => PathBuf::from(DEFAULT_SCENE),
+    };
+    let mut overrides = resume
+        .map(|r| r.report.overrides.clone())
+        .unwrap_or_default();
+    overrides.extend(args.scene_overrides());
+    let resolution = args.resolution.or(resume.and_then(|r| r.report.resolution));
+    let scene = Scene::load_with_overrides(&scene_path, resolution, &overrides)?;
+    let until = args.until.or(resume.and_then(|r| r.report.until));
+    if let Some(t) = until {
+        anyhow::ensure!(
+            t.is_finite() && t >= 0.0,
+            "--until = {t}: must be zero or positive, and finite"
+        );
+    }
+    Ok(RunScene {
+        scene_path,
+        overrides,
+        resolution,
+        scene,
+        until,
+    })
+}
+
+/// A new simulation, or the resumed one restored from its checkpoint; and its first frame.
+fn start_simulation(
+    scene: &Scene,
+    initial: ooze_sim::InitialState,
+    resume: Option<&ResumePoint>,
+    scene_path: &Path,
+    out_dir: &Path,
+) -> Result<(Simulation, u32)> {
+    Ok(match resume {
+        None => {
+            let sim = Simulation::new(scene.file.sim_config(), initial)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", scene_path.display()))?;
+            (sim, 0)
+        }
+        Some(r) => {
+            let sim =
+                Simulation::restore(scene.file.sim_config(), initial, r.checkpoint.state.clone())
+                    .map_err(|e| anyhow::anyhow!("--resume {}: {e}", out_dir.display()))?;
+            (sim, r.checkpoint.frame)
+        }
+    })
+}
+
+/// Clears an earlier run (with `clear`), creates `particles/` and removes stale
+/// temporary files.
+fn prepare_out_dir(dir: &RunDir, clear: bool) -> Result<()> {
+    if clear {
+        dir.clear_earlier_run()?;
+    }
+    let particles_dir = dir.particles_dir();
+    std::fs::create_dir_all(&particles_dir)
+        .with_context(|| format!("cannot create {}", particles_dir.display()))?;
+    dir.remove_stale_temps()?;
+
+    Ok(())
+}
+
+/// `--resume DIR`: the earlier run's report and checkpoint (None without `--resume`).
+fn read_resume(args: &RunSettings) -> Result<Option<ResumePoint>> {
+    Ok(match &args.resume {
+        None => None,
+        Some(d) => {
+            anyhow::ensure!(
+                args.out.is_none() || args.out.as_deref() == Some(d.as_path()),
+                "--resume {} --out {}: a resumed run writes into its own folder",
+                d.display(),
+                args.out.as_ref().unwrap().display()
+            );
+            let rd = RunDir::new(d);
+            let report = rd
+                .read_report()
+                .with_context(|| format!("--resume {}: no run to resume", d.display()))?;
+            let checkpoint = rd.read_checkpoint().with_context(|| {
+                format!(
+                    "--resume {}: no checkpoint to resume from (status {:?})",
+                    d.display(),
+                    report.status
+                )
+            })?;
+            Some(ResumePoint { report, checkpoint })
+        }
+    })
+}
+
+/// A resumed run continues the same scene from a frame before its end.
+fn check_resume(
+    r: &ResumePoint,
+    hash: &str,
+    json: &str,
+    frames: u32,
+    out_dir: &Path,
+    scene_path: &Path,
+) -> Result<()> {
+    let c = &r.checkpoint;
+    if c.scene_hash != hash {
+        let old: serde_json::Value = serde_json::from_str(&c.scene_json).with_context(|| {
+            format!(
+                "{}: corrupt scene",
+                RunDir::new(out_dir).checkpoint_path().display()
+            )
+        })?;
+        let new: serde_json::Value = serde_json::from_str(json)?;
+        let keys = changed_keys(&old, &new);
+        anyhow::bail!(
+            "--resume {}: the scene changed since the checkpoint ({}: {}); rerun with --force to start over",
+            out_dir.display(),
+            scene_path.display(),
+            if keys.is_empty() {
+                "its hash differs".to_string()
+            } else {
+                format!("changed keys {}", keys.join(", "))
+            }
+        );
+    }
+    if c.frame >= frames {
+        anyhow::bail!(
+            "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
+            out_dir.display(),
+            c.frame,
+            c.state.time,
+            r.report.status
+        );
+    }
+    Ok(())
+}
+
+/// A new run does not overwrite an earlier one without `--force`.
+fn check_no_earlier_run(dir: &RunDir, force: bool) -> Result<()> {
+    if let Some(what) = dir.earlier_run() {
+        if !force {
+            let out_dir = dir.root();
+            anyhow::bail!(
+                "{}: holds an earlier run ({what}); pass --force to replace it (its particles, meshes, pov and frames are removed), or --resume {} to continue it",
+                out_dir.display(),
+                out_dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The earlier run's report, cut back to the checkpoint's frame `first`, with the resume
+/// recorded; and its wall time so far.
+fn resumed_report(
+    mut report: RunReport,
+    sim: &Simulation,
+    first: u32,
+    end: f64,
+    until: Option<f64>,
+) -> (RunReport, f64) {
+    let previous_status = match report.status {
+        RunStatus::Running => RunStatus::Interrupted,
+        s => s,
+    };
+    report.frames.truncate(first as usize + 1);
+    // DFSPH's per-frame statistics are aligned with `frames`.
+    report.solver_frames.truncate(first as usize + 1);
+    report.resumes.push(Resume {
+        from_frame: first,
+        from_time: sim.time(),
+        from_step: sim.steps(),
+        previous_status,
+        until: end,
+    });
+    report.until = until;
+    report.error = None;
+    let wall = report.wall_time_s;
+    (report, wall)
+}
+
+/// particles.pvd lists every VTU frame so far; a resumed run starts from those it kept.
+fn kept_pvd_entries(report: &RunReport, first: u32) -> Vec<(f64, String)> {
+    report
+        .frames
+        .iter()
+        .enumerate()
+        .take(first as usize + 1)
+        .filter(|_| first > 0)
+        .map(|(n, f)| {
+            (
+                f.time,
+                format!("particles/{}", frame_file_name(n as u32, "vtu")),
+            )
+        })
+        .collect()
+}
+
+/// After a complete simulation: meshes and renders as the scene and `args` say.
+fn mesh_and_render(
+    scene: &Scene,
+    args: &RunSettings,
+    out_dir: &Path,
+    progress: &dyn Progress,
+) -> Result<()> {
     let meshed = scene.file.mesh.enabled && !args.no_mesh;
     if meshed {
-        mesh_run(&out_dir, &scene.file.mesh, None, progress)?;
+        mesh_run(out_dir, &scene.file.mesh, None, progress)?;
     }
     if scene.file.render.enabled && !args.no_render {
         if !meshed {
@@ -451,13 +549,13 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             progress.note(format!(
                 "povray is not installed, so no pictures were rendered (Debian/Ubuntu: apt-get install povray); \
                  the meshes are in {}",
-                dir.meshes_dir().display()
+                RunDir::new(out_dir).meshes_dir().display()
             ));
         } else {
-            render_run(&out_dir, &scene.file.render, None, progress)?;
+            render_run(out_dir, &scene.file.render, None, progress)?;
         }
     }
-    Ok(RunOutcome { out_dir, report })
+    Ok(())
 }
 
 /// Writes the current state of `sim` as frame `index`, in each of `formats`; with VTU,
