@@ -40,6 +40,29 @@ pub enum Command {
     Study(StudyArgs),
 }
 
+/// `--quiet`, which every subcommand with a progress bar takes.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ProgressArgs {
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// The simulation flags of `run` and `study` (for a study: of every run).
+#[derive(Debug, Args, Clone, Default)]
+pub struct SimArgs {
+    /// Stop at this simulated time (s) instead of the scene's time.end.
+    #[arg(long)]
+    pub until: Option<f64>,
+    /// Worker threads of the simulation (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Set a scene key, e.g. `--set time.cfl=0.1 --set particles.kernel=wendland_c2`
+    /// (dotted key path; repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
 #[derive(Debug, Args, Clone, Default)]
 pub struct RunArgs {
     /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
@@ -47,18 +70,13 @@ pub struct RunArgs {
     /// Output directory. Default: out/<scene name>.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Stop at this simulated time (s) instead of the scene's time.end.
-    #[arg(long)]
-    pub until: Option<f64>,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub sim: SimArgs,
     /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
     #[arg(long)]
     pub resolution: Option<f64>,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
     /// Do not mesh the frames, whatever the scene's [mesh] section says.
     #[arg(long)]
     pub no_mesh: bool,
@@ -69,10 +87,6 @@ pub struct RunArgs {
     /// `--set` and `--resolution` override its values.
     #[arg(long, value_enum)]
     pub quality: Option<QualityArg>,
-    /// Set a scene key for this run, e.g. `--set time.cfl=0.1 --set particles.kernel=wendland_c2`
-    /// (dotted key path; repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
     /// Continue the run in this folder from its latest checkpoint (its scene, `--set`
     /// keys and `--until` are taken from its run.json; a changed scene is refused).
     #[arg(long, value_name = "DIR")]
@@ -101,14 +115,14 @@ pub enum QualityArg {
 impl RunArgs {
     pub fn settings(&self) -> Result<RunSettings> {
         let mut overrides = Vec::new();
-        for s in &self.set {
+        for s in &self.sim.set {
             overrides.push(parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
         }
         Ok(RunSettings {
             scene: self.scene.clone(),
             out: self.out.clone(),
-            until: self.until,
-            threads: self.threads,
+            until: self.sim.until,
+            threads: self.sim.threads,
             resolution: self.resolution,
             no_mesh: self.no_mesh,
             no_render: self.no_render,
@@ -176,9 +190,8 @@ pub struct MeshArgs {
     /// Frames to mesh: `A..B` (inclusive), `A..`, `..B` or `N` (default all).
     #[arg(long, value_parser = parse_frames)]
     pub frames: Option<FrameSpan>,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -257,9 +270,8 @@ pub struct RenderArgs {
     /// Write the POV-Ray scene files only; do not run POV-Ray.
     #[arg(long)]
     pub scene_only: bool,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
 }
 
 fn parse_frame_range(s: &str) -> Result<RangeInclusive<u32>, String> {
@@ -332,27 +344,19 @@ pub struct StudyArgs {
     /// value listed for any other key).
     #[arg(long, value_name = "KEY=V,...")]
     pub reference: Option<String>,
-    /// Scene keys set for every run, e.g. `--set time.end=0.6` (repeatable).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
     /// Output directory. Default: out/study_<scene name>.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Stop every run at this simulated time (s) instead of the scene's time.end.
-    #[arg(long)]
-    pub until: Option<f64>,
-    /// Worker threads per run (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
+    #[command(flatten)]
+    pub sim: SimArgs,
     /// The error on the plot's vertical axis and the one the Pareto front is taken on.
     #[arg(long, value_enum, default_value_t = MetricArg::Hausdorff)]
     pub metric: MetricArg,
     /// Start more than 64 runs.
     #[arg(long)]
     pub force: bool,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
 }
 
 /// An error measure against the reference (`ooze_pipeline::study::Metric`).
@@ -388,10 +392,10 @@ impl StudyArgs {
             scene,
             vary: self.vary.clone(),
             reference: self.reference.clone(),
-            set: self.set.clone(),
+            set: self.sim.set.clone(),
             out: self.out.clone(),
-            until: self.until,
-            threads: self.threads,
+            until: self.sim.until,
+            threads: self.sim.threads,
             metric: self.metric.metric(),
             force: self.force,
         })

@@ -133,7 +133,7 @@ fn label_offset(p: &Point, k: usize, lx: f64, hx: f64) -> (i32, i32) {
     } else {
         10
     };
-    let dy = if k % 2 == 0 { -20 } else { 6 };
+    let dy = if k.is_multiple_of(2) { -20 } else { 6 };
     (dx, dy)
 }
 
