@@ -98,23 +98,15 @@ fn frame(h: f32, n: usize) -> ParticleFrame {
             ]
         })
         .collect();
-    ParticleFrame {
-        meta: FrameMeta {
-            frame: 0,
-            time: 0.0,
-            kernel: KernelKind::CubicSpline,
-            h,
-            spacing: 0.1,
-            rho0: 1.0,
-        },
-        velocities: vec![[0.0; 3]; n],
-        densities: vec![1.0; n],
-        masses: vec![1e-3; n],
-        strain: vec![0.0; n],
-        pressure: vec![0.0; n],
-        plastic_rate: vec![0.0; n],
-        positions,
-    }
+    let meta = FrameMeta {
+        frame: 0,
+        time: 0.0,
+        kernel: KernelKind::CubicSpline,
+        h,
+        spacing: 0.1,
+        rho0: 1.0,
+    };
+    ParticleFrame::at_rest(meta, positions, 1e-3, 1.0)
 }
 
 fn write_run(dir: &Path, f: &ParticleFrame) {

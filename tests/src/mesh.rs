@@ -28,24 +28,15 @@ fn ball_frame(n: u32, centre: [f32; 3], r: f32) -> ParticleFrame {
             }
         }
     }
-    let count = positions.len();
-    ParticleFrame {
-        meta: FrameMeta {
-            frame: n,
-            time: n as f64 / 30.0,
-            kernel: KernelKind::CubicSpline,
-            h: 1.3 * DX,
-            spacing: DX,
-            rho0: 1.0,
-        },
-        positions,
-        velocities: vec![[0.0; 3]; count],
-        densities: vec![1.0; count],
-        masses: vec![DX * DX * DX; count],
-        strain: vec![0.0; count],
-        pressure: vec![0.0; count],
-        plastic_rate: vec![0.0; count],
-    }
+    let meta = FrameMeta {
+        frame: n,
+        time: n as f64 / 30.0,
+        kernel: KernelKind::CubicSpline,
+        h: 1.3 * DX,
+        spacing: DX,
+        rho0: 1.0,
+    };
+    ParticleFrame::at_rest(meta, positions, DX * DX * DX, 1.0)
 }
 
 /// A run directory with frames 0..count of a ball sinking a little each frame.

@@ -36,7 +36,8 @@ pub struct Checkpoint {
 /// Why a checkpoint could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("{path}: cannot read: {source}")]
+    /// `source` is not repeated in the message: printing the chain shows it once.
+    #[error("{path}: cannot read")]
     Io { path: PathBuf, source: io::Error },
     #[error("{path}: not an ooze checkpoint (bad magic)")]
     Magic { path: PathBuf },

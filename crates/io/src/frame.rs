@@ -62,6 +62,27 @@ pub struct ParticleFrame {
 }
 
 impl ParticleFrame {
+    /// A frame of particles at rest at `positions`: each of mass `mass` (kg) and density
+    /// `density` (kg/m^3), no velocity, strain, pressure or plastic rate.
+    pub fn at_rest(
+        meta: FrameMeta,
+        positions: Vec<[f32; 3]>,
+        mass: f32,
+        density: f32,
+    ) -> ParticleFrame {
+        let n = positions.len();
+        ParticleFrame {
+            meta,
+            positions,
+            velocities: vec![[0.0; 3]; n],
+            densities: vec![density; n],
+            masses: vec![mass; n],
+            strain: vec![0.0; n],
+            pressure: vec![0.0; n],
+            plastic_rate: vec![0.0; n],
+        }
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.positions.len()

@@ -30,24 +30,15 @@ fn ball() -> ParticleFrame {
             }
         }
     }
-    let n = positions.len();
-    ParticleFrame {
-        meta: FrameMeta {
-            frame: 0,
-            time: 0.0,
-            kernel: KernelKind::CubicSpline,
-            h: 1.2 * dx,
-            spacing: dx,
-            rho0: 1000.0,
-        },
-        positions,
-        velocities: vec![[0.0; 3]; n],
-        densities: vec![1000.0; n],
-        masses: vec![1000.0 * dx * dx * dx; n],
-        strain: vec![0.0; n],
-        pressure: vec![0.0; n],
-        plastic_rate: vec![0.0; n],
-    }
+    let meta = FrameMeta {
+        frame: 0,
+        time: 0.0,
+        kernel: KernelKind::CubicSpline,
+        h: 1.2 * dx,
+        spacing: dx,
+        rho0: 1000.0,
+    };
+    ParticleFrame::at_rest(meta, positions, 1000.0 * dx * dx * dx, 1000.0)
 }
 
 fn bench_mesh(c: &mut Criterion) {

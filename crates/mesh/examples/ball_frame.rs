@@ -89,22 +89,17 @@ fn run() -> Result<(), String> {
         vec![rho0; positions.len()]
     };
     let count = positions.len();
+    let meta = FrameMeta {
+        frame: 0,
+        time: 0.0,
+        kernel: KernelKind::CubicSpline,
+        h,
+        spacing: dx,
+        rho0,
+    };
     let frame = ParticleFrame {
-        meta: FrameMeta {
-            frame: 0,
-            time: 0.0,
-            kernel: KernelKind::CubicSpline,
-            h,
-            spacing: dx,
-            rho0,
-        },
-        velocities: vec![[0.0; 3]; count],
-        masses: vec![mass; count],
-        strain: vec![0.0; count],
-        pressure: vec![0.0; count],
-        plastic_rate: vec![0.0; count],
         densities,
-        positions,
+        ..ParticleFrame::at_rest(meta, positions, mass, rho0)
     };
     let dir = out.join("particles");
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;

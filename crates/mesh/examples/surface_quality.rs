@@ -14,24 +14,15 @@ use ooze_sim::KernelKind;
 use std::time::Instant;
 
 fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
-    let n = positions.len();
-    ParticleFrame {
-        meta: FrameMeta {
-            frame: 0,
-            time: 0.0,
-            kernel: KernelKind::CubicSpline,
-            h: 1.3 * dx,
-            spacing: dx,
-            rho0: 1.0,
-        },
-        velocities: vec![[0.0; 3]; n],
-        densities: vec![1.0; n],
-        masses: vec![dx * dx * dx; n],
-        strain: vec![0.0; n],
-        pressure: vec![0.0; n],
-        plastic_rate: vec![0.0; n],
-        positions,
-    }
+    let meta = FrameMeta {
+        frame: 0,
+        time: 0.0,
+        kernel: KernelKind::CubicSpline,
+        h: 1.3 * dx,
+        spacing: dx,
+        rho0: 1.0,
+    };
+    ParticleFrame::at_rest(meta, positions, dx * dx * dx, 1.0)
 }
 
 fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh {

@@ -35,6 +35,7 @@
 //! 1.05 and 1.40 support lengths with the defaults (1.05 and 1.35 with k_r = 4), so the cap
 //! is reached only by stray, stretched neighbourhoods.
 
+use crate::settings::SettingsError;
 use glam::Vec3A;
 use ooze_sim::neighbors::Grid;
 use rayon::prelude::*;
@@ -80,24 +81,27 @@ impl Default for AnisotropyParams {
 }
 
 impl AnisotropyParams {
-    /// Checks every value; the message names the key (`mesh.anisotropy.KEY`) and the value.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks every value; the error names the key (`mesh.anisotropy.KEY`) and the value.
+    pub fn validate(&self) -> Result<(), SettingsError> {
         if !(self.lambda.is_finite() && (0.0..=1.0).contains(&self.lambda)) {
-            return Err(format!(
-                "mesh.anisotropy.lambda = {}: must be between 0 and 1",
-                self.lambda
+            return Err(SettingsError::new(
+                "mesh.anisotropy.lambda",
+                self.lambda,
+                "must be between 0 and 1",
             ));
         }
         if !(self.k_r.is_finite() && self.k_r >= 1.0) {
-            return Err(format!(
-                "mesh.anisotropy.k_r = {}: must be at least 1",
-                self.k_r
+            return Err(SettingsError::new(
+                "mesh.anisotropy.k_r",
+                self.k_r,
+                "must be at least 1",
             ));
         }
         if !(self.k_n.is_finite() && self.k_n > 0.0 && self.k_n <= 2.0) {
-            return Err(format!(
-                "mesh.anisotropy.k_n = {}: must be in (0, 2]",
-                self.k_n
+            return Err(SettingsError::new(
+                "mesh.anisotropy.k_n",
+                self.k_n,
+                "must be in (0, 2]",
             ));
         }
         Ok(())

@@ -23,7 +23,7 @@ pub use compare::{compare, Comparison, SurfaceStats};
 pub use field::FieldError;
 pub use io::{read_mesh_file, write_mesh_file, write_mesh_file_with, MeshIoError};
 pub use mesh::{Mesh, Topology};
-pub use settings::{KernelShape, MeshFormat, MeshSettings, SmoothingKind};
+pub use settings::{KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind};
 
 use ooze_io::ParticleFrame;
 
@@ -36,7 +36,7 @@ pub const DEEP_MARGIN: f32 = 0.25;
 #[non_exhaustive]
 pub enum MeshError {
     #[error("invalid mesh settings: {0}")]
-    Settings(String),
+    Settings(SettingsError),
     #[error("frame {frame}: {message}")]
     BadFrame { frame: u32, message: String },
     #[error(transparent)]

@@ -172,44 +172,75 @@ impl Default for MeshSettings {
     }
 }
 
+/// A refused `[mesh]` setting: its dotted key, its value as given, and why.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{key} = {value}: {reason}")]
+pub struct SettingsError {
+    pub key: String,
+    pub value: String,
+    pub reason: String,
+}
+
+impl SettingsError {
+    pub fn new(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
+        SettingsError {
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
 impl MeshSettings {
-    /// Checks every value; the message names the key and the value, e.g.
+    /// Checks every value; the error names the key and the value, e.g.
     /// `mesh.cell_size = -1: must be positive and finite`.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SettingsError> {
         let positive = |key: &str, v: f32| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("mesh.{key} = {v}: must be positive and finite"))
+                Err(SettingsError::new(
+                    format!("mesh.{key}"),
+                    v,
+                    "must be positive and finite",
+                ))
             }
         };
         positive("cell_size", self.cell_size)?;
         positive("iso", self.iso)?;
         positive("support_scale", self.support_scale)?;
         if self.cell_size > 10.0 {
-            return Err(format!(
-                "mesh.cell_size = {}: must be at most 10 (particle spacings); the surface would lose all detail",
-                self.cell_size
+            return Err(SettingsError::new(
+                "mesh.cell_size",
+                self.cell_size,
+                "must be at most 10 (particle spacings); the surface would lose all detail",
             ));
         }
         if self.support_scale > 8.0 {
-            return Err(format!(
-                "mesh.support_scale = {}: must be at most 8",
-                self.support_scale
+            return Err(SettingsError::new(
+                "mesh.support_scale",
+                self.support_scale,
+                "must be at most 8",
             ));
         }
         if self.smoothing_iterations > 1000 {
-            return Err(format!(
-                "mesh.smoothing_iterations = {}: must be at most 1000",
-                self.smoothing_iterations
+            return Err(SettingsError::new(
+                "mesh.smoothing_iterations",
+                self.smoothing_iterations,
+                "must be at most 1000",
             ));
         }
         self.anisotropy.validate()?;
         if self.formats.is_empty() {
-            return Err(
-                "mesh.formats = []: must name at least one of \"ply\", \"stl\", \"obj\", \"vtk\""
-                    .to_string(),
-            );
+            return Err(SettingsError::new(
+                "mesh.formats",
+                "[]",
+                "must name at least one of \"ply\", \"stl\", \"obj\", \"vtk\"",
+            ));
         }
         Ok(())
     }
@@ -262,7 +293,7 @@ mod tests {
         let mut bad = MeshSettings::default();
         bad.anisotropy.lambda = 2.0;
         assert_eq!(
-            bad.validate().unwrap_err(),
+            bad.validate().unwrap_err().to_string(),
             "mesh.anisotropy.lambda = 2: must be between 0 and 1"
         );
         assert_eq!(
@@ -278,14 +309,18 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(
-            s.validate().unwrap_err(),
+            s.validate().unwrap_err().to_string(),
             "mesh.cell_size = -1: must be positive and finite"
         );
         let s = MeshSettings {
             iso: f32::NAN,
             ..Default::default()
         };
-        assert!(s.validate().unwrap_err().starts_with("mesh.iso = NaN"));
+        assert!(s
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .starts_with("mesh.iso = NaN"));
         let s = MeshSettings {
             support_scale: 0.0,
             ..Default::default()
@@ -293,12 +328,17 @@ mod tests {
         assert!(s
             .validate()
             .unwrap_err()
+            .to_string()
             .starts_with("mesh.support_scale = 0"));
         let s = MeshSettings {
             formats: vec![],
             ..Default::default()
         };
-        assert!(s.validate().unwrap_err().starts_with("mesh.formats = []"));
+        assert!(s
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .starts_with("mesh.formats = []"));
     }
 
     #[test]

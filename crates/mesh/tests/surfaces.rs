@@ -8,24 +8,15 @@ const DX: f32 = 0.1;
 const RHO0: f32 = 1000.0;
 
 fn frame(positions: Vec<[f32; 3]>, kernel: KernelKind) -> ParticleFrame {
-    let n = positions.len();
-    ParticleFrame {
-        meta: FrameMeta {
-            frame: 7,
-            time: 0.0,
-            kernel,
-            h: 1.3 * DX,
-            spacing: DX,
-            rho0: RHO0,
-        },
-        velocities: vec![[0.0; 3]; n],
-        densities: vec![RHO0; n],
-        masses: vec![RHO0 * DX * DX * DX; n],
-        strain: vec![0.0; n],
-        pressure: vec![0.0; n],
-        plastic_rate: vec![0.0; n],
-        positions,
-    }
+    let meta = FrameMeta {
+        frame: 7,
+        time: 0.0,
+        kernel,
+        h: 1.3 * DX,
+        spacing: DX,
+        rho0: RHO0,
+    };
+    ParticleFrame::at_rest(meta, positions, RHO0 * DX * DX * DX, RHO0)
 }
 
 /// Lattice points within `radius` of `centre`, each moved by up to `jitter * DX` per axis

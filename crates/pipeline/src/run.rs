@@ -226,6 +226,9 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         scene,
         until,
     } = load_run_scene(args, resume.as_ref())?;
+    for note in &scene.notes {
+        progress.note(note.clone());
+    }
     let out_dir = match (&args.resume, &args.out) {
         (Some(d), _) => d.clone(),
         (None, Some(o)) => o.clone(),

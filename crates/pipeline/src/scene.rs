@@ -9,7 +9,9 @@ mod error;
 pub use error::{Location, SceneError};
 
 use ooze_sim::shapes::{self, Body, Surface};
-use ooze_sim::{Discretisation, Domain, InitialState, Material, SimConfig, Solver, TimeSettings};
+use ooze_sim::{
+    ConfigError, Discretisation, Domain, InitialState, Material, SimConfig, Solver, TimeSettings,
+};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -118,6 +120,9 @@ pub struct Scene {
     pub surfaces: Vec<Option<Surface>>,
     /// The same for each `[[wall]]`.
     pub wall_surfaces: Vec<Option<Surface>>,
+    /// What loading noticed and mended, for the caller to show (a mesh wound inward and
+    /// turned outward); [`crate::run::run`] passes them to its progress as notes.
+    pub notes: Vec<String>,
 }
 
 impl Scene {
@@ -151,99 +156,19 @@ impl Scene {
             file: path.to_path_buf(),
             source,
         })?;
-        let parse_error = |e: toml::de::Error| SceneError::parse(path, &text, &e);
-        let override_error = |key: &str, value: &toml::Value, why: String| SceneError::Override {
-            file: path.to_path_buf(),
-            key: key.to_string(),
-            value: value.to_string(),
-            why,
-        };
-        let mut file: SceneFile = if overrides.is_empty() {
-            toml::from_str(&text).map_err(parse_error)?
-        } else {
-            let mut table: toml::Table = toml::from_str(&text).map_err(parse_error)?;
-            // The file as the schema sees it, defaults filled in: it says which keys hold
-            // floats, so that `--vary time.cfl=1` means 1.0.
-            let parsed: SceneFile = toml::from_str(&text).map_err(parse_error)?;
-            let schema = serde_json::to_value(&parsed).map_err(|e| SceneError::Parse {
-                file: path.to_path_buf(),
-                at: None,
-                message: e.to_string(),
-            })?;
-            for (key, value) in overrides {
-                set_key(&mut table, &schema, key, value.clone())
-                    .map_err(|why| override_error(key, value, why))?;
-                let check: std::result::Result<SceneFile, toml::de::Error> =
-                    toml::Value::Table(table.clone()).try_into();
-                if let Err(e) = check {
-                    return Err(override_error(key, value, e.message().trim_end().into()));
-                }
-            }
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| SceneError::Parse {
-                    file: path.to_path_buf(),
-                    at: None,
-                    message: e.message().trim_end().to_string(),
-                })?
-        };
-        let invalid = |bad: Bad| SceneError::Invalid {
-            file: path.to_path_buf(),
-            key: bad.key,
-            value: bad.value,
-            why: bad.why,
-        };
-        if file.version != SCENE_VERSION {
-            return Err(invalid(Bad::new(
-                "version",
-                file.version,
-                format!("this ooze reads scene version {SCENE_VERSION}"),
-            )));
-        }
+        let mut file = parse_with_overrides(path, &text, overrides)?;
         if let Some(r) = resolution {
             file.particles.resolution = r;
         }
-        file.sim_config().validate().map_err(|e| {
-            invalid(Bad {
-                key: e.key,
-                value: e.value,
-                why: e.reason,
-            })
-        })?;
-        if file.output.checkpoint_every == Some(0) {
-            return Err(invalid(Bad::new(
-                "output.checkpoint_every",
-                0,
-                "must be at least 1 (frames)",
-            )));
-        }
-        if file.bodies.is_empty() {
-            return Err(SceneError::Missing {
-                file: path.to_path_buf(),
-                key: "body".into(),
-                why: "the scene needs at least one [[body]]".into(),
-            });
-        }
-        let base = path.parent().unwrap_or(Path::new("."));
-        let h = file.particles.h();
-        let mut surfaces = Vec::new();
-        for (i, body) in file.bodies.iter().enumerate() {
-            check_body(body, &format!("body[{i}]")).map_err(invalid)?;
-            surfaces.push(load_surface(path, base, body, &format!("body[{i}]"))?);
-        }
-        let mut wall_surfaces = Vec::new();
-        for (i, wall) in file.walls.iter().enumerate() {
-            let key = format!("wall[{i}]");
-            check_body(wall, &key)
-                .and_then(|()| check_wall_thickness(wall, &key, h))
-                .map_err(invalid)?;
-            wall_surfaces.push(load_surface(path, base, wall, &key)?);
-        }
+        check_file(path, &file)?;
+        let mut notes = Vec::new();
+        let (surfaces, wall_surfaces) = load_surfaces(path, &file, &mut notes)?;
         let scene = Scene {
             path: path.to_path_buf(),
             file,
             surfaces,
             wall_surfaces,
+            notes,
         };
         scene.check_memory()?;
         Ok(scene)
@@ -260,30 +185,12 @@ impl Scene {
             .sum()
     }
 
-    /// Refuses a spacing whose particles would not fit in the memory available.
+    /// Refuses a spacing whose particles would not fit in the memory available
+    /// ([`SimConfig::memory_estimate`]).
     fn check_memory(&self) -> Result<()> {
         let n = self.estimated_particles();
-        let cfg = self.file.sim_config();
-        let terms = ooze_sim::particles::Terms {
-            elastic: cfg.material.mu > 0.0,
-            plastic: cfg.material.mu > 0.0 && cfg.material.k > 0.0,
-            viscous: cfg.material.nu > 0.0,
-        };
-        // State, the neighbour lists, the f64 initial positions and one output snapshot.
-        let lists =
-            ooze_sim::neighbors::NeighborList::bytes_per_particle(cfg.particles.smoothing_ratio);
-        let per = (ooze_sim::particles::Particles::bytes_per_particle(terms) + lists) as f64
-            + 48.0
-            + 36.0;
-        let d = &cfg.domain;
-        let cell = 2.0 * cfg.particles.h() as f32;
-        let grid = ooze_sim::neighbors::Grid::bytes_for(
-            glam::DVec3::from(d.min).as_vec3().into(),
-            glam::DVec3::from(d.max).as_vec3().into(),
-            cell,
-            n as usize,
-        );
-        let need = n * per + grid;
+        let estimate = self.file.sim_config().memory_estimate(n);
+        let need = estimate.bytes;
         let avail = available_memory_bytes();
         if need > avail || !need.is_finite() {
             return Err(SceneError::TooManyParticles {
@@ -291,7 +198,7 @@ impl Scene {
                 spacing: self.file.particles.spacing,
                 resolution: self.file.particles.resolution,
                 particles: n,
-                cells: grid / 4.0,
+                cells: estimate.grid_cells,
                 need_bytes: need,
                 available_bytes: avail,
             });
@@ -317,6 +224,131 @@ impl Scene {
         }
         s
     }
+}
+
+/// Parses `text` (the file at `path`) and sets the `overrides`, each checked against the
+/// schema as it is set.
+fn parse_with_overrides(
+    path: &Path,
+    text: &str,
+    overrides: &[(String, toml::Value)],
+) -> Result<SceneFile> {
+    let parse_error = |e: toml::de::Error| SceneError::parse(path, text, &e);
+    if overrides.is_empty() {
+        return toml::from_str(text).map_err(parse_error);
+    }
+    let override_error = |key: &str, value: &toml::Value, why: String| SceneError::Override {
+        file: path.to_path_buf(),
+        key: key.to_string(),
+        value: value.to_string(),
+        why,
+    };
+    let mut table: toml::Table = toml::from_str(text).map_err(parse_error)?;
+    // The file as the schema sees it, defaults filled in: it says which keys hold
+    // floats, so that `--vary time.cfl=1` means 1.0.
+    let parsed: SceneFile = toml::from_str(text).map_err(parse_error)?;
+    let schema = serde_json::to_value(&parsed).map_err(|e| SceneError::Parse {
+        file: path.to_path_buf(),
+        at: None,
+        message: e.to_string(),
+    })?;
+    for (key, value) in overrides {
+        set_key(&mut table, &schema, key, value.clone())
+            .map_err(|why| override_error(key, value, why))?;
+        let check: std::result::Result<SceneFile, toml::de::Error> =
+            toml::Value::Table(table.clone()).try_into();
+        if let Err(e) = check {
+            return Err(override_error(key, value, e.message().trim_end().into()));
+        }
+    }
+    toml::Value::Table(table)
+        .try_into()
+        .map_err(|e: toml::de::Error| SceneError::Parse {
+            file: path.to_path_buf(),
+            at: None,
+            message: e.message().trim_end().to_string(),
+        })
+}
+
+/// A refused setting of the scene at `path` as a [`SceneError::Invalid`].
+fn invalid(path: &Path, e: ConfigError) -> SceneError {
+    SceneError::Invalid {
+        file: path.to_path_buf(),
+        key: e.key,
+        value: e.value,
+        why: e.reason,
+    }
+}
+
+/// Checks the parsed file: its version, the simulator's settings, the output keys, and
+/// each body and wall (`Body::check`, `Body::check_wall_thickness`).
+fn check_file(path: &Path, file: &SceneFile) -> Result<()> {
+    let invalid = |e: ConfigError| invalid(path, e);
+    if file.version != SCENE_VERSION {
+        return Err(invalid(ConfigError::new(
+            "version",
+            file.version,
+            format!("this ooze reads scene version {SCENE_VERSION}"),
+        )));
+    }
+    file.sim_config().validate().map_err(invalid)?;
+    if file.output.checkpoint_every == Some(0) {
+        return Err(invalid(ConfigError::new(
+            "output.checkpoint_every",
+            0,
+            "must be at least 1 (frames)",
+        )));
+    }
+    if file.bodies.is_empty() {
+        return Err(SceneError::Missing {
+            file: path.to_path_buf(),
+            key: "body".into(),
+            why: "the scene needs at least one [[body]]".into(),
+        });
+    }
+    for (i, body) in file.bodies.iter().enumerate() {
+        body.check(&format!("body[{i}]")).map_err(invalid)?;
+    }
+    let h = file.particles.h();
+    for (i, wall) in file.walls.iter().enumerate() {
+        let key = format!("wall[{i}]");
+        wall.check(&key)
+            .and_then(|()| wall.check_wall_thickness(&key, h))
+            .map_err(invalid)?;
+    }
+    Ok(())
+}
+
+/// The surfaces of the `mesh` bodies and walls (None for the analytic shapes), each read
+/// and checked; notes about them go to `notes`.
+#[allow(clippy::type_complexity)]
+fn load_surfaces(
+    path: &Path,
+    file: &SceneFile,
+    notes: &mut Vec<String>,
+) -> Result<(Vec<Option<Surface>>, Vec<Option<Surface>>)> {
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut surfaces = Vec::new();
+    for (i, body) in file.bodies.iter().enumerate() {
+        surfaces.push(load_surface(
+            path,
+            base,
+            body,
+            &format!("body[{i}]"),
+            notes,
+        )?);
+    }
+    let mut wall_surfaces = Vec::new();
+    for (i, wall) in file.walls.iter().enumerate() {
+        wall_surfaces.push(load_surface(
+            path,
+            base,
+            wall,
+            &format!("wall[{i}]"),
+            notes,
+        )?);
+    }
+    Ok((surfaces, wall_surfaces))
 }
 
 /// Parses `KEY=VALUE`: the value is read as a TOML value (`0.1`, `2`, `true`, `[1, 2, 3]`,
@@ -423,7 +455,13 @@ fn set_value(
 }
 
 /// Reads and checks the surface of a `mesh` body or wall (`key` names it: `body[0]`).
-fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Option<Surface>> {
+fn load_surface(
+    scene: &Path,
+    base: &Path,
+    body: &Body,
+    key: &str,
+    notes: &mut Vec<String>,
+) -> Result<Option<Surface>> {
     let Body::Mesh { path: mesh, .. } = body else {
         return Ok(None);
     };
@@ -474,115 +512,13 @@ fn load_surface(scene: &Path, base: &Path, body: &Body, key: &str) -> Result<Opt
         for t in &mut surface.triangles {
             t.swap(1, 2);
         }
-        eprintln!(
-            "note: {}: {key} = {mesh:?}: {}: the mesh is wound inward (volume {volume:.4e}); turned outward",
+        notes.push(format!(
+            "{}: {key} = {mesh:?}: {}: the mesh is wound inward (volume {volume:.4e}); turned outward",
             scene.display(),
             full.display()
-        );
-    }
-    Ok(Some(surface))
-}
-
-/// A wall must be at least one kernel support (2h) thick, so a fluid particle touching it
-/// sees a full neighbourhood (`ooze_sim::walls`). Checked for the analytic shapes.
-fn check_wall_thickness(wall: &Body, key: &str, h: f64) -> Result<(), Bad> {
-    let support = 2.0 * h;
-    let (name, value, thickness) = match wall {
-        Body::Box { min, max, .. } => {
-            let t = (0..3)
-                .map(|a| max[a] - min[a])
-                .fold(f64::INFINITY, f64::min);
-            ("max", format!("{max:?}"), t)
-        }
-        Body::Sphere { radius, .. } => ("radius", radius.to_string(), 2.0 * radius),
-        Body::Cylinder { radius, height, .. } => {
-            ("radius", radius.to_string(), (2.0 * radius).min(*height))
-        }
-        Body::Mesh { .. } => return Ok(()),
-    };
-    if thickness < support * (1.0 - 1e-9) {
-        return Err(Bad::new(
-            format!("{key}.{name}"),
-            value,
-            format!("the wall is {thickness:.4} m thick, thinner than the kernel support 2h = {support:.4} m (particles.smoothing_ratio x spacing x 2); fluid could see through it"),
         ));
     }
-    Ok(())
-}
-
-/// A refused setting: its dotted key, its value as written, and why.
-struct Bad {
-    key: String,
-    value: String,
-    why: String,
-}
-
-impl Bad {
-    fn new(key: impl Into<String>, value: impl std::fmt::Display, why: impl Into<String>) -> Bad {
-        Bad {
-            key: key.into(),
-            value: value.to_string(),
-            why: why.into(),
-        }
-    }
-}
-
-fn check_body(body: &Body, prefix: &str) -> Result<(), Bad> {
-    let bad = |key: &str, v: String, why: &str| Err(Bad::new(format!("{prefix}.{key}"), v, why));
-    let finite3 = |v: &[f64; 3]| v.iter().all(|c| c.is_finite());
-    if !finite3(&body.velocity()) {
-        return bad(
-            "velocity",
-            format!("{:?}", body.velocity()),
-            "must be finite",
-        );
-    }
-    match body {
-        Body::Sphere { center, radius, .. } => {
-            if !finite3(center) {
-                return bad("center", format!("{center:?}"), "must be finite");
-            }
-            if !(radius.is_finite() && *radius > 0.0) {
-                return bad("radius", radius.to_string(), "must be positive and finite");
-            }
-        }
-        Body::Box { min, max, .. } => {
-            if !finite3(min) || !finite3(max) || (0..3).any(|a| max[a] <= min[a]) {
-                return bad(
-                    "max",
-                    format!("{max:?}"),
-                    "must be finite and exceed min on every axis",
-                );
-            }
-        }
-        Body::Cylinder {
-            base,
-            radius,
-            height,
-            ..
-        } => {
-            if !finite3(base) {
-                return bad("base", format!("{base:?}"), "must be finite");
-            }
-            if !(radius.is_finite() && *radius > 0.0) {
-                return bad("radius", radius.to_string(), "must be positive and finite");
-            }
-            if !(height.is_finite() && *height > 0.0) {
-                return bad("height", height.to_string(), "must be positive and finite");
-            }
-        }
-        Body::Mesh {
-            scale, translate, ..
-        } => {
-            if !(scale.is_finite() && *scale > 0.0) {
-                return bad("scale", scale.to_string(), "must be positive and finite");
-            }
-            if !finite3(translate) {
-                return bad("translate", format!("{translate:?}"), "must be finite");
-            }
-        }
-    }
-    Ok(())
+    Ok(Some(surface))
 }
 
 /// MemAvailable from /proc/meminfo, or 8 GiB where it cannot be read.

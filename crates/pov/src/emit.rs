@@ -67,16 +67,17 @@ pub fn write_frame_inc_colored<W: Write>(
 ) -> Result<IncStats, EmitError> {
     if let Some(l) = levels {
         if l.len() != mesh.vertices.len() {
-            return Err(EmitError::Settings(format!(
-                "{} colour levels for {} vertices",
-                l.len(),
-                mesh.vertices.len()
-            )));
+            return Err(EmitError::LevelCount {
+                levels: l.len(),
+                vertices: mesh.vertices.len(),
+            });
         }
     }
     if !(1..=7).contains(&decimals) {
-        return Err(EmitError::Settings(format!(
-            "render.decimals = {decimals}: must be between 1 and 7"
+        return Err(EmitError::Settings(crate::error::SettingsError::new(
+            "render.decimals",
+            decimals,
+            "must be between 1 and 7",
         )));
     }
     let n = mesh.vertices.len();

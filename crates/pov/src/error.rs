@@ -2,6 +2,29 @@
 
 use std::path::PathBuf;
 
+/// A refused `[render]` setting: its dotted key, its value as given, and why.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{key} = {value}: {reason}")]
+pub struct SettingsError {
+    pub key: String,
+    pub value: String,
+    pub reason: String,
+}
+
+impl SettingsError {
+    pub fn new(
+        key: impl Into<String>,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
+        SettingsError {
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
 /// Why a mesh could not be written as a POV-Ray `mesh2`.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -24,8 +47,10 @@ pub enum EmitError {
         "the mesh has {normals} normals for {vertices} vertices (want one per vertex, or none)"
     )]
     NormalCount { normals: usize, vertices: usize },
-    #[error("{0}")]
-    Settings(String),
+    #[error("{levels} colour levels for {vertices} vertices")]
+    LevelCount { levels: usize, vertices: usize },
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
     #[error(transparent)]
     Io(#[from] std::io::Error),
 }

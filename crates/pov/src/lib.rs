@@ -23,7 +23,7 @@ pub use colormap::ColorBy;
 pub use emit::{
     write_frame_inc, write_frame_inc_colored, write_scene_ini, write_scene_pov, IncStats, MeshRef,
 };
-pub use error::{ComposeError, EmitError, PovError, RenderError};
+pub use error::{ComposeError, EmitError, PovError, RenderError, SettingsError};
 pub use povray::{povray_available, povray_path, INSTALL_HINT};
 pub use render::{render_frame, RenderedFrame};
 pub use settings::{CameraPreset, Material, RenderSettings};

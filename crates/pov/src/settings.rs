@@ -2,6 +2,7 @@
 //!
 //! Lengths are in the simulation's units (metres); colours are linear RGB in `0..=1`.
 
+use crate::error::SettingsError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -195,14 +196,17 @@ impl RenderSettings {
         self.color.unwrap_or_else(|| self.material.base_color())
     }
 
-    /// Checks every field; the message names the key and the value, e.g.
+    /// Checks every field; the error names the key and the value, e.g.
     /// `render.width = 0: must be at least 16`.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let bad = |key: &str, v: &dyn std::fmt::Display, why: &str| {
+            Err(SettingsError::new(format!("render.{key}"), v, why))
+        };
         let px = |key: &str, v: u32| {
             if v < 16 {
-                Err(format!("render.{key} = {v}: must be at least 16"))
+                bad(key, &v, "must be at least 16")
             } else if v > 8192 {
-                Err(format!("render.{key} = {v}: must be at most 8192"))
+                bad(key, &v, "must be at most 8192")
             } else {
                 Ok(())
             }
@@ -211,44 +215,39 @@ impl RenderSettings {
         px("height", self.height)?;
         px("gif_width", self.gif_width)?;
         if self.quality > 11 {
-            return Err(format!(
-                "render.quality = {}: must be between 0 and 11",
-                self.quality
-            ));
+            return bad("quality", &self.quality, "must be between 0 and 11");
         }
         let t = self.antialias_threshold;
         if !(t.is_finite() && t > 0.0 && t <= 3.0) {
-            return Err(format!(
-                "render.antialias_threshold = {t}: must be greater than 0 and at most 3"
-            ));
+            return bad(
+                "antialias_threshold",
+                &t,
+                "must be greater than 0 and at most 3",
+            );
         }
         if let Some(c) = self.color {
             if c.iter()
                 .any(|v| !(v.is_finite() && (0.0..=1.0).contains(v)))
             {
-                return Err(format!(
-                    "render.color = [{}, {}, {}]: each component must be between 0 and 1",
-                    c[0], c[1], c[2]
-                ));
+                return bad(
+                    "color",
+                    &format!("[{}, {}, {}]", c[0], c[1], c[2]),
+                    "each component must be between 0 and 1",
+                );
             }
         }
         if !(1..=7).contains(&self.decimals) {
-            return Err(format!(
-                "render.decimals = {}: must be between 1 and 7",
-                self.decimals
-            ));
+            return bad("decimals", &self.decimals, "must be between 1 and 7");
         }
         if self.threads > 512 {
-            return Err(format!(
-                "render.threads = {}: must be at most 512",
-                self.threads
-            ));
+            return bad("threads", &self.threads, "must be at most 512");
         }
         if !(10..=10_000).contains(&self.gif_frame_ms) {
-            return Err(format!(
-                "render.gif_frame_ms = {}: must be between 10 and 10000",
-                self.gif_frame_ms
-            ));
+            return bad(
+                "gif_frame_ms",
+                &self.gif_frame_ms,
+                "must be between 10 and 10000",
+            );
         }
         Ok(())
     }
@@ -294,7 +293,7 @@ mod tests {
         let bad = |f: fn(&mut RenderSettings), want: &str| {
             let mut s = RenderSettings::default();
             f(&mut s);
-            let e = s.validate().unwrap_err();
+            let e = s.validate().unwrap_err().to_string();
             assert_eq!(e, want);
         };
         bad(|s| s.width = 0, "render.width = 0: must be at least 16");

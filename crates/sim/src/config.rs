@@ -233,7 +233,7 @@ impl Default for Solver {
 }
 
 /// Everything the solver needs besides the initial particles.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct SimConfig {
     pub material: Material,
     pub particles: Discretisation,

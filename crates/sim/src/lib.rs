@@ -10,7 +10,9 @@
 //! ([`SimConfig`], [`InitialState`]), state out ([`Simulation::snapshot`]).
 
 pub mod boundary;
+mod checks;
 pub mod config;
+mod defaults;
 pub mod error;
 pub mod kernel;
 pub mod neighbors;
@@ -25,6 +27,7 @@ pub mod tensor;
 pub mod timestep;
 pub mod walls;
 
+pub use checks::MemoryEstimate;
 pub use config::{
     ConfigError, Discretisation, Domain, Material, PressureSolver, SimConfig, Solver, TimeSettings,
     UnstableDt, ViscosityForm,

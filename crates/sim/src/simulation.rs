@@ -145,11 +145,7 @@ impl Simulation {
             return Err(SimError::NoParticles);
         }
         let m = &config.material;
-        let terms = Terms {
-            elastic: m.mu > 0.0,
-            plastic: m.mu > 0.0 && m.k > 0.0,
-            viscous: m.nu > 0.0,
-        };
+        let terms = Terms::of(m);
         let spacing = config.particles.effective_spacing();
         let h = config.particles.h();
         let t = &config.time;

@@ -146,6 +146,9 @@ pub struct StudyOutcome {
 /// reference, marks the Pareto front and writes the outputs.
 pub fn study(args: &StudySettings, progress: &dyn Progress) -> Result<StudyOutcome> {
     let sp = plan::plan(args)?;
+    for note in &sp.plans[0].scene.notes {
+        progress.note(note.clone());
+    }
     let measured = runs::run_all(args, &sp, progress)?;
     let mut rows = metrics::rows(&sp, measured)?;
     metrics::mark_pareto(&mut rows, args.metric);
