@@ -6,6 +6,16 @@
 //! per particle) and the simulated time, to compare two builds' trajectories.
 
 fn main() {
+    // The calling thread is one of the pool's (RAYON_NUM_THREADS of them), so that with
+    // one thread callgrind's --toggle-collect=ooze_sim::passes::rates sees the pass's work.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
+        .build()
+        .unwrap();
+    pool.install(main2);
+}
+
+fn main2() {
     let arg = |i: usize, default: f64| {
         std::env::args()
             .nth(i)

@@ -335,6 +335,43 @@ impl Grid {
         }
     }
 
+    /// [`Grid::for_each_neighbor`] for the neighbours particle `i` owns: calls `f(j, x_i -
+    /// x_j)` for every `j` with `i < j < hi` or `j < wrap` ([`Grid::owned_bounds`]) closer
+    /// to `xi` (= `positions[i]`) than `sqrt(radius2)`, in increasing `j` order within
+    /// each range. Only the owned part of each range is tested, about half of the
+    /// candidates.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    pub fn for_each_owned_neighbor<const PERIODIC: bool>(
+        &self,
+        positions: &[Vec3A],
+        i: usize,
+        xi: Vec3A,
+        (hi, wrap): (usize, usize),
+        radius2: Real,
+        mut f: impl FnMut(usize, Vec3A),
+    ) {
+        let mut scan = |range: Range<usize>, xs_i: Vec3A| {
+            let later = range.start.max(i + 1)..range.end.min(hi);
+            if !later.is_empty() {
+                self.filter(later, xs_i, radius2, |j| f(j, xs_i - positions[j]));
+            }
+            if PERIODIC {
+                let wrapped = range.start..range.end.min(wrap);
+                if !wrapped.is_empty() {
+                    self.filter(wrapped, xs_i, radius2, |j| f(j, xs_i - positions[j]));
+                }
+            }
+        };
+        if PERIODIC {
+            debug_assert!(self.is_periodic());
+            self.for_each_neighbor_range(xi, |range, shift| scan(range, xi - shift));
+        } else {
+            debug_assert!(!self.is_periodic());
+            self.for_each_row(xi, |range| scan(range, xi));
+        }
+    }
+
     /// [`Grid::for_each_neighbor`] with the kernel gradient: calls `f(j, grad_i W_ij)` for
     /// every particle `j` within `kernel`'s support of `xi` (`i` itself included, with a
     /// zero gradient). For sums over the whole neighbourhood, such as a pressure solver's
@@ -476,57 +513,95 @@ impl Grid {
 /// The pairs found by pass 1, kept for pass 2 so the grid is scanned once per step: each
 /// particle's *owned* neighbours ([`Grid::owned_bounds`]), as sorted indices only (pass 2
 /// recomputes the distance and the kernel from the positions, which costs less than
-/// storing them). Storage is in fixed blocks of [`LIST_BLOCK`] particles, each with room
-/// for `slots` indices per particle on average, allocated once; a particle whose list
-/// does not fit in its block keeps none, and pass 2 scans the grid for it.
+/// storing them). An index `j` of particle `i`'s list is stored as the 16-bit offset
+/// `(j - i) mod n` (owned neighbours lie within the next layer of cells, so the offset is
+/// small; a particle with a larger one keeps no list). Storage is one region per z layer
+/// of cells, with room for `slots` indices per particle of the layer on average,
+/// allocated once; a particle whose list does not fit keeps none, and pass 2 scans the
+/// grid for it.
+///
+/// It also holds pass 1's per-particle sums ([`RateSums`]), which the pass scatters to
+/// both particles of each pair.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborList {
-    /// Index slots per block.
-    per_block: usize,
+    /// Index slots per particle.
+    slots: usize,
     /// First slot of each particle's list.
     start: Vec<u32>,
     /// Length of each particle's list, or [`OVERFLOW`].
     count: Vec<u32>,
-    index: Vec<u32>,
+    /// The offsets `(j - i) mod n`.
+    index: Vec<u16>,
+    /// Pass 1's sums per particle (elastic scenes only; empty until pass 1 needs them).
+    sums: Vec<RateSums>,
 }
 
-/// Particles per storage block of a [`NeighborList`].
-pub const LIST_BLOCK: usize = 64;
+/// Pass 1's sums of one particle, four SIMD vectors: `[d rho/dt, grad u (9, entry (a, b)
+/// at 1 + 3 b + a), moment (xx, yy, zz, xy, xz, yz)]` (see `passes::rates`).
+pub type RateSums = [wide::f32x4; 4];
+
 /// The count of a particle whose list did not fit.
 pub const OVERFLOW: u32 = u32::MAX;
 
-/// One block of a [`NeighborList`] being filled: the particles' (start, count) and the
-/// block's index slots. Fill with [`ListBlock::push`] per candidate and
-/// [`ListBlock::finish`] per particle, in particle order.
+/// The list of particle `i` holds `j` as `offset(i, j, n)`; [`neighbor`] inverts it.
+#[inline(always)]
+fn offset(i: u32, j: u32, n: u32) -> u32 {
+    let d = j.wrapping_sub(i);
+    if j < i {
+        d.wrapping_add(n)
+    } else {
+        d
+    }
+}
+
+/// The neighbour of particle `i` at offset `d` among `n` particles.
+#[inline(always)]
+pub fn neighbor(i: usize, d: u16, n: usize) -> usize {
+    let j = i + d as usize;
+    if j >= n {
+        j - n
+    } else {
+        j
+    }
+}
+
+/// The lists of one z layer of cells being filled: the particles' (start, count) and the
+/// layer's index slots. Fill with [`ListBlock::set`] per particle, in particle order.
 pub struct ListBlock<'a> {
+    /// The layer's first particle.
+    first_particle: usize,
+    /// The slot of `index[0]`.
     base: u32,
+    n: u32,
     start: &'a mut [u32],
     count: &'a mut [u32],
-    index: &'a mut [u32],
+    index: &'a mut [u16],
     first: usize,
-    cursor: usize,
 }
 
 impl ListBlock<'_> {
-    /// Offers `j`; it is kept when `keep`. Branch-free in `keep`.
-    #[inline(always)]
-    pub fn push(&mut self, j: u32, keep: bool) {
-        if self.cursor < self.index.len() {
-            self.index[self.cursor] = j;
-        }
-        self.cursor += keep as usize;
-    }
-
-    /// Ends the list of the block's particle `local`.
+    /// Sets the list of particle `i` (the next particle of the layer) to `js`; a list
+    /// that does not fit, or has an offset beyond 16 bits, is marked [`OVERFLOW`].
     #[inline]
-    pub fn finish(&mut self, local: usize) {
+    pub fn set(&mut self, i: usize, js: &[u32]) {
+        let local = i - self.first_particle;
         self.start[local] = self.base + self.first as u32;
-        if self.cursor > self.index.len() {
-            self.count[local] = OVERFLOW;
-            self.cursor = self.first;
+        let end = self.first + js.len();
+        let mut wide = false;
+        if let Some(slots) = self.index.get_mut(self.first..end) {
+            for (slot, &j) in slots.iter_mut().zip(js) {
+                let d = offset(i as u32, j, self.n);
+                wide |= d > u16::MAX as u32;
+                *slot = d as u16;
+            }
         } else {
-            self.count[local] = (self.cursor - self.first) as u32;
-            self.first = self.cursor;
+            wide = true;
+        }
+        if wide {
+            self.count[local] = OVERFLOW;
+        } else {
+            self.count[local] = js.len() as u32;
+            self.first = end;
         }
     }
 }
@@ -534,12 +609,12 @@ impl ListBlock<'_> {
 impl NeighborList {
     /// Room for `n` particles with `slots` owned neighbours each on average.
     pub fn new(n: usize, slots: usize) -> NeighborList {
-        let per_block = LIST_BLOCK * slots.max(1);
         NeighborList {
-            per_block,
+            slots: slots.max(1),
             start: vec![0; n],
             count: vec![0; n],
-            index: vec![0; n.div_ceil(LIST_BLOCK) * per_block],
+            index: vec![0; n * slots.max(1)],
+            sums: Vec::new(),
         }
     }
 
@@ -550,44 +625,60 @@ impl NeighborList {
         (0.75 * lattice).ceil().max(16.0) as usize
     }
 
-    /// Bytes per particle of a list for smoothing ratio `h / dx`.
+    /// Bytes per particle of a list for smoothing ratio `h / dx`, with pass 1's sums.
     pub fn bytes_per_particle(h_ratio: f64) -> usize {
-        4 * (Self::slots_for(h_ratio) + 2)
+        2 * Self::slots_for(h_ratio) + 8 + std::mem::size_of::<RateSums>()
     }
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        4 * (self.start.len() + self.count.len() + self.index.len())
+        4 * (self.start.len() + self.count.len())
+            + 2 * self.index.len()
+            + std::mem::size_of::<RateSums>() * self.sums.len()
     }
 
-    /// The owned neighbours of `i`, or None if they did not fit.
+    /// The owned neighbours of `i` as offsets (see [`neighbor`]), or None if they did
+    /// not fit.
     #[inline]
-    pub fn get(&self, i: usize) -> Option<&[u32]> {
+    pub fn get(&self, i: usize) -> Option<&[u16]> {
         let n = self.count[i];
         let s = self.start[i] as usize;
         (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
     }
 
-    /// The blocks, for filling in parallel (block `b` holds particles
-    /// `b * LIST_BLOCK..`).
-    pub fn blocks_mut(
-        &mut self,
-    ) -> impl rayon::iter::IndexedParallelIterator<Item = ListBlock<'_>> {
-        use rayon::prelude::*;
-        let per_block = self.per_block;
-        self.start
-            .par_chunks_mut(LIST_BLOCK)
-            .zip(self.count.par_chunks_mut(LIST_BLOCK))
-            .zip(self.index.par_chunks_mut(per_block))
-            .enumerate()
-            .map(move |(b, ((start, count), index))| ListBlock {
-                base: (b * per_block) as u32,
-                start,
-                count,
-                index,
+    /// One [`ListBlock`] per z layer of `grid`'s last sort (layer `z` at index `z`), to
+    /// fill in parallel; and pass 1's sums, `n` of them, zeroed when `sums` (else empty).
+    pub fn layers_mut(&mut self, grid: &Grid, sums: bool) -> (Vec<ListBlock<'_>>, &mut [RateSums]) {
+        let n = self.start.len();
+        let slots = self.slots;
+        self.sums.clear();
+        if sums {
+            self.sums.resize(n, [wide::f32x4::ZERO; 4]);
+        }
+        let (mut start, mut count, mut index) = (
+            &mut self.start[..],
+            &mut self.count[..],
+            &mut self.index[..],
+        );
+        let mut blocks = Vec::with_capacity(grid.layer_count());
+        for z in 0..grid.layer_count() {
+            let range = grid.layer_range(z);
+            let len = range.len();
+            let (s, s_rest) = std::mem::take(&mut start).split_at_mut(len);
+            let (c, c_rest) = std::mem::take(&mut count).split_at_mut(len);
+            let (ix, ix_rest) = std::mem::take(&mut index).split_at_mut(len * slots);
+            (start, count, index) = (s_rest, c_rest, ix_rest);
+            blocks.push(ListBlock {
+                first_particle: range.start,
+                base: (range.start * slots) as u32,
+                n: n as u32,
+                start: s,
+                count: c,
+                index: ix,
                 first: 0,
-                cursor: 0,
-            })
+            });
+        }
+        (blocks, &mut self.sums[..])
     }
 }
 

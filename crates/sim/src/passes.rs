@@ -17,7 +17,7 @@
 //! loop. The pair arithmetic runs on [`LANES`] neighbours at once.
 
 use crate::kernel::Kernel;
-use crate::neighbors::{Grid, ListBlock, NeighborList, LIST_BLOCK};
+use crate::neighbors::{neighbor, Grid, ListBlock, NeighborList, RateSums};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -45,7 +45,8 @@ pub struct Coefficients {
 /// Minimum work per rayon task: keeps scheduling overhead small for small scenes.
 const MIN_LEN: usize = 256;
 
-/// Pass 1: d rho/dt and (if `ELASTIC`) sym(grad u), into `p.drho` and `p.strain_rate`.
+/// Pass 1: d rho/dt and (if `ELASTIC`) sym(grad u), into `p.drho` and `p.strain_rate`;
+/// and the owned neighbour lists for pass 2, into `list`.
 ///
 /// The velocity gradient is eq. 8's sum with the Bonet & Lok (1999) first-order
 /// correction: `grad u = (sum_j m_j (u_j - u_i) (x) grad W) (sum_j m_j (x_j - x_i) (x)
@@ -54,70 +55,93 @@ const MIN_LEN: usize = 256;
 /// surface (half the support is empty), where it would create spurious elastic strain; the corrected sum is
 /// exact for linear fields. Where the moment matrix is near-singular (fewer than a
 /// plane's worth of neighbours) the plain sum is used.
+///
+/// Each pair is evaluated once, by its owner, as in [`momentum`]: every pair term of the
+/// three sums is `m_j Q_ij` for `i` and `m_i Q_ij` for `j` (`Q` is `(u_i - u_j) . grad_i
+/// W_ij` for d rho/dt, `(u_j - u_i) (x) grad_i W_ij` and `(x_j - x_i) (x) grad_i W_ij`
+/// for the gradient and the moment; the pair's two grad W and two differences change
+/// sign together), so the owner adds one half to itself and the other to `j`, the
+/// layers run one colour at a time. Only the owned half of the candidates is tested.
 pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &mut NeighborList,
     kernel: K,
 ) {
-    let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
+    let n = p.len();
     let support2 = kernel.support() * kernel.support();
-    let body = |i: usize, block: &mut ListBlock| -> (Real, Sym3) {
-        let (xi, ui) = (x[i], u[i]);
-        let (hi, wrap) = grid.owned_bounds(xi);
-        let mut sums = RateSums::new();
-        let mut buf = PairBuf::new(i as u32);
-        grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, d, _| {
-            block.push(j as u32, (j > i && j < hi) || j < wrap);
-            if buf.push(j as u32, d) {
-                sums.add::<K, ELASTIC>(&mut buf, ui, u, mass, kernel);
+    let (mut layers, sums) = list.layers_mut(grid, ELASTIC);
+    if !ELASTIC {
+        p.drho
+            .par_iter_mut()
+            .with_min_len(4 * MIN_LEN)
+            .for_each(|d| *d = 0.0);
+    }
+    {
+        let (x, u, mass) = (&p.x, &p.u, &p.mass);
+        let drho = SharedSlice(p.drho.as_mut_ptr(), n);
+        let acc = SharedSlice(sums.as_mut_ptr(), sums.len());
+        let layer = |z: usize, block: &mut ListBlock| {
+            let bounds = grid.owned_bounds_of_layer(z);
+            // The owned neighbours of one particle (reused: no allocation per particle).
+            let mut js: Vec<u32> = Vec::with_capacity(4 * BUF);
+            for i in grid.layer_range(z) {
+                let xi = x[i];
+                // The range filter first, then the sums: the filter loop holds no sums.
+                js.clear();
+                grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
+                    js.push(j as u32)
+                });
+                block.set(i, &js);
+                let ctx = PairCtx {
+                    i,
+                    xi,
+                    ui: u[i],
+                    mi: mass[i],
+                    x,
+                    u,
+                    mass,
+                    grid,
+                    drho,
+                    acc,
+                };
+                let own = PairSums::sum::<K, ELASTIC, PERIODIC>(&js, &ctx, kernel);
+                // SAFETY: i is in layer z, written by this task only.
+                unsafe { own.store::<ELASTIC>(&ctx) };
             }
-        });
-        sums.add::<K, ELASTIC>(&mut buf, ui, u, mass, kernel);
-        let drho = lane_sum(sums.drho);
-        let rate = if ELASTIC {
-            let inv_rho = 1.0 / rho[i];
-            // grad_u[3 b + a] sums the row a, column b entry.
-            let grad_u = Mat3::from_cols_array(&std::array::from_fn(|k| lane_sum(sums.grad_u[k])));
-            let m = sums.moment.map(lane_sum);
-            let [xx, yy, zz, xy, xz, yz] = m;
-            let moment = Mat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz]);
-            // moment / rho_i is the identity for a full, regular neighbourhood.
-            if (moment * inv_rho).determinant() > 0.05 {
-                Sym3::sym_part(&(grad_u * moment.inverse()))
-            } else {
-                Sym3::sym_part(&grad_u) * inv_rho
-            }
-        } else {
-            Sym3::ZERO
         };
-        (drho, rate)
-    };
-    const BLOCK_MIN: usize = MIN_LEN / LIST_BLOCK;
+        for colour in 0..3 {
+            layers
+                .par_iter_mut()
+                .enumerate()
+                .filter(|(z, _)| {
+                    grid.layer_colour(*z) == colour && !grid.layer_range(*z).is_empty()
+                })
+                .for_each(|(z, b)| layer(z, b));
+        }
+    }
+    drop(layers);
     if ELASTIC {
         p.drho
-            .par_chunks_mut(LIST_BLOCK)
-            .zip(p.strain_rate.par_chunks_mut(LIST_BLOCK))
-            .zip(list.blocks_mut())
-            .enumerate()
-            .with_min_len(BLOCK_MIN)
-            .for_each(|(b, ((drho, rate), mut block))| {
-                for (l, (drho, rate)) in drho.iter_mut().zip(rate).enumerate() {
-                    (*drho, *rate) = body(b * LIST_BLOCK + l, &mut block);
-                    block.finish(l);
-                }
-            });
-    } else {
-        p.drho
-            .par_chunks_mut(LIST_BLOCK)
-            .zip(list.blocks_mut())
-            .enumerate()
-            .with_min_len(BLOCK_MIN)
-            .for_each(|(b, (drho, mut block))| {
-                for (l, drho) in drho.iter_mut().enumerate() {
-                    *drho = body(b * LIST_BLOCK + l, &mut block).0;
-                    block.finish(l);
-                }
+            .par_iter_mut()
+            .zip(p.strain_rate.par_iter_mut())
+            .zip(p.rho.par_iter())
+            .zip(sums.par_iter())
+            .with_min_len(MIN_LEN)
+            .for_each(|(((drho, rate), &rho), s)| {
+                let s: [Real; 16] = std::array::from_fn(|k| s[k / 4].as_array_ref()[k % 4]);
+                *drho = s[0];
+                let inv_rho = 1.0 / rho;
+                // s[1 + 3 b + a] sums the row a, column b entry.
+                let grad_u = Mat3::from_cols_array(&std::array::from_fn(|k| s[1 + k]));
+                let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| s[10 + k]);
+                let moment = Mat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz]);
+                // moment / rho_i is the identity for a full, regular neighbourhood.
+                *rate = if (moment * inv_rho).determinant() > 0.05 {
+                    Sym3::sym_part(&(grad_u * moment.inverse()))
+                } else {
+                    Sym3::sym_part(&grad_u) * inv_rho
+                };
             });
     }
 }
@@ -126,38 +150,8 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
 /// once (`wide::f32x4`, an SSE register on x86_64) and summed per lane; the lanes are
 /// added in a fixed order at the end.
 pub const LANES: usize = 4;
-/// Neighbours buffered for pass 1's SIMD sums (a multiple of `LANES`).
+/// Owned neighbours a particle of pass 1 usually has room for without reallocation.
 const BUF: usize = 64;
-
-/// Pass 1's neighbours, buffered from the range filter: index and separation.
-struct PairBuf {
-    n: usize,
-    /// The particle itself, for padding.
-    own: u32,
-    j: [u32; BUF],
-    d: [Vec3A; BUF],
-}
-
-impl PairBuf {
-    fn new(own: u32) -> PairBuf {
-        PairBuf {
-            n: 0,
-            own,
-            j: [0; BUF],
-            d: [Vec3A::ZERO; BUF],
-        }
-    }
-
-    /// Adds a neighbour; true when the buffer is full.
-    #[inline(always)]
-    fn push(&mut self, j: u32, d: Vec3A) -> bool {
-        let n = self.n;
-        self.j[n] = j;
-        self.d[n] = d;
-        self.n = n + 1;
-        self.n == BUF
-    }
-}
 
 /// Four vectors as the lanes of three: `[v0, v1, v2, v3]` to `(x, y, z)`, lane `l` from `v_l`.
 #[inline(always)]
@@ -173,79 +167,122 @@ fn untranspose3(v: [f32x4; 3]) -> [Vec3A; LANES] {
         .map(|v| Vec3A::from_vec4(glam::Vec4::from_array(v.to_array())))
 }
 
-/// Pass 1's per-lane sums: d rho/dt, sum m_j (u_j - u_i)_a (grad W)_b at `3 b + a`, and
-/// the symmetric moment sum m_j (x_j - x_i) (x) grad W as (xx, yy, zz, xy, xz, yz).
-struct RateSums {
-    drho: f32x4,
-    grad_u: [f32x4; 9],
-    moment: [f32x4; 6],
+/// What pass 1's pair sums of particle `i` read and write.
+struct PairCtx<'a> {
+    i: usize,
+    xi: Vec3A,
+    ui: Vec3A,
+    mi: Real,
+    x: &'a [Vec3A],
+    u: &'a [Vec3A],
+    mass: &'a [Real],
+    grid: &'a Grid,
+    /// d rho/dt, written directly when not elastic.
+    drho: SharedSlice<Real>,
+    /// The [`RateSums`] when elastic.
+    acc: SharedSlice<RateSums>,
 }
 
-impl RateSums {
-    fn new() -> RateSums {
-        RateSums {
-            drho: f32x4::ZERO,
-            grad_u: [f32x4::ZERO; 9],
-            moment: [f32x4::ZERO; 6],
-        }
-    }
+/// Pass 1's per-lane sums of the owner `i`, in the order of [`RateSums`] (d rho/dt, grad
+/// u, moment); only the first when not elastic.
+struct PairSums([f32x4; 16]);
 
-    /// Adds the buffered pairs, `LANES` at a time, and empties the buffer. Lanes past
-    /// the last pair are the particle itself at zero separation: zero terms.
+impl PairSums {
+    /// The sums over the owned neighbours `js` of `c.i`, `LANES` at a time; their other
+    /// halves are scattered to the neighbours. A short last group is padded with the
+    /// particle itself (zero separation: zero terms), whose lanes are not scattered.
     #[inline(always)]
-    fn add<K: Kernel, const ELASTIC: bool>(
-        &mut self,
-        buf: &mut PairBuf,
-        ui: Vec3A,
-        u: &[Vec3A],
-        mass: &[Real],
+    fn sum<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
+        js: &[u32],
+        c: &PairCtx,
         kernel: K,
-    ) {
-        let n = buf.n;
-        // Pad to whole groups with the particle itself at zero separation (u_i - u_i = 0).
-        for k in n..n.next_multiple_of(LANES) {
-            buf.j[k] = buf.own;
-            buf.d[k] = Vec3A::ZERO;
-        }
-        let mut c = 0;
-        while c < n {
-            let js: [usize; LANES] = std::array::from_fn(|l| buf.j[c + l] as usize);
-            debug_assert!(js.iter().all(|&j| j < u.len() && j < mass.len()));
-            // SAFETY: the buffered indices come from the grid's sorted range of particles
-            // (or are the particle itself), all below `u.len() == mass.len()`.
-            let (uj, mj) = unsafe {
-                (
-                    js.map(|j| *u.get_unchecked(j)),
-                    js.map(|j| *mass.get_unchecked(j)),
-                )
-            };
-            let d = transpose3(std::array::from_fn(|l| buf.d[c + l]));
-            let du = transpose3(uj.map(|v| ui - v));
-            let m = f32x4::new(mj);
+    ) -> PairSums {
+        let mut sums = PairSums([f32x4::ZERO; 16]);
+        let (x, u, mass) = (c.x, c.u, c.mass);
+        let mi = f32x4::splat(c.mi);
+        for group in js.chunks(LANES) {
+            let idx: [usize; LANES] =
+                std::array::from_fn(|l| group.get(l).map_or(c.i, |&j| j as usize));
+            debug_assert!(idx
+                .iter()
+                .all(|&j| j < x.len() && j < u.len() && j < mass.len()));
+            // SAFETY: the indices come from the grid's sorted range of particles (or are
+            // the particle itself), all below the length of each array read here.
+            let get = |v: &[Vec3A], j: usize| unsafe { *v.get_unchecked(j) };
+            let d = transpose3(idx.map(|j| {
+                let d = c.xi - get(x, j);
+                if PERIODIC {
+                    c.grid.min_image(d)
+                } else {
+                    d
+                }
+            }));
+            let du = transpose3(idx.map(|j| c.ui - get(u, j)));
+            // SAFETY: as `get`.
+            let m = f32x4::new(idx.map(|j| unsafe { *mass.get_unchecked(j) }));
             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             let gr = kernel.grad_over_r4(r2.sqrt());
             let g = [d[0] * gr, d[1] * gr, d[2] * gr];
             // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
-            self.drho += m * (du[0] * g[0] + du[1] * g[1] + du[2] * g[2]);
+            let q = du[0] * g[0] + du[1] * g[1] + du[2] * g[2];
+            sums.0[0] += m * q;
             if ELASTIC {
-                // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b.
-                let w = [-m * du[0], -m * du[1], -m * du[2]];
-                for (column, &gb) in self.grad_u.chunks_exact_mut(3).zip(&g) {
-                    for (sum, &wa) in column.iter_mut().zip(&w) {
-                        *sum += wa * gb;
+                // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b; and the
+                // moment sum_j m_j (x_j - x_i)_a (grad_i W)_b. Each with the mass folded
+                // into the first factor, once for i (m_j) and once for j (m_i).
+                let mut other = [f32x4::ZERO; 16];
+                other[0] = mi * q;
+                for (mass, s) in [(m, &mut sums.0), (mi, &mut other)] {
+                    let w = [-mass * du[0], -mass * du[1], -mass * du[2]];
+                    let v = [-mass * d[0], -mass * d[1], -mass * d[2]];
+                    for b in 0..3 {
+                        for a in 0..3 {
+                            s[1 + 3 * b + a] += w[a] * g[b];
+                        }
                     }
+                    s[10] += v[0] * g[0];
+                    s[11] += v[1] * g[1];
+                    s[12] += v[2] * g[2];
+                    s[13] += v[0] * g[1];
+                    s[14] += v[0] * g[2];
+                    s[15] += v[1] * g[2];
                 }
-                let v = [-m * d[0], -m * d[1], -m * d[2]];
-                self.moment[0] += v[0] * g[0];
-                self.moment[1] += v[1] * g[1];
-                self.moment[2] += v[2] * g[2];
-                self.moment[3] += v[0] * g[1];
-                self.moment[4] += v[0] * g[2];
-                self.moment[5] += v[1] * g[2];
+                // Lane l of each group of four to the neighbour of lane l.
+                let t: [[f32x4; 4]; 4] = std::array::from_fn(|b| {
+                    f32x4::transpose(std::array::from_fn(|r| other[4 * b + r]))
+                });
+                for (l, &j) in group.iter().enumerate() {
+                    // SAFETY: j is owned by i, so it lies in layer z or the next one
+                    // (see `Grid::owned_bounds`); no task running meanwhile writes there.
+                    unsafe {
+                        c.acc
+                            .add_sums(j as usize, [t[0][l], t[1][l], t[2][l], t[3][l]])
+                    };
+                }
+            } else {
+                let other = (mi * q).to_array();
+                for (&j, &o) in group.iter().zip(&other) {
+                    // SAFETY: as above.
+                    unsafe { c.drho.add(j as usize, o) };
+                }
             }
-            c += LANES;
         }
-        buf.n = 0;
+        sums
+    }
+
+    /// Adds the owner's sums (lanes in a fixed order) to its [`RateSums`], or its
+    /// d rho/dt. Safety: no other task accesses particle `c.i` meanwhile.
+    #[inline(always)]
+    unsafe fn store<const ELASTIC: bool>(&self, c: &PairCtx) {
+        if ELASTIC {
+            let v: [f32x4; 4] = std::array::from_fn(|b| {
+                let [l0, l1, l2, l3] = f32x4::transpose(std::array::from_fn(|r| self.0[4 * b + r]));
+                (l0 + l2) + (l1 + l3)
+            });
+            unsafe { c.acc.add_sums(c.i, v) };
+        } else {
+            unsafe { c.drho.add(c.i, lane_sum(self.0[0])) };
+        }
     }
 }
 
@@ -442,7 +479,15 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
                 }
             };
             match list.get(i) {
-                Some(js) => pairs(js),
+                Some(offsets) => {
+                    let mut buf = [0u32; 16 * LANES];
+                    for chunk in offsets.chunks(buf.len()) {
+                        for (j, &d) in buf.iter_mut().zip(chunk) {
+                            *j = neighbor(i, d, n) as u32;
+                        }
+                        pairs(&buf[..chunk.len()]);
+                    }
+                }
                 None => {
                     // More owned neighbours than the list had room for: from the grid.
                     let mut buf = [0u32; 16 * LANES];
@@ -473,26 +518,44 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     }
 }
 
-/// The accelerations, written from several tasks at disjoint indices (see [`momentum`]).
-#[derive(Clone, Copy)]
-struct SharedSlice(*mut Vec3A, usize);
+/// Per-particle values written from several tasks at disjoint indices (see [`momentum`]).
+struct SharedSlice<T>(*mut T, usize);
+
+impl<T> Clone for SharedSlice<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for SharedSlice<T> {}
 
 // SAFETY: the tasks that share it write disjoint elements (the layer colouring).
-unsafe impl Send for SharedSlice {}
-unsafe impl Sync for SharedSlice {}
+unsafe impl<T: Send> Send for SharedSlice<T> {}
+unsafe impl<T: Send> Sync for SharedSlice<T> {}
 
-impl SharedSlice {
+impl<T: Copy + std::ops::AddAssign + std::ops::SubAssign> SharedSlice<T> {
     /// `a[k] += v`. Safety: no other thread accesses element `k` meanwhile.
     #[inline(always)]
-    unsafe fn add(self, k: usize, v: Vec3A) {
+    unsafe fn add(self, k: usize, v: T) {
         assert!(k < self.1);
         unsafe { *self.0.add(k) += v };
     }
     /// `a[k] -= v`. Safety: as [`SharedSlice::add`].
     #[inline(always)]
-    unsafe fn sub(self, k: usize, v: Vec3A) {
+    unsafe fn sub(self, k: usize, v: T) {
         assert!(k < self.1);
         unsafe { *self.0.add(k) -= v };
+    }
+}
+
+impl SharedSlice<RateSums> {
+    /// `a[k] += v`, vector by vector. Safety: as [`SharedSlice::add`].
+    #[inline(always)]
+    unsafe fn add_sums(self, k: usize, v: RateSums) {
+        assert!(k < self.1);
+        let a = unsafe { &mut *self.0.add(k) };
+        for (a, v) in a.iter_mut().zip(v) {
+            *a += v;
+        }
     }
 }
 
