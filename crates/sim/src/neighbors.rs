@@ -485,6 +485,17 @@ impl Grid {
         }
     }
 
+    /// How many colours [`Grid::layer_colour`] uses: 3 along a periodic z with an odd
+    /// number of layers, else 2.
+    #[inline]
+    pub fn colour_count(&self) -> usize {
+        if self.periodic[2] && self.dims[2] % 2 == 1 {
+            3
+        } else {
+            2
+        }
+    }
+
     /// Which neighbours the particle `i` at `xi` owns: `j` is owned when
     /// `i < j < hi` or `j < wrap`. A particle owns its neighbours later in its own z
     /// layer and those in the next layer (layer 0 after the last along a periodic z), so

@@ -87,6 +87,12 @@ impl DtStats {
     }
 }
 
+/// Minimum particles per rayon task of the per-particle loops that cost a few dozen
+/// instructions a particle (kick, drift, the step's checks): below twice this, one task
+/// runs them with no fork-join, whose cost (microseconds, far more on a loaded machine
+/// where a join waits for the other thread to be scheduled) exceeds the loop's own.
+const CHEAP_MIN_LEN: usize = 4096;
+
 /// A simulation of one scene.
 pub struct Simulation {
     config: SimConfig,
@@ -409,7 +415,7 @@ impl Simulation {
             .zip(self.p.u.par_iter_mut())
             .zip(self.p.a.par_iter())
             .zip(self.p.id.par_iter())
-            .with_min_len(1024)
+            .with_min_len(CHEAP_MIN_LEN)
             .for_each(|(((x, u), &a), &id)| match walls {
                 Some(w) if w.is_wall(id) => {
                     *u = w.velocity_of(id);
@@ -439,7 +445,7 @@ impl Simulation {
             .zip(self.p.x.par_iter_mut())
             .zip(self.p.a.par_iter())
             .zip(self.p.id.par_iter())
-            .with_min_len(1024)
+            .with_min_len(CHEAP_MIN_LEN)
             .for_each(|(((u, x), &a), &id)| {
                 if walls.is_none_or(|w| !w.is_wall(id)) {
                     *u += a * half;
@@ -520,7 +526,7 @@ impl Simulation {
             p.u.par_iter()
                 .zip(p.a.par_iter())
                 .zip(p.rho.par_iter())
-                .with_min_len(1024)
+                .with_min_len(CHEAP_MIN_LEN)
                 .map(|((u, a), &rho)| {
                     let ok = u.is_finite() && a.is_finite() && rho.is_finite() && rho > 0.0;
                     (u.length_squared(), a.length_squared(), !ok)
@@ -529,7 +535,12 @@ impl Simulation {
                     || (0.0, 0.0, false),
                     |x, y| (x.0.max(y.0), x.1.max(y.1), x.2 || y.2),
                 );
-        let strain_bad = self.terms.elastic && !p.eps_e.par_iter().all(|e| e.is_finite());
+        let strain_bad = self.terms.elastic
+            && !p
+                .eps_e
+                .par_iter()
+                .with_min_len(CHEAP_MIN_LEN)
+                .all(|e| e.is_finite());
         if bad || strain_bad || !speed2.is_finite() || !accel2.is_finite() {
             return Err(self.find_bad_particle());
         }

@@ -215,9 +215,9 @@ fn plastic_relaxation_decays_as_one_minus_k_dt_to_the_n() {
 
 /// The whole state just after the ball has hit the floor, bit for bit, with 1, 2 and 3
 /// threads.
-/// At 4169 particles every parallel loop is split between threads (the kick and drift
-/// loops from 2 x 1024 particles, the pair passes' blocks and layers, the wall-free
-/// reductions), and the test checks that this size does expose an order-dependent
+/// At 4169 particles the pair passes' layers and the constitutive update are split between
+/// threads (the kick, drift and check loops run as one task below 2 x 4096 particles; they
+/// are per particle, or exact maxima, so their split cannot change a bit), and the test checks that this size does expose an order-dependent
 /// reduction: rayon's own f32 sum of the same state differs between thread counts, so
 /// a pass that summed pairs in a thread-dependent order would fail the comparison (checked:
 /// scaling pass 2's sums by 1 + 1e-7 on rayon's second thread only makes it fail).
