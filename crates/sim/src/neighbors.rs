@@ -591,6 +591,14 @@ pub struct ListBlock<'a> {
 }
 
 impl ListBlock<'_> {
+    /// Marks the list of particle `i` (the next particle of the layer) [`OVERFLOW`].
+    #[inline]
+    pub fn overflow(&mut self, i: usize) {
+        let local = i - self.first_particle;
+        self.start[local] = self.base + self.first as u32;
+        self.count[local] = OVERFLOW;
+    }
+
     /// Sets the list of particle `i` (the next particle of the layer) to `js`; a list
     /// that does not fit, or has an offset beyond 16 bits, is marked [`OVERFLOW`].
     #[inline]
@@ -657,39 +665,66 @@ impl NeighborList {
         (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
     }
 
-    /// One [`ListBlock`] per z layer of `grid`'s last sort (layer `z` at index `z`), to
-    /// fill in parallel; and pass 1's sums, `n` of them, zeroed when `sums` (else empty).
-    pub fn layers_mut(&mut self, grid: &Grid, sums: bool) -> (Vec<ListBlock<'_>>, &mut [RateSums]) {
+    /// The lists of every z layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
+    /// sums, one per particle, zeroed when `sums` (else empty). Allocates nothing after the
+    /// first call.
+    pub fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
         let n = self.start.len();
-        let slots = self.slots;
         self.sums.clear();
         if sums {
             self.sums.resize(n, [wide::f32x4::ZERO; 4]);
         }
-        let (mut start, mut count, mut index) = (
-            &mut self.start[..],
-            &mut self.count[..],
-            &mut self.index[..],
-        );
-        let mut blocks = Vec::with_capacity(grid.layer_count());
-        for z in 0..grid.layer_count() {
-            let range = grid.layer_range(z);
-            let len = range.len();
-            let (s, s_rest) = std::mem::take(&mut start).split_at_mut(len);
-            let (c, c_rest) = std::mem::take(&mut count).split_at_mut(len);
-            let (ix, ix_rest) = std::mem::take(&mut index).split_at_mut(len * slots);
-            (start, count, index) = (s_rest, c_rest, ix_rest);
-            blocks.push(ListBlock {
+        let lists = LayerLists {
+            start: self.start.as_mut_ptr(),
+            count: self.count.as_mut_ptr(),
+            index: self.index.as_mut_ptr(),
+            slots: self.slots,
+            n,
+            _list: std::marker::PhantomData,
+        };
+        (lists, &mut self.sums[..])
+    }
+}
+
+/// Every particle's list of a [`NeighborList`], handed out one z layer at a time.
+pub struct LayerLists<'a> {
+    start: *mut u32,
+    count: *mut u32,
+    index: *mut u16,
+    slots: usize,
+    n: usize,
+    _list: std::marker::PhantomData<&'a mut NeighborList>,
+}
+
+// SAFETY: the blocks handed out cover disjoint particles (the caller's contract).
+unsafe impl Send for LayerLists<'_> {}
+unsafe impl Sync for LayerLists<'_> {}
+
+impl LayerLists<'_> {
+    /// The lists of the particles `range` (a z layer: a particle `i` has the slots from
+    /// `i * slots`).
+    ///
+    /// # Safety
+    /// No two blocks alive at the same time may have overlapping ranges.
+    pub unsafe fn layer(&self, range: Range<usize>) -> ListBlock<'_> {
+        assert!(range.start <= range.end && range.end <= self.n);
+        let (len, slots) = (range.len(), self.slots);
+        // SAFETY: in bounds (the arrays hold n and n * slots elements); disjoint from
+        // every other live block (the caller's contract).
+        unsafe {
+            ListBlock {
                 first_particle: range.start,
                 base: (range.start * slots) as u32,
-                n: n as u32,
-                start: s,
-                count: c,
-                index: ix,
+                n: self.n as u32,
+                start: std::slice::from_raw_parts_mut(self.start.add(range.start), len),
+                count: std::slice::from_raw_parts_mut(self.count.add(range.start), len),
+                index: std::slice::from_raw_parts_mut(
+                    self.index.add(range.start * slots),
+                    len * slots,
+                ),
                 first: 0,
-            });
+            }
         }
-        (blocks, &mut self.sums[..])
     }
 }
 

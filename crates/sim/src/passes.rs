@@ -17,7 +17,7 @@
 //! loop. The pair arithmetic runs on [`LANES`] neighbours at once.
 
 use crate::kernel::Kernel;
-use crate::neighbors::{neighbor, Grid, ListBlock, NeighborList, RateSums};
+use crate::neighbors::{neighbor, Grid, NeighborList, RateSums};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -72,7 +72,7 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
 ) {
     let n = p.len();
     let support2 = kernel.support() * kernel.support();
-    let (mut layers, sums) = list.layers_mut(grid, ELASTIC);
+    let (lists, sums) = list.layers_mut(ELASTIC);
     if !ELASTIC {
         p.drho
             .par_iter_mut()
@@ -83,18 +83,15 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
         let (x, u, mass) = (&p.x, &p.u, &p.mass);
         let drho = SharedSlice(p.drho.as_mut_ptr(), n);
         let acc = SharedSlice(sums.as_mut_ptr(), sums.len());
-        let layer = |z: usize, block: &mut ListBlock| {
+        let layer = |z: usize| {
             let bounds = grid.owned_bounds_of_layer(z);
-            // The owned neighbours of one particle (reused: no allocation per particle).
-            let mut js: Vec<u32> = Vec::with_capacity(4 * BUF);
+            // SAFETY: one task per layer, and layers are disjoint.
+            let mut block = unsafe { lists.layer(grid.layer_range(z)) };
+            // The owned neighbours of one particle, in chunks of BUF (one, but for very
+            // large smoothing ratios).
+            let mut js = [0u32; BUF];
             for i in grid.layer_range(z) {
                 let xi = x[i];
-                // The range filter first, then the sums: the filter loop holds no sums.
-                js.clear();
-                grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
-                    js.push(j as u32)
-                });
-                block.set(i, &js);
                 let ctx = PairCtx {
                     i,
                     xi,
@@ -107,22 +104,44 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
                     drho,
                     acc,
                 };
-                let own = PairSums::sum::<K, ELASTIC, PERIODIC>(&js, &ctx, kernel);
+                let mut own = PairSums([f32x4::ZERO; 16]);
+                // The range filter first, then the sums: the filter loop holds no sums.
+                let mut k = 0;
+                grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
+                    if k < BUF {
+                        js[k] = j as u32;
+                    }
+                    k += 1;
+                });
+                if k <= BUF {
+                    own.add::<K, ELASTIC, PERIODIC>(&js[..k], &ctx, kernel);
+                    block.set(i, &js[..k]);
+                } else {
+                    // More than BUF: a second scan sums them BUF at a time (pass 2 scans
+                    // the grid for this particle too).
+                    block.overflow(i);
+                    k = 0;
+                    grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
+                        js[k] = j as u32;
+                        k += 1;
+                        if k == BUF {
+                            own.add::<K, ELASTIC, PERIODIC>(&js, &ctx, kernel);
+                            k = 0;
+                        }
+                    });
+                    own.add::<K, ELASTIC, PERIODIC>(&js[..k], &ctx, kernel);
+                }
                 // SAFETY: i is in layer z, written by this task only.
                 unsafe { own.store::<ELASTIC>(&ctx) };
             }
         };
         for colour in 0..grid.colour_count() {
-            layers
-                .par_iter_mut()
-                .enumerate()
-                .filter(|(z, _)| {
-                    grid.layer_colour(*z) == colour && !grid.layer_range(*z).is_empty()
-                })
-                .for_each(|(z, b)| vex(|| layer(z, b)));
+            (0..grid.layer_count())
+                .into_par_iter()
+                .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
+                .for_each(|z| vex(|| layer(z)));
         }
     }
-    drop(layers);
     if ELASTIC {
         p.drho
             .par_iter_mut()
@@ -174,8 +193,9 @@ fn vex<R>(f: impl FnOnce() -> R) -> R {
 /// once (`wide::f32x4`, an SSE register on x86_64) and summed per lane; the lanes are
 /// added in a fixed order at the end.
 pub const LANES: usize = 4;
-/// Owned neighbours a particle of pass 1 usually has room for without reallocation.
-const BUF: usize = 64;
+/// Owned neighbours pass 1 buffers per particle before it sums them (a multiple of
+/// `LANES`; about 33 at h = 1.3 dx).
+const BUF: usize = 256;
 
 /// Four vectors as the lanes of three: `[v0, v1, v2, v3]` to `(x, y, z)`, lane `l` from `v_l`.
 #[inline(always)]
@@ -212,16 +232,17 @@ struct PairCtx<'a> {
 struct PairSums([f32x4; 16]);
 
 impl PairSums {
-    /// The sums over the owned neighbours `js` of `c.i`, `LANES` at a time; their other
+    /// Adds the sums over the owned neighbours `js` of `c.i`, `LANES` at a time; their other
     /// halves are scattered to the neighbours. A short last group is padded with the
     /// particle itself (zero separation: zero terms), whose lanes are not scattered.
     #[inline(always)]
-    fn sum<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
+    fn add<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
+        &mut self,
         js: &[u32],
         c: &PairCtx,
         kernel: K,
-    ) -> PairSums {
-        let mut sums = PairSums([f32x4::ZERO; 16]);
+    ) {
+        let sums = self;
         let (x, u, mass) = (c.x, c.u, c.mass);
         let mi = f32x4::splat(c.mi);
         for group in js.chunks(LANES) {
@@ -291,7 +312,6 @@ impl PairSums {
                 }
             }
         }
-        sums
     }
 
     /// Adds the owner's sums (lanes in a fixed order) to its [`RateSums`], or its
