@@ -6,9 +6,9 @@
 //! rows of cells around it). All buffers are allocated once; [`Grid::sort`] allocates
 //! nothing.
 //!
-//! Each pair is evaluated once in the momentum pass: the particle that *owns* a pair keeps
-//! it in its [`NeighborList`] (see [`Grid::owned_bounds`]), and the pair's equal and
-//! opposite contributions go to both particles. The owner's z layer of cells is the
+//! Each pair is evaluated once in both passes: the particle that *owns* a pair finds it
+//! ([`Grid::for_each_owned_neighbor`]) and keeps it in its [`NeighborList`] (see
+//! [`Grid::owned_bounds`]), and the pair's two contributions go to both particles. The owner's z layer of cells is the
 //! other's layer or the one below it, so a pass that runs the layers of one colour
 //! ([`Grid::layer_colour`]) at a time writes disjoint memory from each layer, in an order
 //! fixed by the geometry alone: results are the same for any number of threads.

@@ -2,7 +2,7 @@
 //! between them.
 //!
 //! 1. [`rates`]: d rho/dt (eq. 3, with model.md's factor-rho fix) and, when elastic, the
-//!    strain rate sym(grad u) (eqs. 8-9).
+//!    strain rate sym(grad u) (eqs. 8-9); it also builds pass 2's neighbour lists.
 //! 2. [`update_fluid`] / [`update_elastic`]: continuity density, EOS, elastic strain
 //!    (eqs. 7, 12 with model.md's k), plastic rate (eq. 11), viscoplastic stress (eq. 13),
 //!    folded into one stress tensor per particle.
@@ -10,9 +10,9 @@
 //!    pass: pressure, elastic and viscoplastic stresses share the symmetric form
 //!    `sum_j m_j (S_i/rho_i^2 + S_j/rho_j^2) . grad_i W_ij`, so they are one tensor sum.
 //!
-//! Pass 1's sums are gathered per particle in a fixed neighbour order; pass 2 evaluates
-//! each pair once and adds its two halves in an order fixed by the grid's layers (see
-//! [`momentum`]): results do not depend on the number of threads. Which terms run is
+//! Both passes evaluate each pair once, by its owner, and add its two halves in an order
+//! fixed by the grid's layers (see [`rates`] and [`momentum`]): results do not depend on the
+//! number of threads. Which terms run is
 //! chosen by const generics, so a term a scene does not need costs nothing in the pair
 //! loop. The pair arithmetic runs on [`LANES`] neighbours at once.
 
