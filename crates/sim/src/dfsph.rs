@@ -81,6 +81,11 @@ const SUM_CHUNK: usize = 4096;
 /// A solve whose mean error exceeds this many times its starting error (or the
 /// tolerance, if larger) has diverged.
 const DIVERGED: f64 = 10.0;
+/// Relaxation of the signed divergence-free Jacobi iteration: the iteration matrix's
+/// largest eigenvalue over its diagonal (alpha) is 4.9 on a cubic lattice at h = 1.3 dx
+/// (the checkerboard-like modes, where all neighbours' pushes add), so Jacobi converges
+/// for omega < 2 / 4.9 = 0.41; 0.5 diverged at the sphere drop's impact.
+const DIVERGENCE_OMEGA: Real = 0.35;
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -195,6 +200,29 @@ pub(crate) struct Dfsph {
     frame: SolverFrame,
     total: SolverFrame,
     warnings: Vec<SolverWarning>,
+    /// Every fluid particle's neighbours (wall samples included, itself not) and
+    /// grad_i W_ij, built once per step by [`density_with`] in CSR form: particle i's
+    /// entries are `start[i]..start[i + 1]`.
+    nbr: Neighbours,
+}
+
+/// The solves' neighbour structure (see [`Dfsph::nbr`]).
+#[derive(Default)]
+struct Neighbours {
+    start: Vec<u32>,
+    j: Vec<u32>,
+    grad: Vec<Vec3A>,
+}
+
+impl Neighbours {
+    #[inline]
+    fn of(&self, i: usize) -> impl Iterator<Item = (usize, Vec3A)> + '_ {
+        let r = self.start[i] as usize..self.start[i + 1] as usize;
+        self.j[r.clone()]
+            .iter()
+            .zip(&self.grad[r])
+            .map(|(&j, &g)| (j as usize, g))
+    }
 }
 
 impl Dfsph {
@@ -242,6 +270,7 @@ impl Dfsph {
             frame: SolverFrame::default(),
             total: SolverFrame::default(),
             warnings: Vec::new(),
+            nbr: Neighbours::default(),
         }
     }
 
@@ -262,25 +291,6 @@ impl Dfsph {
             f.divergence_error = f.divergence_error.max(divergence.1);
         }
     }
-}
-
-/// The one place the solver reads the neighbour structure: `f(j, x_i - x_j, grad_i W_ij)`
-/// for each neighbour j of the sorted particle i (i itself included, with a zero gradient).
-/// The solves need every neighbour of i, and the step's [`NeighborList`] keeps only the
-/// pairs i owns (each pair once, for the momentum pass), so this scans the grid.
-#[inline]
-fn for_each_neighbor<K: Kernel, const P: bool>(
-    grid: &Grid,
-    _list: &NeighborList,
-    x: &[Vec3A],
-    kernel: K,
-    i: usize,
-    mut f: impl FnMut(usize, Vec3A, Vec3A),
-) {
-    let s2 = kernel.support() * kernel.support();
-    grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
-        f(j, d, d * kernel.grad_over_r(r2.sqrt()))
-    })
 }
 
 /// Sums `v` over `n` values in a thread-count-independent order.
@@ -306,13 +316,13 @@ impl Simulation {
         let s = self.dfsph.as_mut().expect("DFSPH state");
         let p = &mut self.p;
         let rho0 = self.coef.rho0;
-        let (grid, list) = (&self.grid, &mut self.neighbors);
+        let grid = &self.grid;
         let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                density_with::<K, true>(p, grid, list, k, s, rho0)
+                density_with::<K, true>(p, grid, k, s, rho0)
             } else {
-                density_with::<K, false>(p, grid, list, k, s, rho0)
+                density_with::<K, false>(p, grid, k, s, rho0)
             }
         });
     }
@@ -432,21 +442,14 @@ impl Simulation {
     /// `p.u`. Returns the iterations and the mean error reached.
     fn dfsph_solve(&mut self, dt: Real, density: bool) -> Result<(u32, f64), SimError> {
         let mut s = self.dfsph.take().expect("DFSPH state");
-        let result = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
-            if self.grid.is_periodic() {
-                self.solve_with::<K, true>(&mut s, k, dt, density)
-            } else {
-                self.solve_with::<K, false>(&mut s, k, dt, density)
-            }
-        });
+        let result = self.solve_with(&mut s, dt, density);
         self.dfsph = Some(s);
         result
     }
 
-    fn solve_with<K: Kernel, const P: bool>(
+    fn solve_with(
         &mut self,
         s: &mut Dfsph,
-        k: K,
         dt: Real,
         density: bool,
     ) -> Result<(u32, f64), SimError> {
@@ -458,17 +461,22 @@ impl Simulation {
         let max_iter = s.settings.max_iterations;
         let rho0 = self.coef.rho0;
         let n_fluid = self.len().max(1) as f64;
-        let (grid, list, p) = (&self.grid, &self.neighbors, &mut self.p);
-        let (x, rho, id) = (&p.x, &p.rho, &p.id);
+        let p = &mut self.p;
+        let (rho, id) = (&p.rho, &p.id);
         let fluid = s.fluid;
         let kappa = if density {
             &mut s.kappa
         } else {
             &mut s.kappa_v
         };
-        let (ms, alpha, pg) = (&p.mass, &s.alpha, &s.plane_grad);
-        // No warm start (departure: see the module documentation); kappa sums this
-        // step's increments, for the pressure output.
+        let (ms, alpha, pg, nbr) = (&p.mass, &s.alpha, &s.plane_grad, &s.nbr);
+        // The density solve is the papers' (clamped, from zero); the divergence solve is
+        // signed and relaxed (departures: see the module documentation).
+        let (signed, omega) = if density {
+            (false, 1.0)
+        } else {
+            (true, DIVERGENCE_OMEGA)
+        };
         kappa.fill(0.0);
         let inv_dt2 = 1.0 / (dt * dt);
         let mut start = 0.0;
@@ -490,17 +498,24 @@ impl Simulation {
                     }
                     let ui = u[i];
                     let mut div = ui.dot(pg[i]);
-                    for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+                    for (j, g) in nbr.of(i) {
                         div += ms[j] * (ui - u[j]).dot(g);
-                    });
+                    }
                     let offset = if density { rho[i] - rho0 } else { 0.0 };
                     let resid = offset + dt * div;
-                    // The papers' clamp: only compression is corrected, so a free
-                    // surface is not pulled together.
-                    let d = resid.max(0.0) * inv_dt2 * alpha[i];
-                    *kap += d;
-                    *del = d;
-                    *err = resid.max(0.0) / rho0;
+                    if signed {
+                        let d = omega * resid * inv_dt2 * alpha[i];
+                        *kap += d;
+                        *del = d;
+                        *err = resid.abs() / rho0;
+                    } else {
+                        // The papers' clamp: only compression is corrected, so a free
+                        // surface is not pulled together.
+                        let d = omega * resid.max(0.0) * inv_dt2 * alpha[i];
+                        *kap += d;
+                        *del = d;
+                        *err = resid.max(0.0) / rho0;
+                    }
                 });
             error = ordered_sum(&s.err) / n_fluid;
             if l == 0 {
@@ -538,9 +553,7 @@ impl Simulation {
                     reached: error,
                 });
             }
-            correct::<K, P>(
-                grid, list, x, k, &mut p.u, rho, id, fluid, ms, pg, &s.delta, dt,
-            );
+            correct(&mut p.u, rho, id, fluid, ms, pg, nbr, &s.delta, dt);
             l += 1;
             if l >= min_iter && error <= tol {
                 break;
@@ -595,17 +608,14 @@ impl Simulation {
 /// dt (dk_i / rho_i) grad(rho0 V): the velocity change of the kappa increments `dk` (zero
 /// at wall particles, which do not move).
 #[allow(clippy::too_many_arguments)]
-fn correct<K: Kernel, const P: bool>(
-    grid: &Grid,
-    list: &NeighborList,
-    x: &[Vec3A],
-    k: K,
+fn correct(
     u: &mut [Vec3A],
     rho: &[Real],
     id: &[u32],
     fluid: u32,
     ms: &[Real],
     pg: &[Vec3A],
+    nbr: &Neighbours,
     dk: &[Real],
     dt: Real,
 ) {
@@ -618,70 +628,99 @@ fn correct<K: Kernel, const P: bool>(
             }
             let ki = dk[i] / rho[i];
             let mut acc = pg[i] * ki;
-            for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+            for (j, g) in nbr.of(i) {
                 acc += g * (ms[j] * (ki + dk[j] / rho[j]));
-            });
+            }
             *ui -= acc * dt;
         });
 }
 
 /// Summation density (fluid, wall samples, planes), alpha and the planes' gradient for
-/// every fluid particle; fills the neighbour list. Wall particles keep rho0.
+/// every fluid particle; stores each fluid particle's neighbours and kernel gradients for
+/// the solves ([`Dfsph::nbr`]), so that the grid is scanned once per step. Wall particles
+/// keep rho0 and have no entries.
 fn density_with<K: Kernel, const P: bool>(
     p: &mut Particles,
     grid: &Grid,
-    _list: &mut NeighborList,
     k: K,
     s: &mut Dfsph,
     rho0: Real,
 ) {
+    /// Particles per task; each task fills its own part of the lists.
+    const CHUNK: usize = 512;
     let s2 = k.support() * k.support();
     let (x, id) = (&p.x, &p.id);
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    p.rho
-        .par_iter_mut()
-        .zip(s.alpha.par_iter_mut())
-        .zip(s.plane_grad.par_iter_mut())
+    let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
+        .rho
+        .par_chunks_mut(CHUNK)
+        .zip(s.alpha.par_chunks_mut(CHUNK))
+        .zip(s.plane_grad.par_chunks_mut(CHUNK))
         .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, ((rho, alpha), pg))| {
-            let xi = x[i];
-            let wall = id[i] >= fluid;
-            let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
-            grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
-                let dist = r2.sqrt();
-                let gr = k.grad_over_r(dist);
-                if !wall {
+        .map(|(c, ((rho, alpha), pg))| {
+            let mut count = Vec::with_capacity(rho.len());
+            let (mut js, mut gs) = (Vec::new(), Vec::new());
+            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
+                let i = c * CHUNK + l;
+                let xi = x[i];
+                if id[i] >= fluid {
+                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
+                    count.push(0);
+                    continue;
+                }
+                let before = js.len();
+                let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+                grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
+                    let dist = r2.sqrt();
                     r += ms[j] * k.w(dist);
-                    let g = d * (ms[j] * gr);
-                    sum += g;
+                    if j == i {
+                        return;
+                    }
+                    let g = d * k.grad_over_r(dist);
+                    js.push(j as u32);
+                    gs.push(g);
+                    let mg = g * ms[j];
+                    sum += mg;
                     if id[j] < fluid {
-                        sq += g.length_squared();
+                        sq += mg.length_squared();
+                    }
+                });
+                count.push((js.len() - before) as u32);
+                let mut grad = Vec3A::ZERO;
+                for pl in planes {
+                    let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
+                    let (v, a) = table.at(dist);
+                    if v > 0.0 {
+                        r += rho0 * v;
+                        // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
+                        grad[pl.axis] -= rho0 * a * pl.sign;
                     }
                 }
-            });
-            if wall {
-                (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
-                return;
+                sum += grad;
+                let denom = sum.length_squared() + sq;
+                *rho = r;
+                *alpha = if denom > tiny { r / denom } else { 0.0 };
+                *pg = grad;
             }
-            let mut grad = Vec3A::ZERO;
-            for pl in planes {
-                let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
-                let (v, a) = table.at(dist);
-                if v > 0.0 {
-                    r += rho0 * v;
-                    // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
-                    grad[pl.axis] -= rho0 * a * pl.sign;
-                }
-            }
-            sum += grad;
-            let denom = sum.length_squared() + sq;
-            *rho = r;
-            *alpha = if denom > tiny { r / denom } else { 0.0 };
-            *pg = grad;
-        });
+            (count, js, gs)
+        })
+        .collect();
+    let nbr = &mut s.nbr;
+    nbr.start.clear();
+    nbr.j.clear();
+    nbr.grad.clear();
+    nbr.start.push(0);
+    let mut at = 0u32;
+    for (count, js, gs) in &parts {
+        for &c in count {
+            at += c;
+            nbr.start.push(at);
+        }
+        nbr.j.extend_from_slice(js);
+        nbr.grad.extend_from_slice(gs);
+    }
 }
 
 /// The non-pressure half of [`evaluate_with`]: pass 1 (grad u; the continuity rate is
@@ -705,6 +744,14 @@ fn nonpressure_with<K: Kernel, const P: bool>(
         passes::rates::<K, false, P>(p, grid, list, k);
     }
     p.drho.fill(0.0);
+    if terms.elastic {
+        // The incompressible limit: tr sym(grad u) = -(D rho/Dt)/rho = 0, so the elastic
+        // strain takes only the deviatoric rate (departure: see the module documentation).
+        p.strain_rate
+            .par_iter_mut()
+            .with_min_len(MIN_LEN)
+            .for_each(|r| *r = r.deviator());
+    }
     if let Some(w) = walls {
         w.clear_rates(p);
     }
