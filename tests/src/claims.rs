@@ -197,10 +197,8 @@ fn check_density(name: &str, out: &std::path::Path, report: &RunReport) {
     );
 }
 
-/// NOT MET yet: the elastic sphere gains energy with DFSPH and particles leave the domain
-/// (sphere_drop_b at t = 1.86 s with the adaptive step, 2.5 s with dt <= 1.2 ms).
+/// The paper's ranking of the sphere drops, with DFSPH.
 #[test]
-#[ignore = "issue 11 target not met: the elastic sphere drops are unstable with DFSPH"]
 fn sphere_drops_rank_as_the_paper_says_with_dfsph() {
     let shapes: Vec<Shape> = ["sphere_drop_a", "sphere_drop_b", "sphere_drop_c"]
         .iter()
@@ -231,9 +229,11 @@ fn sphere_drops_rank_as_the_paper_says_with_dfsph() {
     );
 }
 
-/// Not run yet: the bunnies are elastic too (see the sphere drops above).
+/// NOT MET yet: both bunnies run to their end with DFSPH and b ends higher than a
+/// (final/initial 0.77 against 0.44), but bunny_b has not come to rest at its end (a thin
+/// part slumps: kinetic energy 0.07 of its peak, `check_run` asks for 1%).
 #[test]
-#[ignore = "issue 11 target not met: the elastic scenes are unstable with DFSPH"]
+#[ignore = "issue 11 target not met: bunny_b does not come to rest with DFSPH"]
 fn bunnies_rank_as_the_paper_says_with_dfsph() {
     let mut shapes = Vec::new();
     for name in ["bunny_a", "bunny_b"] {

@@ -12,13 +12,18 @@
 //!    viscoplastic stresses of eq. 14, through the weakly compressible path's own passes
 //!    with c = 0 (the strain update from grad u of the current velocity is the same code).
 //! 2. v* = u + dt a.
-//! 3. Constant-density solve at x: Jacobi iterations on the pressure-like kappa
-//!    (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of the
-//!    predicted density rho* = rho + dt D rho/Dt(v*) is below `solver.density_tolerance`.
+//! 3. Constant-density solve at x: relaxed Jacobi iterations on the pressure-like kappa
+//!    >= 0 (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of
+//!    the predicted density rho* = rho + dt D rho/Dt(v*) is below
+//!    `solver.density_tolerance`.
 //! 4. x += dt v* (the floor and box faces clamp as in the other path); new neighbours,
 //!    rho and the stiffness factor alpha.
-//! 5. Divergence-free solve: the same iteration on D rho/Dt(v*) until the mean
-//!    dt max(D rho/Dt, 0)/rho0 is below `solver.divergence_tolerance`; u = v*.
+//! 5. Divergence-free solve: the same iteration on D rho/Dt(v*), kappa of either sign,
+//!    until the mean dt |D rho/Dt|/rho0 is below `solver.divergence_tolerance`; u = v*.
+//!
+//! Both solves read the neighbours and kernel gradients that step 4 stored once per step
+//! ([`Neighbours`], CSR): the divergence solve of this step and the density solve of the
+//! next are at the same positions.
 //!
 //! **Why symplectic Euler and not leapfrog.** Both solves correct the velocity that the
 //! positions then advance with: the density solve makes the *drift velocity* v* such that
@@ -31,17 +36,28 @@
 //! velocity, which is symplectic Euler; the weakly compressible path keeps leapfrog.
 //!
 //! **Departures, with reasons.**
-//! - No warm start. With the papers' clamped residual (`max(rho* - rho0, 0)`: only
-//!   compression is corrected, so a free surface is not pulled together) an iteration can
-//!   only add pressure, never take back a warm start that overshoots; last step's kappa is
-//!   then re-applied step after step. Measured: with the full warm start a Newtonian sphere
-//!   drop's top speed went from 3.9 to 12.7 m/s after impact and particles left the domain,
-//!   and so did they with a warm start whose excess the iterations may take back; with
-//!   half of it the hydrostatic column kept 11% of its peak kinetic energy.
-//!   Iterating on the signed residual instead (so that kappa can decrease) diverged:
-//!   the Jacobi diagonal alpha underestimates the operator's largest eigenvalue (the
-//!   neighbours' pushes add coherently for modes of wavelength ~2h), even with relaxation
-//!   0.5. Without the warm start each solve starts from zero pressure and is monotone.
+//! - **The elastic strain takes only the deviator of sym(grad u)** (the incompressible
+//!   limit of eq. 7: tr D = -(D rho/Dt)/rho = 0; the pressure carries the volume). With
+//!   the full rate the trace of epsE was integrated from a velocity whose expansion no
+//!   solve corrects (and from the Bonet-Lok gradient, whose trace is not the solves'
+//!   divergence), so it ratcheted up: in sphere_drop_b the mean |epsE| grew from 0.27 at
+//!   1 s to 2.4 at 2.2 s, its isotropic tension was held against the solves' pressure,
+//!   and the sphere gained energy until a particle left the domain at 1.86-2.23 s.
+//! - **Signed, relaxed Jacobi iterations**, kappa += omega (residual) alpha / dt^2 with
+//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). The
+//!   divergence solve's kappa takes either sign, so an expanding region is held together
+//!   as a compressing one is pushed apart; with the papers' clamp only compression was
+//!   corrected, and the sphere (whose elastic strain no longer resists a volume change)
+//!   dilated by ratchet, its interior summation density down to 0.63 rho0 at 2 s, and
+//!   spread over the floor. The density solve's kappa is projected on kappa >= 0 (a free
+//!   surface is not pulled together) but an iteration may lower it: the hydrostatic
+//!   column's kinetic energy after 4 s fell from 0.025 to 9e-4 of its peak. omega must
+//!   stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
+//!   column: with last step's full kappa the column swung (kinetic energy 0.84 of its
+//!   peak after 4 s), with half of it the layer-mean pressures were 2-11% off, no better
+//!   than from zero; with the papers' clamped iteration a warm start could never be taken
+//!   back (a Newtonian drop went from 3.9 to 12.7 m/s).
 //! - The planes (floor, box faces) add the density of a half-space of rest density behind
 //!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
 //!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
@@ -81,11 +97,12 @@ const SUM_CHUNK: usize = 4096;
 /// A solve whose mean error exceeds this many times its starting error (or the
 /// tolerance, if larger) has diverged.
 const DIVERGED: f64 = 10.0;
-/// Relaxation of the signed divergence-free Jacobi iteration: the iteration matrix's
-/// largest eigenvalue over its diagonal (alpha) is 4.9 on a cubic lattice at h = 1.3 dx
-/// (the checkerboard-like modes, where all neighbours' pushes add), so Jacobi converges
-/// for omega < 2 / 4.9 = 0.41; 0.5 diverged at the sphere drop's impact.
-const DIVERGENCE_OMEGA: Real = 0.35;
+/// Relaxation of the signed Jacobi iterations: the solves' matrix has the diagonal
+/// 1 / alpha, and its largest eigenvalue is 4.9 times that on a cubic lattice at
+/// h = 1.3 dx (computed over the Brillouin zone for the cubic spline: the short modes,
+/// for which every neighbour's push adds to the particle's own), so Jacobi converges only
+/// for omega < 2 / 4.9 = 0.41. Measured: 0.5 diverged at the sphere drop's impact.
+const OMEGA: Real = 0.35;
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -310,6 +327,14 @@ impl Simulation {
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
 
+    /// After [`Simulation::restore`]: the grid and the solver's per-particle state of the
+    /// restored positions (the solves start from zero pressure, so nothing else carries).
+    pub(super) fn dfsph_restore(&mut self) -> Result<(), SimError> {
+        self.sort()?;
+        self.dfsph_density();
+        Ok(())
+    }
+
     /// After a sort: the summation density, the planes' share, alpha; stores the
     /// neighbours for the solves (one grid scan).
     fn dfsph_density(&mut self) {
@@ -470,13 +495,11 @@ impl Simulation {
             &mut s.kappa_v
         };
         let (ms, alpha, pg, nbr) = (&p.mass, &s.alpha, &s.plane_grad, &s.nbr);
-        // The density solve is the papers' (clamped, from zero); the divergence solve is
-        // signed and relaxed (departures: see the module documentation).
-        let (signed, omega) = if density {
-            (false, 1.0)
-        } else {
-            (true, DIVERGENCE_OMEGA)
-        };
+        // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
+        // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
+        // pushes compressed particles apart but never pulls a free surface together
+        // (departures: see the module documentation).
+        let project = density;
         kappa.fill(0.0);
         let inv_dt2 = 1.0 / (dt * dt);
         let mut start = 0.0;
@@ -503,19 +526,15 @@ impl Simulation {
                     }
                     let offset = if density { rho[i] - rho0 } else { 0.0 };
                     let resid = offset + dt * div;
-                    if signed {
-                        let d = omega * resid * inv_dt2 * alpha[i];
-                        *kap += d;
-                        *del = d;
-                        *err = resid.abs() / rho0;
-                    } else {
-                        // The papers' clamp: only compression is corrected, so a free
-                        // surface is not pulled together.
-                        let d = omega * resid.max(0.0) * inv_dt2 * alpha[i];
-                        *kap += d;
-                        *del = d;
-                        *err = resid.max(0.0) / rho0;
+                    let mut new = *kap + OMEGA * resid * inv_dt2 * alpha[i];
+                    if project {
+                        new = new.max(0.0);
                     }
+                    *del = new - *kap;
+                    *kap = new;
+                    // The density solve's error is the compression left, the divergence
+                    // solve's the rate of either sign.
+                    *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
                 });
             error = ordered_sum(&s.err) / n_fluid;
             if l == 0 {

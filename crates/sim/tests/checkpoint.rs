@@ -122,6 +122,25 @@ fn a_restored_simulation_continues_bit_for_bit() {
     assert!(odd.step > 0 && odd.particles.eps_e.len() == odd.particles.len());
 }
 
+/// Issue 11: the same with DFSPH, whose step reads the grid, alpha and the neighbours of
+/// the current positions (a restore that left them at the initial ones differs at once).
+#[test]
+fn a_restored_dfsph_simulation_continues_bit_for_bit() {
+    let (mut cfg, initial) = scene();
+    cfg.solver.pressure = PressureSolver::DivergenceFree;
+    let mut whole = Simulation::new(cfg.clone(), initial.clone()).unwrap();
+    let mut first = Simulation::new(cfg.clone(), initial.clone()).unwrap();
+    first.advance_to(0.04, |_| {}).unwrap();
+    whole.advance_to(0.04, |_| {}).unwrap();
+    let mut second = Simulation::restore(cfg, initial, first.state()).unwrap();
+    for f in 3..=6 {
+        second.advance_to(f as f64 * 0.02, |_| {}).unwrap();
+        whole.advance_to(f as f64 * 0.02, |_| {}).unwrap();
+        assert_same(&second, &whole, f);
+    }
+    assert_eq!(second.steps(), whole.steps());
+}
+
 #[test]
 fn a_state_of_another_scene_is_refused() {
     let (cfg, initial) = scene();

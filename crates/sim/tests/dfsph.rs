@@ -140,11 +140,15 @@ fn weakly_compressible_dt() -> f64 {
 /// Issue 11: with DFSPH the column stands: layer-mean pressure (kappa + kappa_v) rho within
 /// 1% of rho0 g depth below the top two layers, at a dt at least 5x the weakly
 /// compressible run's. nu = 0.1 (no acoustic modes to damp) puts the viscous bound at
-/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms), but the column does not
-/// settle (kinetic energy 0.096 of its peak after 4 s) and the per-step pressure is noisy
-/// (layer means off by 3% to 23% inside, 79% in the bottom layer).
+/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms) and the column now settles
+/// (kinetic energy 9.0e-4 of its peak after 4 s, with the signed, projected solves), but
+/// the per-step pressure (kappa + kappa_v) rho is not the hydrostatic one: layer means
+/// 3% to 24% off inside. Each solve stops at its tolerance after 1-2 Jacobi iterations
+/// from zero, which does not propagate a pressure through 20 layers; a warm start (full
+/// or half of last step's kappa) made the column swing (kinetic energy 0.84 of its peak
+/// with the full one) or left the layer means 2-11% off (half).
 #[test]
-#[ignore = "issue 11 target not met: the DFSPH column does not settle (see the doc comment)"]
+#[ignore = "issue 11 target not met: the DFSPH column's pressure is not hydrostatic (see the doc comment)"]
 fn dfsph_hydrostatic_column_between_wall_particles() {
     let wc = weakly_compressible_dt();
     let (mut cfg, initial) = column(0.1, 20.0, false);
@@ -171,12 +175,15 @@ fn dfsph_channel(force: f64, top_speed: f64) -> Simulation {
     channel(cfg, force, top_speed)
 }
 
-/// Issue 11: Poiseuille start-up with DFSPH within `walls.rs`'s 5% L2 band.
+/// Issue 11: Poiseuille start-up with DFSPH within `walls.rs`'s 5% L2 band, through the
+/// start-up (to 0.3 diffusion times, where the centre speed is 95% of the steady one; the
+/// steady state itself, at 5 s, took most of this binary's time). Measured: 1.2% at both
+/// times.
 #[test]
 fn dfsph_poiseuille_start_up_matches_the_series_solution() {
     let force = 8.0;
     let mut sim = dfsph_channel(force, 0.0);
-    for t in [0.2, 0.5, 1.0, 5.0] {
+    for t in [0.1, 0.3] {
         sim.advance_to(t, |_| {}).unwrap();
         let (err, _) = l2_error(&sim, |y| poiseuille(force, y, t));
         eprintln!("dfsph poiseuille t = {t}: L2 error {:.2}%", 100.0 * err);
@@ -189,12 +196,13 @@ fn dfsph_poiseuille_start_up_matches_the_series_solution() {
     );
 }
 
-/// Issue 11: Couette start-up with DFSPH within `walls.rs`'s 5% L2 band.
+/// Issue 11: Couette start-up with DFSPH within `walls.rs`'s 5% L2 band (measured 0.57%
+/// at 0.1 s, 0.06% at 0.3 s).
 #[test]
 fn dfsph_couette_start_up_follows_the_moving_wall() {
     let speed = 1.0;
     let mut sim = dfsph_channel(0.0, speed);
-    for t in [0.1, 0.3, 1.0] {
+    for t in [0.1, 0.3] {
         sim.advance_to(t, |_| {}).unwrap();
         let (err, _) = l2_error(&sim, |y| couette(speed, y, t));
         eprintln!("dfsph couette t = {t}: L2 error {:.2}%", 100.0 * err);

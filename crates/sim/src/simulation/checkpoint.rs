@@ -104,6 +104,11 @@ impl Simulation {
         if let Some(w) = &mut sim.walls {
             w.refresh(&sim.p.id);
         }
+        if sim.dfsph.is_some() {
+            // DFSPH's step starts from the grid, alpha and neighbours of the current
+            // positions (the state is sorted, so the sort keeps its order).
+            sim.dfsph_restore()?;
+        }
         Ok(sim)
     }
 }
