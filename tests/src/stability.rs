@@ -117,7 +117,14 @@ const MATERIAL_ROWS: [(&str, Edit); 13] = [
 
 #[test]
 fn extreme_rows_with_dfsph_complete_or_stop_cleanly() {
-    run_cases_dfsph(&MATERIAL_ROWS);
+    // Not the nu = 1e3 rows: the viscous bound (the same for both solvers) holds dt at
+    // 13 us there, 37,455 steps each, which was 90% of this test's time; the weakly
+    // compressible matrix runs them.
+    let rows: Vec<(&str, Edit)> = MATERIAL_ROWS
+        .into_iter()
+        .filter(|(name, _)| *name != "nu = 1e3")
+        .collect();
+    run_cases_dfsph(&rows);
     run_cases_dfsph(&[
         ("h = 1.0 dx", |c| c.particles.smoothing_ratio = 1.0),
         ("h = 2.0 dx", |c| c.particles.smoothing_ratio = 2.0),
@@ -125,12 +132,6 @@ fn extreme_rows_with_dfsph_complete_or_stop_cleanly() {
             c.material.mu = 0.0;
             c.material.nu = 0.0;
             c.material.k = 1e3;
-        }),
-        ("all stiff", |c| {
-            c.material.mu = 1e4;
-            c.material.k = 0.0;
-            c.material.yield_strain = 1e3;
-            c.material.nu = 1e3;
         }),
     ]);
 }

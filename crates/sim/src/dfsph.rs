@@ -97,12 +97,20 @@ const SUM_CHUNK: usize = 4096;
 /// A solve whose mean error exceeds this many times its starting error (or the
 /// tolerance, if larger) has diverged.
 const DIVERGED: f64 = 10.0;
-/// Relaxation of the signed Jacobi iterations: the solves' matrix has the diagonal
-/// 1 / alpha, and its largest eigenvalue is 4.9 times that on a cubic lattice at
+/// Relaxation of the signed Jacobi iterations at h = 1.3 dx: the solves' matrix has the
+/// diagonal 1 / alpha, and its largest eigenvalue is 4.9 times that on a cubic lattice at
 /// h = 1.3 dx (computed over the Brillouin zone for the cubic spline: the short modes,
 /// for which every neighbour's push adds to the particle's own), so Jacobi converges only
-/// for omega < 2 / 4.9 = 0.41. Measured: 0.5 diverged at the sphere drop's impact.
+/// for omega < 2 / 4.9 = 0.41. Measured: 0.5 diverged at the sphere drop's impact. The
+/// ratio grows with the neighbourhood: 2.8, 4.9, 9.0, 17.6 at h = 1.0, 1.3, 1.6, 2.0 dx,
+/// so [`omega`] scales this as (1.3 dx / h)^3 above 1.3 dx (omega x ratio 1.7 at 1.6 and
+/// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop).
 const OMEGA: Real = 0.35;
+
+/// The relaxation for the smoothing ratio h / dx (see [`OMEGA`]).
+fn omega(smoothing_ratio: f64) -> Real {
+    OMEGA * (1.3 / smoothing_ratio).powi(3).min(1.0) as Real
+}
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -221,6 +229,8 @@ pub(crate) struct Dfsph {
     /// grad_i W_ij, built once per step by [`density_with`] in CSR form: particle i's
     /// entries are `start[i]..start[i + 1]`.
     nbr: Neighbours,
+    /// The iterations' relaxation, [`omega`] of the scene's h / dx.
+    omega: Real,
 }
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
@@ -288,6 +298,7 @@ impl Dfsph {
             total: SolverFrame::default(),
             warnings: Vec::new(),
             nbr: Neighbours::default(),
+            omega: omega(config.particles.smoothing_ratio),
         }
     }
 
@@ -500,6 +511,7 @@ impl Simulation {
         // pushes compressed particles apart but never pulls a free surface together
         // (departures: see the module documentation).
         let project = density;
+        let relax = s.omega;
         kappa.fill(0.0);
         let inv_dt2 = 1.0 / (dt * dt);
         let mut start = 0.0;
@@ -526,7 +538,7 @@ impl Simulation {
                     }
                     let offset = if density { rho[i] - rho0 } else { 0.0 };
                     let resid = offset + dt * div;
-                    let mut new = *kap + OMEGA * resid * inv_dt2 * alpha[i];
+                    let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
                     if project {
                         new = new.max(0.0);
                     }
@@ -819,6 +831,52 @@ fn nonpressure_with<K: Kernel, const P: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The relaxed Jacobi iteration converges on a lattice: the largest eigenvalue of
+    /// the solves' matrix over its diagonal, max_k |sum_j grad W_j sin(k . x_j)|^2 /
+    /// sum_j |grad W_j|^2 over the Brillouin zone (computed here directly, in f64), times
+    /// omega stays below 2 for each smoothing ratio (and is 4.9 at h = 1.3 dx, the figure
+    /// [`OMEGA`] quotes).
+    #[test]
+    fn relaxation_is_inside_the_jacobi_limit() {
+        let cases: [(f64, Option<f64>); 4] =
+            [(1.0, None), (1.3, Some(4.9)), (1.6, None), (2.0, None)];
+        for (ratio, want) in cases {
+            let k = CubicSpline::new(ratio as f32);
+            let r = (2.0 * ratio).ceil() as i32;
+            let mut g = Vec::new();
+            for a in -r..=r {
+                for b in -r..=r {
+                    for c in -r..=r {
+                        let x = glam::DVec3::new(a as f64, b as f64, c as f64);
+                        let d = x.length();
+                        if d > 0.0 && d < 2.0 * ratio {
+                            g.push((x, x * k.grad_over_r(d as f32) as f64));
+                        }
+                    }
+                }
+            }
+            let diag: f64 = g.iter().map(|(_, v)| v.length_squared()).sum();
+            let steps = 16;
+            let mut worst = 0.0f64;
+            for i in 0..=steps {
+                for j in 0..=steps {
+                    for l in 0..=steps {
+                        let q = glam::DVec3::new(i as f64, j as f64, l as f64)
+                            * (std::f64::consts::PI / steps as f64);
+                        let f: glam::DVec3 = g.iter().map(|(x, v)| *v * q.dot(*x).sin()).sum();
+                        worst = worst.max(f.length_squared() / diag);
+                    }
+                }
+            }
+            let w = omega(ratio) as f64;
+            eprintln!("h = {ratio} dx: largest eigenvalue {worst:.2} x diagonal, omega {w:.3}");
+            if let Some(want) = want {
+                assert!((worst - want).abs() < 0.05, "{worst}");
+            }
+            assert!(w * worst < 1.8, "h = {ratio} dx: omega {w} x {worst}");
+        }
+    }
 
     /// V(d) against a direct quadrature of W over the half-space y < -d (midpoint rule in
     /// cylindrical shells), and V(0) = 1/2 by symmetry.
