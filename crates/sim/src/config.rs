@@ -204,7 +204,7 @@ pub struct Solver {
     /// max(rho* - rho0, 0) / rho0 is below this (dimensionless).
     #[serde(default = "default_tolerance")]
     pub density_tolerance: f64,
-    /// DFSPH: the divergence-free solve stops when the mean dt max(D rho/Dt, 0) / rho0
+    /// DFSPH: the divergence-free solve stops when the mean dt |D rho/Dt| / rho0
     /// (the compression the velocity would cause in one step) is below this.
     #[serde(default = "default_tolerance")]
     pub divergence_tolerance: f64,

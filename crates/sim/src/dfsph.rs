@@ -126,7 +126,7 @@ pub struct SolverFrame {
     pub divergence_iterations_max: u32,
     /// The largest mean compression max(rho* - rho0, 0)/rho0 a density solve stopped at.
     pub density_error: f64,
-    /// The largest mean dt max(D rho/Dt, 0)/rho0 a divergence solve stopped at.
+    /// The largest mean dt |D rho/Dt|/rho0 a divergence solve stopped at.
     pub divergence_error: f64,
     /// Smallest and largest dt of these steps (s).
     pub dt_min: f64,
