@@ -12,13 +12,18 @@
 //!    viscoplastic stresses of eq. 14, through the weakly compressible path's own passes
 //!    with c = 0 (the strain update from grad u of the current velocity is the same code).
 //! 2. v* = u + dt a.
-//! 3. Constant-density solve at x: Jacobi iterations on the pressure-like kappa
-//!    (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of the
-//!    predicted density rho* = rho + dt D rho/Dt(v*) is below `solver.density_tolerance`.
+//! 3. Constant-density solve at x: relaxed Jacobi iterations on the pressure-like kappa
+//!    >= 0 (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of
+//!    the predicted density rho* = rho + dt D rho/Dt(v*) is below
+//!    `solver.density_tolerance`.
 //! 4. x += dt v* (the floor and box faces clamp as in the other path); new neighbours,
 //!    rho and the stiffness factor alpha.
-//! 5. Divergence-free solve: the same iteration on D rho/Dt(v*) until the mean
-//!    dt max(D rho/Dt, 0)/rho0 is below `solver.divergence_tolerance`; u = v*.
+//! 5. Divergence-free solve: the same iteration on D rho/Dt(v*), kappa of either sign,
+//!    until the mean dt |D rho/Dt|/rho0 is below `solver.divergence_tolerance`; u = v*.
+//!
+//! Both solves read the neighbours and kernel gradients that step 4 stored once per step
+//! ([`Neighbours`], CSR): the divergence solve of this step and the density solve of the
+//! next are at the same positions.
 //!
 //! **Why symplectic Euler and not leapfrog.** Both solves correct the velocity that the
 //! positions then advance with: the density solve makes the *drift velocity* v* such that
@@ -31,17 +36,28 @@
 //! velocity, which is symplectic Euler; the weakly compressible path keeps leapfrog.
 //!
 //! **Departures, with reasons.**
-//! - No warm start. With the papers' clamped residual (`max(rho* - rho0, 0)`: only
-//!   compression is corrected, so a free surface is not pulled together) an iteration can
-//!   only add pressure, never take back a warm start that overshoots; last step's kappa is
-//!   then re-applied step after step. Measured: with the full warm start a Newtonian sphere
-//!   drop's top speed went from 3.9 to 12.7 m/s after impact and particles left the domain,
-//!   and so did they with a warm start whose excess the iterations may take back; with
-//!   half of it the hydrostatic column kept 11% of its peak kinetic energy.
-//!   Iterating on the signed residual instead (so that kappa can decrease) diverged:
-//!   the Jacobi diagonal alpha underestimates the operator's largest eigenvalue (the
-//!   neighbours' pushes add coherently for modes of wavelength ~2h), even with relaxation
-//!   0.5. Without the warm start each solve starts from zero pressure and is monotone.
+//! - **The elastic strain takes only the deviator of sym(grad u)** (the incompressible
+//!   limit of eq. 7: tr D = -(D rho/Dt)/rho = 0; the pressure carries the volume). With
+//!   the full rate the trace of epsE was integrated from a velocity whose expansion no
+//!   solve corrects (and from the Bonet-Lok gradient, whose trace is not the solves'
+//!   divergence), so it ratcheted up: in sphere_drop_b the mean |epsE| grew from 0.27 at
+//!   1 s to 2.4 at 2.2 s, its isotropic tension was held against the solves' pressure,
+//!   and the sphere gained energy until a particle left the domain at 1.86-2.23 s.
+//! - **Signed, relaxed Jacobi iterations**, kappa += omega (residual) alpha / dt^2 with
+//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). The
+//!   divergence solve's kappa takes either sign, so an expanding region is held together
+//!   as a compressing one is pushed apart; with the papers' clamp only compression was
+//!   corrected, and the sphere (whose elastic strain no longer resists a volume change)
+//!   dilated by ratchet, its interior summation density down to 0.63 rho0 at 2 s, and
+//!   spread over the floor. The density solve's kappa is projected on kappa >= 0 (a free
+//!   surface is not pulled together) but an iteration may lower it: the hydrostatic
+//!   column's kinetic energy after 4 s fell from 0.025 to 9e-4 of its peak. omega must
+//!   stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
+//!   column: with last step's full kappa the column swung (kinetic energy 0.84 of its
+//!   peak after 4 s), with half of it the layer-mean pressures were 2-11% off, no better
+//!   than from zero; with the papers' clamped iteration a warm start could never be taken
+//!   back (a Newtonian drop went from 3.9 to 12.7 m/s).
 //! - The planes (floor, box faces) add the density of a half-space of rest density behind
 //!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
 //!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
@@ -81,6 +97,20 @@ const SUM_CHUNK: usize = 4096;
 /// A solve whose mean error exceeds this many times its starting error (or the
 /// tolerance, if larger) has diverged.
 const DIVERGED: f64 = 10.0;
+/// Relaxation of the signed Jacobi iterations at h = 1.3 dx: the solves' matrix has the
+/// diagonal 1 / alpha, and its largest eigenvalue is 4.9 times that on a cubic lattice at
+/// h = 1.3 dx (computed over the Brillouin zone for the cubic spline: the short modes,
+/// for which every neighbour's push adds to the particle's own), so Jacobi converges only
+/// for omega < 2 / 4.9 = 0.41. Measured: 0.5 diverged at the sphere drop's impact. The
+/// ratio grows with the neighbourhood: 2.8, 4.9, 9.0, 17.6 at h = 1.0, 1.3, 1.6, 2.0 dx,
+/// so [`omega`] scales this as (1.3 dx / h)^3 above 1.3 dx (omega x ratio 1.7 at 1.6 and
+/// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop).
+const OMEGA: Real = 0.35;
+
+/// The relaxation for the smoothing ratio h / dx (see [`OMEGA`]).
+fn omega(smoothing_ratio: f64) -> Real {
+    OMEGA * (1.3 / smoothing_ratio).powi(3).min(1.0) as Real
+}
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -96,7 +126,7 @@ pub struct SolverFrame {
     pub divergence_iterations_max: u32,
     /// The largest mean compression max(rho* - rho0, 0)/rho0 a density solve stopped at.
     pub density_error: f64,
-    /// The largest mean dt max(D rho/Dt, 0)/rho0 a divergence solve stopped at.
+    /// The largest mean dt |D rho/Dt|/rho0 a divergence solve stopped at.
     pub divergence_error: f64,
     /// Smallest and largest dt of these steps (s).
     pub dt_min: f64,
@@ -195,6 +225,31 @@ pub(crate) struct Dfsph {
     frame: SolverFrame,
     total: SolverFrame,
     warnings: Vec<SolverWarning>,
+    /// Every fluid particle's neighbours (wall samples included, itself not) and
+    /// grad_i W_ij, built once per step by [`density_with`] in CSR form: particle i's
+    /// entries are `start[i]..start[i + 1]`.
+    nbr: Neighbours,
+    /// The iterations' relaxation, [`omega`] of the scene's h / dx.
+    omega: Real,
+}
+
+/// The solves' neighbour structure (see [`Dfsph::nbr`]).
+#[derive(Default)]
+struct Neighbours {
+    start: Vec<u32>,
+    j: Vec<u32>,
+    grad: Vec<Vec3A>,
+}
+
+impl Neighbours {
+    #[inline]
+    fn of(&self, i: usize) -> impl Iterator<Item = (usize, Vec3A)> + '_ {
+        let r = self.start[i] as usize..self.start[i + 1] as usize;
+        self.j[r.clone()]
+            .iter()
+            .zip(&self.grad[r])
+            .map(|(&j, &g)| (j as usize, g))
+    }
 }
 
 impl Dfsph {
@@ -242,6 +297,8 @@ impl Dfsph {
             frame: SolverFrame::default(),
             total: SolverFrame::default(),
             warnings: Vec::new(),
+            nbr: Neighbours::default(),
+            omega: omega(config.particles.smoothing_ratio),
         }
     }
 
@@ -264,25 +321,6 @@ impl Dfsph {
     }
 }
 
-/// The one place the solver reads the neighbour structure: `f(j, x_i - x_j, grad_i W_ij)`
-/// for each neighbour j of the sorted particle i (i itself included, with a zero gradient).
-/// The solves need every neighbour of i, and the step's [`NeighborList`] keeps only the
-/// pairs i owns (each pair once, for the momentum pass), so this scans the grid.
-#[inline]
-fn for_each_neighbor<K: Kernel, const P: bool>(
-    grid: &Grid,
-    _list: &NeighborList,
-    x: &[Vec3A],
-    kernel: K,
-    i: usize,
-    mut f: impl FnMut(usize, Vec3A, Vec3A),
-) {
-    let s2 = kernel.support() * kernel.support();
-    grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
-        f(j, d, d * kernel.grad_over_r(r2.sqrt()))
-    })
-}
-
 /// Sums `v` over `n` values in a thread-count-independent order.
 fn ordered_sum(v: &[Real]) -> f64 {
     let parts: Vec<f64> = v
@@ -300,19 +338,27 @@ impl Simulation {
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
 
+    /// After [`Simulation::restore`]: the grid and the solver's per-particle state of the
+    /// restored positions (the solves start from zero pressure, so nothing else carries).
+    pub(super) fn dfsph_restore(&mut self) -> Result<(), SimError> {
+        self.sort()?;
+        self.dfsph_density();
+        Ok(())
+    }
+
     /// After a sort: the summation density, the planes' share, alpha; stores the
     /// neighbours for the solves (one grid scan).
     fn dfsph_density(&mut self) {
         let s = self.dfsph.as_mut().expect("DFSPH state");
         let p = &mut self.p;
         let rho0 = self.coef.rho0;
-        let (grid, list) = (&self.grid, &mut self.neighbors);
+        let grid = &self.grid;
         let periodic = grid.is_periodic();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                density_with::<K, true>(p, grid, list, k, s, rho0)
+                density_with::<K, true>(p, grid, k, s, rho0)
             } else {
-                density_with::<K, false>(p, grid, list, k, s, rho0)
+                density_with::<K, false>(p, grid, k, s, rho0)
             }
         });
     }
@@ -432,21 +478,14 @@ impl Simulation {
     /// `p.u`. Returns the iterations and the mean error reached.
     fn dfsph_solve(&mut self, dt: Real, density: bool) -> Result<(u32, f64), SimError> {
         let mut s = self.dfsph.take().expect("DFSPH state");
-        let result = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
-            if self.grid.is_periodic() {
-                self.solve_with::<K, true>(&mut s, k, dt, density)
-            } else {
-                self.solve_with::<K, false>(&mut s, k, dt, density)
-            }
-        });
+        let result = self.solve_with(&mut s, dt, density);
         self.dfsph = Some(s);
         result
     }
 
-    fn solve_with<K: Kernel, const P: bool>(
+    fn solve_with(
         &mut self,
         s: &mut Dfsph,
-        k: K,
         dt: Real,
         density: bool,
     ) -> Result<(u32, f64), SimError> {
@@ -458,17 +497,21 @@ impl Simulation {
         let max_iter = s.settings.max_iterations;
         let rho0 = self.coef.rho0;
         let n_fluid = self.len().max(1) as f64;
-        let (grid, list, p) = (&self.grid, &self.neighbors, &mut self.p);
-        let (x, rho, id) = (&p.x, &p.rho, &p.id);
+        let p = &mut self.p;
+        let (rho, id) = (&p.rho, &p.id);
         let fluid = s.fluid;
         let kappa = if density {
             &mut s.kappa
         } else {
             &mut s.kappa_v
         };
-        let (ms, alpha, pg) = (&p.mass, &s.alpha, &s.plane_grad);
-        // No warm start (departure: see the module documentation); kappa sums this
-        // step's increments, for the pressure output.
+        let (ms, alpha, pg, nbr) = (&p.mass, &s.alpha, &s.plane_grad, &s.nbr);
+        // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
+        // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
+        // pushes compressed particles apart but never pulls a free surface together
+        // (departures: see the module documentation).
+        let project = density;
+        let relax = s.omega;
         kappa.fill(0.0);
         let inv_dt2 = 1.0 / (dt * dt);
         let mut start = 0.0;
@@ -490,17 +533,20 @@ impl Simulation {
                     }
                     let ui = u[i];
                     let mut div = ui.dot(pg[i]);
-                    for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+                    for (j, g) in nbr.of(i) {
                         div += ms[j] * (ui - u[j]).dot(g);
-                    });
+                    }
                     let offset = if density { rho[i] - rho0 } else { 0.0 };
                     let resid = offset + dt * div;
-                    // The papers' clamp: only compression is corrected, so a free
-                    // surface is not pulled together.
-                    let d = resid.max(0.0) * inv_dt2 * alpha[i];
-                    *kap += d;
-                    *del = d;
-                    *err = resid.max(0.0) / rho0;
+                    let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
+                    if project {
+                        new = new.max(0.0);
+                    }
+                    *del = new - *kap;
+                    *kap = new;
+                    // The density solve's error is the compression left, the divergence
+                    // solve's the rate of either sign.
+                    *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
                 });
             error = ordered_sum(&s.err) / n_fluid;
             if l == 0 {
@@ -538,9 +584,7 @@ impl Simulation {
                     reached: error,
                 });
             }
-            correct::<K, P>(
-                grid, list, x, k, &mut p.u, rho, id, fluid, ms, pg, &s.delta, dt,
-            );
+            correct(&mut p.u, rho, id, fluid, ms, pg, nbr, &s.delta, dt);
             l += 1;
             if l >= min_iter && error <= tol {
                 break;
@@ -595,17 +639,14 @@ impl Simulation {
 /// dt (dk_i / rho_i) grad(rho0 V): the velocity change of the kappa increments `dk` (zero
 /// at wall particles, which do not move).
 #[allow(clippy::too_many_arguments)]
-fn correct<K: Kernel, const P: bool>(
-    grid: &Grid,
-    list: &NeighborList,
-    x: &[Vec3A],
-    k: K,
+fn correct(
     u: &mut [Vec3A],
     rho: &[Real],
     id: &[u32],
     fluid: u32,
     ms: &[Real],
     pg: &[Vec3A],
+    nbr: &Neighbours,
     dk: &[Real],
     dt: Real,
 ) {
@@ -618,70 +659,99 @@ fn correct<K: Kernel, const P: bool>(
             }
             let ki = dk[i] / rho[i];
             let mut acc = pg[i] * ki;
-            for_each_neighbor::<K, P>(grid, list, x, k, i, |j, _, g| {
+            for (j, g) in nbr.of(i) {
                 acc += g * (ms[j] * (ki + dk[j] / rho[j]));
-            });
+            }
             *ui -= acc * dt;
         });
 }
 
 /// Summation density (fluid, wall samples, planes), alpha and the planes' gradient for
-/// every fluid particle; fills the neighbour list. Wall particles keep rho0.
+/// every fluid particle; stores each fluid particle's neighbours and kernel gradients for
+/// the solves ([`Dfsph::nbr`]), so that the grid is scanned once per step. Wall particles
+/// keep rho0 and have no entries.
 fn density_with<K: Kernel, const P: bool>(
     p: &mut Particles,
     grid: &Grid,
-    _list: &mut NeighborList,
     k: K,
     s: &mut Dfsph,
     rho0: Real,
 ) {
+    /// Particles per task; each task fills its own part of the lists.
+    const CHUNK: usize = 512;
     let s2 = k.support() * k.support();
     let (x, id) = (&p.x, &p.id);
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    p.rho
-        .par_iter_mut()
-        .zip(s.alpha.par_iter_mut())
-        .zip(s.plane_grad.par_iter_mut())
+    let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
+        .rho
+        .par_chunks_mut(CHUNK)
+        .zip(s.alpha.par_chunks_mut(CHUNK))
+        .zip(s.plane_grad.par_chunks_mut(CHUNK))
         .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, ((rho, alpha), pg))| {
-            let xi = x[i];
-            let wall = id[i] >= fluid;
-            let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
-            grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
-                let dist = r2.sqrt();
-                let gr = k.grad_over_r(dist);
-                if !wall {
+        .map(|(c, ((rho, alpha), pg))| {
+            let mut count = Vec::with_capacity(rho.len());
+            let (mut js, mut gs) = (Vec::new(), Vec::new());
+            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
+                let i = c * CHUNK + l;
+                let xi = x[i];
+                if id[i] >= fluid {
+                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
+                    count.push(0);
+                    continue;
+                }
+                let before = js.len();
+                let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+                grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
+                    let dist = r2.sqrt();
                     r += ms[j] * k.w(dist);
-                    let g = d * (ms[j] * gr);
-                    sum += g;
+                    if j == i {
+                        return;
+                    }
+                    let g = d * k.grad_over_r(dist);
+                    js.push(j as u32);
+                    gs.push(g);
+                    let mg = g * ms[j];
+                    sum += mg;
                     if id[j] < fluid {
-                        sq += g.length_squared();
+                        sq += mg.length_squared();
+                    }
+                });
+                count.push((js.len() - before) as u32);
+                let mut grad = Vec3A::ZERO;
+                for pl in planes {
+                    let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
+                    let (v, a) = table.at(dist);
+                    if v > 0.0 {
+                        r += rho0 * v;
+                        // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
+                        grad[pl.axis] -= rho0 * a * pl.sign;
                     }
                 }
-            });
-            if wall {
-                (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
-                return;
+                sum += grad;
+                let denom = sum.length_squared() + sq;
+                *rho = r;
+                *alpha = if denom > tiny { r / denom } else { 0.0 };
+                *pg = grad;
             }
-            let mut grad = Vec3A::ZERO;
-            for pl in planes {
-                let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
-                let (v, a) = table.at(dist);
-                if v > 0.0 {
-                    r += rho0 * v;
-                    // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
-                    grad[pl.axis] -= rho0 * a * pl.sign;
-                }
-            }
-            sum += grad;
-            let denom = sum.length_squared() + sq;
-            *rho = r;
-            *alpha = if denom > tiny { r / denom } else { 0.0 };
-            *pg = grad;
-        });
+            (count, js, gs)
+        })
+        .collect();
+    let nbr = &mut s.nbr;
+    nbr.start.clear();
+    nbr.j.clear();
+    nbr.grad.clear();
+    nbr.start.push(0);
+    let mut at = 0u32;
+    for (count, js, gs) in &parts {
+        for &c in count {
+            at += c;
+            nbr.start.push(at);
+        }
+        nbr.j.extend_from_slice(js);
+        nbr.grad.extend_from_slice(gs);
+    }
 }
 
 /// The non-pressure half of [`evaluate_with`]: pass 1 (grad u; the continuity rate is
@@ -705,6 +775,14 @@ fn nonpressure_with<K: Kernel, const P: bool>(
         passes::rates::<K, false, P>(p, grid, list, k);
     }
     p.drho.fill(0.0);
+    if terms.elastic {
+        // The incompressible limit: tr sym(grad u) = -(D rho/Dt)/rho = 0, so the elastic
+        // strain takes only the deviatoric rate (departure: see the module documentation).
+        p.strain_rate
+            .par_iter_mut()
+            .with_min_len(MIN_LEN)
+            .for_each(|r| *r = r.deviator());
+    }
     if let Some(w) = walls {
         w.clear_rates(p);
     }
@@ -753,6 +831,52 @@ fn nonpressure_with<K: Kernel, const P: bool>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The relaxed Jacobi iteration converges on a lattice: the largest eigenvalue of
+    /// the solves' matrix over its diagonal, max_k |sum_j grad W_j sin(k . x_j)|^2 /
+    /// sum_j |grad W_j|^2 over the Brillouin zone (computed here directly, in f64), times
+    /// omega stays below 2 for each smoothing ratio (and is 4.9 at h = 1.3 dx, the figure
+    /// [`OMEGA`] quotes).
+    #[test]
+    fn relaxation_is_inside_the_jacobi_limit() {
+        let cases: [(f64, Option<f64>); 4] =
+            [(1.0, None), (1.3, Some(4.9)), (1.6, None), (2.0, None)];
+        for (ratio, want) in cases {
+            let k = CubicSpline::new(ratio as f32);
+            let r = (2.0 * ratio).ceil() as i32;
+            let mut g = Vec::new();
+            for a in -r..=r {
+                for b in -r..=r {
+                    for c in -r..=r {
+                        let x = glam::DVec3::new(a as f64, b as f64, c as f64);
+                        let d = x.length();
+                        if d > 0.0 && d < 2.0 * ratio {
+                            g.push((x, x * k.grad_over_r(d as f32) as f64));
+                        }
+                    }
+                }
+            }
+            let diag: f64 = g.iter().map(|(_, v)| v.length_squared()).sum();
+            let steps = 16;
+            let mut worst = 0.0f64;
+            for i in 0..=steps {
+                for j in 0..=steps {
+                    for l in 0..=steps {
+                        let q = glam::DVec3::new(i as f64, j as f64, l as f64)
+                            * (std::f64::consts::PI / steps as f64);
+                        let f: glam::DVec3 = g.iter().map(|(x, v)| *v * q.dot(*x).sin()).sum();
+                        worst = worst.max(f.length_squared() / diag);
+                    }
+                }
+            }
+            let w = omega(ratio) as f64;
+            eprintln!("h = {ratio} dx: largest eigenvalue {worst:.2} x diagonal, omega {w:.3}");
+            if let Some(want) = want {
+                assert!((worst - want).abs() < 0.05, "{worst}");
+            }
+            assert!(w * worst < 1.8, "h = {ratio} dx: omega {w} x {worst}");
+        }
+    }
 
     /// V(d) against a direct quadrature of W over the half-space y < -d (midpoint rule in
     /// cylindrical shells), and V(0) = 1/2 by symmetry.
