@@ -2,6 +2,7 @@
 """Meshes the same particle frames with ooze and with splashsurf 0.14.1, side by side.
 
 usage: scripts/bench_mesh.py [--out DIR] [--repeat N] [--cases a,b,...] [--threads 2]
+                            [--pairing iso,defaults]
 
 Both tools get the same particle file, particle radius r = spacing / 2, smoothing length
 (splashsurf's `-l` = h / r), cube size (splashsurf's `-c` in r, ooze's `--cell-size` in
@@ -26,6 +27,17 @@ summation densities from bare positions, r = 0.005 m, -l 2.4, -c 1.0, -t 0.6):
   ply_ball50k  the ball50k positions as a numpy-written PLY (double x y z, an int property,
                an element before `vertex`); splashsurf, which reads only float
                coordinates, meshes the XYZ of the same positions
+
+Sequence (issue 14): seq_drop, the 121 frames of `ooze run scenes/sphere_drop_b.toml` (2601
+particles), `ooze mesh RUN --format ply` against `splashsurf reconstruct RUN/particles/frame_{}.ply`
+(-c 1 r, -t 0.5, the frame's h and rest density).
+
+--pairing (foreign files and seq_drop): iso = ooze `--kernel isotropic --smoothing-iterations 0`
+against splashsurf's default (both isotropic, unsmoothed); defaults = ooze's defaults
+(anisotropic, 10 smoothing iterations, normals) against splashsurf with
+`--mesh-smoothing-iters 10 --mesh-smoothing-weights=on --normals=on`. Each tool runs
+--repeat times, alternating with the other; the table gives the smallest wall and CPU time of
+each and their ratios (ooze / splashsurf: the issue's target is <= 0.5).
 
 splashsurf recomputes densities from the positions (SPH sum); ooze uses the frame's. For
 the balls and drop400_sum the frame carries the SPH sum, so both see the same colour field;
@@ -61,6 +73,28 @@ def timed(cmd, env=None):
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"failed: {' '.join(str(c) for c in cmd)}")
     return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+
+
+# Like with like (`--pairing`): `iso` is ooze's isotropic, unsmoothed field against
+# splashsurf's default (isotropic, no smoothing); `defaults` is ooze's defaults (anisotropic
+# kernels, 10 volume-kept smoothing iterations, vertex normals) against splashsurf's nearest
+# options (10 weighted smoothing iterations, vertex normals; splashsurf 0.14.1 has no
+# anisotropic kernels).
+OOZE_FIELD = {"iso": ["--kernel", "isotropic", "--smoothing-iterations", 0], "defaults": []}
+SPLASHSURF_FIELD = {"iso": [], "defaults": ["--mesh-smoothing-iters", 10,
+                                            "--mesh-smoothing-weights=on", "--normals=on"]}
+
+
+def alternate(ooze_cmd, ss_cmd, repeat, env):
+    """Runs the two commands alternately `repeat` times; the smallest wall and CPU time of
+    each (separately) and its largest peak RSS."""
+    runs = {"ooze": [], "splashsurf": []}
+    for _ in range(repeat):
+        for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
+            runs[tool].append(timed(cmd, env))
+    return {tool: {"wall_s": min(m[0] for m in ms), "cpu_s": min(m[1] for m in ms),
+                   "peak_mib": max(m[2] for m in ms), "runs": len(ms)}
+            for tool, ms in runs.items()}
 
 
 def frame_meta(path):
@@ -127,6 +161,9 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--cases", default="ball50k,ball1m,ball1m_c1,drop400,drop400_sum")
     ap.add_argument("--iso", type=float, default=0.5)
+    ap.add_argument("--pairing", default="iso,defaults",
+                    help="foreign files: iso (ooze isotropic unsmoothed vs splashsurf's default), "
+                         "defaults (ooze's defaults vs splashsurf smoothing + normals), or both")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -158,29 +195,67 @@ def main():
             ours, theirs, count = write_foreign(out, name, out / "ball50k/particles/frame_0000.ply",
                                                 out / "ball1m/particles/frame_0000.ply")
             r, l, c, t = 0.005, 2.4, 1.0, 0.6
-            o_out, s_out = out / f"{name}_ooze.ply", out / f"{name}_splashsurf.ply"
-            ooze_cmd = [OOZE, "mesh", ours, "-r", r, "-l", l, "-c", c, "-t", t, "-o", o_out, "--quiet"]
-            ss_cmd = [splashsurf, "reconstruct", theirs, "-r", r, "-l", l, "-c", c, "-t", t,
-                      "-n", a.threads, "-q", "-o", s_out]
-            best = {"ooze": None, "splashsurf": None}
-            for _ in range(a.repeat):
-                for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
-                    m = timed(cmd, env)
-                    if best[tool] is None or m[0] < best[tool][0]:
-                        best[tool] = m
-            cmp = subprocess.run([str(OOZE), "compare", str(o_out), str(s_out), "--json"],
-                                 check=True, capture_output=True, text=True)
-            cj = json.loads(cmp.stdout)["comparison"]
-            rows.append({
-                "case": name, "particles": count, "h_over_r": l, "cube_over_r": c,
-                "ooze": {"wall_s": best["ooze"][0], "cpu_s": best["ooze"][1], "peak_mib": best["ooze"][2],
-                         "triangles": cj["a"]["triangles"], "volume": cj["a"]["volume"]},
-                "splashsurf": {"wall_s": best["splashsurf"][0], "cpu_s": best["splashsurf"][1],
-                               "peak_mib": best["splashsurf"][2], "triangles": cj["b"]["triangles"],
-                               "volume": cj["b"]["volume"]},
-                "volume_rel_diff": cj["volume_relative_difference"], "hausdorff_over_dx": cj["hausdorff"] / (2 * r),
-                "commands": {"ooze": " ".join(map(str, ooze_cmd)), "splashsurf": " ".join(map(str, ss_cmd))},
-            })
+            base = [OOZE, "mesh", ours, "-r", r, "-l", l, "-c", c, "-t", t, "--quiet"]
+            ss_base = [splashsurf, "reconstruct", theirs, "-r", r, "-l", l, "-c", c, "-t", t,
+                       "-n", a.threads, "-q"]
+            for pairing in a.pairing.split(","):
+                tag = f"{name}_{pairing}"
+                o_out, s_out = out / f"{tag}_ooze.ply", out / f"{tag}_splashsurf.ply"
+                ooze_cmd = base + OOZE_FIELD[pairing] + ["-o", o_out]
+                ss_cmd = ss_base + SPLASHSURF_FIELD[pairing] + ["-o", s_out]
+                best = alternate(ooze_cmd, ss_cmd, a.repeat, env)
+                cmp = subprocess.run([str(OOZE), "compare", str(o_out), str(s_out), "--json"],
+                                     check=True, capture_output=True, text=True)
+                cj = json.loads(cmp.stdout)["comparison"]
+                rows.append({
+                    "case": name, "pairing": pairing, "particles": count, "h_over_r": l,
+                    "cube_over_r": c,
+                    "ooze": {**best["ooze"], "triangles": cj["a"]["triangles"], "volume": cj["a"]["volume"]},
+                    "splashsurf": {**best["splashsurf"], "triangles": cj["b"]["triangles"],
+                                   "volume": cj["b"]["volume"]},
+                    "volume_rel_diff": cj["volume_relative_difference"],
+                    "hausdorff_over_dx": cj["hausdorff"] / (2 * r),
+                    "commands": {"ooze": " ".join(map(str, ooze_cmd)),
+                                 "splashsurf": " ".join(map(str, ss_cmd))},
+                })
+            continue
+        if name == "seq_drop":
+            # Issue 14: every frame of the sphere drop (121), ooze's run directory against
+            # splashsurf's `{}` sequence of the same particle files (processed one after the
+            # other, each with all threads: splashsurf's default).
+            d = out / "seq_drop"
+            if not (d / "particles/frame_0120.ply").exists():
+                sh([OOZE, "run", ROOT / "scenes/sphere_drop_b.toml", "--no-mesh", "--no-render",
+                    "--quiet", "--force", "--out", d])
+            meta = frame_meta(d / "particles/frame_0000.ply")
+            dx, h, rho0 = float(meta["spacing"]), float(meta["h"]), float(meta["rho0"])
+            r = dx / 2
+            nframes = len(list((d / "particles").glob("frame_*.ply")))
+            for pairing in a.pairing.split(","):
+                ss_dir = out / f"seq_drop_{pairing}_splashsurf"
+                ss_dir.mkdir(exist_ok=True)
+                ooze_cmd = [OOZE, "mesh", d, "--format", "ply", "--quiet"] + OOZE_FIELD[pairing]
+                ss_cmd = [splashsurf, "reconstruct", d / "particles/frame_{}.ply", "-r", r, "-l", h / r,
+                          "-c", 1.0, "-t", 0.5, "--rest-density", rho0, "-n", a.threads, "-q",
+                          "-o", ss_dir / "frame_{}.ply"] + SPLASHSURF_FIELD[pairing]
+                best = alternate(ooze_cmd, ss_cmd, a.repeat, env)
+                o_mesh = out / f"seq_drop_{pairing}_ooze_0060.ply"
+                shutil.copyfile(d / "meshes/frame_0060.ply", o_mesh)
+                ss_mesh = next(ss_dir.glob("frame_*60.ply"))
+                cmp = subprocess.run([str(OOZE), "compare", str(o_mesh), str(ss_mesh), "--json"],
+                                     check=True, capture_output=True, text=True)
+                c = json.loads(cmp.stdout)["comparison"]
+                rows.append({
+                    "case": f"seq_drop ({nframes} frames; mesh of frame 60)", "pairing": pairing,
+                    "particles": meta["particles"], "h_over_r": h / r, "cube_over_r": 1.0,
+                    "ooze": {**best["ooze"], "triangles": c["a"]["triangles"], "volume": c["a"]["volume"]},
+                    "splashsurf": {**best["splashsurf"], "triangles": c["b"]["triangles"],
+                                   "volume": c["b"]["volume"]},
+                    "volume_rel_diff": c["volume_relative_difference"],
+                    "hausdorff_over_dx": c["hausdorff"] / dx,
+                    "commands": {"ooze": " ".join(map(str, ooze_cmd)),
+                                 "splashsurf": " ".join(map(str, ss_cmd))},
+                })
             continue
         src, cube = cases[name]
         d = out / src
@@ -197,12 +272,7 @@ def main():
                     "--smoothing-iterations", 0, "--format", "ply", "--quiet"]
         ss_cmd = [splashsurf, "reconstruct", frame, "-r", r, "-l", h / r, "-c", cube, "-t", a.iso,
                   "--rest-density", rho0, "-n", a.threads, "-q", "-o", ss_out]
-        best = {"ooze": None, "splashsurf": None}
-        for _ in range(a.repeat):
-            for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
-                m = timed(cmd, env)
-                if best[tool] is None or m[0] < best[tool][0]:
-                    best[tool] = m
+        best = alternate(ooze_cmd, ss_cmd, a.repeat, env)
         ooze_mesh = d / "meshes/frame_0000.ply"
         ooze_named = out / f"{name}_ooze.ply"
         shutil.copyfile(ooze_mesh, ooze_named)
@@ -210,27 +280,30 @@ def main():
                              check=True, capture_output=True, text=True)
         c = json.loads(cmp.stdout)["comparison"]
         rows.append({
-            "case": name, "particles": meta["particles"], "h_over_r": h / r, "cube_over_r": cube,
-            "ooze": {"wall_s": best["ooze"][0], "cpu_s": best["ooze"][1], "peak_mib": best["ooze"][2],
-                     "triangles": c["a"]["triangles"], "volume": c["a"]["volume"]},
-            "splashsurf": {"wall_s": best["splashsurf"][0], "cpu_s": best["splashsurf"][1],
-                           "peak_mib": best["splashsurf"][2], "triangles": c["b"]["triangles"],
-                           "volume": c["b"]["volume"]},
+            "case": name, "pairing": "iso", "particles": meta["particles"], "h_over_r": h / r,
+            "cube_over_r": cube,
+            "ooze": {**best["ooze"], "triangles": c["a"]["triangles"], "volume": c["a"]["volume"]},
+            "splashsurf": {**best["splashsurf"], "triangles": c["b"]["triangles"], "volume": c["b"]["volume"]},
             "volume_rel_diff": c["volume_relative_difference"], "hausdorff_over_dx": c["hausdorff"] / dx,
             "commands": {"ooze": " ".join(map(str, ooze_cmd)), "splashsurf": " ".join(map(str, ss_cmd))},
         })
     (out / "bench_mesh.json").write_text(json.dumps(rows, indent=2))
-    print(f"\n{a.threads} threads, best of {a.repeat}; times include reading the frame and writing the PLY.\n")
-    print("| case | particles | cube | tool | wall (s) | CPU (s) | peak RSS (MiB) | triangles | volume | "
-          "speed-up | vol. diff | Hausdorff |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    load = os.getloadavg()
+    print(f"\n{a.threads} threads, {a.repeat} alternate runs each, smallest times; load average "
+          f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores. Times include "
+          "reading the frames and writing the PLY.\n")
+    print("| case | pairing | particles | cube | tool | wall (s) | CPU (s) | peak RSS (MiB) | triangles | "
+          "volume | ooze/splashsurf wall | CPU | vol. diff | Hausdorff |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         o, s = r["ooze"], r["splashsurf"]
         for tool, m in (("ooze", o), ("splashsurf", s)):
-            extra = (f"{s['wall_s'] / o['wall_s']:.2f}x | {100 * r['volume_rel_diff']:+.3f}% | "
-                     f"{r['hausdorff_over_dx']:.3f} dx") if tool == "ooze" else " | | "
-            print(f"| {r['case']} | {r['particles']} | {r['cube_over_r']} r | {tool} | {m['wall_s']:.2f} | "
-                  f"{m['cpu_s']:.2f} | {m['peak_mib']:.0f} | {m['triangles']} | {m['volume']:.6g} | {extra} |")
+            extra = (f"{o['wall_s'] / s['wall_s']:.2f}x | {o['cpu_s'] / s['cpu_s']:.2f}x | "
+                     f"{100 * r['volume_rel_diff']:+.3f}% | {r['hausdorff_over_dx']:.3f} dx"
+                     if tool == "ooze" else " | | | ")
+            print(f"| {r['case']} | {r['pairing']} | {r['particles']} | {r['cube_over_r']} r | {tool} | "
+                  f"{m['wall_s']:.2f} | {m['cpu_s']:.2f} | {m['peak_mib']:.0f} | {m['triangles']} | "
+                  f"{m['volume']:.6g} | {extra} |")
     print(f"\nraw numbers and commands: {out / 'bench_mesh.json'}")
 
 

@@ -204,6 +204,13 @@ fn run_json_settings_apply_and_flags_override_them() {
     // Half the cell: about four times the triangles.
     let ratio = fine.frames[0].triangles as f64 / coarse.frames[1].triangles as f64;
     assert!((3.0..5.5).contains(&ratio), "triangle ratio {ratio}");
+    // --kernel and --smoothing-iterations reach the settings (they were once ignored).
+    let mut iso = args(&dir);
+    iso.kernel = Some(ooze_mesh::KernelShape::Isotropic);
+    iso.smoothing_iterations = Some(0);
+    let summary = mesh_cmd(&iso).unwrap();
+    assert_eq!(summary.settings.kernel, ooze_mesh::KernelShape::Isotropic);
+    assert_eq!(summary.settings.smoothing_iterations, 0);
 }
 
 #[test]

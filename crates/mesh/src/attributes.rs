@@ -123,47 +123,95 @@ pub fn summation_densities(
     kernel: KernelKind,
     h: f32,
 ) -> Vec<f32> {
+    // The kernels of ooze_sim::kernel, term for term, with both pieces computed and one
+    // selected, so that the lanes below vectorise (the tests compare with a brute-force sum).
+    let inv_h = 1.0 / h;
     match kernel {
-        KernelKind::CubicSpline => summation_with(positions, mass, CubicSpline::new(h)),
-        KernelKind::WendlandC2 => summation_with(positions, mass, WendlandC2::new(h)),
+        KernelKind::CubicSpline => {
+            let sigma = 1.0 / (std::f32::consts::PI * h * h * h);
+            summation_with(positions, mass, 2.0 * h, move |r| {
+                let q = r * inv_h;
+                let t = 2.0 - q;
+                let inner = sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
+                let outer = sigma * 0.25 * t * t * t;
+                if q < 1.0 {
+                    inner
+                } else if q < 2.0 {
+                    outer
+                } else {
+                    0.0
+                }
+            })
+        }
+        KernelKind::WendlandC2 => {
+            let alpha = 21.0 / (16.0 * std::f32::consts::PI * h * h * h);
+            summation_with(positions, mass, 2.0 * h, move |r| {
+                let q = r * inv_h;
+                let t = 1.0 - 0.5 * q;
+                let t2 = t * t;
+                let v = alpha * t2 * t2 * (1.0 + 2.0 * q);
+                if q < 2.0 {
+                    v
+                } else {
+                    0.0
+                }
+            })
+        }
     }
 }
 
-fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, k: K) -> Vec<f32> {
-    let grid = ParticleGrid::new(positions, k.support());
-    // Cell by cell: the 27 neighbour cells are looked up once per cell, not per particle.
+/// Lanes of the density sum (AVX2 holds 8 f32).
+const LANES: usize = 8;
+
+/// The density sum with `w(r)`, the kernel inside its support `support` (outside it the
+/// lanes are masked). Cell by cell (cells of edge `support`): the particles are copied in
+/// cell order into coordinate arrays, so that the three cells `z - 1 ..= z + 1` of each of
+/// the 9 neighbour columns are one contiguous run, summed `LANES` at a time.
+fn summation_with(
+    positions: &[[f32; 3]],
+    mass: f32,
+    support: f32,
+    w: impl Fn(f32) -> f32 + Sync + Copy,
+) -> Vec<f32> {
+    let grid = ParticleGrid::new(positions, support);
+    let coord = |a: usize| -> Vec<f32> {
+        let mut v: Vec<f32> = grid
+            .order
+            .iter()
+            .map(|&i| positions[i as usize][a])
+            .collect();
+        // Padding for the last run's whole chunk (masked by index).
+        v.extend([0.0; LANES]);
+        v
+    };
+    let (xs, ys, zs) = (coord(0), coord(1), coord(2));
     let cells: Vec<CellRange<'_>> = grid.ranges.iter().collect();
     let r2max = grid.cell * grid.cell;
     let per_cell: Vec<Vec<(u32, f32)>> = cells
         .par_iter()
         .with_min_len(64)
         .map(|(c, &(a, b))| {
-            let mut near: Vec<&[u32]> = Vec::with_capacity(27);
+            let mut runs: Vec<(usize, usize)> = Vec::with_capacity(9);
             for dx in -1..=1 {
                 for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        if let Some(&(s, e)) = grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)) {
-                            near.push(&grid.order[s as usize..e as usize]);
-                        }
+                    let run = (-1..=1)
+                        .filter_map(|dz| grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)))
+                        .fold(None, |acc: Option<(u32, u32)>, &(s, e)| {
+                            Some(acc.map_or((s, e), |(s0, _)| (s0, e)))
+                        });
+                    if let Some((s, e)) = run {
+                        runs.push((s as usize, e as usize));
                     }
                 }
             }
-            grid.order[a as usize..b as usize]
-                .iter()
-                .map(|&i| {
-                    let x = positions[i as usize];
-                    let mut rho = 0.0f32;
-                    for list in &near {
-                        for &j in *list {
-                            let p = positions[j as usize];
-                            let d = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
-                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            if r2 < r2max {
-                                rho += k.w(r2.sqrt());
-                            }
-                        }
-                    }
-                    (i, rho * mass)
+            (a as usize..b as usize)
+                .map(|k| {
+                    let sum = Runs {
+                        runs: &runs,
+                        xyz: [&xs, &ys, &zs],
+                        r2max,
+                    };
+                    (grid.order[k], sum.density([xs[k], ys[k], zs[k]], w) * mass)
                 })
                 .collect()
         })
@@ -173,6 +221,57 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, k: K) -> Vec<f32
         out[i as usize] = rho;
     }
     out
+}
+
+/// Contiguous runs of particles (ranges into the coordinate arrays `xyz`, which hold
+/// `LANES` entries of padding) within the support `r2max` (squared) of a cell's particles.
+struct Runs<'a> {
+    runs: &'a [(usize, usize)],
+    xyz: [&'a [f32]; 3],
+    r2max: f32,
+}
+
+impl Runs<'_> {
+    /// `sum_j w(|x - x_j|)` over the runs' particles within the support, with AVX2 where
+    /// the CPU has it (the same arithmetic, nothing fused).
+    #[inline]
+    fn density(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.density_avx2(x, w) };
+            }
+        }
+        self.density_generic(x, w)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn density_avx2(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
+        self.density_generic(x, w)
+    }
+
+    #[inline(always)]
+    fn density_generic(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
+        let [xs, ys, zs] = self.xyz;
+        let mut acc = [0.0f32; LANES];
+        for &(s, e) in self.runs {
+            let mut j = s;
+            while j < e {
+                let left = e - j;
+                let (cx, cy, cz) = (&xs[j..j + LANES], &ys[j..j + LANES], &zs[j..j + LANES]);
+                for l in 0..LANES {
+                    let d = [x[0] - cx[l], x[1] - cy[l], x[2] - cz[l]];
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let v = w(r2.sqrt());
+                    acc[l] += if r2 < self.r2max && l < left { v } else { 0.0 };
+                }
+                j += LANES;
+            }
+        }
+        acc.iter().sum()
+    }
 }
 
 /// Interpolates each of `quantities` (one value per particle) at each of `points`, with

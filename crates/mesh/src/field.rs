@@ -18,6 +18,11 @@ use std::collections::HashMap;
 pub const BLOCK: usize = 16;
 const B: i64 = BLOCK as i64;
 const BLOCK_POINTS: usize = BLOCK * BLOCK * BLOCK;
+/// Points per edge of the bins the particles are sorted into: half a block, so that a block
+/// gathers its particles from the bins within the kernel's reach of it (4^3 bins for a
+/// support under half a block) rather than from whole neighbouring blocks (27 blocks, of
+/// which a support of 5 points reaches about 15%).
+const BIN: usize = BLOCK / 2;
 /// Points per vectorised chunk of a row (AVX2 holds 8 f32).
 const LANES: usize = 8;
 /// Block coordinates must stay within +-2^20 (packed in 21 bits each).
@@ -224,7 +229,7 @@ pub fn check_isotropic_size(input: &FieldInput<'_>) -> Result<(), FieldError> {
     if input.positions.is_empty() {
         return Ok(());
     }
-    let binned = bin(input, cell * BLOCK as f32)?;
+    let binned = bin(input, cell * BIN as f32)?;
     match input.kernel {
         KernelKind::CubicSpline => {
             let k = Iso(RowCubic::new(input.h));
@@ -472,19 +477,19 @@ impl RowKernel for RowWendland {
     }
 }
 
-/// Particles sorted by the block that holds them.
+/// Particles sorted by the bin (of [`BIN`]^3 points) that holds them.
 struct Binned {
     pos: Vec<[f32; 3]>,
     vol: Vec<f32>,
-    /// Particle-block key -> range into `pos`/`vol`.
+    /// Bin key -> range into `pos`/`vol`.
     ranges: HashMap<u64, (u32, u32)>,
-    /// (key, start, end) of each particle block, sorted by key.
+    /// (key, start, end) of each bin, sorted by key.
     list: Vec<(u64, u32, u32)>,
     /// `order[k]`: the input index of sorted particle k.
     order: Vec<u32>,
 }
 
-fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
+fn bin(input: &FieldInput<'_>, bin_len: f32) -> Result<Binned, FieldError> {
     let n = input.positions.len();
     let mut keyed: Vec<(u64, u32)> = input
         .positions
@@ -493,7 +498,7 @@ fn bin(input: &FieldInput<'_>, block_len: f32) -> Result<Binned, FieldError> {
         .map(|(i, p)| {
             // Checked in floating point: a finite coordinate far from the origin divides to
             // infinity, which saturates to i64::MIN, whose abs() overflows (found by fuzzing).
-            let f = [0, 1, 2].map(|a| (p[a] / block_len).floor());
+            let f = [0, 1, 2].map(|a| (p[a] / bin_len).floor());
             let b = f.map(|v| v as i64);
             if f.iter()
                 .any(|v| v.is_nan() || v.abs() >= (KEY_LIMIT - 4) as f32)
@@ -630,19 +635,58 @@ fn sample_with<S: Splatter>(
     if input.positions.is_empty() {
         return Ok(SparseField::empty(cell));
     }
-    let block_len = cell * BLOCK as f32;
-    let binned = bin(input, block_len)?;
+    let bin_len = cell * BIN as f32;
+    let binned = bin(input, bin_len)?;
     let kernel = make(&binned.order);
     let support = kernel.reach();
     check_size(&binned, &kernel, cell, support)?;
+    let active = active_blocks(&binned, &kernel, cell);
+    let index: HashMap<u64, u32> = active
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| (k, i as u32))
+        .collect();
+    let grid = Blocks {
+        binned: &binned,
+        kernel: &kernel,
+        cell,
+        reach: (support / bin_len).ceil() as i64,
+    };
+    let deep = match deep_above {
+        Some(threshold) => deep_blocks(&grid, &active, &index, threshold),
+        None => vec![None; active.len()],
+    };
+    let blocks: Vec<Block> = active
+        .par_iter()
+        .zip(&deep)
+        .map(|(&key, deep)| {
+            let coord = unpack(key);
+            match *deep {
+                Some(v) => Block {
+                    coord,
+                    values: Box::new([]),
+                    min: v,
+                    max: v,
+                },
+                None => grid.fill(coord),
+            }
+        })
+        .collect();
+    Ok(SparseField {
+        cell,
+        blocks,
+        index,
+    })
+}
 
-    // Stored blocks: those overlapping the support box of some particle block's particles,
-    // grown by one cell downwards (see the module doc).
+/// The stored blocks' keys, sorted: those overlapping the support box of some particle
+/// block's particles, grown by one cell downwards (see the module doc).
+fn active_blocks<S: Splatter>(binned: &Binned, kernel: &S, cell: f32) -> Vec<u64> {
     let mut active: Vec<u64> = binned
         .list
         .par_iter()
         .flat_map_iter(|&(_, s, e)| {
-            let (b0, b1) = support_blocks(&binned, (s as usize, e as usize), &kernel, cell);
+            let (b0, b1) = support_blocks(binned, (s as usize, e as usize), kernel, cell);
             let mut keys = Vec::new();
             for x in b0[0]..=b1[0] {
                 for y in b0[1]..=b1[1] {
@@ -656,140 +700,241 @@ fn sample_with<S: Splatter>(
         .collect();
     active.par_sort_unstable();
     active.dedup();
+    active
+}
 
-    // How many particle blocks away a particle can still reach a block.
-    let reach = (support / block_len).ceil() as i64;
-    let sources_of = |coord: [i64; 3]| {
-        let mut sources = Vec::with_capacity(27);
-        for dx in -reach..=reach {
-            for dy in -reach..=reach {
-                for dz in -reach..=reach {
-                    let nb = [coord[0] + dx, coord[1] + dy, coord[2] + dz];
-                    if let Some(&(s, e)) = binned.ranges.get(&pack(nb)) {
+/// The binned particles and their kernel, as the blocks of the grid see them.
+struct Blocks<'a, S> {
+    binned: &'a Binned,
+    kernel: &'a S,
+    cell: f32,
+    /// How many bins away from a block a particle can still reach it.
+    reach: i64,
+}
+
+impl<S: Splatter> Blocks<'_, S> {
+    /// The particle ranges (into the binned arrays) that can reach block `coord`: the bins
+    /// from `reach` below the block's own to `reach` above them.
+    fn sources(&self, coord: [i64; 3]) -> Vec<(usize, usize)> {
+        const PER: i64 = (BLOCK / BIN) as i64;
+        let (lo, hi) = (-self.reach, PER - 1 + self.reach);
+        let c = coord.map(|v| v * PER);
+        let mut sources = Vec::with_capacity(64);
+        for dx in lo..=hi {
+            for dy in lo..=hi {
+                for dz in lo..=hi {
+                    let nb = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    if let Some(&(s, e)) = self.binned.ranges.get(&pack(nb)) {
                         sources.push((s as usize, e as usize));
                     }
                 }
             }
         }
         sources
-    };
-    let index: HashMap<u64, u32> = active
-        .iter()
-        .enumerate()
-        .map(|(i, &k)| (k, i as u32))
-        .collect();
-
-    // Deep blocks: coarse minimum of the block and its neighbours above the threshold.
-    let mut stride = BLOCK;
-    while stride > 1 && stride as f32 * cell > kernel.h() {
-        stride /= 2;
     }
-    let deep: Vec<Option<f32>> = match deep_above {
-        Some(threshold) if stride >= 4 => {
-            let coarse_min: Vec<f32> = active
-                .par_iter()
-                .map(|&key| {
-                    let coord = unpack(key);
-                    let origin = [0, 1, 2].map(|a| coord[a] * B);
-                    coarse_minimum(&kernel, origin, cell, stride, &sources_of(coord), &binned)
-                })
-                .collect();
-            active
-                .par_iter()
-                .enumerate()
-                .map(|(i, &key)| {
-                    let c = unpack(key);
-                    let mut lo = coarse_min[i];
-                    for o in 0..27 {
-                        let n = [c[0] + o % 3 - 1, c[1] + (o / 3) % 3 - 1, c[2] + o / 9 - 1];
-                        lo = lo.min(
-                            index
-                                .get(&pack(n))
-                                .map_or(f32::NEG_INFINITY, |&j| coarse_min[j as usize]),
-                        );
-                    }
-                    (lo > threshold).then_some(coarse_min[i])
-                })
-                .collect()
-        }
-        _ => vec![None; active.len()],
-    };
 
-    let blocks: Vec<Block> = active
-        .par_iter()
-        .zip(&deep)
-        .map(|(&key, deep)| {
-            let coord = unpack(key);
-            if let Some(v) = *deep {
-                return Block {
-                    coord,
-                    values: Box::new([]),
-                    min: v,
-                    max: v,
-                };
-            }
-            let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
-            let origin = [0, 1, 2].map(|a| coord[a] * B);
-            let sources = sources_of(coord);
-            let job = Fill {
-                kernel: &kernel,
-                origin,
-                cell,
-                pos: &binned.pos,
-                vol: &binned.vol,
-                sources: &sources,
-            };
-            fill(&job, &mut values);
-            let (min, max) = values
-                .iter()
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                    (a.min(v), b.max(v))
-                });
-            Block {
-                coord,
-                values,
-                min,
-                max,
-            }
-        })
-        .collect();
-    Ok(SparseField {
-        cell,
-        blocks,
-        index,
-    })
+    /// Block `coord` sampled at every point.
+    fn fill(&self, coord: [i64; 3]) -> Block {
+        let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
+        let sources = self.sources(coord);
+        let job = Fill {
+            kernel: self.kernel,
+            origin: [0, 1, 2].map(|a| coord[a] * B),
+            cell: self.cell,
+            pos: &self.binned.pos,
+            vol: &self.binned.vol,
+            sources: &sources,
+        };
+        fill(&job, &mut values);
+        let (min, max) = values
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        Block {
+            coord,
+            values,
+            min,
+            max,
+        }
+    }
 }
 
-/// The smallest field value on the block's points `origin + stride * (i, j, k)`.
-fn coarse_minimum<S: Splatter>(
-    kernel: &S,
+/// Which of the `active` blocks are deep (see [`sample_with_deep`]), each with the constant
+/// it reads: its smallest coarse value.
+///
+/// The field is sampled on the coarse sub-grid of every block (stride `S`, the largest power
+/// of two up to 16 with `S * cell <= h`; none when that is 1). A block is deep when its own
+/// coarse values and those of its neighbours' coarse points next to it (the layer at `-S`
+/// below, the two layers at `16` and `16 + S` above) all exceed `threshold`: every point
+/// from `-S` to `16 + S` is then inside, so a crossing edge ends at the nearest on a point
+/// `-S` or `16 + S` or beyond, and both its ends and their central-difference neighbours
+/// (marching cubes' normals) lie in sampled blocks. The mesh is the one of the exact field.
+fn deep_blocks<S: Splatter>(
+    grid: &Blocks<'_, S>,
+    active: &[u64],
+    index: &HashMap<u64, u32>,
+    threshold: f32,
+) -> Vec<Option<f32>> {
+    let mut stride = BLOCK;
+    while stride > 1 && stride as f32 * grid.cell > grid.kernel.h() {
+        stride /= 2;
+    }
+    if stride < 2 {
+        return vec![None; active.len()];
+    }
+    let n = BLOCK / stride;
+    // Only a block whose bins are all at least half filled with particle volume is tried:
+    // the others skip the coarse pass (unless a candidate borders them). This is a
+    // shortcut only; the coarse values decide.
+    let cell = grid.cell;
+    let half_full = 0.5 * (BIN as f32 * cell).powi(3);
+    let binned = grid.binned;
+    let full_bins: std::collections::HashSet<u64> = binned
+        .list
+        .iter()
+        .filter(|&&(_, s, e)| binned.vol[s as usize..e as usize].iter().sum::<f32>() >= half_full)
+        .map(|&(k, _, _)| k)
+        .collect();
+    const PER: i64 = (BLOCK / BIN) as i64;
+    let candidate: Vec<bool> = active
+        .par_iter()
+        .map(|&key| {
+            let c = unpack(key).map(|v| v * PER);
+            (0..PER).all(|x| {
+                (0..PER).all(|y| {
+                    (0..PER).all(|z| full_bins.contains(&pack([c[0] + x, c[1] + y, c[2] + z])))
+                })
+            })
+        })
+        .collect();
+    let neighbours = |key: u64| {
+        let c = unpack(key);
+        (0..27i64).filter(|&o| o != 13).map(move |o| {
+            let d = [o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1];
+            index
+                .get(&pack([c[0] + d[0], c[1] + d[1], c[2] + d[2]]))
+                .map(|&j| j as usize)
+        })
+    };
+    let mut needed = candidate.clone();
+    for (i, &key) in active.iter().enumerate() {
+        if candidate[i] {
+            for j in neighbours(key).flatten() {
+                needed[j] = true;
+            }
+        }
+    }
+    let coarse: Vec<Option<Vec<f32>>> = active
+        .par_iter()
+        .zip(&needed)
+        .map(|(&key, &needed)| {
+            needed.then(|| {
+                let coord = unpack(key);
+                let origin = [0, 1, 2].map(|a| coord[a] * B);
+                coarse_values(grid, origin, stride, &grid.sources(coord))
+            })
+        })
+        .collect();
+    // The coarse index range of a neighbour at offset o (-1, 0, 1) that borders a block.
+    let span = |o: i64| match o {
+        -1 => (n - 1, n),
+        0 => (0, n),
+        _ => (0, 2.min(n)),
+    };
+    active
+        .par_iter()
+        .enumerate()
+        .map(|(i, &key)| {
+            if !candidate[i] {
+                return None;
+            }
+            let own = coarse[i]
+                .as_ref()?
+                .iter()
+                .copied()
+                .fold(f32::INFINITY, f32::min);
+            if own <= threshold {
+                return None;
+            }
+            for (o, j) in (0..27i64).filter(|&o| o != 13).zip(neighbours(key)) {
+                let d = [o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1];
+                let values = coarse[j?].as_ref()?;
+                let (sx, sy, sz) = (span(d[0]), span(d[1]), span(d[2]));
+                for x in sx.0..sx.1 {
+                    for y in sy.0..sy.1 {
+                        for z in sz.0..sz.1 {
+                            if values[(x * n + y) * n + z] <= threshold {
+                                return None;
+                            }
+                        }
+                    }
+                }
+            }
+            Some(own)
+        })
+        .collect()
+}
+
+/// The field on the block's points `origin + stride * (i, j, k)`, `(i * n + j) * n + k`
+/// with `n = BLOCK / stride`; with AVX2 where the CPU has it, as [`fill`].
+fn coarse_values<S: Splatter>(
+    grid: &Blocks<'_, S>,
     origin: [i64; 3],
-    cell: f32,
     stride: usize,
     sources: &[(usize, usize)],
-    binned: &Binned,
-) -> f32 {
+) -> Vec<f32> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { coarse_values_avx2(grid, origin, stride, sources) };
+        }
+    }
+    coarse_values_generic(grid, origin, stride, sources)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn coarse_values_avx2<S: Splatter>(
+    grid: &Blocks<'_, S>,
+    origin: [i64; 3],
+    stride: usize,
+    sources: &[(usize, usize)],
+) -> Vec<f32> {
+    coarse_values_generic(grid, origin, stride, sources)
+}
+
+#[inline(always)]
+fn coarse_values_generic<S: Splatter>(
+    grid: &Blocks<'_, S>,
+    origin: [i64; 3],
+    stride: usize,
+    sources: &[(usize, usize)],
+) -> Vec<f32> {
+    let (kernel, binned, cell) = (grid.kernel, grid.binned, grid.cell);
     let n = BLOCK / stride;
     let mut values = vec![0.0f32; n * n * n];
     let step = stride as f32 * cell;
     for &(s, e) in sources {
         for i in s..e {
-            let (p, v, ext) = (binned.pos[i], binned.vol[i], kernel.extent(i));
+            let (p, ext) = (binned.pos[i], kernel.extent(i));
+            // The coarse points within the particle's support box along axis a, if any.
             let range = |a: usize| {
                 let base = origin[a] as f32 * cell;
-                let lo = (((p[a] - ext[a] - base) / step).ceil().max(0.0)) as usize;
-                let hi = (((p[a] + ext[a] - base) / step).floor()).min(n as f32 - 1.0);
-                (lo, if hi < 0.0 { None } else { Some(hi as usize) })
+                let lo = ((p[a] - ext[a] - base) / step).ceil().max(0.0);
+                let hi = ((p[a] + ext[a] - base) / step).floor().min(n as f32 - 1.0);
+                (hi >= lo).then_some((lo as usize, hi as usize))
             };
-            let (rx, ry, rz) = (range(0), range(1), range(2));
-            let (Some(x1), Some(y1), Some(z1)) = (rx.1, ry.1, rz.1) else {
-                continue;
-            };
-            for x in rx.0..=x1 {
+            let Some((x0, x1)) = range(0) else { continue };
+            let Some((y0, y1)) = range(1) else { continue };
+            let Some((z0, z1)) = range(2) else { continue };
+            let v = binned.vol[i];
+            for x in x0..=x1 {
                 let dx = (origin[0] + (x * stride) as i64) as f32 * cell - p[0];
-                for y in ry.0..=y1 {
+                for y in y0..=y1 {
                     let dy = (origin[1] + (y * stride) as i64) as f32 * cell - p[1];
-                    for z in rz.0..=z1 {
+                    for z in z0..=z1 {
                         let dz = (origin[2] + (z * stride) as i64) as f32 * cell - p[2];
                         values[(x * n + y) * n + z] += kernel.weight(i, [dx, dy, dz], v);
                     }
@@ -797,7 +942,7 @@ fn coarse_minimum<S: Splatter>(
             }
         }
     }
-    values.into_iter().fold(f32::INFINITY, f32::min)
+    values
 }
 
 /// One block's splat: the particles in `sources` (ranges into `pos`/`vol`).
@@ -839,9 +984,51 @@ fn fill_generic<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
     }
 }
 
+/// The points along axis `a` of the block (lowest point `origin`) within `half` of
+/// coordinate `c` (m), `inv` the inverse cell: an inclusive range, empty when lo > hi.
+#[inline(always)]
+fn point_range(c: f32, half: f32, inv: f32, origin: [i64; 3], a: usize) -> (i64, i64) {
+    let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
+    let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
+    (lo, hi)
+}
+
+/// Adds `value(dz)` to the points `z0..=z1` of the block row starting at `row`, `dz` being
+/// the point's z offset from `pz` (m). The points are visited in whole chunks of [`LANES`]:
+/// fixed-length loops that vectorise without a scalar remainder. The chunks start at `z0`
+/// (moved down where the last would leave the row), so a row of up to `LANES` points costs
+/// one chunk wherever it lies. `value` must be exactly 0 at the chunks' points outside
+/// `z0..=z1` (the row kernels clamp at q = 2, and `z0..=z1` is the exact support), so those
+/// points are unchanged.
+#[inline(always)]
+fn add_row(
+    values: &mut [f32],
+    row: usize,
+    origin_z: i64,
+    (z0, z1): (i64, i64),
+    cell: f32,
+    pz: f32,
+    value: impl Fn(f32) -> f32,
+) {
+    let (lo, len) = ((z0 - origin_z) as usize, (z1 - z0 + 1) as usize);
+    let chunks = len.div_ceil(LANES);
+    let start = lo.min(BLOCK - chunks * LANES);
+    for c in 0..chunks {
+        let s = start + c * LANES;
+        let chunk: &mut [f32; LANES] = (&mut values[row + s..row + s + LANES])
+            .try_into()
+            .expect("a chunk is LANES long");
+        let zbase = (origin_z + s as i64) as f32;
+        for (l, v) in chunk.iter_mut().enumerate() {
+            let dz = (zbase + l as f32) * cell - pz;
+            *v += value(dz);
+        }
+    }
+}
+
 /// Adds `vol * W(|x - p|)` to every point x of the block (lowest point `origin`) with
 /// |x - p| < support. The z range of each row is solved exactly, so no point outside the
-/// support is visited; the row itself is contiguous and branch-free.
+/// support is visited but for a chunk's padding (see [`add_row`]).
 #[inline(always)]
 fn splat<K: RowKernel>(
     kernel: &K,
@@ -854,59 +1041,37 @@ fn splat<K: RowKernel>(
 ) {
     let inv = 1.0 / cell;
     let r2max = support * support;
-    // Point range along an axis within `half` of coordinate c, clipped to the block.
-    let range = |c: f32, half: f32, a: usize| -> (i64, i64) {
-        let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
-        let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
-        (lo, hi)
-    };
-    let (x0, x1) = range(p[0], support, 0);
+    let (x0, x1) = point_range(p[0], support, inv, origin, 0);
     for x in x0..=x1 {
         let dx = x as f32 * cell - p[0];
         let rx = r2max - dx * dx;
         if rx <= 0.0 {
             continue;
         }
-        let (y0, y1) = range(p[1], rx.sqrt(), 1);
+        let (y0, y1) = point_range(p[1], rx.sqrt(), inv, origin, 1);
         for y in y0..=y1 {
             let dy = y as f32 * cell - p[1];
             let ry = rx - dy * dy;
             if ry <= 0.0 {
                 continue;
             }
-            let (z0, z1) = range(p[2], ry.sqrt(), 2);
-            if z0 > z1 {
+            let z = point_range(p[2], ry.sqrt(), inv, origin, 2);
+            if z.0 > z.1 {
                 continue;
             }
             let dxy = dx * dx + dy * dy;
             let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
-            // Whole aligned chunks of LANES points covering z0..=z1: fixed-length loops that
-            // vectorise without a scalar remainder. Points of a chunk beyond the support get
-            // W = 0 exactly (the row kernels clamp at q = 2).
-            let (a, b) = (
-                (z0 - origin[2]) as usize / LANES,
-                (z1 - origin[2]) as usize / LANES,
-            );
-            for c in a..=b {
-                let chunk: &mut [f32; LANES] = (&mut values
-                    [row + c * LANES..row + (c + 1) * LANES])
-                    .try_into()
-                    .expect("LANES divides BLOCK");
-                let zbase = (origin[2] + (c * LANES) as i64) as f32;
-                for (l, v) in chunk.iter_mut().enumerate() {
-                    let dz = (zbase + l as f32) * cell - p[2];
-                    let r = (dxy + dz * dz).sqrt();
-                    *v += vol * kernel.w(r);
-                }
-            }
+            add_row(values, row, origin[2], z, cell, p[2], |dz| {
+                vol * kernel.w((dxy + dz * dz).sqrt())
+            });
         }
     }
 }
 
 /// Adds `vol det(G) P(|G (x - p)|)` to every point x of the block inside the ellipsoid
 /// `|G (x - p)| < 2`. Rows along z are cut to the exact root interval of the quadratic
-/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then evaluated in whole aligned chunks as in
-/// [`splat`] (points of a chunk outside the ellipsoid get P = 0 exactly).
+/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then added as in [`splat`] (points of a chunk
+/// outside the ellipsoid get P = 0 exactly).
 #[inline(always)]
 fn splat_ellipsoid<K: RowKernel>(
     profile: &K,
@@ -920,13 +1085,8 @@ fn splat_ellipsoid<K: RowKernel>(
     let inv = 1.0 / cell;
     let amp = vol * e.det;
     let [qxx, qyy, qzz, qxy, qxz, qyz] = e.q;
-    let range = |c: f32, half: f32, a: usize| -> (i64, i64) {
-        let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
-        let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
-        (lo, hi)
-    };
-    let (x0, x1) = range(p[0], e.extent[0], 0);
-    let (y0, y1) = range(p[1], e.extent[1], 1);
+    let (x0, x1) = point_range(p[0], e.extent[0], inv, origin, 0);
+    let (y0, y1) = point_range(p[1], e.extent[1], inv, origin, 1);
     let c2 = qzz;
     let inv2c2 = 0.5 / c2;
     for x in x0..=x1 {
@@ -947,22 +1107,9 @@ fn splat_ellipsoid<K: RowKernel>(
                 continue;
             }
             let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
-            let (a, b) = (
-                (z0 - origin[2]) as usize / LANES,
-                (z1 - origin[2]) as usize / LANES,
-            );
-            for c in a..=b {
-                let chunk: &mut [f32; LANES] = (&mut values
-                    [row + c * LANES..row + (c + 1) * LANES])
-                    .try_into()
-                    .expect("LANES divides BLOCK");
-                let zbase = (origin[2] + (c * LANES) as i64) as f32;
-                for (l, v) in chunk.iter_mut().enumerate() {
-                    let dz = (zbase + l as f32) * cell - p[2];
-                    let q2 = c0 + dz * (c1 + c2 * dz);
-                    *v += amp * profile.w(q2.max(0.0).sqrt());
-                }
-            }
+            add_row(values, row, origin[2], (z0, z1), cell, p[2], |dz| {
+                amp * profile.w((c0 + dz * (c1 + c2 * dz)).max(0.0).sqrt())
+            });
         }
     }
 }

@@ -76,10 +76,55 @@ impl Owned {
 
 /// Triangulates the level set `c = iso` of `field`.
 pub fn extract(field: &SparseField, iso: f32) -> Mesh {
-    let nblocks = field.blocks.len();
-    // Blocks whose cells (lowest corner in the block) can cross the level: their own range
-    // together with that of the seven blocks above (absent blocks hold zeros).
-    let candidates: Vec<usize> = (0..nblocks)
+    let candidates = crossing_blocks(field, iso);
+    let mut slot = vec![u32::MAX; field.blocks.len()];
+    for (ci, &bi) in candidates.iter().enumerate() {
+        slot[bi] = ci as u32;
+    }
+    // Pass 1: vertices on the crossing edges each block owns.
+    let owned: Vec<Owned> = candidates
+        .par_iter()
+        .map_init(
+            || vec![0.0f32; P * P * P],
+            |pad, &bi| block_vertices(field, field.blocks[bi].coord, iso, pad),
+        )
+        .collect();
+    let mut offsets = Vec::with_capacity(owned.len() + 1);
+    let mut total = 0u32;
+    for o in &owned {
+        offsets.push(total);
+        total += o.keys.len() as u32;
+    }
+    let welded = Welded {
+        field,
+        slot: &slot,
+        owned: &owned,
+        offsets: &offsets,
+    };
+    // Pass 2: triangles of the cells whose lowest corner is in each block.
+    let triangles: Vec<Vec<[u32; 3]>> = candidates
+        .par_iter()
+        .map_init(
+            || vec![0.0f32; P * P * P],
+            |pad, &bi| welded.block_triangles(field.blocks[bi].coord, iso, pad),
+        )
+        .collect();
+
+    let mut mesh = Mesh::default();
+    mesh.vertices.reserve(total as usize);
+    mesh.normals.reserve(total as usize);
+    for o in owned {
+        mesh.vertices.extend(o.positions);
+        mesh.normals.extend(o.normals);
+    }
+    mesh.triangles = triangles.concat();
+    mesh
+}
+
+/// The blocks whose cells (lowest corner in the block) can cross the level: their own range
+/// together with that of the seven blocks above (absent blocks hold zeros) straddles `iso`.
+fn crossing_blocks(field: &SparseField, iso: f32) -> Vec<usize> {
+    (0..field.blocks.len())
         .into_par_iter()
         .filter(|&bi| {
             let c = field.blocks[bi].coord;
@@ -96,159 +141,129 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
             }
             lo <= iso && hi > iso
         })
-        .collect();
-    let mut slot = vec![u32::MAX; nblocks];
-    for (ci, &bi) in candidates.iter().enumerate() {
-        slot[bi] = ci as u32;
-    }
+        .collect()
+}
+
+/// The vertices on the crossing edges whose lower end lies in block `coord`, with their
+/// normals (see the module text); `pad` is scratch of `P^3` values.
+fn block_vertices(field: &SparseField, coord: [i64; 3], iso: f32, pad: &mut [f32]) -> Owned {
+    padded(field, coord, pad);
     let cell = field.cell;
-
-    // Pass 1: vertices on the crossing edges each block owns.
-    let owned: Vec<Owned> = candidates
-        .par_iter()
-        .map_init(
-            || vec![0.0f32; P * P * P],
-            |pad, &bi| {
-                let coord = field.blocks[bi].coord;
-                padded(field, coord, pad);
-                let mut out = Owned::default();
-                let grad = |pad: &[f32], x: i64, y: i64, z: i64| -> [f32; 3] {
-                    [
-                        pad[pidx(x + 1, y, z)] - pad[pidx(x - 1, y, z)],
-                        pad[pidx(x, y + 1, z)] - pad[pidx(x, y - 1, z)],
-                        pad[pidx(x, y, z + 1)] - pad[pidx(x, y, z - 1)],
-                    ]
-                };
-                // x, y, z order: keys come out sorted (z is fastest in `local`).
-                for x in 0..B {
-                    for y in 0..B {
-                        for z in 0..B {
-                            let v0 = pad[pidx(x, y, z)];
-                            for a in 0..3 {
-                                let q = [
-                                    x + (a == 0) as i64,
-                                    y + (a == 1) as i64,
-                                    z + (a == 2) as i64,
-                                ];
-                                let v1 = pad[pidx(q[0], q[1], q[2])];
-                                if (v0 > iso) == (v1 > iso) {
-                                    continue;
-                                }
-                                let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
-                                let mut p = [
-                                    (coord[0] * B + x) as f32,
-                                    (coord[1] * B + y) as f32,
-                                    (coord[2] * B + z) as f32,
-                                ];
-                                p[a] += t;
-                                let (g0, g1) = (grad(pad, x, y, z), grad(pad, q[0], q[1], q[2]));
-                                let g = [0, 1, 2].map(|k| -(g0[k] + t * (g1[k] - g0[k])));
-                                let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-                                let n = if len > 0.0 && len.is_finite() {
-                                    g.map(|v| v / len)
-                                } else {
-                                    let mut n = [0.0; 3];
-                                    n[a] = if v0 > iso { 1.0 } else { -1.0 };
-                                    n
-                                };
-                                out.keys.push(
-                                    local(x as usize, y as usize, z as usize) as u32 * 3 + a as u32,
-                                );
-                                out.positions.push(p.map(|v| v * cell));
-                                out.normals.push(n);
-                            }
-                        }
-                    }
-                }
-                out
-            },
-        )
-        .collect();
-    let mut offsets = Vec::with_capacity(owned.len() + 1);
-    let mut total = 0u32;
-    for o in &owned {
-        offsets.push(total);
-        total += o.keys.len() as u32;
-    }
-
-    // Pass 2: triangles of the cells whose lowest corner is in each block.
-    let triangles: Vec<Vec<[u32; 3]>> = candidates
-        .par_iter()
-        .map_init(
-            || vec![0.0f32; P * P * P],
-            |pad, &bi| {
-                let coord = field.blocks[bi].coord;
-                padded(field, coord, pad);
-                // Slot of the block at offset (ox, oy, oz) in {0, 1}^3.
-                let nb_slot: [u32; 8] = std::array::from_fn(|o| {
-                    let n = [
-                        coord[0] + (o & 1) as i64,
-                        coord[1] + ((o >> 1) & 1) as i64,
-                        coord[2] + ((o >> 2) & 1) as i64,
+    let mut out = Owned::default();
+    let grad = |pad: &[f32], x: i64, y: i64, z: i64| -> [f32; 3] {
+        [
+            pad[pidx(x + 1, y, z)] - pad[pidx(x - 1, y, z)],
+            pad[pidx(x, y + 1, z)] - pad[pidx(x, y - 1, z)],
+            pad[pidx(x, y, z + 1)] - pad[pidx(x, y, z - 1)],
+        ]
+    };
+    // x, y, z order: keys come out sorted (z is fastest in `local`).
+    for x in 0..B {
+        for y in 0..B {
+            for z in 0..B {
+                let v0 = pad[pidx(x, y, z)];
+                for a in 0..3 {
+                    let q = [
+                        x + (a == 0) as i64,
+                        y + (a == 1) as i64,
+                        z + (a == 2) as i64,
                     ];
-                    field
-                        .index
-                        .get(&crate::field::pack(n))
-                        .map_or(u32::MAX, |&i| slot[i as usize])
-                });
-                let vertex = |p: [i64; 3], axis: usize| -> u32 {
-                    let o = (p[0] >= B) as usize
-                        | ((p[1] >= B) as usize) << 1
-                        | ((p[2] >= B) as usize) << 2;
-                    let l = [0, 1, 2].map(|k| (p[k] - if p[k] >= B { B } else { 0 }) as usize);
-                    let s = nb_slot[o];
-                    let key = local(l[0], l[1], l[2]) as u32 * 3 + axis as u32;
-                    let found = (s != u32::MAX)
-                        .then(|| owned[s as usize].find(key))
-                        .flatten();
-                    offsets[s as usize]
-                        + found.expect(
-                            "marching cubes: a crossing edge has no vertex (invariant broken)",
-                        )
-                };
-                let mut tris = Vec::new();
-                for z in 0..B {
-                    for y in 0..B {
-                        for x in 0..B {
-                            let mut case = 0usize;
-                            for (v, c) in CORNERS.iter().enumerate() {
-                                if pad[pidx(x + c[0] as i64, y + c[1] as i64, z + c[2] as i64)]
-                                    > iso
-                                {
-                                    case |= 1 << v;
-                                }
-                            }
-                            if case == 0 || case == 255 {
-                                continue;
-                            }
-                            for t in TRIANGLES[case].chunks_exact(3).take_while(|t| t[0] >= 0) {
-                                let id = |e: i8| {
-                                    let (o, axis) = EDGES[e as usize];
-                                    vertex(
-                                        [x + o[0] as i64, y + o[1] as i64, z + o[2] as i64],
-                                        axis,
-                                    )
-                                };
-                                // The table winds clockwise seen from outside: reverse.
-                                tris.push([id(t[2]), id(t[1]), id(t[0])]);
-                            }
+                    let v1 = pad[pidx(q[0], q[1], q[2])];
+                    if (v0 > iso) == (v1 > iso) {
+                        continue;
+                    }
+                    let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
+                    let mut p = [
+                        (coord[0] * B + x) as f32,
+                        (coord[1] * B + y) as f32,
+                        (coord[2] * B + z) as f32,
+                    ];
+                    p[a] += t;
+                    let (g0, g1) = (grad(pad, x, y, z), grad(pad, q[0], q[1], q[2]));
+                    let g = [0, 1, 2].map(|k| -(g0[k] + t * (g1[k] - g0[k])));
+                    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                    let n = if len > 0.0 && len.is_finite() {
+                        g.map(|v| v / len)
+                    } else {
+                        let mut n = [0.0; 3];
+                        n[a] = if v0 > iso { 1.0 } else { -1.0 };
+                        n
+                    };
+                    out.keys
+                        .push(local(x as usize, y as usize, z as usize) as u32 * 3 + a as u32);
+                    out.positions.push(p.map(|v| v * cell));
+                    out.normals.push(n);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The vertices of pass 1, as pass 2 finds them: block index -> candidate slot, each
+/// candidate's owned vertices and the offset of its first vertex in the mesh.
+struct Welded<'a> {
+    field: &'a SparseField,
+    slot: &'a [u32],
+    owned: &'a [Owned],
+    offsets: &'a [u32],
+}
+
+impl Welded<'_> {
+    /// The triangles of the cells whose lowest corner lies in block `coord`, wound
+    /// outwards; `pad` is scratch of `P^3` values.
+    fn block_triangles(&self, coord: [i64; 3], iso: f32, pad: &mut [f32]) -> Vec<[u32; 3]> {
+        padded(self.field, coord, pad);
+        // Slot of the block at offset (ox, oy, oz) in {0, 1}^3.
+        let nb_slot: [u32; 8] = std::array::from_fn(|o| {
+            let n = [
+                coord[0] + (o & 1) as i64,
+                coord[1] + ((o >> 1) & 1) as i64,
+                coord[2] + ((o >> 2) & 1) as i64,
+            ];
+            self.field
+                .index
+                .get(&crate::field::pack(n))
+                .map_or(u32::MAX, |&i| self.slot[i as usize])
+        });
+        let vertex = |p: [i64; 3], axis: usize| -> u32 {
+            let o =
+                (p[0] >= B) as usize | ((p[1] >= B) as usize) << 1 | ((p[2] >= B) as usize) << 2;
+            let l = [0, 1, 2].map(|k| (p[k] - if p[k] >= B { B } else { 0 }) as usize);
+            let s = nb_slot[o];
+            let key = local(l[0], l[1], l[2]) as u32 * 3 + axis as u32;
+            let found = (s != u32::MAX)
+                .then(|| self.owned[s as usize].find(key))
+                .flatten();
+            self.offsets[s as usize]
+                + found.expect("marching cubes: a crossing edge has no vertex (invariant broken)")
+        };
+        let mut tris = Vec::new();
+        for z in 0..B {
+            for y in 0..B {
+                for x in 0..B {
+                    let mut case = 0usize;
+                    for (v, c) in CORNERS.iter().enumerate() {
+                        if pad[pidx(x + c[0] as i64, y + c[1] as i64, z + c[2] as i64)] > iso {
+                            case |= 1 << v;
                         }
                     }
+                    if case == 0 || case == 255 {
+                        continue;
+                    }
+                    for t in TRIANGLES[case].chunks_exact(3).take_while(|t| t[0] >= 0) {
+                        let id = |e: i8| {
+                            let (o, axis) = EDGES[e as usize];
+                            vertex([x + o[0] as i64, y + o[1] as i64, z + o[2] as i64], axis)
+                        };
+                        // The table winds clockwise seen from outside: reverse.
+                        tris.push([id(t[2]), id(t[1]), id(t[0])]);
+                    }
                 }
-                tris
-            },
-        )
-        .collect();
-
-    let mut mesh = Mesh::default();
-    mesh.vertices.reserve(total as usize);
-    mesh.normals.reserve(total as usize);
-    for o in owned {
-        mesh.vertices.extend(o.positions);
-        mesh.normals.extend(o.normals);
+            }
+        }
+        tris
     }
-    mesh.triangles = triangles.concat();
-    mesh
 }
 
 #[cfg(test)]

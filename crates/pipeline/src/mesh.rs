@@ -259,7 +259,7 @@ pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshS
 }
 
 /// Applies the flags that override mesh settings (`--cell-size`, `--iso`,
-/// `--support-scale`, `--format`, and splashsurf's `--cube-size` and
+/// `--support-scale`, `--format`, `--kernel`, `--smoothing-iterations`, and splashsurf's `--cube-size` and
 /// `--surface-threshold`, which must not contradict them).
 pub fn apply_flags(args: &MeshRequest, settings: &mut MeshSettings) -> anyhow::Result<()> {
     if let (Some(a), Some(b)) = (args.cell_size, args.cube_size) {
@@ -287,6 +287,12 @@ pub fn apply_flags(args: &MeshRequest, settings: &mut MeshSettings) -> anyhow::R
     }
     if let Some(f) = &args.formats {
         settings.formats = f.clone();
+    }
+    if let Some(k) = args.kernel {
+        settings.kernel = k;
+    }
+    if let Some(n) = args.smoothing_iterations {
+        settings.smoothing_iterations = n;
     }
     Ok(())
 }
