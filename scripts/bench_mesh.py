@@ -64,15 +64,24 @@ def sh(cmd, **kw):
 
 
 def timed(cmd, env=None):
-    """Runs cmd; returns (wall s, cpu s, peak RSS MiB)."""
+    """Runs cmd; returns (wall s, cpu s, peak RSS MiB). The peak comes from /usr/bin/time
+    where it exists: a child forked from this script reports at least the script's own
+    resident size (numpy and the frames, 136 MiB here) as its ru_maxrss."""
     print("+", " ".join(str(c) for c in cmd), file=sys.stderr)
+    gnu_time = Path("/usr/bin/time")
+    rss_file = Path(os.environ.get("TMPDIR", "/tmp")) / f"bench_mesh_rss_{os.getpid()}"
+    wrap = [str(gnu_time), "-f", "%M", "-o", str(rss_file)] if gnu_time.exists() else []
     t0 = time.perf_counter()
-    p = subprocess.Popen([str(c) for c in cmd], env=env, stdout=subprocess.DEVNULL)
+    p = subprocess.Popen(wrap + [str(c) for c in cmd], env=env, stdout=subprocess.DEVNULL)
     _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"failed: {' '.join(str(c) for c in cmd)}")
-    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0
+    peak = ru.ru_maxrss / 1024.0
+    if wrap:
+        peak = int(rss_file.read_text().split()[-1]) / 1024.0
+        rss_file.unlink()
+    return wall, ru.ru_utime + ru.ru_stime, peak
 
 
 # Like with like (`--pairing`): `iso` is ooze's isotropic, unsmoothed field against
