@@ -784,30 +784,7 @@ fn deep_blocks<S: Splatter>(
         return vec![None; active.len()];
     }
     let n = BLOCK / stride;
-    // Only a block whose bins are all at least half filled with particle volume is tried:
-    // the others skip the coarse pass (unless a candidate borders them). This is a
-    // shortcut only; the coarse values decide.
-    let cell = grid.cell;
-    let half_full = 0.5 * (BIN as f32 * cell).powi(3);
-    let binned = grid.binned;
-    let full_bins: std::collections::HashSet<u64> = binned
-        .list
-        .iter()
-        .filter(|&&(_, s, e)| binned.vol[s as usize..e as usize].iter().sum::<f32>() >= half_full)
-        .map(|&(k, _, _)| k)
-        .collect();
-    const PER: i64 = (BLOCK / BIN) as i64;
-    let candidate: Vec<bool> = active
-        .par_iter()
-        .map(|&key| {
-            let c = unpack(key).map(|v| v * PER);
-            (0..PER).all(|x| {
-                (0..PER).all(|y| {
-                    (0..PER).all(|z| full_bins.contains(&pack([c[0] + x, c[1] + y, c[2] + z])))
-                })
-            })
-        })
-        .collect();
+    let candidate = deep_candidates(grid, active);
     let neighbours = |key: u64| {
         let c = unpack(key);
         (0..27i64).filter(|&o| o != 13).map(move |o| {
@@ -872,6 +849,32 @@ fn deep_blocks<S: Splatter>(
                 }
             }
             Some(own)
+        })
+        .collect()
+}
+
+/// Which of the `active` blocks [`deep_blocks`] tries: those whose bins are all at least half
+/// filled with particle volume. The others skip the coarse pass (unless a candidate borders
+/// them). This is a shortcut only; the coarse values decide.
+fn deep_candidates<S: Splatter>(grid: &Blocks<'_, S>, active: &[u64]) -> Vec<bool> {
+    const PER: i64 = (BLOCK / BIN) as i64;
+    let half_full = 0.5 * (BIN as f32 * grid.cell).powi(3);
+    let binned = grid.binned;
+    let full_bins: std::collections::HashSet<u64> = binned
+        .list
+        .iter()
+        .filter(|&&(_, s, e)| binned.vol[s as usize..e as usize].iter().sum::<f32>() >= half_full)
+        .map(|&(k, _, _)| k)
+        .collect();
+    active
+        .par_iter()
+        .map(|&key| {
+            let c = unpack(key).map(|v| v * PER);
+            (0..PER).all(|x| {
+                (0..PER).all(|y| {
+                    (0..PER).all(|z| full_bins.contains(&pack([c[0] + x, c[1] + y, c[2] + z])))
+                })
+            })
         })
         .collect()
 }
