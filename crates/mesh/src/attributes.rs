@@ -8,7 +8,7 @@
 //! sum would fall to about half (the surface lies where the colour field is `iso`).
 //! A vertex with no particle within the support (possible only for iso levels near 0) gets 0.
 
-use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+use ooze_kernels::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 

@@ -14,7 +14,6 @@ mod checks;
 pub mod config;
 mod defaults;
 pub mod error;
-pub mod kernel;
 pub mod neighbors;
 pub mod particles;
 pub mod passes;
@@ -41,5 +40,8 @@ pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
 pub use timestep::DtLimit;
 
+/// The kernels, from the leaf crate `ooze-kernels` (shared with the mesher); the paths
+/// `ooze_sim::kernel::*` and `ooze_sim::Real` stay as they were.
+pub use ooze_kernels as kernel;
 /// The scalar type of the hot path. Reductions (energies, momenta, errors) use `f64`.
-pub type Real = f32;
+pub use ooze_kernels::Real;
