@@ -65,6 +65,46 @@ pub fn write_frame_inc_colored<W: Write>(
     decimals: u8,
     levels: Option<&[u32]>,
 ) -> Result<IncStats, EmitError> {
+    check_inputs(mesh, decimals, levels)?;
+    let n = mesh.vertices.len();
+    let q = rounded_vertices(mesh, decimals)?;
+    let mut stats = IncStats::default();
+    let faces = kept_faces(mesh, &q, &mut stats)?;
+
+    let mut out = Vec::with_capacity(64 + 40 * n + 20 * faces.len());
+    writeln!(
+        out,
+        "// ooze frame {frame}: surface mesh in POV-Ray coordinates (sim z negated, winding flipped)"
+    )?;
+    writeln!(out, "#declare Fluid_Frame = {frame};")?;
+    if faces.is_empty() {
+        stats.empty = true;
+        writeln!(
+            out,
+            "#declare Fluid_Present = false; // no surface in this frame"
+        )?;
+        w.write_all(&out)?;
+        return Ok(stats);
+    }
+    writeln!(out, "#declare Fluid_Present = true;")?;
+    writeln!(out, "#declare Fluid = mesh2 {{")?;
+    write_vertex_vectors(w, &mut out, &q, decimals)?;
+    // Normals in POV-Ray coordinates; repaired where missing or degenerate.
+    let normals = pov_normals(mesh, &q, &faces, &mut stats.repaired_normals);
+    write_normal_vectors(w, &mut out, &normals)?;
+    if levels.is_some() {
+        write_texture_list(&mut out)?;
+    }
+    write_face_indices(w, &mut out, &faces, levels)?;
+    writeln!(out, "}}")?;
+    w.write_all(&out)?;
+    stats.vertices = n;
+    stats.triangles = faces.len();
+    Ok(stats)
+}
+
+/// One colour level per vertex, decimals in 1..=7, one normal per vertex or none.
+fn check_inputs(mesh: &MeshRef<'_>, decimals: u8, levels: Option<&[u32]>) -> Result<(), EmitError> {
     if let Some(l) = levels {
         if l.len() != mesh.vertices.len() {
             return Err(EmitError::LevelCount {
@@ -87,8 +127,12 @@ pub fn write_frame_inc_colored<W: Write>(
             vertices: n,
         });
     }
-    // Rounded POV-Ray coordinates, as integers in units of 10^-decimals.
-    let mut q = Vec::with_capacity(n);
+    Ok(())
+}
+
+/// The vertices in POV-Ray coordinates, rounded, as integers in units of 10^-decimals.
+fn rounded_vertices(mesh: &MeshRef<'_>, decimals: u8) -> Result<Vec<[i64; 3]>, EmitError> {
+    let mut q = Vec::with_capacity(mesh.vertices.len());
     for (index, v) in mesh.vertices.iter().enumerate() {
         if !v.iter().all(|c| c.is_finite()) {
             return Err(EmitError::NonFiniteVertex { index, value: *v });
@@ -107,8 +151,18 @@ pub fn write_frame_inc_colored<W: Write>(
             scaled(p[2], decimals),
         ]);
     }
+    Ok(q)
+}
+
+/// The triangles with their winding flipped (POV-Ray's left-handed frame), those of zero
+/// area once rounded left out (counted in `stats`).
+fn kept_faces(
+    mesh: &MeshRef<'_>,
+    q: &[[i64; 3]],
+    stats: &mut IncStats,
+) -> Result<Vec<[u32; 3]>, EmitError> {
+    let n = mesh.vertices.len();
     let mut faces = Vec::with_capacity(mesh.triangles.len());
-    let mut stats = IncStats::default();
     for (t, tri) in mesh.triangles.iter().enumerate() {
         for &index in tri {
             if index as usize >= n {
@@ -120,43 +174,47 @@ pub fn write_frame_inc_colored<W: Write>(
             }
         }
         let flipped = [tri[0], tri[2], tri[1]];
-        if face_cross(&q, flipped) == [0, 0, 0] {
+        if face_cross(q, flipped) == [0, 0, 0] {
             stats.dropped_degenerate += 1;
         } else {
             faces.push(flipped);
         }
     }
+    Ok(faces)
+}
 
-    let mut out = Vec::with_capacity(64 + 40 * n + 20 * faces.len());
-    writeln!(
-        out,
-        "// ooze frame {frame}: surface mesh in POV-Ray coordinates (sim z negated, winding flipped)"
-    )?;
-    writeln!(out, "#declare Fluid_Frame = {frame};")?;
-    if faces.is_empty() {
-        stats.empty = true;
-        writeln!(
-            out,
-            "#declare Fluid_Present = false; // no surface in this frame"
-        )?;
-        w.write_all(&out)?;
-        return Ok(stats);
+/// Hands `out` to `w` once it holds more than 1 MiB.
+fn flush_large<W: Write>(w: &mut W, out: &mut Vec<u8>) -> Result<(), EmitError> {
+    if out.len() > 1 << 20 {
+        w.write_all(out)?;
+        out.clear();
     }
-    writeln!(out, "#declare Fluid_Present = true;")?;
-    writeln!(out, "#declare Fluid = mesh2 {{")?;
+    Ok(())
+}
+
+fn write_vertex_vectors<W: Write>(
+    w: &mut W,
+    out: &mut Vec<u8>,
+    q: &[[i64; 3]],
+    decimals: u8,
+) -> Result<(), EmitError> {
+    let n = q.len();
     writeln!(out, "vertex_vectors {{ {n},")?;
     for (i, p) in q.iter().enumerate() {
-        push_vec_scaled(&mut out, *p, decimals);
+        push_vec_scaled(out, *p, decimals);
         out.extend_from_slice(if i + 1 < n { b",\n" } else { b"\n" });
-        if out.len() > 1 << 20 {
-            w.write_all(&out)?;
-            out.clear();
-        }
+        flush_large(w, out)?;
     }
     writeln!(out, "}}")?;
+    Ok(())
+}
 
-    // Normals in POV-Ray coordinates; repaired where missing or degenerate.
-    let normals = pov_normals(mesh, &q, &faces, &mut stats.repaired_normals);
+fn write_normal_vectors<W: Write>(
+    w: &mut W,
+    out: &mut Vec<u8>,
+    normals: &[[f64; 3]],
+) -> Result<(), EmitError> {
+    let n = normals.len();
     writeln!(out, "normal_vectors {{ {n},")?;
     for (i, m) in normals.iter().enumerate() {
         out.push(b'<');
@@ -164,32 +222,41 @@ pub fn write_frame_inc_colored<W: Write>(
             if k > 0 {
                 out.push(b',');
             }
-            push_fixed(&mut out, *c, NORMAL_DECIMALS);
+            push_fixed(out, *c, NORMAL_DECIMALS);
         }
         out.push(b'>');
         out.extend_from_slice(if i + 1 < n { b",\n" } else { b"\n" });
-        if out.len() > 1 << 20 {
-            w.write_all(&out)?;
-            out.clear();
-        }
+        flush_large(w, out)?;
     }
     writeln!(out, "}}")?;
+    Ok(())
+}
 
-    if levels.is_some() {
-        let k = crate::colormap::LEVELS;
-        writeln!(out, "texture_list {{ {k},")?;
-        for i in 0..k {
-            let c = crate::colormap::viridis(i as f64 / (k - 1) as f64)
-                .map(crate::colormap::srgb_to_linear);
-            writeln!(
-                out,
-                "texture {{ pigment {{ rgb {} }} finish {{ Fluid_Finish }} }}{}",
-                vec3(c, 4),
-                if i + 1 < k { "," } else { "" }
-            )?;
-        }
-        writeln!(out, "}}")?;
+/// The viridis map as a `texture_list` of [`crate::colormap::LEVELS`] entries.
+fn write_texture_list(out: &mut Vec<u8>) -> Result<(), EmitError> {
+    let k = crate::colormap::LEVELS;
+    writeln!(out, "texture_list {{ {k},")?;
+    for i in 0..k {
+        let c = crate::colormap::viridis(i as f64 / (k - 1) as f64)
+            .map(crate::colormap::srgb_to_linear);
+        writeln!(
+            out,
+            "texture {{ pigment {{ rgb {} }} finish {{ Fluid_Finish }} }}{}",
+            vec3(c, 4),
+            if i + 1 < k { "," } else { "" }
+        )?;
     }
+    writeln!(out, "}}")?;
+    Ok(())
+}
+
+/// `face_indices`, each face followed by its vertices' colour levels when there are any.
+fn write_face_indices<W: Write>(
+    w: &mut W,
+    out: &mut Vec<u8>,
+    faces: &[[u32; 3]],
+    levels: Option<&[u32]>,
+) -> Result<(), EmitError> {
     writeln!(out, "face_indices {{ {},", faces.len())?;
     let mut ibuf = itoa_buf();
     for (i, f) in faces.iter().enumerate() {
@@ -198,26 +265,20 @@ pub fn write_frame_inc_colored<W: Write>(
             if k > 0 {
                 out.push(b',');
             }
-            push_u32(&mut out, c, &mut ibuf);
+            push_u32(out, c, &mut ibuf);
         }
         out.push(b'>');
         if let Some(l) = levels {
             for &c in f {
                 out.push(b',');
-                push_u32(&mut out, l[c as usize], &mut ibuf);
+                push_u32(out, l[c as usize], &mut ibuf);
             }
         }
         out.extend_from_slice(if i + 1 < faces.len() { b",\n" } else { b"\n" });
-        if out.len() > 1 << 20 {
-            w.write_all(&out)?;
-            out.clear();
-        }
+        flush_large(w, out)?;
     }
-    writeln!(out, "}}\n}}")?;
-    w.write_all(&out)?;
-    stats.vertices = n;
-    stats.triangles = faces.len();
-    Ok(stats)
+    writeln!(out, "}}")?;
+    Ok(())
 }
 
 /// Cross product of a triangle's edges, exact on the rounded integer coordinates.
