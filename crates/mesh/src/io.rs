@@ -238,26 +238,92 @@ fn read_ply_inner(
     path: &Path,
     attributes: bool,
 ) -> Result<(Mesh, VertexAttributes), MeshIoError> {
-    use ooze_io::ply::{parse_header, read_columns, Column, PlyError, PropertyKind};
-    let p = || path.to_path_buf();
-    let conv = |e: PlyError| match e {
+    use ooze_io::ply::{parse_header, read_columns};
+    let conv = |e| ply_error(path, e);
+    let (header, _) = parse_header(bytes, path).map_err(conv)?;
+    let layout = ply_layout(&header, path, attributes)?;
+    let mut vertex_props = vec!["x", "y", "z", "nx", "ny", "nz"];
+    vertex_props.extend(&layout.extra);
+    let (_, mut cols) = read_columns(
+        bytes,
+        path,
+        &[("vertex", &vertex_props), ("face", &[layout.face_list])],
+    )
+    .map_err(conv)?;
+    let mut take = |name: &str| cols.take_scalar("vertex", name).unwrap_or_default();
+    let (x, y, z) = (take("x"), take("y"), take("z"));
+    let normals = if layout.with_normals {
+        let (a, b, c) = (take("nx"), take("ny"), take("nz"));
+        (0..a.len())
+            .map(|i| [a[i] as f32, b[i] as f32, c[i] as f32])
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let attrs: VertexAttributes = layout
+        .extra
+        .iter()
+        .map(|name| {
+            (
+                name.to_string(),
+                take(name).into_iter().map(|v| v as f32).collect(),
+            )
+        })
+        .collect();
+    let n = x.len() as i64;
+    let mut mesh = Mesh {
+        vertices: (0..x.len())
+            .map(|i| [x[i] as f32, y[i] as f32, z[i] as f32])
+            .collect(),
+        normals,
+        triangles: Vec::new(),
+    };
+    if let Some(Column::List { offsets, values }) = cols.get("face", layout.face_list) {
+        mesh.triangles = ply_triangles(offsets, values, n, path)?;
+    }
+    check_finite(&mesh, path)?;
+    Ok((mesh, attrs))
+}
+
+use ooze_io::ply::{Column, PlyError, PropertyKind};
+
+/// A PLY reader's error as this crate's, naming `path`.
+fn ply_error(path: &Path, e: PlyError) -> MeshIoError {
+    match e {
         PlyError::Truncated {
             element,
             expected,
             message,
             ..
         } => MeshIoError::Invalid {
-            path: p(),
+            path: path.to_path_buf(),
             message: format!(
                 "truncated or corrupt `{element}` data (header promises {expected}): {message}"
             ),
         },
         other => MeshIoError::Ply {
-            path: p(),
+            path: path.to_path_buf(),
             message: other.to_string(),
         },
-    };
-    let (header, _) = parse_header(bytes, path).map_err(conv)?;
+    }
+}
+
+/// Which properties of a mesh PLY to read.
+struct PlyLayout<'h> {
+    /// The face list: `vertex_indices` or `vertex_index`.
+    face_list: &'static str,
+    /// `nx ny nz` are all there.
+    with_normals: bool,
+    /// The other scalar vertex properties (with `attributes`; else none).
+    extra: Vec<&'h str>,
+}
+
+/// Checks that the header has `x y z` and a face list, and finds the rest.
+fn ply_layout<'h>(
+    header: &'h ooze_io::ply::PlyHeader,
+    path: &Path,
+    attributes: bool,
+) -> Result<PlyLayout<'h>, MeshIoError> {
     let scalar = |element: &str, property: &str| {
         header
             .element(element)
@@ -267,7 +333,7 @@ fn read_ply_inner(
     for property in ["x", "y", "z"] {
         if !scalar("vertex", property) {
             return Err(MeshIoError::MissingProperty {
-                path: p(),
+                path: path.to_path_buf(),
                 element: "vertex",
                 property,
             });
@@ -281,7 +347,7 @@ fn read_ply_inner(
     });
     let Some(face_list) = face_list else {
         return Err(MeshIoError::MissingProperty {
-            path: p(),
+            path: path.to_path_buf(),
             element: "face",
             property: "vertex_indices",
         });
@@ -302,61 +368,35 @@ fn read_ply_inner(
     } else {
         Vec::new()
     };
-    let mut vertex_props = vec!["x", "y", "z", "nx", "ny", "nz"];
-    vertex_props.extend(&extra);
-    let (_, mut cols) = read_columns(
-        bytes,
-        path,
-        &[("vertex", &vertex_props), ("face", &[face_list])],
-    )
-    .map_err(conv)?;
-    let mut take = |name: &str| cols.take_scalar("vertex", name).unwrap_or_default();
-    let (x, y, z) = (take("x"), take("y"), take("z"));
-    let normals = if with_normals {
-        let (a, b, c) = (take("nx"), take("ny"), take("nz"));
-        (0..a.len())
-            .map(|i| [a[i] as f32, b[i] as f32, c[i] as f32])
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let attrs: VertexAttributes = extra
-        .iter()
-        .map(|name| {
-            (
-                name.to_string(),
-                take(name).into_iter().map(|v| v as f32).collect(),
-            )
-        })
-        .collect();
-    let n = x.len() as i64;
-    let mut mesh = Mesh {
-        vertices: (0..x.len())
-            .map(|i| [x[i] as f32, y[i] as f32, z[i] as f32])
-            .collect(),
-        normals,
-        triangles: Vec::new(),
-    };
-    if let Some(Column::List { offsets, values }) = cols.get("face", face_list) {
-        mesh.triangles.reserve(offsets.len().saturating_sub(1));
-        for (i, w) in offsets.windows(2).enumerate() {
-            match values[w[0]..w[1]] {
-                [a, b, c] if [a, b, c].iter().all(|v| (0..n).contains(v)) => {
-                    mesh.triangles.push([a as u32, b as u32, c as u32])
-                }
-                ref f => {
-                    return Err(MeshIoError::Invalid {
-                        path: p(),
-                        message: format!(
-                            "face {i} is not a triangle of valid vertex indices: {f:?}"
-                        ),
-                    })
-                }
+    Ok(PlyLayout {
+        face_list,
+        with_normals,
+        extra,
+    })
+}
+
+/// The faces of a face list, each a triangle of indices below `n`.
+fn ply_triangles(
+    offsets: &[usize],
+    values: &[i64],
+    n: i64,
+    path: &Path,
+) -> Result<Vec<[u32; 3]>, MeshIoError> {
+    let mut triangles = Vec::with_capacity(offsets.len().saturating_sub(1));
+    for (i, w) in offsets.windows(2).enumerate() {
+        match values[w[0]..w[1]] {
+            [a, b, c] if [a, b, c].iter().all(|v| (0..n).contains(v)) => {
+                triangles.push([a as u32, b as u32, c as u32])
+            }
+            ref f => {
+                return Err(MeshIoError::Invalid {
+                    path: path.to_path_buf(),
+                    message: format!("face {i} is not a triangle of valid vertex indices: {f:?}"),
+                })
             }
         }
     }
-    check_finite(&mesh, path)?;
-    Ok((mesh, attrs))
+    Ok(triangles)
 }
 
 /// Reads a triangle mesh from STL (binary or ASCII), welding vertices with equal coordinates.
