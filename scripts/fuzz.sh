@@ -8,8 +8,9 @@
 # Each run is bounded: -rss_limit_mb=2048 (a larger resident set, or one allocation
 # above it, is a failure; FUZZ_RSS_MB overrides), and -max_len=65536. New inputs it keeps
 # go into fuzz/corpus/TARGET, or into FUZZ_WORK/TARGET when FUZZ_WORK is set (the repo's
-# corpus is then only read); keep the repo's corpus small with
-#   cargo +nightly fuzz cmin --fuzz-dir fuzz TARGET fuzz/corpus/TARGET
+# corpus is then only read). `scripts/fuzz.sh --merge [TARGET...]` then adds to
+# fuzz/corpus/TARGET only the inputs of FUZZ_WORK/TARGET that add coverage edges
+# (libFuzzer -set_cover_merge=1 -use_counters=0), so the repo's corpus stays small.
 # libFuzzer's final stats (stat::number_of_executed_units, stat::peak_rss_mb) end each run;
 # a crash is written to fuzz/artifacts/TARGET/ and fails the script: copy it into
 # fuzz/corpus/TARGET/ so tests/src/fuzz_corpus.rs (the normal suite) keeps it as a
@@ -17,6 +18,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=600
+merge=0
+if [ "${1:-}" = "--merge" ]; then merge=1; shift; fi
 if [ "${1:-}" = "--smoke" ]; then secs=5; shift; elif [[ "${1:-}" =~ ^[0-9]+$ ]]; then secs=$1; shift; fi
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(scene set ply stl frame)
@@ -27,6 +30,14 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "fuzz.sh: cargo-fuzz is missing (scripts/setup.sh --fuzz)" >&2; exit 1
 fi
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/fuzz/target}"
+if [ $merge = 1 ]; then
+  [ -n "${FUZZ_WORK:-}" ] || { echo "fuzz.sh: --merge needs FUZZ_WORK (the runs' corpus)" >&2; exit 1; }
+  for t in "${targets[@]}"; do
+    cargo +nightly fuzz run --fuzz-dir fuzz "$t" "fuzz/corpus/$t" "$FUZZ_WORK/$t" -- \
+      -set_cover_merge=1 -use_counters=0 -rss_limit_mb="${FUZZ_RSS_MB:-2048}" -max_len=65536 -timeout=20
+  done
+  exit 0
+fi
 for t in "${targets[@]}"; do
   echo "fuzz.sh: $t for $secs s"
   # The seed corpus is read, and new finds added, in fuzz/corpus/$t.
