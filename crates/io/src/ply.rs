@@ -287,6 +287,17 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
         }
     }
     let format = format.ok_or_else(|| bad("no `format` line".into()))?;
+    // Rows without properties take no bytes, so nothing bounds their count by the file's
+    // size (fuzzing: `element vex 8000001000000010` alone looped for 8e15 rows).
+    if let Some(e) = elements
+        .iter()
+        .find(|e| e.count > 0 && e.properties.is_empty())
+    {
+        return Err(bad(format!(
+            "element `{}` has {} rows but no properties",
+            e.name, e.count
+        )));
+    }
     Ok((
         PlyHeader {
             format,
@@ -521,6 +532,21 @@ mod tests {
             e.contains("property `x` of element `vertex` is declared twice"),
             "{e}"
         );
+    }
+
+    /// Found by fuzzing (fuzz/corpus/ply/timeout-element-without-properties.ply): an element
+    /// of 8e15 rows and no properties took no bytes per row and looped; it is refused.
+    #[test]
+    fn an_element_with_rows_but_no_properties_is_refused() {
+        let p = Path::new("empty.ply");
+        let bytes = b"ply\nformat ascii 1.0\nelement vex 8000001000000010\nelement vertex 0\nproperty float x\nend_header\n";
+        let e = parse_header(bytes, p).unwrap_err().to_string();
+        assert!(
+            e.contains("element `vex` has 8000001000000010 rows but no properties"),
+            "{e}"
+        );
+        let empty = b"ply\nformat ascii 1.0\nelement vex 0\nend_header\n";
+        assert!(parse_header(empty, p).is_ok());
     }
 
     #[test]
