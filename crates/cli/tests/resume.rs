@@ -179,6 +179,27 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
     assert_eq!(report["frames"].as_array().unwrap().len(), 25);
     assert_eq!(report["steps"], run_json(&whole)["steps"]);
 
+    // Killed in the window after the last checkpoint and before run.json took its frame
+    // (and before meshing): run.json one frame short and `running`. --resume meshes the
+    // run and run.json gets the checkpoint's frame back.
+    let mut r = run_json(&cut);
+    r["frames"].as_array_mut().unwrap().pop();
+    r["status"] = "running".into();
+    std::fs::write(cut.join("run.json"), serde_json::to_string(&r).unwrap()).unwrap();
+    std::fs::remove_dir_all(cut.join("meshes")).unwrap();
+    let out = ooze(&["run", "--resume", &s(&cut), "--quiet", "--no-render"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = run_json(&cut);
+    assert_eq!(report["status"], "complete");
+    assert_eq!(report["frames"].as_array().unwrap().len(), 25);
+    assert_eq!(report["steps"], run_json(&whole)["steps"]);
+    assert_eq!(files(&whole.join("meshes")), files(&cut.join("meshes")));
+    assert_eq!(not_whole(&cut, &whole, "meshes"), Vec::<String>::new());
+
     // A finished run says so.
     let out = ooze(&["run", "--resume", &s(&cut), "--quiet", "--no-render"]);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -406,6 +427,34 @@ fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() 
     assert_eq!(run_json(&int)["status"], "complete");
     assert_eq!(files(&whole.join("meshes")), files(&int.join("meshes")));
     assert_eq!(not_whole(&int, &whole, "meshes"), Vec::<String>::new());
+
+    // kill -9 while meshing: the run must not look finished (`complete` is written only
+    // after the meshes), and --resume meshes it to the same bytes.
+    let killed = tmp.0.join("killed");
+    let mut child = start(&scene, &killed, &flags);
+    wait_for(&mut child, "the first mesh", || {
+        count(&killed.join("meshes"), ".ply") > 0
+    });
+    signal(&child, "KILL");
+    child.wait().unwrap();
+    let meshed = count(&killed.join("meshes"), ".ply");
+    let report = run_json(&killed);
+    if meshed < 25 {
+        assert_eq!(
+            report["status"], "running",
+            "killed with {meshed} of 25 meshes"
+        );
+    }
+    let out = ooze(&["run", "--resume", &s(&killed), "--quiet", "--no-render"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report = run_json(&killed);
+    assert_eq!(report["status"], "complete");
+    assert_eq!(files(&whole.join("meshes")), files(&killed.join("meshes")));
+    assert_eq!(not_whole(&killed, &whole, "meshes"), Vec::<String>::new());
 }
 
 /// SIGINT while POV-Ray renders: exit 130, status `interrupted` at stage `render`, every

@@ -121,12 +121,19 @@ radius = 0.3
         v
     }
 
-    /// Cancelled between two frames (at step 45), the run stops there with status
-    /// `interrupted` and a checkpoint of that step; resumed, it writes the same bytes as a
-    /// run never stopped (the reference: that run, the same code without a checkpoint).
+    /// Cancelled between two frames (at step 45; and at step 3, before frame 1, whose
+    /// checkpoint is labelled frame 0), the run stops there with status `interrupted` and a
+    /// checkpoint of that step; resumed, it writes the same bytes as a run never stopped
+    /// (the reference: that run, the same code without a checkpoint), and run.json holds
+    /// each frame once.
     #[test]
     fn a_run_cancelled_between_frames_resumes_to_the_same_bytes() {
-        let tmp = std::env::temp_dir().join(format!("ooze-cancel-{}", std::process::id()));
+        cancel_at_and_resume(45);
+        cancel_at_and_resume(3);
+    }
+
+    fn cancel_at_and_resume(at: u64) {
+        let tmp = std::env::temp_dir().join(format!("ooze-cancel-{}-{at}", std::process::id()));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).unwrap();
         let scene = tmp.join("cancel.toml");
@@ -139,18 +146,18 @@ radius = 0.3
         run(&settings(&whole), &NoProgress).unwrap();
 
         let stop = AtStep {
-            at: 45,
+            at,
             steps: AtomicU64::new(0),
         };
         let err = run(&settings(&cut), &stop).unwrap_err();
         let i = err
             .downcast_ref::<Interrupted>()
             .expect("an Interrupted error");
-        assert_eq!((i.stage, i.step), (Stage::Simulate, 45), "{i}");
+        assert_eq!((i.stage, i.step), (Stage::Simulate, at), "{i}");
         let frame_time = i.frame as f64 / 40.0;
         assert!(
             i.time > frame_time + 1e-9 && i.time < frame_time + 1.0 / 40.0,
-            "step 45 at t = {} is not between frames {} and {}",
+            "step {at} at t = {} is not between frames {} and {}",
             i.time,
             i.frame,
             i.frame + 1
@@ -158,7 +165,7 @@ radius = 0.3
         let dir = crate::RunDir::new(&cut);
         let report = dir.read_report().unwrap();
         assert_eq!(report.status, crate::report::RunStatus::Interrupted);
-        assert_eq!(report.steps, 45);
+        assert_eq!(report.steps, at);
         let c = dir.read_checkpoint().unwrap();
         assert_eq!((c.frame, c.state.time), (i.frame, i.time));
         assert!(err.to_string().contains("ooze run --resume"), "{err}");
@@ -170,7 +177,8 @@ radius = 0.3
         };
         let done = run(&resume, &NoProgress).unwrap();
         assert_eq!(done.report.status, crate::report::RunStatus::Complete);
-        assert_eq!(done.report.resumes[0].from_step, 45);
+        assert_eq!(done.report.resumes[0].from_step, at);
+        assert_eq!(done.report.frames.len(), 9, "each frame once in run.json");
         let (a, b) = (bytes(&whole), bytes(&cut));
         assert_eq!(a.len(), 18, "9 frames as PLY and VTU");
         for ((na, xa), (nb, xb)) in a.iter().zip(&b) {

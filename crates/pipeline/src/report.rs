@@ -23,10 +23,11 @@ pub struct DtReport {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RunStatus {
-    /// Simulating (or killed while it was).
+    /// Simulating, meshing or rendering (or killed while it was).
     #[default]
     Running,
-    /// Every frame to the end time (or `--until`) is written.
+    /// Every frame to the end time (or `--until`) is written, and meshed and rendered as
+    /// the scene and the flags ask.
     Complete,
     /// Stopped with an error (`error` says which).
     Failed,

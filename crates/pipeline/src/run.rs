@@ -263,6 +263,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
 
     let fps = scene.file.time.fps;
     let every = scene.file.output.checkpoint_interval(frames);
+    let resumed = resume.is_some();
     let (mut report, wall_before) = match resume {
         None => {
             let mut report = RunReport::new(&scene, &sim);
@@ -271,7 +272,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
             report.resolution = resolution;
             (report, 0.0)
         }
-        Some(r) => resumed_report(r.report, &sim, first, end, until),
+        Some(r) => resumed_report(r.report, &mut sim, first, end, until),
     };
     report.status = RunStatus::Running;
     let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
@@ -290,7 +291,10 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         scene_path.display()
     );
     let mut pvd = kept_pvd_entries(&report, first);
-    if first == 0 {
+    // A new run only: one resumed from "frame 0" has frame 0 on disk and in run.json, and
+    // its state may be past it (a SIGINT checkpoint within the first interval). Doing this
+    // on a resume used to count frame 0 twice (26 frames of 25, found by the kill -9 test).
+    if !resumed {
         write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;
         // So that a run killed before its first interval still resumes.
         checkpoint(&sim, 0)?;
@@ -336,15 +340,24 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         return Err(interrupt(&dir, &mut report, Stage::Simulate)?.into());
     }
     let error = result.as_ref().err().map(|e| format!("{e:#}"));
-    report.status = if error.is_some() {
-        RunStatus::Failed
-    } else {
-        RunStatus::Complete
-    };
+    // `complete` only once meshing and rendering are done too: a run killed (kill -9)
+    // while meshing stays `running`, and `--resume` meshes it again.
+    if error.is_some() {
+        report.status = RunStatus::Failed;
+    }
     report.finish(&sim, wall(), error);
     dir.write_report(&report)?;
     result?;
-    mesh_and_render(&scene, args, &dir, &mut report, progress)?;
+    if let Err(e) = mesh_and_render(&scene, args, &dir, &mut report, progress) {
+        if report.status == RunStatus::Running {
+            report.status = RunStatus::Failed;
+            report.error = Some(format!("{e:#}"));
+            dir.write_report(&report)?;
+        }
+        return Err(e);
+    }
+    report.status = RunStatus::Complete;
+    dir.write_report(&report)?;
     Ok(RunOutcome { out_dir, report })
 }
 
@@ -481,12 +494,14 @@ fn check_resume(
             }
         );
     }
-    // A run interrupted after its simulation (meshing, rendering) resumes there.
-    let after_sim = r.report.status == RunStatus::Interrupted
-        && r.report
-            .interrupted
-            .as_ref()
-            .is_some_and(|i| i.stage != "simulate");
+    // A run interrupted after its simulation (meshing, rendering) resumes there; so does
+    // one killed then (still `running` with its last frame checkpointed).
+    let after_sim = r.report.status == RunStatus::Running
+        || (r.report.status == RunStatus::Interrupted
+            && r.report
+                .interrupted
+                .as_ref()
+                .is_some_and(|i| i.stage != "simulate"));
     if c.frame >= frames && !after_sim {
         anyhow::bail!(
             "--resume {}: the run is already complete to frame {} (t = {} s, status {:?}); nothing to resume (pass --until with a later time to extend it)",
@@ -518,7 +533,7 @@ fn check_no_earlier_run(dir: &RunDir, force: bool) -> Result<()> {
 /// recorded; and its wall time so far.
 fn resumed_report(
     mut report: RunReport,
-    sim: &Simulation,
+    sim: &mut Simulation,
     first: u32,
     end: f64,
     until: Option<f64>,
@@ -530,6 +545,12 @@ fn resumed_report(
     report.frames.truncate(first as usize + 1);
     // DFSPH's per-frame statistics are aligned with `frames`.
     report.solver_frames.truncate(first as usize + 1);
+    // Killed between writing the checkpoint and run.json, the report lacks the checkpoint's
+    // own frame: its statistics are those of the restored state (found by the kill -9
+    // test, which then counted 24 frames of 25).
+    if report.frames.len() == first as usize {
+        report.push_frame(sim);
+    }
     report.resumes.push(Resume {
         from_frame: first,
         from_time: sim.time(),
@@ -551,7 +572,6 @@ fn kept_pvd_entries(report: &RunReport, first: u32) -> Vec<(f64, String)> {
         .iter()
         .enumerate()
         .take(first as usize + 1)
-        .filter(|_| first > 0)
         .map(|(n, f)| {
             (
                 f.time,
