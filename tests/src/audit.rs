@@ -53,9 +53,9 @@ fn an_inward_wound_closed_mesh_is_turned_outward() {
     let inverted = mesh_scene(&dir, "inverted_cube.ply");
     let surface = inverted.surfaces[0].as_ref().unwrap();
     assert!(
-        (surface.volume() - 1.0).abs() < 1e-12,
+        (surface.signed_volume() - 1.0).abs() < 1e-12,
         "{}",
-        surface.volume()
+        surface.signed_volume()
     );
     // Independent count: a unit cube at dx = 0.1 holds 10^3 lattice points.
     assert!((inverted.estimated_particles() - 1000.0).abs() < 1e-6);

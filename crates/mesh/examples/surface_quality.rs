@@ -9,7 +9,7 @@
 use glam::DVec3;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{compare, mesh_frame, KernelShape, Mesh, MeshSettings};
-use ooze_sim::shapes::{sample, Body, Surface};
+use ooze_sim::shapes::{sample, Body};
 use ooze_sim::KernelKind;
 use std::time::Instant;
 
@@ -94,14 +94,6 @@ fn main() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
     let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
     let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
-    let surface = Surface {
-        vertices: input
-            .vertices
-            .iter()
-            .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-            .collect(),
-        triangles: input.triangles.clone(),
-    };
     let dxb = 0.0852f64;
     let body = Body::Mesh {
         path: String::new(),
@@ -109,7 +101,7 @@ fn main() {
         translate: tr.to_array(),
         velocity: [0.0; 3],
     };
-    let pts: Vec<[f32; 3]> = sample(&body, dxb, Some(&surface))
+    let pts: Vec<[f32; 3]> = sample(&body, dxb, Some(&input))
         .iter()
         .map(|p| p.as_vec3().to_array())
         .collect();

@@ -8,7 +8,7 @@
 //! short of the exact one by at most the distance from a surface point to its nearest vertex
 //! (under one edge length; for marching-cubes meshes, under one cell).
 
-use crate::mesh::Mesh;
+use crate::Mesh;
 use rayon::prelude::*;
 use serde::Serialize;
 

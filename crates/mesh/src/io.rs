@@ -3,8 +3,8 @@
 //! normals and attributes, written to any `impl Write`; and a reader for PLY and STL that
 //! checks what `compare` needs. Files on disk go through [`ooze_io::write_atomic`].
 
-use crate::mesh::Mesh;
 use crate::settings::MeshFormat;
+use crate::Mesh;
 use std::io::{self, BufRead, BufReader, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 

@@ -14,7 +14,6 @@ pub mod compare;
 pub mod field;
 pub mod io;
 pub mod marching;
-pub mod mesh;
 pub mod settings;
 pub mod smoothing;
 pub mod table;
@@ -22,7 +21,9 @@ pub mod table;
 pub use compare::{compare, Comparison, SurfaceStats};
 pub use field::FieldError;
 pub use io::{read_mesh_file, write_mesh_file, write_mesh_file_with, MeshIoError};
-pub use mesh::{Mesh, Topology};
+/// The triangle mesh, defined in `ooze-sim` (the lowest crate that needs it: a `mesh`
+/// body's surface is one); the same type, not a copy.
+pub use ooze_sim::{Mesh, Topology};
 pub use settings::{KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind};
 
 use ooze_io::ParticleFrame;

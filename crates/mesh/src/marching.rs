@@ -12,8 +12,8 @@
 //! because c falls off outside.
 
 use crate::field::{local, SparseField, BLOCK};
-use crate::mesh::Mesh;
 use crate::table::{CORNERS, EDGES, TRIANGLES};
+use crate::Mesh;
 use rayon::prelude::*;
 
 const B: i64 = BLOCK as i64;

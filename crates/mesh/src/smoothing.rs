@@ -29,7 +29,7 @@
 //! manifoldness and welding, is untouched; the winding stays outward as long as no triangle
 //! flips, which the property tests check for every kernel and smoothing.
 
-use crate::mesh::Mesh;
+use crate::Mesh;
 use rayon::prelude::*;
 
 use serde::{Deserialize, Serialize};

@@ -10,7 +10,7 @@
 use glam::DVec3;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{compare, mesh_frame, Mesh, MeshSettings};
-use ooze_sim::shapes::{sample, Body, Surface};
+use ooze_sim::shapes::{sample, Body};
 use ooze_sim::KernelKind;
 
 fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
@@ -81,10 +81,6 @@ fn bunny_frame_zero_follows_the_input_mesh() {
     let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
     let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
     let to_d = |v: &[f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-    let surface = Surface {
-        vertices: input.vertices.iter().map(to_d).collect(),
-        triangles: input.triangles.clone(),
-    };
     let dx = 0.0852f64;
     let body = Body::Mesh {
         path: String::new(),
@@ -92,7 +88,7 @@ fn bunny_frame_zero_follows_the_input_mesh() {
         translate: tr.to_array(),
         velocity: [0.0; 3],
     };
-    let pts: Vec<[f32; 3]> = sample(&body, dx, Some(&surface))
+    let pts: Vec<[f32; 3]> = sample(&body, dx, Some(&input))
         .iter()
         .map(|p| p.as_vec3().to_array())
         .collect();

@@ -90,7 +90,7 @@ pub fn parse_camera(s: &str) -> Result<CameraPreset, String> {
 fn read_surface_with(
     path: &Path,
     attribute: Option<ooze_pov::ColorBy>,
-) -> Result<(ooze_pov::shapes::Mesh, Vec<f32>)> {
+) -> Result<(ooze_mesh::Mesh, Vec<f32>)> {
     let (m, values) = match attribute {
         None => (ooze_mesh::io::read_mesh_file(path)?, Vec::new()),
         Some(a) => {
@@ -107,14 +107,7 @@ fn read_surface_with(
             (m, v)
         }
     };
-    Ok((
-        ooze_pov::shapes::Mesh {
-            vertices: m.vertices,
-            normals: m.normals,
-            triangles: m.triangles,
-        },
-        values,
-    ))
+    Ok((m, values))
 }
 
 /// The 99th percentile of `v` (0 when empty).
@@ -297,7 +290,7 @@ fn write_frame_scene(
     dir: &RunDir,
     n: u32,
     path: &Path,
-    mesh: &ooze_pov::shapes::Mesh,
+    mesh: &ooze_mesh::Mesh,
     values: &[f32],
     scale: Option<f32>,
     settings: &RenderSettings,
@@ -314,7 +307,7 @@ fn write_frame_scene(
         let s = ooze_pov::write_frame_inc_colored(
             w,
             n,
-            &mesh.as_ref(),
+            &ooze_pov::MeshRef::from(mesh),
             settings.decimals,
             levels.as_deref(),
         )

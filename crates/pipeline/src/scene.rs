@@ -8,7 +8,8 @@ mod error;
 
 pub use error::{Location, SceneError};
 
-use ooze_sim::shapes::{self, Body, Surface};
+use ooze_sim::shapes::{self, Body};
+use ooze_sim::Mesh;
 use ooze_sim::{
     ConfigError, Discretisation, Domain, InitialState, Material, SimConfig, Solver, TimeSettings,
 };
@@ -117,9 +118,9 @@ pub struct Scene {
     pub path: PathBuf,
     pub file: SceneFile,
     /// The surface of each `mesh` body, by body index (None for analytic shapes).
-    pub surfaces: Vec<Option<Surface>>,
+    pub surfaces: Vec<Option<Mesh>>,
     /// The same for each `[[wall]]`.
-    pub wall_surfaces: Vec<Option<Surface>>,
+    pub wall_surfaces: Vec<Option<Mesh>>,
     /// What loading noticed and mended, for the caller to show (a mesh wound inward and
     /// turned outward); [`crate::run::run`] passes them to its progress as notes.
     pub notes: Vec<String>,
@@ -181,7 +182,7 @@ impl Scene {
         let walls = self.file.walls.iter().zip(&self.wall_surfaces);
         bodies
             .chain(walls)
-            .map(|(b, s)| b.volume(s.as_ref().map(Surface::volume)) / dx.powi(3))
+            .map(|(b, s)| b.volume(s.as_ref().map(Mesh::signed_volume)) / dx.powi(3))
             .sum()
     }
 
@@ -326,7 +327,7 @@ fn load_surfaces(
     path: &Path,
     file: &SceneFile,
     notes: &mut Vec<String>,
-) -> Result<(Vec<Option<Surface>>, Vec<Option<Surface>>)> {
+) -> Result<(Vec<Option<Mesh>>, Vec<Option<Mesh>>)> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut surfaces = Vec::new();
     for (i, body) in file.bodies.iter().enumerate() {
@@ -461,7 +462,7 @@ fn load_surface(
     body: &Body,
     key: &str,
     notes: &mut Vec<String>,
-) -> Result<Option<Surface>> {
+) -> Result<Option<Mesh>> {
     let Body::Mesh { path: mesh, .. } = body else {
         return Ok(None);
     };
@@ -492,17 +493,15 @@ fn load_surface(
             t.misoriented_edges
         )));
     }
-    let mut surface = Surface {
-        vertices: m
-            .vertices
-            .iter()
-            .map(|v| glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
-            .collect(),
-        triangles: m.triangles,
+    // The sampler reads positions and triangles only (it turns the f32 vertices to f64
+    // itself); normals as read would go stale when the winding is turned below.
+    let mut surface = Mesh {
+        normals: Vec::new(),
+        ..m
     };
     // A closed mesh wound consistently inward has a negative volume: the particle estimate
     // (and so the memory guard) would see a negative count. Turn it outward.
-    let volume = surface.volume();
+    let volume = surface.signed_volume();
     if !(volume.is_finite() && volume != 0.0) {
         return Err(fail(format!(
             "the closed mesh encloses volume {volume}: it has no inside"

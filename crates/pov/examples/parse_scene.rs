@@ -8,7 +8,8 @@
 
 use ooze_pov::shapes::uv_sphere;
 use ooze_pov::{
-    write_frame_inc, write_scene_ini, write_scene_pov, Camera, CameraPreset, RenderSettings,
+    write_frame_inc, write_scene_ini, write_scene_pov, Camera, CameraPreset, MeshRef,
+    RenderSettings,
 };
 use std::io::Write;
 
@@ -55,7 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             writeln!(w, "  }}\n}}")
         } else {
-            write_frame_inc(w, 0, &mesh.as_ref(), s.decimals)
+            write_frame_inc(w, 0, &MeshRef::from(&mesh), s.decimals)
                 .map(|_| ())
                 .map_err(std::io::Error::other)
         }

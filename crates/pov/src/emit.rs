@@ -21,6 +21,17 @@ pub struct MeshRef<'a> {
     pub triangles: &'a [[u32; 3]],
 }
 
+impl<'a> From<&'a ooze_sim::Mesh> for MeshRef<'a> {
+    /// Borrows an owned mesh for the emitter.
+    fn from(m: &'a ooze_sim::Mesh) -> Self {
+        MeshRef {
+            vertices: &m.vertices,
+            normals: &m.normals,
+            triangles: &m.triangles,
+        }
+    }
+}
+
 /// What [`write_frame_inc`] wrote.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct IncStats {

@@ -1,37 +1,9 @@
 //! Simple closed meshes (sim coordinates, counter-clockwise outward), for tests, examples
 //! and benchmarks.
 
-/// A mesh as owned plain data.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Mesh {
-    pub vertices: Vec<[f32; 3]>,
-    pub normals: Vec<[f32; 3]>,
-    pub triangles: Vec<[u32; 3]>,
-}
-
-impl Mesh {
-    /// Borrows the mesh for the emitter.
-    pub fn as_ref(&self) -> crate::MeshRef<'_> {
-        crate::MeshRef {
-            vertices: &self.vertices,
-            normals: &self.normals,
-            triangles: &self.triangles,
-        }
-    }
-
-    /// Appends `other` (indices shifted).
-    pub fn append(&mut self, other: &Mesh) {
-        let base = self.vertices.len() as u32;
-        self.vertices.extend_from_slice(&other.vertices);
-        self.normals.extend_from_slice(&other.normals);
-        self.triangles.extend(
-            other
-                .triangles
-                .iter()
-                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
-        );
-    }
-}
+/// ooze's one triangle-mesh type (`ooze_sim::Mesh`, also `ooze_mesh::Mesh`): this path is
+/// a re-export, not a copy. [`crate::MeshRef::from`] borrows it for the emitter.
+pub use ooze_sim::Mesh;
 
 /// A UV sphere with `lat >= 2` bands and `lon >= 3` segments: `2 + lon (lat - 1)` vertices
 /// and `2 lon (lat - 1)` triangles (`lat = 501, lon = 1000` gives exactly 1,000,000).

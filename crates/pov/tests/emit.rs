@@ -129,7 +129,7 @@ fn cross(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [f64; 3] {
 fn conversion_negates_z_and_keeps_triangles_facing_their_normals() {
     let m = uv_sphere([0.3, 1.5, -0.7], 1.0, 12, 24);
     let mut out = Vec::new();
-    write_frame_inc(&mut out, 0, &m.as_ref(), 5).unwrap();
+    write_frame_inc(&mut out, 0, &MeshRef::from(&m), 5).unwrap();
     let (v, n, f) = parse_inc(std::str::from_utf8(&out).unwrap());
     assert_eq!(v.len(), m.vertices.len());
     assert_eq!(f.len(), m.triangles.len());

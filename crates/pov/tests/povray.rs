@@ -2,7 +2,7 @@
 //! Set OOZE_SKIP_POVRAY=1 to skip these where POV-Ray cannot be installed.
 
 use ooze_pov::shapes::{cuboid, uv_sphere, Mesh};
-use ooze_pov::{render_frame, write_frame_inc, write_scene_ini, write_scene_pov};
+use ooze_pov::{render_frame, write_frame_inc, write_scene_ini, write_scene_pov, MeshRef};
 use ooze_pov::{Camera, CameraPreset, Material, RenderSettings};
 use std::path::{Path, PathBuf};
 
@@ -31,7 +31,7 @@ fn scene(name: &str, mesh: &Mesh, s: &RenderSettings, camera: &Camera) -> Dir {
     std::fs::create_dir_all(dir.join("pov")).unwrap();
     std::fs::create_dir_all(dir.join("frames")).unwrap();
     let mut inc = Vec::new();
-    write_frame_inc(&mut inc, 0, &mesh.as_ref(), s.decimals).unwrap();
+    write_frame_inc(&mut inc, 0, &MeshRef::from(mesh), s.decimals).unwrap();
     std::fs::write(dir.join("pov/frame_0000.inc"), inc).unwrap();
     let mut pov = Vec::new();
     write_scene_pov(&mut pov, s, camera).unwrap();

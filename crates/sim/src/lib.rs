@@ -14,6 +14,7 @@ mod checks;
 pub mod config;
 mod defaults;
 pub mod error;
+mod mesh;
 pub mod neighbors;
 pub mod particles;
 pub mod passes;
@@ -33,7 +34,8 @@ pub use config::{
 };
 pub use error::SimError;
 pub use kernel::KernelKind;
-pub use shapes::{Body, Surface};
+pub use mesh::{Mesh, Topology};
+pub use shapes::Body;
 pub use simulation::checkpoint::{RestoreError, State};
 pub use simulation::dfsph::{SolverFrame, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};

@@ -9,6 +9,8 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::mesh::Mesh;
+
 /// `[[body]]`: one body of material, sampled on a lattice.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
@@ -78,35 +80,15 @@ impl Body {
     }
 }
 
-/// A closed, outward-oriented triangle mesh (the body's surface), in f64.
-#[derive(Clone, Debug, Default)]
-pub struct Surface {
-    pub vertices: Vec<DVec3>,
-    pub triangles: Vec<[u32; 3]>,
-}
-
-impl Surface {
-    /// Enclosed volume by the divergence theorem (positive for outward winding).
-    pub fn volume(&self) -> f64 {
-        self.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-                a.dot(b.cross(c)) / 6.0
-            })
-            .sum()
-    }
-
-    fn transformed(&self, scale: f64, translate: DVec3) -> Surface {
-        Surface {
-            vertices: self
-                .vertices
-                .iter()
-                .map(|&v| v * scale + translate)
-                .collect(),
-            triangles: self.triangles.clone(),
-        }
-    }
+/// The vertices of a body's surface (f32, as mesh files store them) in f64, scaled about
+/// the origin and moved: the one place where the sampler leaves f32 (exactly: every f32 is
+/// an f64).
+fn vertices_f64(surface: &Mesh, scale: f64, translate: DVec3) -> Vec<DVec3> {
+    surface
+        .vertices
+        .iter()
+        .map(|v| DVec3::from(v.map(f64::from)) * scale + translate)
+        .collect()
 }
 
 /// Lattice points `origin + dx (i, j, k)` covering `[lo, hi]`, kept where `inside` holds.
@@ -137,8 +119,9 @@ fn lattice(lo: DVec3, hi: DVec3, dx: f64, mut inside: impl FnMut(DVec3) -> bool)
 }
 
 /// The particle positions of `body` at spacing `dx` (m). `surface` is required for
-/// [`Body::Mesh`] (the mesh as read, before `scale` and `translate`).
-pub fn sample(body: &Body, dx: f64, surface: Option<&Surface>) -> Vec<DVec3> {
+/// [`Body::Mesh`]: its closed, outward-wound surface as read, before `scale` and
+/// `translate`.
+pub fn sample(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
     match body {
         Body::Sphere { center, radius, .. } => {
             let c = DVec3::from(*center);
@@ -169,22 +152,28 @@ pub fn sample(body: &Body, dx: f64, surface: Option<&Surface>) -> Vec<DVec3> {
         Body::Mesh {
             scale, translate, ..
         } => {
-            let surface = surface
-                .expect("mesh body sampled without its surface")
-                .transformed(*scale, DVec3::from(*translate));
-            sample_inside(&surface, dx)
+            let surface = surface.expect("mesh body sampled without its surface");
+            let vertices = vertices_f64(surface, *scale, DVec3::from(*translate));
+            points_inside(&vertices, &surface.triangles, dx)
         }
     }
 }
 
-/// Lattice points strictly inside a closed surface, by per-row signed ray crossings.
-pub fn sample_inside(surface: &Surface, dx: f64) -> Vec<DVec3> {
+/// Lattice points strictly inside a closed, outward-wound surface, by per-row signed ray
+/// crossings.
+pub fn sample_inside(surface: &Mesh, dx: f64) -> Vec<DVec3> {
+    let vertices = vertices_f64(surface, 1.0, DVec3::ZERO);
+    points_inside(&vertices, &surface.triangles, dx)
+}
+
+/// [`sample_inside`] on f64 vertices.
+fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVec3> {
     let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for &v in &surface.vertices {
+    for &v in vertices {
         lo = lo.min(v);
         hi = hi.max(v);
     }
-    if surface.triangles.is_empty() {
+    if triangles.is_empty() {
         return Vec::new();
     }
     let origin = lo + DVec3::splat(0.5 * dx);
@@ -203,8 +192,8 @@ pub fn sample_inside(surface: &Surface, dx: f64) -> Vec<DVec3> {
             let row = origin + DVec3::new(0.0, j as f64, k as f64) * dx;
             let (y, z) = (row.y + jitter.y, row.z + jitter.z);
             crossings.clear();
-            for t in &surface.triangles {
-                let [a, b, c] = t.map(|i| surface.vertices[i as usize]);
+            for t in triangles {
+                let [a, b, c] = t.map(|i| vertices[i as usize]);
                 if let Some(hit) = ray_x_crossing(a, b, c, y, z) {
                     crossings.push(hit);
                 }
@@ -244,13 +233,13 @@ mod tests {
     use super::*;
 
     /// An axis-aligned cube as 12 outward triangles.
-    fn cube(lo: f64, hi: f64) -> Surface {
+    fn cube(lo: f32, hi: f32) -> Mesh {
         let v = |i: u32| {
-            DVec3::new(
+            [
                 if i & 1 == 0 { lo } else { hi },
                 if i & 2 == 0 { lo } else { hi },
                 if i & 4 == 0 { lo } else { hi },
-            )
+            ]
         };
         let quads = [
             [0, 2, 3, 1],
@@ -265,8 +254,9 @@ mod tests {
             triangles.push([q[0], q[1], q[2]]);
             triangles.push([q[0], q[2], q[3]]);
         }
-        Surface {
+        Mesh {
             vertices: (0..8).map(v).collect(),
+            normals: vec![],
             triangles,
         }
     }
@@ -274,7 +264,7 @@ mod tests {
     #[test]
     fn cube_surface_is_outward_and_samples_like_a_box() {
         let s = cube(0.0, 1.0);
-        assert!((s.volume() - 1.0).abs() < 1e-12);
+        assert!((s.signed_volume() - 1.0).abs() < 1e-12);
         let pts = sample_inside(&s, 0.1);
         let boxed = sample(
             &Body::Box {

@@ -1,6 +1,11 @@
-//! Triangle meshes and their measures: area, enclosed volume, centroid, bounding box, and a
-//! topology report (closed, manifold, oriented, Euler characteristic, components).
-//! Sums are kept in f64.
+//! The one triangle-mesh type of ooze, and its measures: area, enclosed volume, centroid,
+//! bounding box, and a topology report (closed, manifold, oriented, Euler characteristic,
+//! components). Sums are kept in f64.
+//!
+//! It lives here, in the lowest crate that needs it: a `mesh` body's surface is one
+//! ([`crate::shapes::sample`]); the mesher writes them (`ooze_mesh::Mesh` is this type) and
+//! the POV-Ray emitter draws them (`ooze_pov::shapes::Mesh` is this type too). Vertices are
+//! f32, as mesh files store them; the body sampler turns them to f64 itself (exactly).
 
 use rayon::prelude::*;
 
@@ -64,6 +69,19 @@ impl Mesh {
 
     fn corner(&self, t: &[u32; 3], k: usize) -> [f64; 3] {
         self.vertices[t[k] as usize].map(f64::from)
+    }
+
+    /// Appends `other` (indices shifted).
+    pub fn append(&mut self, other: &Mesh) {
+        let base = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.normals.extend_from_slice(&other.normals);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
     }
 
     /// Total area (m^2).
