@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod frame;
 pub mod ply;
 pub mod points;
+mod scalar;
 pub mod vtk;
 
 pub use atomic::write_atomic;

@@ -7,22 +7,13 @@
 
 use std::path::{Path, PathBuf};
 
-/// A PLY scalar type.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PlyType {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    F32,
-    F64,
-}
+/// A PLY scalar type: the scalar type the PLY and VTK readers share (PLY has no 64-bit
+/// integers).
+pub use crate::scalar::Scalar as PlyType;
 
 impl PlyType {
     /// Parses a type name, both spellings (`uchar` and `uint8`, `float` and `float32`, ...).
-    pub fn from_name(name: &str) -> Option<PlyType> {
+    pub fn from_ply_name(name: &str) -> Option<PlyType> {
         Some(match name {
             "char" | "int8" => PlyType::I8,
             "uchar" | "uint8" => PlyType::U8,
@@ -34,40 +25,6 @@ impl PlyType {
             "double" | "float64" => PlyType::F64,
             _ => return None,
         })
-    }
-
-    /// Bytes per value.
-    pub fn size(self) -> usize {
-        match self {
-            PlyType::I8 | PlyType::U8 => 1,
-            PlyType::I16 | PlyType::U16 => 2,
-            PlyType::I32 | PlyType::U32 | PlyType::F32 => 4,
-            PlyType::F64 => 8,
-        }
-    }
-
-    #[inline]
-    fn decode(self, b: &[u8], little: bool) -> f64 {
-        macro_rules! num {
-            ($t:ty, $n:expr) => {{
-                let a: [u8; $n] = b[..$n].try_into().expect("length checked");
-                (if little {
-                    <$t>::from_le_bytes(a)
-                } else {
-                    <$t>::from_be_bytes(a)
-                }) as f64
-            }};
-        }
-        match self {
-            PlyType::I8 => b[0] as i8 as f64,
-            PlyType::U8 => b[0] as f64,
-            PlyType::I16 => num!(i16, 2),
-            PlyType::U16 => num!(u16, 2),
-            PlyType::I32 => num!(i32, 4),
-            PlyType::U32 => num!(u32, 4),
-            PlyType::F32 => num!(f32, 4),
-            PlyType::F64 => num!(f64, 8),
-        }
     }
 }
 
@@ -257,7 +214,7 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
                     .ok_or_else(|| bad(format!("`{line}` before any element")))?;
                 let w: Vec<&str> = words.collect();
                 let ty = |name: &str, prop: &str| {
-                    PlyType::from_name(name).ok_or_else(|| PlyError::UnknownType {
+                    PlyType::from_ply_name(name).ok_or_else(|| PlyError::UnknownType {
                         path: path.to_path_buf(),
                         element: element.name.clone(),
                         property: prop.to_string(),
@@ -588,6 +545,7 @@ mod tests {
                         PlyType::F32 => (value as f32).to_be_bytes().to_vec(),
                         PlyType::F64 if little => value.to_le_bytes().to_vec(),
                         PlyType::F64 => value.to_be_bytes().to_vec(),
+                        PlyType::I64 | PlyType::U64 => unreachable!("not a PLY type"),
                     };
                     bytes.extend(raw);
                     bytes.push(7);

@@ -275,22 +275,10 @@ fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum VtkType {
-    I8,
-    U8,
-    I16,
-    U16,
-    I32,
-    U32,
-    I64,
-    U64,
-    F32,
-    F64,
-}
+use crate::scalar::Scalar as VtkType;
 
 impl VtkType {
-    fn parse(s: &str) -> Option<Self> {
+    fn from_vtk_name(s: &str) -> Option<Self> {
         Some(match s.to_ascii_lowercase().as_str() {
             "int8" | "char" | "signed_char" => VtkType::I8,
             "uint8" | "unsigned_char" => VtkType::U8,
@@ -304,38 +292,6 @@ impl VtkType {
             "float64" | "double" => VtkType::F64,
             _ => return None,
         })
-    }
-    fn size(self) -> usize {
-        match self {
-            VtkType::I8 | VtkType::U8 => 1,
-            VtkType::I16 | VtkType::U16 => 2,
-            VtkType::I32 | VtkType::U32 | VtkType::F32 => 4,
-            _ => 8,
-        }
-    }
-    fn decode(self, b: &[u8], little: bool) -> f64 {
-        macro_rules! num {
-            ($t:ty, $n:expr) => {{
-                let a: [u8; $n] = b[..$n].try_into().expect("length checked");
-                (if little {
-                    <$t>::from_le_bytes(a)
-                } else {
-                    <$t>::from_be_bytes(a)
-                }) as f64
-            }};
-        }
-        match self {
-            VtkType::I8 => b[0] as i8 as f64,
-            VtkType::U8 => b[0] as f64,
-            VtkType::I16 => num!(i16, 2),
-            VtkType::U16 => num!(u16, 2),
-            VtkType::I32 => num!(i32, 4),
-            VtkType::U32 => num!(u32, 4),
-            VtkType::I64 => num!(i64, 8),
-            VtkType::U64 => num!(u64, 8),
-            VtkType::F32 => num!(f32, 4),
-            VtkType::F64 => num!(f64, 8),
-        }
     }
 }
 
@@ -445,7 +401,7 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
                 }
                 let aname = attr(tag, "Name").unwrap_or("").to_string();
                 let ty_name = attr(tag, "type").unwrap_or("");
-                let ty = VtkType::parse(ty_name).ok_or_else(|| {
+                let ty = VtkType::from_vtk_name(ty_name).ok_or_else(|| {
                     bad(path, format!("array `{aname}` has type `{ty_name}`, which is not a number type ooze reads"))
                 })?;
                 let comps: usize = attr(tag, "NumberOfComponents")
@@ -694,8 +650,9 @@ pub fn read_legacy_vtk(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError
     let mut n = 0usize;
     let mut saw_points = false;
     let mut in_point_data = false;
-    let ty =
-        |s: &str| VtkType::parse(s).ok_or_else(|| bad(path, format!("unknown data type `{s}`")));
+    let ty = |s: &str| {
+        VtkType::from_vtk_name(s).ok_or_else(|| bad(path, format!("unknown data type `{s}`")))
+    };
     while let Some(line) = r.keyword_line() {
         let w: Vec<&str> = line.split_whitespace().collect();
         let key = w[0].to_ascii_uppercase();
