@@ -8,7 +8,7 @@ use ooze_sim::{InitialState, Simulation};
 
 mod common;
 use common::channel::{channel, couette, l2_error, lattice, poiseuille};
-use common::config;
+use common::{config, settle};
 
 fn divergence_free(cfg: &mut SimConfig) {
     cfg.solver.pressure = PressureSolver::DivergenceFree;
@@ -72,22 +72,12 @@ fn column(nu: f64, c: f64, floor_plane: bool) -> (SimConfig, InitialState) {
 /// returns the final kinetic energy over the peak, the largest layer-mean pressure
 /// error below the top two layers and the mean dt, printing the profile.
 fn settle_and_profile(mut sim: Simulation, label: &str) -> (f64, f64, f64) {
-    let (mut peak, mut kinetic) = (0.0f64, 0.0);
-    let mut t = 0.0;
-    while t < 4.0 {
-        t += 0.02;
-        sim.advance_to(t, |_| {}).unwrap();
-        kinetic = sim.stats().kinetic;
-        peak = peak.max(kinetic);
-        if t > 1.0 && kinetic < 1e-5 * peak {
-            break;
-        }
-    }
+    let (t, kinetic) = settle(&mut sim);
     eprintln!(
         "{label}: t = {t:.2} s, {} steps, mean dt {:.2e} s, kinetic energy {:.2e} of its peak, warnings {}",
         sim.steps(),
         sim.dt_stats().mean(),
-        kinetic / peak,
+        kinetic,
         sim.solver_warnings().len()
     );
     let s = sim.snapshot();
@@ -126,7 +116,7 @@ fn settle_and_profile(mut sim: Simulation, label: &str) -> (f64, f64, f64) {
             profile = profile.max(mean.abs());
         }
     }
-    (kinetic / peak, profile, sim.dt_stats().mean())
+    (kinetic, profile, sim.dt_stats().mean())
 }
 
 /// The weakly compressible column's step, as `walls.rs` runs it (c = 20 m/s, nu = 0.5 h c).

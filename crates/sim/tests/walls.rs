@@ -7,7 +7,7 @@ use ooze_sim::{InitialState, Simulation};
 
 mod common;
 use common::channel::{channel, couette, l2_error, lattice, poiseuille};
-use common::config;
+use common::{config, settle};
 
 /// The channel's material: rho0 = 1, nu = 1 (one diffusion time is 1 s), sound speed `c`.
 fn config_c(c: f64) -> SimConfig {
@@ -94,26 +94,13 @@ fn hydrostatic_column_settles_to_rho0_g_depth() {
         ..Default::default()
     };
     let mut sim = Simulation::new(cfg, initial).unwrap();
-    let (mut peak, mut kinetic) = (0.0f64, 0.0);
-    let mut t = 0.0;
-    while t < 4.0 {
-        t += 0.02;
-        sim.advance_to(t, |_| {}).unwrap();
-        kinetic = sim.stats().kinetic;
-        peak = peak.max(kinetic);
-        if t > 1.0 && kinetic < 1e-5 * peak {
-            break;
-        }
-    }
+    let (t, kinetic) = settle(&mut sim);
     eprintln!(
         "hydrostatic: t = {t:.2} s, {} steps, kinetic energy {:.2e} of its peak",
         sim.steps(),
-        kinetic / peak
+        kinetic
     );
-    assert!(
-        kinetic < 1e-4 * peak,
-        "kinetic energy {kinetic:e}, peak {peak:e}"
-    );
+    assert!(kinetic < 1e-4, "kinetic energy {kinetic:e} of its peak");
     // Depth below the free surface: the top layer's mean height plus half a spacing.
     let s = sim.snapshot();
     let highest = s

@@ -51,3 +51,21 @@ pub fn start(cfg: SimConfig, positions: Vec<DVec3>, velocities: Vec<DVec3>) -> S
     )
     .unwrap()
 }
+
+/// Runs `sim` in 0.02 s chunks until its kinetic energy is below 1e-5 of its peak (after
+/// at least 1 s), at most to 4 s; returns the time reached and the final kinetic energy
+/// over the peak.
+pub fn settle(sim: &mut Simulation) -> (f64, f64) {
+    let (mut peak, mut kinetic) = (0.0f64, 0.0);
+    let mut t = 0.0;
+    while t < 4.0 {
+        t += 0.02;
+        sim.advance_to(t, |_| {}).unwrap();
+        kinetic = sim.stats().kinetic;
+        peak = peak.max(kinetic);
+        if t > 1.0 && kinetic < 1e-5 * peak {
+            break;
+        }
+    }
+    (t, kinetic / peak)
+}
