@@ -51,6 +51,24 @@ fn ooze(args: &[&str]) -> std::process::Output {
     Command::new(OOZE).args(args).output().unwrap()
 }
 
+/// Fails with the run's stderr unless it succeeded.
+fn assert_ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A frame between 2 and 17 of 24, from the clock: a different cut each run.
+fn random_frame() -> usize {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as usize;
+    2 + nanos % 16
+}
+
 fn files(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
@@ -93,18 +111,9 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
         "--quiet",
         "--no-render",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
 
-    // A frame between 2 and 17 of 24, from the clock: a different cut each run.
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos() as usize;
-    let kill_at = 2 + nanos % 16;
+    let kill_at = random_frame();
     let mut child = Command::new(OOZE)
         .args([
             "run",
@@ -145,11 +154,7 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
     std::fs::write(cut.join("particles/.frame_0023.ply.99999.tmp"), b"half").unwrap();
 
     let out = ooze(&["run", "--resume", &s(&cut), "--quiet", "--no-render"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     for sub in ["particles", "meshes"] {
         let (a, b) = (whole.join(sub), cut.join(sub));
         assert_eq!(files(&a), files(&b), "{sub}");
@@ -188,11 +193,7 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
     std::fs::write(cut.join("run.json"), serde_json::to_string(&r).unwrap()).unwrap();
     std::fs::remove_dir_all(cut.join("meshes")).unwrap();
     let out = ooze(&["run", "--resume", &s(&cut), "--quiet", "--no-render"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let report = run_json(&cut);
     assert_eq!(report["status"], "complete");
     assert_eq!(report["frames"].as_array().unwrap().len(), 25);
@@ -252,11 +253,7 @@ fn a_run_killed_and_resumed_writes_the_same_bytes() {
         "--quiet",
         "--no-render",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     // Frames 0..=2 as PLY and VTU: what the earlier run left is gone.
     assert_eq!(files(&whole.join("particles")).len(), 6);
     assert!(
@@ -341,18 +338,10 @@ fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() 
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let flags = ["--quiet", "--no-render"];
     let out = start(&scene, &whole, &flags).wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
 
     // SIGTERM after a frame between 2 and 17 of 24.
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos() as usize;
-    let at = 2 + nanos % 16;
+    let at = random_frame();
     let mut child = start(&scene, &term, &flags);
     wait_for(&mut child, &format!("frame {at}"), || frames_in(&term) > at);
     signal(&child, "TERM");
@@ -381,11 +370,7 @@ fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() 
     assert!(not_whole(&term, &whole, "particles").is_empty());
 
     let out = ooze(&["run", "--resume", &s(&term), "--quiet", "--no-render"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let report = run_json(&term);
     assert_eq!(report["status"], "complete");
     let r = &report["resumes"][0];
@@ -419,11 +404,7 @@ fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() 
     // No half-written mesh: each one there is the uninterrupted run's, byte for byte.
     assert_eq!(not_whole(&int, &whole, "meshes"), Vec::<String>::new());
     let out = ooze(&["run", "--resume", &s(&int), "--quiet", "--no-render"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert_eq!(run_json(&int)["status"], "complete");
     assert_eq!(files(&whole.join("meshes")), files(&int.join("meshes")));
     assert_eq!(not_whole(&int, &whole, "meshes"), Vec::<String>::new());
@@ -446,11 +427,7 @@ fn sigterm_and_sigint_leave_an_interrupted_run_that_resumes_to_the_same_bytes() 
         );
     }
     let out = ooze(&["run", "--resume", &s(&killed), "--quiet", "--no-render"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let report = run_json(&killed);
     assert_eq!(report["status"], "complete");
     assert_eq!(files(&whole.join("meshes")), files(&killed.join("meshes")));
