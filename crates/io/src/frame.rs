@@ -351,10 +351,11 @@ pub fn read_frame_file(path: &Path) -> Result<ParticleFrame, FrameError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn sample(n: usize) -> ParticleFrame {
+    /// A frame of `n` particles whose every attribute differs (shared with the VTK tests).
+    pub(crate) fn sample(n: usize) -> ParticleFrame {
         let f = |i: usize, k: usize| (i * 7 + k) as f32 * 0.125 - 3.0;
         ParticleFrame {
             meta: FrameMeta {

@@ -779,27 +779,7 @@ pub fn frame_file(dir: &Path, n: u32, ext: &str) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn sample(n: usize) -> ParticleFrame {
-        let f = |i: usize, k: usize| (i * 7 + k) as f32 * 0.125 - 3.0;
-        ParticleFrame {
-            meta: FrameMeta {
-                frame: 3,
-                time: 0.1,
-                kernel: KernelKind::WendlandC2,
-                h: 0.15,
-                spacing: 0.117,
-                rho0: 1000.0,
-            },
-            positions: (0..n).map(|i| [f(i, 0), f(i, 1), f(i, 2)]).collect(),
-            velocities: (0..n).map(|i| [f(i, 3), f(i, 4), f(i, 5)]).collect(),
-            densities: (0..n).map(|i| f(i, 6)).collect(),
-            masses: (0..n).map(|i| f(i, 7)).collect(),
-            strain: (0..n).map(|i| f(i, 8)).collect(),
-            pressure: (0..n).map(|i| f(i, 9)).collect(),
-            plastic_rate: (0..n).map(|i| f(i, 10)).collect(),
-        }
-    }
+    use crate::frame::tests::sample;
 
     #[test]
     fn vtu_round_trips_through_our_reader() {
@@ -809,7 +789,7 @@ mod tests {
         let set = read_vtu(&buf, Path::new("f.vtu")).unwrap();
         assert_eq!(set.positions, frame.positions);
         assert_eq!(set.meta, Some(frame.meta.clone()));
-        assert_eq!(set.time, Some(0.1));
+        assert_eq!(set.time, Some(frame.meta.time));
         assert_eq!(set.array("pressure", 1).unwrap(), &frame.pressure[..]);
         let v: Vec<f32> = frame.velocities.iter().flatten().copied().collect();
         assert_eq!(set.array("velocity", 3).unwrap(), &v[..]);
