@@ -6,24 +6,12 @@
 //! against N dx^3; for the bunny (scenes/bunny_b.toml) the distances to the scaled input mesh
 //! and the volume difference; and the meshing time of each.
 
-use glam::DVec3;
-use ooze_io::{FrameMeta, ParticleFrame};
+use ooze_io::ParticleFrame;
 use ooze_mesh::{compare, mesh_frame, KernelShape, Mesh, MeshSettings};
-use ooze_sim::shapes::{sample, Body};
-use ooze_sim::KernelKind;
 use std::time::Instant;
 
-fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
-    let meta = FrameMeta {
-        frame: 0,
-        time: 0.0,
-        kernel: KernelKind::CubicSpline,
-        h: 1.3 * dx,
-        spacing: dx,
-        rho0: 1.0,
-    };
-    ParticleFrame::at_rest(meta, positions, dx * dx * dx, 1.0)
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh {
     match own {
@@ -77,35 +65,11 @@ fn main() {
             _ => panic!("unknown key {k}"),
         }
     }
-    // Sphere drop, frame 0.
-    let dx = 0.1167f64;
-    let body = Body::Sphere {
-        center: [0.0, 2.0, 0.0],
-        radius: 1.0,
-        velocity: [0.0; 3],
-    };
-    let pts: Vec<[f32; 3]> = sample(&body, dx, None)
-        .iter()
-        .map(|p| p.as_vec3().to_array())
-        .collect();
-    let f = frame(pts, dx as f32);
-    let sphere_frame = f;
-    // Bunny, frame 0.
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
-    let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
-    let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
-    let dxb = 0.0852f64;
-    let body = Body::Mesh {
-        path: String::new(),
-        scale,
-        translate: tr.to_array(),
-        velocity: [0.0; 3],
-    };
-    let pts: Vec<[f32; 3]> = sample(&body, dxb, Some(&input))
-        .iter()
-        .map(|p| p.as_vec3().to_array())
-        .collect();
-    let bunny_frame = frame(pts, dxb as f32);
+    // Sphere drop and bunny, frame 0 (tests/common, shared with the quality test).
+    let sphere_frame = common::ball();
+    let (bunny_frame, reference) = common::bunny();
+    let dxb = common::BUNNY_DX;
+    let dx = common::BALL_DX;
     if std::env::var("AXES").is_ok() {
         for (name, f) in [("sphere", &sphere_frame), ("bunny", &bunny_frame)] {
             let h = f.meta.h;
@@ -207,19 +171,6 @@ fn main() {
         mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
     }
     let secs = t.elapsed().as_secs_f64() / repeat as f64;
-    let reference = Mesh {
-        vertices: input
-            .vertices
-            .iter()
-            .map(|v| {
-                (DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64) * scale + tr)
-                    .as_vec3()
-                    .to_array()
-            })
-            .collect(),
-        normals: vec![],
-        triangles: input.triangles.clone(),
-    };
     let top = mesh.topology();
     let cmp = compare(&reference, &mesh).unwrap();
     println!(

@@ -7,38 +7,15 @@
 //! (docs/mesh.md, "Anisotropic kernels and smoothing"); the isotropic figures are quoted for
 //! comparison only.
 
-use glam::DVec3;
-use ooze_io::{FrameMeta, ParticleFrame};
-use ooze_mesh::{compare, mesh_frame, Mesh, MeshSettings};
-use ooze_sim::shapes::{sample, Body};
-use ooze_sim::KernelKind;
+use ooze_mesh::{compare, mesh_frame, MeshSettings};
 
-fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
-    let meta = FrameMeta {
-        frame: 0,
-        time: 0.0,
-        kernel: KernelKind::CubicSpline,
-        h: 1.3 * dx,
-        spacing: dx,
-        rho0: 1.0,
-    };
-    ParticleFrame::at_rest(meta, positions, dx * dx * dx, 1.0)
-}
+mod common;
 
 #[test]
 fn sphere_drop_frame_zero_is_round_and_keeps_its_volume() {
-    let dx = 0.1167f64;
-    let body = Body::Sphere {
-        center: [0.0, 2.0, 0.0],
-        radius: 1.0,
-        velocity: [0.0; 3],
-    };
-    let pts: Vec<[f32; 3]> = sample(&body, dx, None)
-        .iter()
-        .map(|p| p.as_vec3().to_array())
-        .collect();
-    assert_eq!(pts.len(), 2601);
-    let f = frame(pts, dx as f32);
+    let dx = common::BALL_DX;
+    let f = common::ball();
+    assert_eq!(f.len(), 2601);
     let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
     let t = mesh.topology();
     assert!(t.is_closed_manifold(), "{t:?}");
@@ -77,33 +54,9 @@ fn sphere_drop_frame_zero_is_round_and_keeps_its_volume() {
 
 #[test]
 fn bunny_frame_zero_follows_the_input_mesh() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
-    let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
-    let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
-    let to_d = |v: &[f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
-    let dx = 0.0852f64;
-    let body = Body::Mesh {
-        path: String::new(),
-        scale,
-        translate: tr.to_array(),
-        velocity: [0.0; 3],
-    };
-    let pts: Vec<[f32; 3]> = sample(&body, dx, Some(&input))
-        .iter()
-        .map(|p| p.as_vec3().to_array())
-        .collect();
-    let f = frame(pts, dx as f32);
+    let (f, reference) = common::bunny();
     let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
     assert!(mesh.topology().is_closed_manifold());
-    let reference = Mesh {
-        vertices: input
-            .vertices
-            .iter()
-            .map(|v| (to_d(v) * scale + tr).as_vec3().to_array())
-            .collect(),
-        normals: vec![],
-        triangles: input.triangles.clone(),
-    };
     let cmp = compare(&reference, &mesh).unwrap();
     eprintln!(
         "bunny: hausdorff {:.3} mean {:.4} / {:.4} volume {:+.2}%",
