@@ -203,6 +203,72 @@ impl<R: Read> In<'_, R> {
         }
         Ok(out)
     }
+
+    /// The time-step statistics: steps, min, max, sum and the steps each bound set.
+    fn dt_stats(&mut self) -> Result<DtStats, CheckpointError> {
+        let mut dt_stats = DtStats {
+            steps: self.u64()?,
+            min: self.f64()?,
+            max: self.f64()?,
+            sum: self.f64()?,
+            ..Default::default()
+        };
+        let bounds = self.u32()?;
+        if bounds as usize > LIMITS.len() {
+            return Err(self.corrupt(format!("{bounds} dt bounds")));
+        }
+        for _ in 0..bounds {
+            let [code] = self.bytes::<1>()?;
+            let l = *LIMITS
+                .get(code as usize)
+                .ok_or_else(|| self.corrupt(format!("dt bound code {code}")))?;
+            dt_stats.limited_by.insert(l, self.u64()?);
+        }
+        Ok(dt_stats)
+    }
+
+    /// The particle count, then each field as one array, in the order they are written.
+    fn particles(&mut self) -> Result<Particles, CheckpointError> {
+        let n = self.count(1)?;
+        let mut id = Vec::new();
+        for _ in 0..n {
+            id.push(self.u32()?);
+        }
+        let v3 = |v: Vec<f32>| -> Vec<Vec3A> { v.chunks_exact(3).map(Vec3A::from_slice).collect() };
+        let s3 = |v: Vec<f32>| -> Vec<Sym3> {
+            v.chunks_exact(6)
+                .map(|c| Sym3 {
+                    xx: c[0],
+                    yy: c[1],
+                    zz: c[2],
+                    xy: c[3],
+                    xz: c[4],
+                    yz: c[5],
+                })
+                .collect()
+        };
+        Ok(Particles {
+            id,
+            x: v3(self.f32s(3)?),
+            u: v3(self.f32s(3)?),
+            a: v3(self.f32s(3)?),
+            mass: self.f32s(1)?,
+            rho: self.f32s(1)?,
+            drho: self.f32s(1)?,
+            p_over_rho2: self.f32s(1)?,
+            eps_e: s3(self.f32s(6)?),
+            strain_rate: s3(self.f32s(6)?),
+            plastic_rate: s3(self.f32s(6)?),
+            stress_over_rho2: self
+                .f32s(6)?
+                .chunks_exact(6)
+                .map(|c| Sym3A {
+                    diag: Vec3A::from_slice(&c[..3]),
+                    off: Vec3A::from_slice(&c[3..]),
+                })
+                .collect(),
+        })
+    }
 }
 
 /// Reads a checkpoint written by [`write_checkpoint`]; `path` names the source in errors.
@@ -219,63 +285,8 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
     let time = i.f64()?;
     let step = i.u64()?;
     let (max_speed, max_accel, eta_present) = (i.f64()?, i.f64()?, i.f64()?);
-    let mut dt_stats = DtStats {
-        steps: i.u64()?,
-        min: i.f64()?,
-        max: i.f64()?,
-        sum: i.f64()?,
-        ..Default::default()
-    };
-    let bounds = i.u32()?;
-    if bounds as usize > LIMITS.len() {
-        return Err(i.corrupt(format!("{bounds} dt bounds")));
-    }
-    for _ in 0..bounds {
-        let [code] = i.bytes::<1>()?;
-        let l = *LIMITS
-            .get(code as usize)
-            .ok_or_else(|| i.corrupt(format!("dt bound code {code}")))?;
-        dt_stats.limited_by.insert(l, i.u64()?);
-    }
-    let n = i.count(1)?;
-    let mut id = Vec::new();
-    for _ in 0..n {
-        id.push(i.u32()?);
-    }
-    let v3 = |v: Vec<f32>| -> Vec<Vec3A> { v.chunks_exact(3).map(Vec3A::from_slice).collect() };
-    let s3 = |v: Vec<f32>| -> Vec<Sym3> {
-        v.chunks_exact(6)
-            .map(|c| Sym3 {
-                xx: c[0],
-                yy: c[1],
-                zz: c[2],
-                xy: c[3],
-                xz: c[4],
-                yz: c[5],
-            })
-            .collect()
-    };
-    let particles = Particles {
-        id,
-        x: v3(i.f32s(3)?),
-        u: v3(i.f32s(3)?),
-        a: v3(i.f32s(3)?),
-        mass: i.f32s(1)?,
-        rho: i.f32s(1)?,
-        drho: i.f32s(1)?,
-        p_over_rho2: i.f32s(1)?,
-        eps_e: s3(i.f32s(6)?),
-        strain_rate: s3(i.f32s(6)?),
-        plastic_rate: s3(i.f32s(6)?),
-        stress_over_rho2: i
-            .f32s(6)?
-            .chunks_exact(6)
-            .map(|c| Sym3A {
-                diag: Vec3A::from_slice(&c[..3]),
-                off: Vec3A::from_slice(&c[3..]),
-            })
-            .collect(),
-    };
+    let dt_stats = i.dt_stats()?;
+    let particles = i.particles()?;
     let mut rest = [0u8; 1];
     if i.r.read(&mut rest).unwrap_or(0) != 0 {
         return Err(i.corrupt("trailing bytes"));

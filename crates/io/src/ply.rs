@@ -155,17 +155,7 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
         path: path.to_path_buf(),
         message,
     };
-    let end = find(bytes, b"end_header").ok_or_else(|| bad("no `end_header` line".into()))?;
-    let mut body = end + b"end_header".len();
-    // The header ends with the newline after end_header (\n or \r\n).
-    if bytes.get(body) == Some(&b'\r') {
-        body += 1;
-    }
-    if bytes.get(body) == Some(&b'\n') {
-        body += 1;
-    }
-    let text = std::str::from_utf8(&bytes[..end])
-        .map_err(|_| bad("the header is not ASCII text".into()))?;
+    let (text, body) = header_text(bytes).map_err(|m| bad(m.into()))?;
     let mut lines = text.lines();
     if lines.next().map(str::trim) != Some("ply") {
         return Err(bad("the first line is not `ply`".into()));
@@ -189,55 +179,12 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
             Some("comment") | Some("obj_info") => {
                 comments.push(line.split_once(' ').map_or("", |x| x.1).trim().to_string())
             }
-            Some("element") => {
-                let name = words
-                    .next()
-                    .ok_or_else(|| bad(format!("bad line `{line}`")))?;
-                let count = words
-                    .next()
-                    .and_then(|c| c.parse().ok())
-                    .ok_or_else(|| bad(format!("bad element count in `{line}`")))?;
-                // Readers look elements and properties up by name (fuzzing found two
-                // `element vertex` lines read as columns of different lengths).
-                if elements.iter().any(|e| e.name == name) {
-                    return Err(bad(format!("element `{name}` is declared twice")));
-                }
-                elements.push(PlyElement {
-                    name: name.to_string(),
-                    count,
-                    properties: Vec::new(),
-                });
-            }
+            Some("element") => elements.push(element_line(line, words, &elements).map_err(bad)?),
             Some("property") => {
                 let element = elements
                     .last_mut()
                     .ok_or_else(|| bad(format!("`{line}` before any element")))?;
-                let w: Vec<&str> = words.collect();
-                let ty = |name: &str, prop: &str| {
-                    PlyType::from_ply_name(name).ok_or_else(|| PlyError::UnknownType {
-                        path: path.to_path_buf(),
-                        element: element.name.clone(),
-                        property: prop.to_string(),
-                        type_name: name.to_string(),
-                    })
-                };
-                let property = match w[..] {
-                    ["list", c, i, name] => PlyProperty {
-                        name: name.to_string(),
-                        kind: PropertyKind::List(ty(c, name)?, ty(i, name)?),
-                    },
-                    [t, name] if t != "list" => PlyProperty {
-                        name: name.to_string(),
-                        kind: PropertyKind::Scalar(ty(t, name)?),
-                    },
-                    _ => return Err(bad(format!("bad property line `{line}`"))),
-                };
-                if element.properties.iter().any(|q| q.name == property.name) {
-                    return Err(bad(format!(
-                        "property `{}` of element `{}` is declared twice",
-                        property.name, element.name
-                    )));
-                }
+                let property = property_line(line, words.collect(), element, path)?;
                 element.properties.push(property);
             }
             Some(other) => return Err(bad(format!("unknown header keyword `{other}`"))),
@@ -265,6 +212,85 @@ pub fn parse_header(bytes: &[u8], path: &Path) -> Result<(PlyHeader, usize), Ply
     ))
 }
 
+/// The header's text (up to `end_header`) and the offset of the first payload byte.
+fn header_text(bytes: &[u8]) -> Result<(&str, usize), &'static str> {
+    let end = find(bytes, b"end_header").ok_or("no `end_header` line")?;
+    let mut body = end + b"end_header".len();
+    // The header ends with the newline after end_header (\n or \r\n).
+    if bytes.get(body) == Some(&b'\r') {
+        body += 1;
+    }
+    if bytes.get(body) == Some(&b'\n') {
+        body += 1;
+    }
+    let text = std::str::from_utf8(&bytes[..end]).map_err(|_| "the header is not ASCII text")?;
+    Ok((text, body))
+}
+
+/// An `element NAME COUNT` line (`words` after the keyword); a name declared before is
+/// refused.
+fn element_line<'a>(
+    line: &str,
+    mut words: impl Iterator<Item = &'a str>,
+    elements: &[PlyElement],
+) -> Result<PlyElement, String> {
+    let name = words.next().ok_or_else(|| format!("bad line `{line}`"))?;
+    let count = words
+        .next()
+        .and_then(|c| c.parse().ok())
+        .ok_or_else(|| format!("bad element count in `{line}`"))?;
+    // Readers look elements and properties up by name (fuzzing found two
+    // `element vertex` lines read as columns of different lengths).
+    if elements.iter().any(|e| e.name == name) {
+        return Err(format!("element `{name}` is declared twice"));
+    }
+    Ok(PlyElement {
+        name: name.to_string(),
+        count,
+        properties: Vec::new(),
+    })
+}
+
+/// A `property TYPE NAME` or `property list COUNT ITEM NAME` line (`w`: the words after
+/// the keyword) of `element`; a name declared before is refused.
+fn property_line(
+    line: &str,
+    w: Vec<&str>,
+    element: &PlyElement,
+    path: &Path,
+) -> Result<PlyProperty, PlyError> {
+    let bad = |message: String| PlyError::Header {
+        path: path.to_path_buf(),
+        message,
+    };
+    let ty = |name: &str, prop: &str| {
+        PlyType::from_ply_name(name).ok_or_else(|| PlyError::UnknownType {
+            path: path.to_path_buf(),
+            element: element.name.clone(),
+            property: prop.to_string(),
+            type_name: name.to_string(),
+        })
+    };
+    let property = match w[..] {
+        ["list", c, i, name] => PlyProperty {
+            name: name.to_string(),
+            kind: PropertyKind::List(ty(c, name)?, ty(i, name)?),
+        },
+        [t, name] if t != "list" => PlyProperty {
+            name: name.to_string(),
+            kind: PropertyKind::Scalar(ty(t, name)?),
+        },
+        _ => return Err(bad(format!("bad property line `{line}`"))),
+    };
+    if element.property(&property.name).is_some() {
+        return Err(bad(format!(
+            "property `{}` of element `{}` is declared twice",
+            property.name, element.name
+        )));
+    }
+    Ok(property)
+}
+
 fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
     // The header is short; stop looking after 1 MB.
     let hay = &hay[..hay.len().min(1 << 20)];
@@ -284,163 +310,195 @@ pub fn read_columns(
     let mut pos = start;
     let mut ascii = AsciiTokens { bytes, pos: start };
     for element in &header.elements {
-        let want: Vec<bool> = element
-            .properties
-            .iter()
-            .map(|p| {
-                wanted
-                    .iter()
-                    .any(|(e, props)| *e == element.name && props.contains(&p.name.as_str()))
-            })
-            .collect();
-        let trunc = |found: usize, message: String| PlyError::Truncated {
-            path: path.to_path_buf(),
-            element: element.name.clone(),
-            expected: element.count,
-            found,
-            message,
+        let mut rows = Rows {
+            element,
+            path,
+            // Every row takes at least one byte, so no element holds more rows than the
+            // file has bytes: a header's count alone never makes the reader allocate.
+            cols: empty_columns(element, wanted, element.count.min(bytes.len())),
         };
-        // Every row takes at least one byte, so no element holds more rows than the file
-        // has bytes: a header's count alone never makes the reader allocate.
-        let capacity = element.count.min(bytes.len());
-        let mut cols: Vec<Option<Column>> = element
-            .properties
-            .iter()
-            .zip(&want)
-            .map(|(p, &w)| {
-                w.then(|| match p.kind {
-                    PropertyKind::Scalar(_) => Column::Scalar(Vec::with_capacity(capacity)),
-                    PropertyKind::List(..) => Column::List {
-                        offsets: vec![0],
-                        values: Vec::new(),
-                    },
-                })
-            })
-            .collect();
         match header.format {
-            PlyFormat::Ascii => {
-                for row in 0..element.count {
-                    for (k, p) in element.properties.iter().enumerate() {
-                        let mut next = || {
-                            ascii.next_number().ok_or_else(|| {
-                                trunc(
-                                    row,
-                                    format!(
-                                        "row {row} property `{}` is missing or not a number",
-                                        p.name
-                                    ),
-                                )
-                            })
-                        };
-                        match (&p.kind, &mut cols[k]) {
-                            (PropertyKind::Scalar(_), Some(Column::Scalar(v))) => v.push(next()?),
-                            (PropertyKind::Scalar(_), _) => {
-                                next()?;
-                            }
-                            (PropertyKind::List(..), col) => {
-                                let n = next()?;
-                                if !(n >= 0.0 && n.fract() == 0.0) {
-                                    return Err(trunc(row, format!("row {row}: list length {n}")));
-                                }
-                                for _ in 0..n as usize {
-                                    let v = next()?;
-                                    if let Some(Column::List { values, .. }) = col {
-                                        values.push(v as i64);
-                                    }
-                                }
-                                if let Some(Column::List { offsets, values }) = col {
-                                    offsets.push(values.len());
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+            PlyFormat::Ascii => rows.read_ascii(&mut ascii)?,
             PlyFormat::BinaryLittleEndian | PlyFormat::BinaryBigEndian => {
                 let little = header.format == PlyFormat::BinaryLittleEndian;
-                let fixed: Option<usize> = element
-                    .properties
-                    .iter()
-                    .map(|p| match p.kind {
-                        PropertyKind::Scalar(t) => Some(t.size()),
-                        PropertyKind::List(..) => None,
-                    })
-                    .sum();
-                if let Some(stride) = fixed {
-                    // Fixed rows: decode each wanted column with a stride.
-                    let len = stride * element.count;
-                    if bytes.len() < pos + len {
-                        return Err(trunc(
-                            bytes.len().saturating_sub(pos) / stride.max(1),
-                            format!(
-                                "the file holds {} of {len} bytes",
-                                bytes.len().saturating_sub(pos)
-                            ),
-                        ));
-                    }
-                    let rows = &bytes[pos..pos + len];
-                    let mut offset = 0;
-                    for (k, p) in element.properties.iter().enumerate() {
-                        let PropertyKind::Scalar(t) = p.kind else {
-                            unreachable!()
-                        };
-                        if let Some(Column::Scalar(v)) = &mut cols[k] {
-                            v.extend(
-                                rows.chunks_exact(stride.max(1))
-                                    .map(|r| t.decode(&r[offset..], little)),
-                            );
-                        }
-                        offset += t.size();
-                    }
-                    pos += len;
-                } else {
-                    for row in 0..element.count {
-                        for (k, p) in element.properties.iter().enumerate() {
-                            let mut take = |t: PlyType| -> Result<f64, PlyError> {
-                                let b = bytes.get(pos..pos + t.size()).ok_or_else(|| {
-                                    trunc(row, format!("the file ends in row {row}"))
-                                })?;
-                                pos += t.size();
-                                Ok(t.decode(b, little))
-                            };
-                            match (&p.kind, &mut cols[k]) {
-                                (PropertyKind::Scalar(t), Some(Column::Scalar(v))) => {
-                                    v.push(take(*t)?)
-                                }
-                                (PropertyKind::Scalar(t), _) => {
-                                    take(*t)?;
-                                }
-                                (PropertyKind::List(c, i), col) => {
-                                    let n = take(*c)?;
-                                    if n < 0.0 {
-                                        return Err(trunc(
-                                            row,
-                                            format!("row {row}: list length {n}"),
-                                        ));
-                                    }
-                                    for _ in 0..n as usize {
-                                        let v = take(*i)?;
-                                        if let Some(Column::List { values, .. }) = col {
-                                            values.push(v as i64);
-                                        }
-                                    }
-                                    if let Some(Column::List { offsets, values }) = col {
-                                        offsets.push(values.len());
-                                    }
-                                }
-                            }
-                        }
-                    }
+                match fixed_stride(element) {
+                    Some(stride) => rows.read_fixed(bytes, &mut pos, little, stride)?,
+                    None => rows.read_variable(bytes, &mut pos, little)?,
                 }
             }
         }
-        for (p, col) in element.properties.iter().zip(cols) {
+        for (p, col) in element.properties.iter().zip(rows.cols) {
             if let Some(c) = col {
                 out.columns.push((element.name.clone(), p.name.clone(), c));
             }
         }
     }
     Ok((header, out))
+}
+
+/// An empty column for each property of `element` named in `wanted`, `None` for the rest.
+fn empty_columns(
+    element: &PlyElement,
+    wanted: &[(&str, &[&str])],
+    capacity: usize,
+) -> Vec<Option<Column>> {
+    element
+        .properties
+        .iter()
+        .map(|p| {
+            let want = wanted
+                .iter()
+                .any(|(e, props)| *e == element.name && props.contains(&p.name.as_str()));
+            want.then(|| match p.kind {
+                PropertyKind::Scalar(_) => Column::Scalar(Vec::with_capacity(capacity)),
+                PropertyKind::List(..) => Column::List {
+                    offsets: vec![0],
+                    values: Vec::new(),
+                },
+            })
+        })
+        .collect()
+}
+
+/// The bytes of one row when every property is a scalar; `None` with a list property.
+fn fixed_stride(element: &PlyElement) -> Option<usize> {
+    element
+        .properties
+        .iter()
+        .map(|p| match p.kind {
+            PropertyKind::Scalar(t) => Some(t.size()),
+            PropertyKind::List(..) => None,
+        })
+        .sum()
+}
+
+/// Decodes one element's rows into its wanted columns.
+struct Rows<'a> {
+    element: &'a PlyElement,
+    path: &'a Path,
+    cols: Vec<Option<Column>>,
+}
+
+/// The error for `element`'s data cut or corrupt after `found` whole rows.
+fn truncated(element: &PlyElement, path: &Path, found: usize, message: String) -> PlyError {
+    PlyError::Truncated {
+        path: path.to_path_buf(),
+        element: element.name.clone(),
+        expected: element.count,
+        found,
+        message,
+    }
+}
+
+impl Rows<'_> {
+    fn read_ascii(&mut self, ascii: &mut AsciiTokens) -> Result<(), PlyError> {
+        let missing = |row: usize, name: &str| {
+            format!("row {row} property `{name}` is missing or not a number")
+        };
+        for row in 0..self.element.count {
+            for k in 0..self.element.properties.len() {
+                self.read_value(k, row, &mut |_| ascii.next_number(), missing)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Rows of scalars only: each wanted column decoded with a stride.
+    fn read_fixed(
+        &mut self,
+        bytes: &[u8],
+        pos: &mut usize,
+        little: bool,
+        stride: usize,
+    ) -> Result<(), PlyError> {
+        let len = stride * self.element.count;
+        let held = bytes.len().saturating_sub(*pos);
+        if held < len {
+            return Err(truncated(
+                self.element,
+                self.path,
+                held / stride.max(1),
+                format!("the file holds {held} of {len} bytes"),
+            ));
+        }
+        let rows = &bytes[*pos..*pos + len];
+        let mut offset = 0;
+        for (p, col) in self.element.properties.iter().zip(&mut self.cols) {
+            let PropertyKind::Scalar(t) = p.kind else {
+                unreachable!("a fixed stride has scalar properties only")
+            };
+            if let Some(Column::Scalar(v)) = col {
+                v.extend(
+                    rows.chunks_exact(stride.max(1))
+                        .map(|r| t.decode(&r[offset..], little)),
+                );
+            }
+            offset += t.size();
+        }
+        *pos += len;
+        Ok(())
+    }
+
+    /// Rows with list properties: decoded value by value.
+    fn read_variable(
+        &mut self,
+        bytes: &[u8],
+        pos: &mut usize,
+        little: bool,
+    ) -> Result<(), PlyError> {
+        let ends = |row: usize, _: &str| format!("the file ends in row {row}");
+        for row in 0..self.element.count {
+            for k in 0..self.element.properties.len() {
+                let mut take = |t: PlyType| {
+                    let b = bytes.get(*pos..*pos + t.size())?;
+                    *pos += t.size();
+                    Some(t.decode(b, little))
+                };
+                self.read_value(k, row, &mut take, ends)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads property `k` of row `row` with `next` (which decodes one value of a type, or
+    /// `None` where the data ends or is not a number: the error `missing(row, property)`),
+    /// keeping it when its column is wanted.
+    fn read_value(
+        &mut self,
+        k: usize,
+        row: usize,
+        next: &mut impl FnMut(PlyType) -> Option<f64>,
+        missing: fn(usize, &str) -> String,
+    ) -> Result<(), PlyError> {
+        let property = &self.element.properties[k];
+        let (element, path) = (self.element, self.path);
+        let mut next = |t: PlyType| {
+            next(t).ok_or_else(|| truncated(element, path, row, missing(row, &property.name)))
+        };
+        match (&property.kind, &mut self.cols[k]) {
+            (PropertyKind::Scalar(t), Some(Column::Scalar(v))) => v.push(next(*t)?),
+            (PropertyKind::Scalar(t), _) => {
+                next(*t)?;
+            }
+            (PropertyKind::List(c, i), col) => {
+                let n = next(*c)?;
+                if !(n >= 0.0 && n.fract() == 0.0) {
+                    let message = format!("row {row}: list length {n}");
+                    return Err(truncated(element, path, row, message));
+                }
+                for _ in 0..n as usize {
+                    let v = next(*i)?;
+                    if let Some(Column::List { values, .. }) = col {
+                        values.push(v as i64);
+                    }
+                }
+                if let Some(Column::List { offsets, values }) = col {
+                    offsets.push(values.len());
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 struct AsciiTokens<'a> {
