@@ -32,9 +32,8 @@ pub fn read_vtu(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
     if set.positions.len() != doc.n {
         return Err(bad(path, "no <Points> array"));
     }
-    let get = |k: &str| field.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
-    set.time = get("TIME");
-    set.meta = ooze_meta(get, set.time);
+    set.time = field_value(&field, "TIME");
+    set.meta = ooze_meta(&field, set.time);
     Ok(set)
 }
 
@@ -341,8 +340,14 @@ impl Array {
     }
 }
 
+/// The first value of the field-data array `name`.
+fn field_value(field: &[(String, f64)], name: &str) -> Option<f64> {
+    field.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+}
+
 /// ooze's header values from the field data, when the file carries them.
-fn ooze_meta(get: impl Fn(&str) -> Option<f64>, time: Option<f64>) -> Option<FrameMeta> {
+fn ooze_meta(field: &[(String, f64)], time: Option<f64>) -> Option<FrameMeta> {
+    let get = |name: &str| field_value(field, name);
     let (h, spacing, rho0) = (get("ooze_h")?, get("ooze_spacing")?, get("ooze_rho0")?);
     Some(FrameMeta {
         frame: get("ooze_frame").unwrap_or(0.0) as u32,
