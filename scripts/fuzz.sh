@@ -2,7 +2,7 @@
 # Fuzzes ooze's input readers with cargo-fuzz (libFuzzer; needs a nightly toolchain and
 # cargo-fuzz: scripts/setup.sh --fuzz installs cargo-fuzz). Targets (fuzz/fuzz_targets/):
 # scene (scene files), set (--set KEY=VALUE lines), ply (mesh bodies), stl, frame (particle
-# frames). Usage:
+# frames), points (foreign particle files for `ooze mesh FILE`: PLY, VTK, VTU, XYZ). Usage:
 #   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]    (default 600 s, every target)
 #   scripts/fuzz.sh --smoke                             (each target 5 s: a check that it builds and runs)
 # Each run is bounded: -rss_limit_mb=2048 (a larger resident set, or one allocation
@@ -22,7 +22,7 @@ merge=0
 if [ "${1:-}" = "--merge" ]; then merge=1; shift; fi
 if [ "${1:-}" = "--smoke" ]; then secs=5; shift; elif [[ "${1:-}" =~ ^[0-9]+$ ]]; then secs=$1; shift; fi
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(scene set ply stl frame)
+[ ${#targets[@]} -gt 0 ] || targets=(scene set ply stl frame points)
 if ! cargo +nightly --version >/dev/null 2>&1; then
   echo "fuzz.sh: no nightly toolchain (rustup toolchain install nightly)" >&2; exit 1
 fi

@@ -32,4 +32,5 @@ fn the_fuzz_corpus_runs_without_a_panic() {
     corpus("ply", entry::ply);
     corpus("stl", entry::stl);
     corpus("frame", entry::frame);
+    corpus("points", entry::points);
 }

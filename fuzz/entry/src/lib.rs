@@ -103,3 +103,33 @@ pub fn frame(data: &[u8]) {
         }
     }
 }
+
+/// A foreign particle file for `ooze mesh FILE`: the first byte picks the format (PLY,
+/// legacy VTK, VTK XML, splashsurf's XYZ), the rest is the file. Read, turned into a frame
+/// with a given radius as `--particle-radius` does, then meshed when it is small.
+pub fn points(data: &[u8]) {
+    use ooze_io::points::{read_points, PointFormat};
+    let Some((&pick, bytes)) = data.split_first() else {
+        return;
+    };
+    let (format, name) = match pick % 4 {
+        0 => (PointFormat::Ply, "fuzz.ply"),
+        1 => (PointFormat::LegacyVtk, "fuzz.vtk"),
+        2 => (PointFormat::Vtu, "fuzz.vtu"),
+        _ => (PointFormat::Xyz, "fuzz.xyz"),
+    };
+    let path = Path::new(name);
+    let Ok(set) = read_points(bytes, path, format) else {
+        return;
+    };
+    if set.positions.len() >= 5000 || set.positions.iter().flatten().any(|c| !c.is_finite()) {
+        return;
+    }
+    let params = ooze_pipeline::mesh_files::ForeignParams {
+        radius: Some(0.05),
+        ..Default::default()
+    };
+    if let Ok((f, _)) = ooze_pipeline::mesh_files::frame_from_points(set, path, &params) {
+        let _ = ooze_mesh::mesh_frame(&f, &ooze_mesh::MeshSettings::default());
+    }
+}
