@@ -97,7 +97,7 @@ impl<'a> ParticleGrid<'a> {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    let Some(&(a, b)) = self.ranges.get(&(c[0] + dx, c[1] + dy, c[2] + dz)) else {
+                    let Some(&(a, b)) = self.ranges.get(&neighbour_cell((c[0], c[1], c[2]), dx, dy, dz)) else {
                         continue;
                     };
                     for &j in &self.order[a as usize..b as usize] {
@@ -160,6 +160,14 @@ pub fn summation_densities(
     }
 }
 
+/// The cell `(dx, dy, dz)` away from `c`. Coordinates beyond the `i32` range saturate into
+/// the last cell (`as i32`), so the step wraps instead of overflowing (fuzzing: an `.xyz`
+/// point at 3e16 m panicked here in a debug build); a wrapped cell's particles are far
+/// away and fail the distance test, so the sums stay exact.
+fn neighbour_cell(c: (i32, i32, i32), dx: i32, dy: i32, dz: i32) -> (i32, i32, i32) {
+    (c.0.wrapping_add(dx), c.1.wrapping_add(dy), c.2.wrapping_add(dz))
+}
+
 /// Lanes of the density sum (AVX2 holds 8 f32).
 const LANES: usize = 8;
 
@@ -195,7 +203,7 @@ fn summation_with(
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     let run = (-1..=1)
-                        .filter_map(|dz| grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)))
+                        .filter_map(|dz| grid.ranges.get(&neighbour_cell(**c, dx, dy, dz)))
                         .fold(None, |acc: Option<(u32, u32)>, &(s, e)| {
                             Some(acc.map_or((s, e), |(s0, _)| (s0, e)))
                         });
