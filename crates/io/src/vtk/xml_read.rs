@@ -380,7 +380,9 @@ fn attr<'a>(tag: &'a str, name: &str) -> Option<&'a str> {
         let after_t = after.trim_start();
         if before.is_some_and(|c| c.is_whitespace()) && after_t.starts_with('=') {
             let v = after_t[1..].trim_start();
-            let q = v.chars().next()?;
+            // XML quotes values with `"` or `'`; anything else (fuzzing: a multi-byte
+            // character, which the slice below split) is no value.
+            let q = v.chars().next().filter(|&q| q == '"' || q == '\'')?;
             let v = &v[1..];
             return v.find(q).map(|e| &v[..e]);
         }
