@@ -150,7 +150,13 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         // (measured on a jittered ball); normals come from the faces instead.
         mesh.normals = smoothing::vertex_normals(&mesh);
     }
-    smoothing::smooth(&mut mesh, settings.smoothing_iterations, settings.smoothing);
+    smoothing::smooth(
+        &mut mesh,
+        settings.smoothing_iterations,
+        settings.smoothing,
+        settings.smoothing_step,
+        meta.spacing,
+    );
     Ok(mesh)
 }
 
