@@ -40,12 +40,9 @@ fn main() {
             "smoothing" => {
                 s.smoothing = match v {
                     "laplacian" => ooze_mesh::SmoothingKind::Laplacian,
-                    "curvature" => ooze_mesh::SmoothingKind::Curvature,
-                    "bilateral" => ooze_mesh::SmoothingKind::Bilateral,
                     _ => ooze_mesh::SmoothingKind::Taubin,
                 }
             }
-            "smoothing_step" => s.smoothing_step = v.parse().unwrap(),
             "iso" => s.iso = v.parse().unwrap(),
             "support_scale" => s.support_scale = v.parse().unwrap(),
             "cell_size" => s.cell_size = v.parse().unwrap(),

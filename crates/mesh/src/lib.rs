@@ -150,13 +150,7 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         // (measured on a jittered ball); normals come from the faces instead.
         mesh.normals = smoothing::vertex_normals(&mesh);
     }
-    smoothing::smooth(
-        &mut mesh,
-        settings.smoothing_iterations,
-        settings.smoothing,
-        settings.smoothing_step,
-        meta.spacing,
-    );
+    smoothing::smooth(&mut mesh, settings.smoothing_iterations, settings.smoothing);
     Ok(mesh)
 }
 

@@ -151,9 +151,6 @@ pub struct MeshSettings {
     pub smoothing_iterations: u32,
     /// The smoothing filter: `"laplacian"` (default) or `"taubin"` (lambda|mu).
     pub smoothing: SmoothingKind,
-    /// Time step of each curvature-flow iteration (`smoothing = "curvature"`), in particle
-    /// spacings squared.
-    pub smoothing_step: f32,
 }
 
 /// Default of [`MeshSettings::smoothing_iterations`].
@@ -171,7 +168,6 @@ impl Default for MeshSettings {
             anisotropy: AnisotropyParams::default(),
             smoothing_iterations: DEFAULT_SMOOTHING,
             smoothing: SmoothingKind::Laplacian,
-            smoothing_step: crate::smoothing::DEFAULT_STEP,
         }
     }
 }

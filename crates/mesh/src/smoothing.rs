@@ -38,8 +38,6 @@ use serde::{Deserialize, Serialize};
 pub const LAMBDA: f32 = 0.5;
 /// Taubin's mu (the inflating step), with `1/lambda + 1/mu = 0.113`.
 pub const MU: f32 = -0.53;
-/// Default time step of the curvature flow, in particle spacings squared.
-pub const DEFAULT_STEP: f32 = 0.2;
 
 /// Which filter [`smooth`] applies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -49,12 +47,6 @@ pub enum SmoothingKind {
     Laplacian,
     /// Taubin's lambda|mu pairs, then the volume correction.
     Taubin,
-    /// Implicit mean-curvature flow (cotangent weights, mass matrix), then the volume
-    /// correction.
-    Curvature,
-    /// Bilateral filtering of the face normals, then vertices moved to fit them, then the
-    /// volume correction.
-    Bilateral,
 }
 
 /// Vertex adjacency in compressed rows: neighbours of `i` are `adj[start[i]..start[i+1]]`.
@@ -202,156 +194,12 @@ pub fn vertex_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
 }
 
 /// Smooths `mesh` in place by `iterations` steps of the filter `kind`, then restores each
-/// component's enclosed volume and recomputes the vertex normals. `dx` (m) is the frame's
-/// particle spacing: the curvature flow's step is `step * dx^2` (the other filters ignore
-/// both). Zero iterations leave the mesh unchanged. The result does not depend on the thread
-/// count.
-pub fn smooth(mesh: &mut Mesh, iterations: u32, kind: SmoothingKind, step: f32, dx: f32) {
+/// component's enclosed volume and recomputes the vertex normals. Zero iterations leave the
+/// mesh unchanged. The result does not depend on the thread count.
+pub fn smooth(mesh: &mut Mesh, iterations: u32, kind: SmoothingKind) {
     match kind {
         SmoothingKind::Laplacian => smooth_with(mesh, iterations, LAMBDA, 0.0),
         SmoothingKind::Taubin => smooth_with(mesh, iterations, LAMBDA, MU),
-        SmoothingKind::Curvature => {
-            if iterations == 0 || mesh.triangles.is_empty() {
-                return;
-            }
-            let (label, count) = components(mesh);
-            let (v0, _) = volumes_and_areas(mesh, &label, count);
-            let dt = step as f64 * dx as f64 * dx as f64;
-            for _ in 0..iterations {
-                curvature_step(mesh, dt);
-            }
-            restore_volumes(mesh, &label, count, &v0);
-            mesh.normals = vertex_normals(mesh);
-        }
-        SmoothingKind::Bilateral => {
-            if iterations == 0 || mesh.triangles.is_empty() {
-                return;
-            }
-            let (label, count) = components(mesh);
-            let (v0, _) = volumes_and_areas(mesh, &label, count);
-            let env = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-            let sigma_r = env("OOZE_SIGMA_R", 0.35);
-            let outer = env("OOZE_OUTER", 1.0) as u32;
-            let vit = env("OOZE_VIT", 20.0) as u32;
-            for _ in 0..outer {
-                bilateral_step(mesh, iterations, vit, sigma_r);
-            }
-            let _ = step;
-            restore_volumes(mesh, &label, count, &v0);
-            mesh.normals = vertex_normals(mesh);
-        }
-    }
-}
-
-/// Faces around each vertex in compressed rows.
-fn vertex_faces(mesh: &Mesh) -> (Vec<u32>, Vec<u32>) {
-    let n = mesh.vertices.len();
-    let mut start = vec![0u32; n + 1];
-    for t in &mesh.triangles {
-        for &i in t {
-            start[i as usize + 1] += 1;
-        }
-    }
-    for i in 0..n {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut faces = vec![0u32; start[n] as usize];
-    for (f, t) in mesh.triangles.iter().enumerate() {
-        for &i in t {
-            faces[fill[i as usize] as usize] = f as u32;
-            fill[i as usize] += 1;
-        }
-    }
-    (start, faces)
-}
-
-/// Bilateral normal filtering (Zheng, Fu, Au & Tai 2011, the local scheme) followed by the
-/// vertex update of Sun et al. (2007).
-fn bilateral_step(mesh: &mut Mesh, normal_iterations: u32, vertex_iterations: u32, sigma_r: f64) {
-    let (vstart, vfaces) = vertex_faces(mesh);
-    let tris = &mesh.triangles;
-    // Face neighbourhoods: faces sharing a vertex.
-    let nbrs: Vec<Vec<u32>> = tris
-        .par_iter()
-        .map(|t| {
-            let mut v: Vec<u32> = t
-                .iter()
-                .flat_map(|&i| vfaces[vstart[i as usize] as usize..vstart[i as usize + 1] as usize].iter().copied())
-                .collect();
-            v.sort_unstable();
-            v.dedup();
-            v
-        })
-        .collect();
-    let geo = |x: &[[f32; 3]], t: &[u32; 3]| {
-        let p = t.map(|i| x[i as usize].map(f64::from));
-        let c = cross3(sub3(p[1], p[0]), sub3(p[2], p[0]));
-        let l = norm3(c);
-        let n = if l > 0.0 { c.map(|v| v / l) } else { [0.0; 3] };
-        let centre = [0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0);
-        (n, centre, 0.5 * l)
-    };
-    let g: Vec<([f64; 3], [f64; 3], f64)> = tris.par_iter().map(|t| geo(&mesh.vertices, t)).collect();
-    // sigma_s: the mean distance between neighbouring face centres.
-    let (mut sd, mut cnt) = (0.0, 0usize);
-    for (f, nb) in nbrs.iter().enumerate() {
-        for &h in nb {
-            sd += norm3(sub3(g[f].1, g[h as usize].1));
-            cnt += 1;
-        }
-    }
-    let sigma_s = sd / cnt.max(1) as f64;
-    let mut normals: Vec<[f64; 3]> = g.iter().map(|x| x.0).collect();
-    for _ in 0..normal_iterations {
-        normals = (0..tris.len())
-            .into_par_iter()
-            .map(|f| {
-                let mut acc = [0.0; 3];
-                for &h in &nbrs[f] {
-                    let h = h as usize;
-                    let ds = norm3(sub3(g[f].1, g[h].1));
-                    let dn = norm3(sub3(normals[f], normals[h]));
-                    let w = g[h].2
-                        * (-(ds * ds) / (2.0 * sigma_s * sigma_s)).exp()
-                        * (-(dn * dn) / (2.0 * sigma_r * sigma_r)).exp();
-                    for k in 0..3 {
-                        acc[k] += w * normals[h][k];
-                    }
-                }
-                let l = norm3(acc);
-                if l > 0.0 {
-                    acc.map(|v| v / l)
-                } else {
-                    normals[f]
-                }
-            })
-            .collect();
-    }
-    for _ in 0..vertex_iterations {
-        let centres: Vec<[f64; 3]> = tris.par_iter().map(|t| geo(&mesh.vertices, t).1).collect();
-        let x = &mesh.vertices;
-        let moved: Vec<[f32; 3]> = (0..x.len())
-            .into_par_iter()
-            .map(|i| {
-                let p = x[i].map(f64::from);
-                let fs = &vfaces[vstart[i] as usize..vstart[i + 1] as usize];
-                if fs.is_empty() {
-                    return x[i];
-                }
-                let mut d = [0.0; 3];
-                for &f in fs {
-                    let (n, c) = (normals[f as usize], centres[f as usize]);
-                    let s = dot3(n, sub3(c, p));
-                    for k in 0..3 {
-                        d[k] += n[k] * s;
-                    }
-                }
-                let inv = 1.0 / fs.len() as f64;
-                [0, 1, 2].map(|k| (p[k] + d[k] * inv) as f32)
-            })
-            .collect();
-        mesh.vertices = moved;
     }
 }
 
@@ -373,16 +221,10 @@ pub fn smooth_with(mesh: &mut Mesh, iterations: u32, lambda: f32, mu: f32) {
             std::mem::swap(&mut tmp, &mut mesh.vertices);
         }
     }
-    restore_volumes(mesh, &label, count, &v0);
-    mesh.normals = vertex_normals(mesh);
-}
-
-/// Moves each component's vertices along their normals until it encloses `v0` again.
-fn restore_volumes(mesh: &mut Mesh, label: &[u32], count: usize, v0: &[f64]) {
     // The correction is first order in the offset: five rounds bring a component back to
     // 1e-4 or better (a 128-triangle droplet that 20 Laplacian steps shrank by 77%: 2e-5).
     for _ in 0..5 {
-        let (v1, a1) = volumes_and_areas(mesh, label, count);
+        let (v1, a1) = volumes_and_areas(mesh, &label, count);
         if (0..count).all(|c| (v1[c] - v0[c]).abs() <= 1e-6 * v0[c].abs()) {
             break;
         }
@@ -403,7 +245,7 @@ fn restore_volumes(mesh: &mut Mesh, label: &[u32], count: usize, v0: &[f64]) {
         mesh.vertices
             .par_iter_mut()
             .zip(&normals)
-            .zip(label)
+            .zip(&label)
             .for_each(|((v, n), &c)| {
                 let d = offset[c as usize];
                 for k in 0..3 {
@@ -411,177 +253,7 @@ fn restore_volumes(mesh: &mut Mesh, label: &[u32], count: usize, v0: &[f64]) {
                 }
             });
     }
-}
-
-/// Largest |cot| of a triangle's angle in the weights: a sliver's near-zero angle would
-/// otherwise give an unbounded weight (marching cubes makes slivers where a vertex lies
-/// close to a grid point).
-const COT_CAP: f64 = 100.0;
-
-/// The cotangent Laplacian of `mesh` as edge weights aligned with `a.adj`
-/// (`w_ij = (cot alpha_ij + cot beta_ij) / 2`, negative sums clamped to zero), and the
-/// lumped mass of each vertex (a third of its triangles' area).
-fn cotan_weights(mesh: &Mesh, a: &Adjacency) -> (Vec<f64>, Vec<f64>) {
-    let mut w = vec![0.0f64; a.adj.len()];
-    let mut mass = vec![0.0f64; mesh.vertices.len()];
-    let slot = |i: u32, j: u32| {
-        let (s, e) = (a.start[i as usize] as usize, a.start[i as usize + 1] as usize);
-        s + a.adj[s..e]
-            .binary_search(&j)
-            .expect("every triangle edge is in the adjacency")
-    };
-    for t in &mesh.triangles {
-        let p = t.map(|i| mesh.vertices[i as usize].map(f64::from));
-        let area = 0.5 * norm3(cross3(sub3(p[1], p[0]), sub3(p[2], p[0])));
-        for &i in t {
-            mass[i as usize] += area / 3.0;
-        }
-        for k in 0..3 {
-            // The angle at corner k, opposite the edge (i, j).
-            let (i, j) = ((k + 1) % 3, (k + 2) % 3);
-            let (u, v) = (sub3(p[i], p[k]), sub3(p[j], p[k]));
-            let s = norm3(cross3(u, v));
-            let d = dot3(u, v);
-            let cot = if s > COT_CAP.recip() * d.abs() {
-                d / s
-            } else {
-                COT_CAP.copysign(d)
-            };
-            w[slot(t[i], t[j])] += 0.5 * cot;
-            w[slot(t[j], t[i])] += 0.5 * cot;
-        }
-    }
-    for x in &mut w {
-        *x = x.max(0.0);
-    }
-    let mean = mass.iter().sum::<f64>() / mass.len().max(1) as f64;
-    for m in &mut mass {
-        *m = m.max(1e-6 * mean);
-    }
-    (w, mass)
-}
-
-/// One implicit step of mean-curvature flow (Desbrun, Meyer, Schröder & Barr 1999):
-/// `(M + dt L) x' = M x`, with L the cotangent Laplacian and M the lumped masses of the
-/// current mesh, solved by Jacobi-preconditioned conjugate gradients (three coordinates at
-/// once, in f64).
-fn curvature_step(mesh: &mut Mesh, dt: f64) {
-    let a = adjacency(mesh);
-    let (w, mass) = cotan_weights(mesh, &a);
-    let n = mesh.vertices.len();
-    let row = |i: usize| a.start[i] as usize..a.start[i + 1] as usize;
-    let diag: Vec<f64> = (0..n)
-        .into_par_iter()
-        .map(|i| mass[i] + dt * w[row(i)].iter().sum::<f64>())
-        .collect();
-    let apply = |x: &[[f64; 3]], out: &mut [[f64; 3]]| {
-        out.par_iter_mut().enumerate().for_each(|(i, o)| {
-            let mut acc = x[i].map(|v| v * diag[i]);
-            for s in row(i) {
-                let xj = x[a.adj[s] as usize];
-                for k in 0..3 {
-                    acc[k] -= dt * w[s] * xj[k];
-                }
-            }
-            *o = acc;
-        });
-    };
-    let x0: Vec<[f64; 3]> = mesh.vertices.iter().map(|v| v.map(f64::from)).collect();
-    let b: Vec<[f64; 3]> = x0
-        .iter()
-        .zip(&mass)
-        .map(|(x, m)| x.map(|v| v * m))
-        .collect();
-    let x = conjugate_gradients(&apply, &diag, &b, x0);
-    for (v, p) in mesh.vertices.iter_mut().zip(&x) {
-        *v = p.map(|c| c as f32);
-    }
-}
-
-/// Sum over `i` of `f(i)` as three columns, in fixed chunks so the result does not depend
-/// on the thread count.
-fn column_sums(n: usize, f: impl Fn(usize) -> [f64; 3] + Sync) -> [f64; 3] {
-    const CHUNK: usize = 4096;
-    let parts: Vec<[f64; 3]> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut s = [0.0; 3];
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let v = f(i);
-                for k in 0..3 {
-                    s[k] += v[k];
-                }
-            }
-            s
-        })
-        .collect();
-    parts.iter().fold([0.0; 3], |s, p| [0, 1, 2].map(|k| s[k] + p[k]))
-}
-
-/// Solves `A x = b` for three right-hand sides at once (one column per coordinate), `A`
-/// symmetric positive definite given by `apply`, from `x`, preconditioned by `diag`.
-/// Stops at a relative residual of 1e-9 per column or after 1000 iterations.
-fn conjugate_gradients(
-    apply: &(impl Fn(&[[f64; 3]], &mut [[f64; 3]]) + Sync),
-    diag: &[f64],
-    b: &[[f64; 3]],
-    mut x: Vec<[f64; 3]>,
-) -> Vec<[f64; 3]> {
-    let n = b.len();
-    let mut ax = vec![[0.0; 3]; n];
-    apply(&x, &mut ax);
-    let mut r: Vec<[f64; 3]> = (0..n).map(|i| [0, 1, 2].map(|k| b[i][k] - ax[i][k])).collect();
-    let mut z: Vec<[f64; 3]> = (0..n).map(|i| r[i].map(|v| v / diag[i])).collect();
-    let mut p = z.clone();
-    let mut rz = column_sums(n, |i| [0, 1, 2].map(|k| r[i][k] * z[i][k]));
-    let bb = column_sums(n, |i| b[i].map(|v| v * v));
-    let mut ap = vec![[0.0; 3]; n];
-    for _ in 0..1000 {
-        let rr = column_sums(n, |i| r[i].map(|v| v * v));
-        if (0..3).all(|k| rr[k] <= 1e-18 * bb[k]) {
-            break;
-        }
-        apply(&p, &mut ap);
-        let pap = column_sums(n, |i| [0, 1, 2].map(|k| p[i][k] * ap[i][k]));
-        let alpha = [0, 1, 2].map(|k| if pap[k] > 0.0 { rz[k] / pap[k] } else { 0.0 });
-        x.par_iter_mut()
-            .zip(r.par_iter_mut())
-            .zip(z.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, ((xi, ri), zi))| {
-                for k in 0..3 {
-                    xi[k] += alpha[k] * p[i][k];
-                    ri[k] -= alpha[k] * ap[i][k];
-                    zi[k] = ri[k] / diag[i];
-                }
-            });
-        let rz1 = column_sums(n, |i| [0, 1, 2].map(|k| r[i][k] * z[i][k]));
-        let beta = [0, 1, 2].map(|k| if rz[k] > 0.0 { rz1[k] / rz[k] } else { 0.0 });
-        rz = rz1;
-        p.par_iter_mut().zip(&z).for_each(|(pi, zi)| {
-            for k in 0..3 {
-                pi[k] = zi[k] + beta[k] * pi[k];
-            }
-        });
-    }
-    x
-}
-
-fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn norm3(a: [f64; 3]) -> f64 {
-    dot3(a, a).sqrt()
+    mesh.normals = vertex_normals(mesh);
 }
 
 #[cfg(test)]
@@ -661,7 +333,7 @@ mod tests {
                 0.01 * ((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5)
             });
             let before = (m.topology(), m.signed_volume(), radial_std(&m));
-            smooth(&mut m, 10, kind, DEFAULT_STEP, 0.02);
+            smooth(&mut m, 10, kind);
             let after = (m.topology(), m.signed_volume(), radial_std(&m));
             eprintln!(
                 "{kind:?}: radial std {} -> {}, volume {} -> {}",
@@ -709,7 +381,7 @@ mod tests {
         let (label, count) = components(&a);
         assert_eq!(count, 2);
         let (v0, _) = volumes_and_areas(&a, &label, count);
-        smooth(&mut a, 20, SmoothingKind::Laplacian, DEFAULT_STEP, 0.02);
+        smooth(&mut a, 20, SmoothingKind::Laplacian);
         let (v1, _) = volumes_and_areas(&a, &label, count);
         eprintln!("{v0:?} -> {v1:?}");
         for c in 0..2 {
@@ -726,7 +398,7 @@ mod tests {
     fn zero_iterations_leave_the_mesh_alone() {
         let mut m = sphere(2, 1.0, |_| 0.0);
         let before = m.clone();
-        smooth(&mut m, 0, SmoothingKind::Laplacian, DEFAULT_STEP, 0.02);
+        smooth(&mut m, 0, SmoothingKind::Laplacian);
         assert_eq!(m, before);
     }
 }
