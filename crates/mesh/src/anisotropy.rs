@@ -228,109 +228,22 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
         };
     }
     let r = 2.0 * h;
-    let pts: Vec<Vec3A> = positions.iter().map(|p| Vec3A::from_array(*p)).collect();
-    let (mut lo, mut hi) = (pts[0], pts[0]);
-    for &p in &pts {
-        lo = lo.min(p);
-        hi = hi.max(p);
-    }
-    let mut grid = Grid::new(lo - Vec3A::splat(r), hi + Vec3A::splat(r), r, n);
-    grid.sort(&pts)
-        .expect("every particle lies inside its own bounding box");
-    let perm = grid.permutation(n).to_vec();
-    let sorted: Vec<Vec3A> = perm.iter().map(|&i| pts[i as usize]).collect();
-    grid.store_positions(&sorted);
-
+    let (grid, perm, sorted) = neighbour_grid(positions, r);
     let k_s = 1.0 / lattice_variance(h, dx);
-    let k_n = params.k_n as f64;
-    let hh = h as f64;
-    let max_axis = (MAX_STRETCH as f64) * 1.0; // in units of h: Sigma's eigenvalue bound
-    let r2 = r * r;
-    let inv_r = 1.0 / r as f64;
     let per_sorted: Vec<([f32; 3], Ellipsoid, bool)> = sorted
         .par_iter()
         .map(|&xi| {
-            // Weighted mean and covariance in one pass over the neighbours: first and second
-            // moments of d_j = x_j - x_i in f64 (relative to x_i, so no cancellation worth
-            // the name: |d| < 2h), then C = E[d d^T] - E[d] E[d]^T.
-            let (mut sw, mut sm, mut s2, mut count) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
-            grid.for_each_neighbor::<false>(&sorted, xi, r2, |_, d, l2| {
-                // d = x_i - x_j
-                let l = (l2 as f64).sqrt() * inv_r;
-                let w = 1.0 - l * l * l;
-                let e = [-(d[0] as f64), -(d[1] as f64), -(d[2] as f64)];
-                sw += w;
-                for a in 0..3 {
-                    sm[a] += w * e[a];
-                }
-                s2[0] += w * e[0] * e[0];
-                s2[1] += w * e[1] * e[1];
-                s2[2] += w * e[2] * e[2];
-                s2[3] += w * e[0] * e[1];
-                s2[4] += w * e[0] * e[2];
-                s2[5] += w * e[1] * e[2];
-                count += 1;
-            });
-            let mean = sm.map(|v| v / sw); // xw - x_i
-            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * mean[a]) as f32);
-            let neighbours = count.saturating_sub(1);
-            if neighbours <= params.n_eps {
-                let g = 1.0 / (k_n * hh);
-                let e = Ellipsoid {
-                    q: [
-                        (g * g) as f32,
-                        (g * g) as f32,
-                        (g * g) as f32,
-                        0.0,
-                        0.0,
-                        0.0,
-                    ],
-                    det: (g * g * g) as f32,
-                    extent: [(2.0 * k_n * hh) as f32; 3],
-                };
-                return (centre, e, true);
+            let m = Moments::around(&grid, &sorted, xi, r);
+            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * m.mean[a]) as f32);
+            if m.neighbours <= params.n_eps {
+                (centre, sparse_sphere(params.k_n as f64 * h as f64), true)
+            } else {
+                (
+                    centre,
+                    clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64),
+                    false,
+                )
             }
-            let m = |k: usize| s2[k] / sw;
-            let c = [
-                [
-                    m(0) - mean[0] * mean[0],
-                    m(3) - mean[0] * mean[1],
-                    m(4) - mean[0] * mean[2],
-                ],
-                [
-                    m(3) - mean[0] * mean[1],
-                    m(1) - mean[1] * mean[1],
-                    m(5) - mean[1] * mean[2],
-                ],
-                [
-                    m(4) - mean[0] * mean[2],
-                    m(5) - mean[1] * mean[2],
-                    m(2) - mean[2] * mean[2],
-                ],
-            ];
-            let (s, rot) = symmetric_eigen(c);
-            let s1 = s[0].max(s[1]).max(s[2]).max(0.0);
-            // Sigma's eigenvalues (dimensionless): axis k of the support is 2 h sigma_k.
-            let sigma = s.map(|v| (k_s * v.max(s1 / params.k_r as f64)).clamp(1e-6, max_axis));
-            // G = R Sigma^-1 R^T / h,  Q = G^2 = R Sigma^-2 R^T / h^2,
-            // Q^-1 = h^2 R Sigma^2 R^T (its diagonal gives the bounding box).
-            let mut q = [[0.0f64; 3]; 3];
-            let mut qi = [[0.0f64; 3]; 3];
-            for a in 0..3 {
-                for b in 0..3 {
-                    for k in 0..3 {
-                        q[a][b] += rot[a][k] * rot[b][k] / (sigma[k] * sigma[k] * hh * hh);
-                        qi[a][b] += rot[a][k] * rot[b][k] * sigma[k] * sigma[k] * hh * hh;
-                    }
-                }
-            }
-            let det = 1.0 / (sigma[0] * sigma[1] * sigma[2] * hh * hh * hh);
-            let e = Ellipsoid {
-                q: [q[0][0], q[1][1], q[2][2], q[0][1], q[0][2], q[1][2]].map(|v| v as f32),
-                det: det as f32,
-                extent: [0, 1, 2].map(|a| (2.0 * qi[a][a].sqrt()) as f32 * (1.0 + 1e-5)),
-            };
-            (centre, e, false)
         })
         .collect();
     let mut centres = vec![[0.0f32; 3]; n];
@@ -346,6 +259,123 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
         centres,
         ellipsoids,
         sparse,
+    }
+}
+
+/// The simulation's uniform grid of cells `r` over the particles' bounding box (padded by
+/// `r`), sorted: the grid with the positions stored, the permutation (sorted index -> input
+/// index) and the sorted positions.
+fn neighbour_grid(positions: &[[f32; 3]], r: f32) -> (Grid, Vec<u32>, Vec<Vec3A>) {
+    let n = positions.len();
+    let pts: Vec<Vec3A> = positions.iter().map(|p| Vec3A::from_array(*p)).collect();
+    let (mut lo, mut hi) = (pts[0], pts[0]);
+    for &p in &pts {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let mut grid = Grid::new(lo - Vec3A::splat(r), hi + Vec3A::splat(r), r, n);
+    grid.sort(&pts)
+        .expect("every particle lies inside its own bounding box");
+    let perm = grid.permutation(n).to_vec();
+    let sorted: Vec<Vec3A> = perm.iter().map(|&i| pts[i as usize]).collect();
+    grid.store_positions(&sorted);
+    (grid, perm, sorted)
+}
+
+/// Weighted first and second moments of a particle's neighbourhood, relative to the
+/// particle (f64, so no cancellation worth the name: |d| < 2h).
+struct Moments {
+    /// `xw_i - x_i`.
+    mean: [f64; 3],
+    /// `E[d d^T]` as xx, yy, zz, xy, xz, yz.
+    second: [f64; 6],
+    /// Neighbours, the particle itself not counted.
+    neighbours: u32,
+}
+
+impl Moments {
+    /// Over the neighbours within `r` of `xi`, with weights `1 - (|d| / r)^3`.
+    fn around(grid: &Grid, sorted: &[Vec3A], xi: Vec3A, r: f32) -> Moments {
+        let inv_r = 1.0 / r as f64;
+        let (mut sw, mut sm, mut s2, mut count) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
+        grid.for_each_neighbor::<false>(sorted, xi, r * r, |_, d, l2| {
+            // d = x_i - x_j
+            let l = (l2 as f64).sqrt() * inv_r;
+            let w = 1.0 - l * l * l;
+            let e = [-(d[0] as f64), -(d[1] as f64), -(d[2] as f64)];
+            sw += w;
+            for a in 0..3 {
+                sm[a] += w * e[a];
+            }
+            s2[0] += w * e[0] * e[0];
+            s2[1] += w * e[1] * e[1];
+            s2[2] += w * e[2] * e[2];
+            s2[3] += w * e[0] * e[1];
+            s2[4] += w * e[0] * e[2];
+            s2[5] += w * e[1] * e[2];
+            count += 1;
+        });
+        Moments {
+            mean: sm.map(|v| v / sw),
+            second: s2.map(|v| v / sw),
+            neighbours: count.saturating_sub(1),
+        }
+    }
+
+    /// The weighted covariance `C = E[d d^T] - E[d] E[d]^T`.
+    fn covariance(&self) -> [[f64; 3]; 3] {
+        let (m, s) = (&self.mean, &self.second);
+        let c = |k: usize, a: usize, b: usize| s[k] - m[a] * m[b];
+        [
+            [c(0, 0, 0), c(3, 0, 1), c(4, 0, 2)],
+            [c(3, 0, 1), c(1, 1, 1), c(5, 1, 2)],
+            [c(4, 0, 2), c(5, 1, 2), c(2, 2, 2)],
+        ]
+    }
+}
+
+/// The kernel of a particle with too few neighbours: the sphere `Sigma = k_n I`, given as
+/// `k_n h` (m).
+fn sparse_sphere(kn_h: f64) -> Ellipsoid {
+    let g = 1.0 / kn_h;
+    Ellipsoid {
+        q: [
+            (g * g) as f32,
+            (g * g) as f32,
+            (g * g) as f32,
+            0.0,
+            0.0,
+            0.0,
+        ],
+        det: (g * g * g) as f32,
+        extent: [(2.0 * kn_h) as f32; 3],
+    }
+}
+
+/// The ellipsoid of covariance `c`: eigenvalues scaled by `k_s`, the small ones raised to
+/// `s1 / k_r`, axes capped at [`MAX_STRETCH`]; `h` in m.
+fn clamped_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Ellipsoid {
+    let (s, rot) = symmetric_eigen(c);
+    let s1 = s[0].max(s[1]).max(s[2]).max(0.0);
+    // Sigma's eigenvalues (dimensionless): axis k of the support is 2 h sigma_k.
+    let sigma = s.map(|v| (k_s * v.max(s1 / k_r)).clamp(1e-6, MAX_STRETCH as f64));
+    // G = R Sigma^-1 R^T / h,  Q = G^2 = R Sigma^-2 R^T / h^2,
+    // Q^-1 = h^2 R Sigma^2 R^T (its diagonal gives the bounding box).
+    let mut q = [[0.0f64; 3]; 3];
+    let mut qi = [[0.0f64; 3]; 3];
+    for a in 0..3 {
+        for b in 0..3 {
+            for k in 0..3 {
+                q[a][b] += rot[a][k] * rot[b][k] / (sigma[k] * sigma[k] * h * h);
+                qi[a][b] += rot[a][k] * rot[b][k] * sigma[k] * sigma[k] * h * h;
+            }
+        }
+    }
+    let det = 1.0 / (sigma[0] * sigma[1] * sigma[2] * h * h * h);
+    Ellipsoid {
+        q: [q[0][0], q[1][1], q[2][2], q[0][1], q[0][2], q[1][2]].map(|v| v as f32),
+        det: det as f32,
+        extent: [0, 1, 2].map(|a| (2.0 * qi[a][a].sqrt()) as f32 * (1.0 + 1e-5)),
     }
 }
 
