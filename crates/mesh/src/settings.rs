@@ -124,10 +124,12 @@ pub struct MeshSettings {
     /// above the mesh gets visibly faceted and small features (single droplets) may vanish.
     pub cell_size: f32,
     /// Iso level of the colour field (dimensionless: `c` is the local volume fraction of fluid,
-    /// about 1 deep inside and 0 far outside). Default `0.5`, which places the surface about
-    /// half a particle spacing outside the outermost particle centres, so the enclosed volume
-    /// matches the particles' volume `sum m/rho`. Lower values inflate the surface and merge
-    /// nearby droplets; higher values shrink it and break thin sheets apart.
+    /// about 1 deep inside and 0 far outside). Default [`DEFAULT_ISO`] = 0.47: about half a
+    /// particle spacing outside the outermost particle centres, so the enclosed volume matches
+    /// the particles' volume `sum m/rho` (0.5 does on a flat face; on the paper's 2.5k-particle
+    /// bodies it encloses 0.5% to 4.5% less, from their curvature and the kernel centres'
+    /// diffusion). Lower values inflate the surface and merge nearby droplets; higher values
+    /// shrink it and break thin sheets apart.
     pub iso: f32,
     /// Smoothing length used for the field, relative to the frame's own `h` (dimensionless);
     /// the kernel support is `2 * support_scale * h`. Default `1.0` (the simulation's kernel
@@ -153,6 +155,10 @@ pub struct MeshSettings {
     pub smoothing: SmoothingKind,
 }
 
+/// Default of [`MeshSettings::iso`]: chosen on frame 0 of the sphere drop and the bunny, so
+/// that both enclose their particles' volume (docs/mesh.md, "Measured").
+pub const DEFAULT_ISO: f32 = 0.47;
+
 /// Default of [`MeshSettings::smoothing_iterations`].
 pub const DEFAULT_SMOOTHING: u32 = 10;
 
@@ -161,7 +167,7 @@ impl Default for MeshSettings {
         MeshSettings {
             enabled: true,
             cell_size: 0.5,
-            iso: 0.5,
+            iso: DEFAULT_ISO,
             support_scale: 1.0,
             formats: MeshFormat::DEFAULT.to_vec(),
             kernel: KernelShape::Anisotropic,
@@ -264,7 +270,7 @@ mod tests {
         assert!(s.validate().is_ok());
         assert_eq!(
             (s.enabled, s.cell_size, s.iso, s.support_scale),
-            (true, 0.5, 0.5, 1.0)
+            (true, 0.5, 0.47, 1.0)
         );
         assert_eq!(s.formats, vec![MeshFormat::Ply, MeshFormat::Stl]);
         assert_eq!(

@@ -1,5 +1,5 @@
 //! Surface quality of frame 0 of the paper's scenes, meshed with the default settings
-//! (anisotropic kernels, 10 Laplacian smoothing iterations), against analytic references:
+//! (anisotropic kernels, iso 0.47, 10 Laplacian smoothing iterations), against analytic references:
 //! the sphere drop's ball (scenes/sphere_drop_b.toml) against a sphere and its particles'
 //! volume N dx^3, the bunny (scenes/bunny_b.toml) against the input mesh scaled as in the
 //! scene. Frame 0 is the simulator's own initial lattice (`ooze_sim::shapes::sample`), with
@@ -45,11 +45,12 @@ fn sphere_drop_frame_zero_is_round_and_keeps_its_volume() {
         100.0 * worst,
         100.0 * dv
     );
-    // Measured: std 0.83%, worst 2.04%, volume -0.46% (isotropic, unsmoothed: 0.86%,
-    // 2.31%, -2.36%). The targets (0.2%, 0.6%) are not met; see docs/mesh.md.
+    // Measured: std 0.82%, worst 2.01%, volume +0.42% (isotropic, unsmoothed, at the old
+    // iso 0.5: 0.86%, 2.31%, -2.36%). The targets (0.2%, 0.6%) are not met; see
+    // docs/mesh.md. The volume band is 1.5x the measured, inside the 1%.
     assert!(std < 0.0125, "radial std {std}");
-    assert!(worst < 0.031, "worst radial deviation {worst}");
-    assert!(dv.abs() < 0.01, "volume {dv} against N dx^3");
+    assert!(worst < 0.030, "worst radial deviation {worst}");
+    assert!(dv.abs() < 0.0065, "volume {dv} against N dx^3");
 }
 
 #[test]
@@ -65,13 +66,14 @@ fn bunny_frame_zero_follows_the_input_mesh() {
         cmp.mean_b_to_a,
         100.0 * cmp.volume_relative_difference
     );
-    // Measured: Hausdorff 0.092 m, mean distance 0.0126 m (input -> mesh) / 0.0096 m
-    // (mesh -> input), volume -1.92% (isotropic, unsmoothed: 0.341 m, 0.0190 / 0.0114 m,
-    // -4.52%). Mean distance not halved, volume not within 1.5%: see docs/mesh.md.
-    assert!(cmp.hausdorff < 0.14, "{cmp:?}");
+    // Measured: Hausdorff 0.110 m, mean distance 0.0123 m (input -> mesh) / 0.0095 m
+    // (mesh -> input), volume -0.69% (isotropic, unsmoothed, at the old iso 0.5: 0.341 m,
+    // 0.0190 / 0.0114 m, -4.52%). Mean distance not halved: see docs/mesh.md. The volume
+    // band is 1.5x the measured, inside the 1.5%.
+    assert!(cmp.hausdorff < 0.165, "{cmp:?}");
     assert!(
-        cmp.mean_a_to_b < 0.019 && cmp.mean_b_to_a < 0.0144,
+        cmp.mean_a_to_b < 0.0185 && cmp.mean_b_to_a < 0.0143,
         "{cmp:?}"
     );
-    assert!(cmp.volume_relative_difference.abs() < 0.029, "{cmp:?}");
+    assert!(cmp.volume_relative_difference.abs() < 0.0105, "{cmp:?}");
 }

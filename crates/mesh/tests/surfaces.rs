@@ -117,10 +117,10 @@ fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
                 );
             }
             eprintln!("{kernel_name}: smallest cosine of normal and radius {worst:.3}");
-            // Measured smallest cosines: isotropic 0.94 to 0.98; anisotropic with the default
-            // Laplacian smoothing 0.90 (cubic) / 0.86 (Wendland); anisotropic unsmoothed or
-            // with Taubin's filter, which keeps the small dents of the flattened kernels,
-            // 0.41 to 0.67.
+            // Measured smallest cosines (iso 0.47): isotropic 0.92 to 0.98; anisotropic with
+            // the default Laplacian smoothing 0.88 (cubic) / 0.90 (Wendland); anisotropic
+            // unsmoothed or with Taubin's filter, which keeps the small dents of the
+            // flattened kernels, 0.44 to 0.66.
             let bound = if name.starts_with("anisotropic") && !name.contains("Laplacian x10") {
                 0.27
             } else {
