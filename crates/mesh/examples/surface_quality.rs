@@ -26,7 +26,17 @@ fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh
     }
 }
 
-fn main() {
+/// The command line: mesh settings, and how to run.
+struct Args {
+    settings: MeshSettings,
+    repeat: usize,
+    /// Own Taubin lambda|mu instead of the settings' smoothing.
+    own: Option<(f32, f32)>,
+    /// Mesh both frames `repeat` times and print nothing else.
+    only: bool,
+}
+
+fn parse_args() -> Args {
     let mut s = MeshSettings::default();
     let mut repeat = 1;
     let (mut tl, mut tm) = (ooze_mesh::smoothing::LAMBDA, ooze_mesh::smoothing::MU);
@@ -65,41 +75,77 @@ fn main() {
             _ => panic!("unknown key {k}"),
         }
     }
-    // Sphere drop and bunny, frame 0 (tests/common, shared with the quality test).
-    let sphere_frame = common::ball();
-    let (bunny_frame, reference) = common::bunny();
-    let dxb = common::BUNNY_DX;
-    let dx = common::BALL_DX;
-    if std::env::var("AXES").is_ok() {
-        for (name, f) in [("sphere", &sphere_frame), ("bunny", &bunny_frame)] {
-            let h = f.meta.h;
-            let k = ooze_mesh::anisotropy::kernels(&f.positions, h, f.meta.spacing, &s.anisotropy);
-            let longest = k
-                .ellipsoids
-                .iter()
-                .flat_map(|e| e.extent)
-                .fold(0.0f32, f32::max);
-            println!(
-                "{name}: largest bounding half-extent {:.3} x 2h, {} sparse particles",
-                longest / (2.0 * h),
-                k.sparse
-            );
-        }
+    Args {
+        settings: s,
+        repeat,
+        own: own.then_some((tl, tm)),
+        only,
     }
-    if only {
-        for _ in 0..repeat {
-            std::hint::black_box(mesh_it(&sphere_frame, &s, own.then_some((tl, tm))));
-            std::hint::black_box(mesh_it(&bunny_frame, &s, own.then_some((tl, tm))));
-        }
-        return;
-    }
-    let f = sphere_frame;
+}
+
+/// Meshes `f` `repeat` times (at least once); the mesh and the seconds per meshing.
+fn timed(f: &ParticleFrame, a: &Args) -> (Mesh, f64) {
     let t = Instant::now();
     let mut mesh = Mesh::default();
-    for _ in 0..repeat {
-        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
+    for _ in 0..a.repeat.max(1) {
+        mesh = mesh_it(f, &a.settings, a.own);
     }
-    let secs = t.elapsed().as_secs_f64() / repeat as f64;
+    (mesh, t.elapsed().as_secs_f64() / a.repeat.max(1) as f64)
+}
+
+/// The largest ellipsoid half-extent (in units of 2h) and the sparse particles of each frame.
+fn print_axes(frames: [(&str, &ParticleFrame); 2], s: &MeshSettings) {
+    for (name, f) in frames {
+        let h = f.meta.h;
+        let k = ooze_mesh::anisotropy::kernels(&f.positions, h, f.meta.spacing, &s.anisotropy);
+        let longest = k
+            .ellipsoids
+            .iter()
+            .flat_map(|e| e.extent)
+            .fold(0.0f32, f32::max);
+        println!(
+            "{name}: largest bounding half-extent {:.3} x 2h, {} sparse particles",
+            longest / (2.0 * h),
+            k.sparse
+        );
+    }
+}
+
+/// The mean radius of the vertices within 5 degrees of each lattice direction (all signs),
+/// against the mean radius.
+fn print_directions(mesh: &Mesh, c: [f64; 3], r: &[f64], mean: f64) {
+    let s2 = std::f64::consts::FRAC_1_SQRT_2;
+    for (name, d) in [
+        ("100", [1.0, 0.0, 0.0]),
+        ("110", [s2, s2, 0.0]),
+        ("111", [0.57735, 0.57735, 0.57735]),
+        ("210", [0.8944, 0.4472, 0.0]),
+        ("211", [0.8165, 0.4082, 0.4082]),
+    ] {
+        let sel: Vec<f64> = mesh
+            .vertices
+            .iter()
+            .zip(r)
+            .filter(|(v, rr)| {
+                let u = [0, 1, 2].map(|a| (v[a] as f64 - c[a]) / **rr);
+                let cos = u[0].abs() * d[0] + u[1].abs() * d[1] + u[2].abs() * d[2];
+                cos > 0.996
+            })
+            .map(|(_, rr)| *rr)
+            .collect();
+        let m = sel.iter().sum::<f64>() / sel.len().max(1) as f64;
+        println!(
+            "  dir {name}: {} vertices, mean r - mean {:+.4}",
+            sel.len(),
+            m - mean
+        );
+    }
+}
+
+/// The ball's radial spread about its volume centroid and its volume against N dx^3.
+fn sphere_report(f: &ParticleFrame, a: &Args) {
+    let dx = common::BALL_DX;
+    let (mesh, secs) = timed(f, a);
     let top = mesh.topology();
     let c = mesh.centroid().unwrap();
     let r: Vec<f64> = mesh
@@ -116,38 +162,7 @@ fn main() {
     let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt();
     let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max);
     if std::env::var("DIRS").is_ok() {
-        for (name, d) in [
-            ("100", [1.0, 0.0, 0.0]),
-            (
-                "110",
-                [
-                    std::f64::consts::FRAC_1_SQRT_2,
-                    std::f64::consts::FRAC_1_SQRT_2,
-                    0.0,
-                ],
-            ),
-            ("111", [0.57735, 0.57735, 0.57735]),
-            ("210", [0.8944, 0.4472, 0.0]),
-            ("211", [0.8165, 0.4082, 0.4082]),
-        ] {
-            let sel: Vec<f64> = mesh
-                .vertices
-                .iter()
-                .zip(&r)
-                .filter(|(v, rr)| {
-                    let u = [0, 1, 2].map(|a| (v[a] as f64 - c[a]) / **rr);
-                    let cos = u[0].abs() * d[0] + u[1].abs() * d[1] + u[2].abs() * d[2];
-                    cos > 0.996
-                })
-                .map(|(_, rr)| *rr)
-                .collect();
-            let m = sel.iter().sum::<f64>() / sel.len().max(1) as f64;
-            println!(
-                "  dir {name}: {} vertices, mean r - mean {:+.4}",
-                sel.len(),
-                m - mean
-            );
-        }
+        print_directions(&mesh, c, &r, mean);
     }
     let vp = f.len() as f64 * dx.powi(3);
     let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
@@ -165,14 +180,14 @@ fn main() {
         100.0 * (mesh.signed_volume() - vp) / vp,
         1e3 * secs
     );
-    let f = bunny_frame;
-    let t = Instant::now();
-    for _ in 0..repeat {
-        mesh = mesh_it(&f, &s, own.then_some((tl, tm)));
-    }
-    let secs = t.elapsed().as_secs_f64() / repeat as f64;
+}
+
+/// The bunny's distances to the scaled input mesh and its volume difference.
+fn bunny_report(f: &ParticleFrame, reference: &Mesh, a: &Args) {
+    let dxb = common::BUNNY_DX;
+    let (mesh, secs) = timed(f, a);
     let top = mesh.topology();
-    let cmp = compare(&reference, &mesh).unwrap();
+    let cmp = compare(reference, &mesh).unwrap();
     println!(
         "bunny: N {} tris {} closed {} comps {} | hausdorff {:.3} mean ref->mesh {:.4} mesh->ref {:.4} | volume {:+.2}% (vs particles {:+.2}%) | {:.1} ms",
         f.len(),
@@ -186,4 +201,26 @@ fn main() {
         100.0 * (mesh.signed_volume() / (f.len() as f64 * dxb.powi(3)) - 1.0),
         1e3 * secs
     );
+}
+
+fn main() {
+    let a = parse_args();
+    // Sphere drop and bunny, frame 0 (tests/common, shared with the quality test).
+    let sphere_frame = common::ball();
+    let (bunny_frame, reference) = common::bunny();
+    if std::env::var("AXES").is_ok() {
+        print_axes(
+            [("sphere", &sphere_frame), ("bunny", &bunny_frame)],
+            &a.settings,
+        );
+    }
+    if a.only {
+        for _ in 0..a.repeat {
+            std::hint::black_box(mesh_it(&sphere_frame, &a.settings, a.own));
+            std::hint::black_box(mesh_it(&bunny_frame, &a.settings, a.own));
+        }
+        return;
+    }
+    sphere_report(&sphere_frame, &a);
+    bunny_report(&bunny_frame, &reference, &a);
 }
