@@ -5,6 +5,8 @@
 //! dx = 0.1167 m, h = 1.3 dx), the radial spread about the volume centroid and the volume
 //! against N dx^3; for the bunny (scenes/bunny_b.toml) the distances to the scaled input mesh
 //! and the volume difference; and the meshing time of each.
+//! With `DIRS=1` also the ball's mean radius along five lattice directions and the particles'
+//! own volume in cones about them; with `AXES=1` the largest ellipsoid axes.
 
 use ooze_io::ParticleFrame;
 use ooze_mesh::{compare, mesh_frame, KernelShape, Mesh, MeshSettings};
@@ -142,6 +144,43 @@ fn print_directions(mesh: &Mesh, c: [f64; 3], r: &[f64], mean: f64) {
     }
 }
 
+/// The particles' own volume (each a cube dx^3, sampled at 6^3 points) in 10-degree cones
+/// about each lattice direction, as the radius of the cone's equivalent sphere, against R_eq.
+fn print_cones(f: &ParticleFrame) {
+    let dx = common::BALL_DX;
+    let n = f.len() as f64;
+    let c: [f64; 3] = [0, 1, 2].map(|a| f.positions.iter().map(|p| p[a] as f64).sum::<f64>() / n);
+    let r_eq = (3.0 * n * dx.powi(3) / (4.0 * std::f64::consts::PI)).cbrt();
+    let cos_half = 10f64.to_radians().cos();
+    let solid = 2.0 * std::f64::consts::PI * (1.0 - cos_half);
+    for (name, d) in [
+        ("100", [1.0, 0.0, 0.0]),
+        ("110", [1.0, 1.0, 0.0]),
+        ("111", [1.0, 1.0, 1.0]),
+        ("210", [2.0, 1.0, 0.0]),
+        ("211", [2.0, 1.0, 1.0]),
+    ] {
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] as f64).sqrt();
+        let d = d.map(|v: f64| v / l);
+        let mut inside = 0usize;
+        for p in &f.positions {
+            for i in 0..216 {
+                let o = [i % 6, i / 6 % 6, i / 36].map(|k| (k as f64 + 0.5) / 6.0 - 0.5);
+                let q = [0, 1, 2].map(|a| p[a] as f64 - c[a] + o[a] * dx);
+                let r = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
+                if q[0] * d[0] + q[1] * d[1] + q[2] * d[2] > cos_half * r {
+                    inside += 1;
+                }
+            }
+        }
+        let v = inside as f64 * dx.powi(3) / 216.0;
+        println!(
+            "  particles' volume in the 10-degree cone about {name}: r_eff - R_eq {:+.4}",
+            (3.0 * v / solid).cbrt() - r_eq
+        );
+    }
+}
+
 /// The ball's radial spread about its volume centroid and its volume against N dx^3.
 fn sphere_report(f: &ParticleFrame, a: &Args) {
     let dx = common::BALL_DX;
@@ -163,6 +202,7 @@ fn sphere_report(f: &ParticleFrame, a: &Args) {
     let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max);
     if std::env::var("DIRS").is_ok() {
         print_directions(&mesh, c, &r, mean);
+        print_cones(f);
     }
     let vp = f.len() as f64 * dx.powi(3);
     let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
