@@ -154,14 +154,14 @@ fn print_cones(f: &ParticleFrame) {
     let cos_half = 10f64.to_radians().cos();
     let solid = 2.0 * std::f64::consts::PI * (1.0 - cos_half);
     for (name, d) in [
-        ("100", [1.0, 0.0, 0.0]),
+        ("100", [1.0f64, 0.0, 0.0]),
         ("110", [1.0, 1.0, 0.0]),
         ("111", [1.0, 1.0, 1.0]),
         ("210", [2.0, 1.0, 0.0]),
         ("211", [2.0, 1.0, 1.0]),
     ] {
-        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] as f64).sqrt();
-        let d = d.map(|v: f64| v / l);
+        let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let d = d.map(|v| v / l);
         let mut inside = 0usize;
         for p in &f.positions {
             for i in 0..216 {
