@@ -244,6 +244,9 @@ def main():
                 ss_dir = out / f"seq_drop_{pairing}_splashsurf"
                 ss_dir.mkdir(exist_ok=True)
                 ooze_cmd = [OOZE, "mesh", d, "--format", "ply", "--quiet"] + OOZE_FIELD[pairing]
+                if pairing == "iso":
+                    # Like with like: splashsurf's threshold below (ooze's default is 0.47).
+                    ooze_cmd += ["--iso", 0.5]
                 ss_cmd = [splashsurf, "reconstruct", d / "particles/frame_{}.ply", "-r", r, "-l", h / r,
                           "-c", 1.0, "-t", 0.5, "--rest-density", rho0, "-n", a.threads, "-q",
                           "-o", ss_dir / "frame_{}.ply"] + SPLASHSURF_FIELD[pairing]
