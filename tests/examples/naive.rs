@@ -4,7 +4,7 @@
 //! walls, Morris viscosity, no wall particles, no periodic axes): continuity density,
 //! Bonet-Lok corrected grad u, elastic strain with the lagged plastic rate, the
 //! viscoplastic stress, one symmetric stress sum, kick-drift-kick leapfrog and the same
-//! time-step rule (`ooze_sim::timestep::StepBounds`) with frame landing. What is naive is
+//! time-step rule (`ooze_sim::StepBounds`) with frame landing. What is naive is
 //! the neighbour search and the data layout: every step a plain grid of cells of edge 2h
 //! (one `Vec` per cell) is rebuilt, and each of the two passes scans the 27 cells around
 //! every particle anew (no neighbour list, no sort, an array of structs in f32). The
@@ -16,11 +16,11 @@
 
 use glam::{Mat3, Vec3, Vec3A};
 use ooze_pipeline::Scene;
-use ooze_sim::boundary::Boundaries;
 use ooze_sim::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
-use ooze_sim::rheology::{eta_tangent_max, plastic_rate, viscoplastic_viscosity};
-use ooze_sim::tensor::Sym3;
-use ooze_sim::timestep::{DtLimit, StepBounds};
+use ooze_sim::Boundaries;
+use ooze_sim::Sym3;
+use ooze_sim::{eta_tangent_max, plastic_rate, viscoplastic_viscosity};
+use ooze_sim::{DtLimit, StepBounds};
 use ooze_sim::{SimConfig, ViscosityForm};
 use rayon::prelude::*;
 use std::collections::BTreeMap;

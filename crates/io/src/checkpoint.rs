@@ -10,9 +10,9 @@
 //! a state read back is the state written, exactly.
 
 use glam::Vec3A;
-use ooze_sim::particles::Particles;
-use ooze_sim::tensor::{Sym3, Sym3A};
+use ooze_sim::Particles;
 use ooze_sim::{DtLimit, DtStats, State};
+use ooze_sim::{Sym3, Sym3A};
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 
@@ -308,7 +308,7 @@ pub fn read_checkpoint_file(path: &Path) -> Result<Checkpoint, CheckpointError> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ooze_sim::particles::Terms;
+    use ooze_sim::Terms;
 
     fn sample() -> Checkpoint {
         let terms = Terms {

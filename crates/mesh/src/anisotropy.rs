@@ -24,7 +24,7 @@
 //! test).
 //!
 //! **Neighbours.** The neighbour search is the simulation's own uniform grid
-//! ([`ooze_sim::neighbors::Grid`], cells of edge 2h, over the frame's bounding box), so the
+//! ([`ooze_sim::NeighborGrid`], cells of edge 2h, over the frame's bounding box), so the
 //! neighbours are exactly those the simulation's density sum sees. The count `N_i` excludes
 //! the particle itself.
 //!
@@ -37,7 +37,7 @@
 
 use crate::settings::SettingsError;
 use glam::Vec3A;
-use ooze_sim::neighbors::Grid;
+use ooze_sim::NeighborGrid as Grid;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

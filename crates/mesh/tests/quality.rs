@@ -2,7 +2,7 @@
 //! (anisotropic kernels, 10 Laplacian smoothing iterations), against analytic references:
 //! the sphere drop's ball (scenes/sphere_drop_b.toml) against a sphere and its particles'
 //! volume N dx^3, the bunny (scenes/bunny_b.toml) against the input mesh scaled as in the
-//! scene. Frame 0 is the simulator's own initial lattice (`ooze_sim::shapes::sample`), with
+//! scene. Frame 0 is the simulator's own initial lattice (`ooze_sim::Body::sample`), with
 //! the masses rho0 dx^3 and densities rho0 it writes. Bands are about 1.5x the measured values
 //! (docs/mesh.md, "Anisotropic kernels and smoothing"); the isotropic figures are quoted for
 //! comparison only.

@@ -8,7 +8,7 @@ mod error;
 
 pub use error::{Location, SceneError};
 
-use ooze_sim::shapes::{self, Body};
+use ooze_sim::Body;
 use ooze_sim::Mesh;
 use ooze_sim::{
     ConfigError, Discretisation, Domain, InitialState, Material, SimConfig, Solver, TimeSettings,
@@ -45,7 +45,7 @@ pub struct SceneFile {
     #[serde(rename = "body")]
     pub bodies: Vec<Body>,
     /// Solid walls of fixed particles (`[[wall]]`, same shapes as a body), each moving
-    /// rigidly at its `velocity`; see `ooze_sim::walls`.
+    /// rigidly at its `velocity`; see `crates/sim/src/walls.rs`.
     #[serde(rename = "wall", default, skip_serializing_if = "Vec::is_empty")]
     pub walls: Vec<Body>,
     /// `[mesh]`: surface extraction after the run.
@@ -212,13 +212,13 @@ impl Scene {
         let dx = self.file.particles.effective_spacing();
         let mut s = InitialState::default();
         for (body, surface) in self.file.bodies.iter().zip(&self.surfaces) {
-            let pts = shapes::sample(body, dx, surface.as_ref());
+            let pts = body.sample(dx, surface.as_ref());
             let v = glam::DVec3::from(body.velocity());
             s.velocities.extend(std::iter::repeat_n(v, pts.len()));
             s.positions.extend(pts);
         }
         for (wall, surface) in self.file.walls.iter().zip(&self.wall_surfaces) {
-            let pts = shapes::sample(wall, dx, surface.as_ref());
+            let pts = wall.sample(dx, surface.as_ref());
             let v = glam::DVec3::from(wall.velocity());
             s.wall_velocities.extend(std::iter::repeat_n(v, pts.len()));
             s.wall_positions.extend(pts);

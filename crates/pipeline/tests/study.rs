@@ -254,7 +254,7 @@ fn overrides_set_scene_keys() {
         ooze_sim::ViscosityForm::Laplacian
     );
     match &s.file.bodies[0] {
-        ooze_sim::shapes::Body::Sphere { radius, .. } => assert_eq!(*radius, 0.25),
+        ooze_sim::Body::Sphere { radius, .. } => assert_eq!(*radius, 0.25),
         other => panic!("{other:?}"),
     }
     // Everything else as loaded without overrides.

@@ -8,7 +8,7 @@
 //! pairs/s = particles * neighbours * 2 passes / (time per step).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use ooze_sim::presets::sphere_drop;
+use ooze_sim::sphere_drop;
 use ooze_sim::Simulation;
 use std::time::Duration;
 

@@ -35,7 +35,7 @@ fn main() {
     let (mut ln_n, mut ln_t, mut ln_m) = (Vec::new(), Vec::new(), Vec::new());
     for &res in &resolutions {
         let t0 = Instant::now();
-        let (cfg, initial) = ooze_sim::presets::sphere_drop(100.0, 1.0, res);
+        let (cfg, initial) = ooze_sim::sphere_drop(100.0, 1.0, res);
         let mut sim = ooze_sim::Simulation::new(cfg, initial).expect("preset scene");
         let (dt, _) = sim.next_dt();
         sim.step_by(dt).expect("warm-up step");

@@ -28,7 +28,7 @@ fn main2() {
         arg(3, 100.0),
         arg(4, 1.0),
     );
-    let (cfg, initial) = ooze_sim::presets::sphere_drop(mu, k, res);
+    let (cfg, initial) = ooze_sim::sphere_drop(mu, k, res);
     let mut sim = ooze_sim::Simulation::new(cfg, initial).expect("preset scene");
     let start = std::time::Instant::now();
     for _ in 0..steps {

@@ -296,7 +296,7 @@ fn finite3(key: &str, v: [f64; 3]) -> Result<(), ConfigError> {
 
 /// The cells of edge 2h along a periodic axis from `min` to `max`, as the neighbour grid
 /// computes them (`Grid::with_periodic`: f32 corners and cell, `floor(extent / cell)`).
-pub fn periodic_cells(min: f64, max: f64, h: f64) -> usize {
+pub(crate) fn periodic_cells(min: f64, max: f64, h: f64) -> usize {
     let extent = max as crate::Real - min as crate::Real;
     let cell = 2.0 * h as crate::Real;
     ((extent / cell).floor() as usize).max(1)

@@ -9,41 +9,54 @@
 //! Physics only: no command line, no file formats. Parameters and initial positions in
 //! ([`SimConfig`], [`InitialState`]), state out ([`Simulation::snapshot`]).
 
-pub mod boundary;
+// Modules are private; what a user of the crate needs is re-exported below (the facade).
+mod boundary;
 mod checks;
-pub mod config;
+mod config;
 mod defaults;
-pub mod error;
+mod error;
 mod mesh;
-pub mod neighbors;
-pub mod particles;
-pub mod passes;
-pub mod presets;
-pub mod rheology;
-pub mod shapes;
-pub mod simulation;
-pub mod stats;
-pub mod tensor;
-pub mod timestep;
-pub mod walls;
+mod neighbors;
+mod particles;
+mod passes;
+mod presets;
+mod rheology;
+mod shapes;
+mod simulation;
+mod stats;
+mod tensor;
+mod timestep;
+mod walls;
 
+// The scene's parameters and their checks.
 pub use checks::MemoryEstimate;
 pub use config::{
     ConfigError, Discretisation, Domain, Material, PressureSolver, SimConfig, Solver, TimeSettings,
     UnstableDt, ViscosityForm,
 };
-pub use error::SimError;
-pub use kernel::KernelKind;
+// Bodies and their particles; the triangle mesh of a `mesh` body (and of the mesher).
 pub use mesh::{Mesh, Topology};
+pub use presets::sphere_drop;
 pub use shapes::Body;
+// The simulation, its input, output, statistics and checkpoint state.
+pub use error::SimError;
+pub use particles::{Particles, Terms};
 pub use simulation::checkpoint::{RestoreError, State};
 pub use simulation::dfsph::{SolverFrame, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
-pub use timestep::DtLimit;
+pub use tensor::{Sym3, Sym3A};
+pub use timestep::{DtLimit, StepBounds};
+// The model's building blocks that a reference implementation (tests/examples/naive.rs)
+// shares: the domain's planes, the constitutive law; and the cell grid the mesher uses for
+// its neighbour search.
+pub use boundary::Boundaries;
+pub use neighbors::Grid as NeighborGrid;
+pub use rheology::{eta_tangent_max, plastic_rate, viscoplastic_viscosity};
 
 /// The kernels, from the leaf crate `ooze-kernels` (shared with the mesher); the paths
-/// `ooze_sim::kernel::*` and `ooze_sim::Real` stay as they were.
+/// `ooze_sim::kernel::*`, `ooze_sim::KernelKind` and `ooze_sim::Real` stay as they were.
 pub use ooze_kernels as kernel;
+pub use ooze_kernels::KernelKind;
 /// The scalar type of the hot path. Reductions (energies, momenta, errors) use `f64`.
 pub use ooze_kernels::Real;

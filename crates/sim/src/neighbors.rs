@@ -62,7 +62,7 @@ impl Grid {
     /// split into `floor(L / cell)` cells (so each is at least `cell` long; at least 3 are
     /// needed so that a particle's neighbour cells are distinct), and neighbours are found
     /// across the faces with their periodic image.
-    pub fn with_periodic(
+    pub(crate) fn with_periodic(
         min: Vec3A,
         max: Vec3A,
         cell: Real,
@@ -106,17 +106,18 @@ impl Grid {
     }
 
     /// Number of cells along x, y, z.
-    pub fn dims(&self) -> [usize; 3] {
+    #[cfg(test)]
+    pub(crate) fn dims(&self) -> [usize; 3] {
         self.dims
     }
 
     /// Bytes the grid holds, for memory estimates.
-    pub fn bytes(&self) -> usize {
+    pub(crate) fn bytes(&self) -> usize {
         4 * (self.cell_start.len() + self.cell_of.len() + self.perm.len() + 3 * self.soa[0].len())
     }
 
     /// Bytes a grid over this domain would hold, without building it.
-    pub fn bytes_for(min: Vec3A, max: Vec3A, cell: Real, capacity: usize) -> f64 {
+    pub(crate) fn bytes_for(min: Vec3A, max: Vec3A, cell: Real, capacity: usize) -> f64 {
         let e = (max - min) / cell;
         4.0 * ((e.x.floor() as f64 + 1.0) * (e.y.floor() as f64 + 1.0) * (e.z.floor() as f64 + 1.0)
             + 5.0 * capacity as f64)
@@ -204,14 +205,14 @@ impl Grid {
 
     /// True when some axis is periodic.
     #[inline]
-    pub fn is_periodic(&self) -> bool {
+    pub(crate) fn is_periodic(&self) -> bool {
         self.periodic.iter().any(|&p| p)
     }
 
     /// The minimum-image form of a separation `d = x_i - x_j` (identity along
     /// non-periodic axes).
     #[inline]
-    pub fn min_image(&self, mut d: Vec3A) -> Vec3A {
+    pub(crate) fn min_image(&self, mut d: Vec3A) -> Vec3A {
         for a in 0..3 {
             if self.periodic[a] {
                 let l = self.period[a];
@@ -248,7 +249,7 @@ impl Grid {
     /// `x_j + shift` (its periodic image). Without periodic axes these are the 9 rows of 3
     /// cells along x, each contiguous; a row that wraps along x is split per cell.
     #[inline]
-    pub fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>, Vec3A)) {
+    pub(crate) fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>, Vec3A)) {
         if !self.is_periodic() {
             self.for_each_row(x, |range| f(range, Vec3A::ZERO));
             return;
@@ -342,7 +343,7 @@ impl Grid {
     /// candidates.
     #[inline]
     #[allow(clippy::too_many_arguments)]
-    pub fn for_each_owned_neighbor<const PERIODIC: bool>(
+    pub(crate) fn for_each_owned_neighbor<const PERIODIC: bool>(
         &self,
         positions: &[Vec3A],
         i: usize,
@@ -377,7 +378,8 @@ impl Grid {
     /// zero gradient). For sums over the whole neighbourhood, such as a pressure solver's
     /// `sum_j m_j grad_i W_ij`.
     #[inline]
-    pub fn for_each_neighbor_grad<K: crate::kernel::Kernel, const PERIODIC: bool>(
+    #[allow(dead_code)] // no caller at present; the whole-neighbourhood API of the module doc
+    pub(crate) fn for_each_neighbor_grad<K: crate::kernel::Kernel, const PERIODIC: bool>(
         &self,
         positions: &[Vec3A],
         xi: Vec3A,
@@ -461,13 +463,13 @@ unsafe fn group_mask(
 impl Grid {
     /// Number of z layers of cells.
     #[inline]
-    pub fn layer_count(&self) -> usize {
+    pub(crate) fn layer_count(&self) -> usize {
         self.dims[2]
     }
 
     /// The sorted index range of the particles in z layer `z` (after [`Grid::sort`]).
     #[inline]
-    pub fn layer_range(&self, z: usize) -> Range<usize> {
+    pub(crate) fn layer_range(&self, z: usize) -> Range<usize> {
         let per = self.dims[0] * self.dims[1];
         self.cell_start[z * per] as usize..self.cell_start[(z + 1) * per] as usize
     }
@@ -477,7 +479,7 @@ impl Grid {
     /// particles. Colours are 0 and 1 by parity, and 2 for the last layer of an odd
     /// count along a periodic z.
     #[inline]
-    pub fn layer_colour(&self, z: usize) -> usize {
+    pub(crate) fn layer_colour(&self, z: usize) -> usize {
         if self.periodic[2] && self.dims[2] % 2 == 1 && z + 1 == self.dims[2] {
             2
         } else {
@@ -488,7 +490,7 @@ impl Grid {
     /// How many colours [`Grid::layer_colour`] uses: 3 along a periodic z with an odd
     /// number of layers, else 2.
     #[inline]
-    pub fn colour_count(&self) -> usize {
+    pub(crate) fn colour_count(&self) -> usize {
         if self.periodic[2] && self.dims[2] % 2 == 1 {
             3
         } else {
@@ -502,14 +504,15 @@ impl Grid {
     /// each pair has exactly one owner (layers along a periodic axis number at least 3);
     /// without a periodic z this is simply `j > i`.
     #[inline]
-    pub fn owned_bounds(&self, xi: Vec3A) -> (usize, usize) {
+    #[allow(dead_code)] // no caller at present (passes use `owned_bounds_of_layer`); it states the rule
+    pub(crate) fn owned_bounds(&self, xi: Vec3A) -> (usize, usize) {
         let z = self.coords(xi).map_or(0, |c| c[2]);
         self.owned_bounds_of_layer(z)
     }
 
     /// [`Grid::owned_bounds`] for a particle of layer `z`.
     #[inline]
-    pub fn owned_bounds_of_layer(&self, z: usize) -> (usize, usize) {
+    pub(crate) fn owned_bounds_of_layer(&self, z: usize) -> (usize, usize) {
         let per = self.dims[0] * self.dims[1];
         let hi = self.cell_start[((z + 2) * per).min(self.cell_start.len() - 1)] as usize;
         let wrap = if self.periodic[2] && z + 1 == self.dims[2] {
@@ -534,7 +537,7 @@ impl Grid {
 /// It also holds pass 1's per-particle sums ([`RateSums`]), which the pass scatters to
 /// both particles of each pair.
 #[derive(Clone, Debug, Default)]
-pub struct NeighborList {
+pub(crate) struct NeighborList {
     /// Index slots per particle.
     slots: usize,
     /// First slot of each particle's list.
@@ -549,10 +552,10 @@ pub struct NeighborList {
 
 /// Pass 1's sums of one particle, four SIMD vectors: `[d rho/dt, grad u (9, entry (a, b)
 /// at 1 + 3 b + a), moment (xx, yy, zz, xy, xz, yz)]` (see `passes::rates`).
-pub type RateSums = [wide::f32x4; 4];
+pub(crate) type RateSums = [wide::f32x4; 4];
 
 /// The count of a particle whose list did not fit.
-pub const OVERFLOW: u32 = u32::MAX;
+pub(crate) const OVERFLOW: u32 = u32::MAX;
 
 /// The list of particle `i` holds `j` as `offset(i, j, n)`; [`neighbor`] inverts it.
 #[inline(always)]
@@ -567,7 +570,7 @@ fn offset(i: u32, j: u32, n: u32) -> u32 {
 
 /// The neighbour of particle `i` at offset `d` among `n` particles.
 #[inline(always)]
-pub fn neighbor(i: usize, d: u16, n: usize) -> usize {
+pub(crate) fn neighbor(i: usize, d: u16, n: usize) -> usize {
     let j = i + d as usize;
     if j >= n {
         j - n
@@ -578,7 +581,7 @@ pub fn neighbor(i: usize, d: u16, n: usize) -> usize {
 
 /// The lists of one z layer of cells being filled: the particles' (start, count) and the
 /// layer's index slots. Fill with [`ListBlock::set`] per particle, in particle order.
-pub struct ListBlock<'a> {
+pub(crate) struct ListBlock<'a> {
     /// The layer's first particle.
     first_particle: usize,
     /// The slot of `index[0]`.
@@ -593,7 +596,7 @@ pub struct ListBlock<'a> {
 impl ListBlock<'_> {
     /// Marks the list of particle `i` (the next particle of the layer) [`OVERFLOW`].
     #[inline]
-    pub fn overflow(&mut self, i: usize) {
+    pub(crate) fn overflow(&mut self, i: usize) {
         let local = i - self.first_particle;
         self.start[local] = self.base + self.first as u32;
         self.count[local] = OVERFLOW;
@@ -602,7 +605,7 @@ impl ListBlock<'_> {
     /// Sets the list of particle `i` (the next particle of the layer) to `js`; a list
     /// that does not fit, or has an offset beyond 16 bits, is marked [`OVERFLOW`].
     #[inline]
-    pub fn set(&mut self, i: usize, js: &[u32]) {
+    pub(crate) fn set(&mut self, i: usize, js: &[u32]) {
         let local = i - self.first_particle;
         self.start[local] = self.base + self.first as u32;
         let end = self.first + js.len();
@@ -627,7 +630,7 @@ impl ListBlock<'_> {
 
 impl NeighborList {
     /// Room for `n` particles with `slots` owned neighbours each on average.
-    pub fn new(n: usize, slots: usize) -> NeighborList {
+    pub(crate) fn new(n: usize, slots: usize) -> NeighborList {
         NeighborList {
             slots: slots.max(1),
             start: vec![0; n],
@@ -639,18 +642,18 @@ impl NeighborList {
 
     /// Average index slots per particle for smoothing ratio `h / dx`: 1.5 times half the
     /// neighbour count of a regular lattice (a particle owns about half its neighbours).
-    pub fn slots_for(h_ratio: f64) -> usize {
+    pub(crate) fn slots_for(h_ratio: f64) -> usize {
         let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
         (0.75 * lattice).ceil().max(16.0) as usize
     }
 
     /// Bytes per particle of a list for smoothing ratio `h / dx`, with pass 1's sums.
-    pub fn bytes_per_particle(h_ratio: f64) -> usize {
+    pub(crate) fn bytes_per_particle(h_ratio: f64) -> usize {
         2 * Self::slots_for(h_ratio) + 8 + std::mem::size_of::<RateSums>()
     }
 
     /// Bytes held.
-    pub fn bytes(&self) -> usize {
+    pub(crate) fn bytes(&self) -> usize {
         4 * (self.start.len() + self.count.len())
             + 2 * self.index.len()
             + std::mem::size_of::<RateSums>() * self.sums.len()
@@ -659,7 +662,7 @@ impl NeighborList {
     /// The owned neighbours of `i` as offsets (see [`neighbor`]), or None if they did
     /// not fit.
     #[inline]
-    pub fn get(&self, i: usize) -> Option<&[u16]> {
+    pub(crate) fn get(&self, i: usize) -> Option<&[u16]> {
         let n = self.count[i];
         let s = self.start[i] as usize;
         (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
@@ -668,7 +671,7 @@ impl NeighborList {
     /// The lists of every z layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
     /// sums, one per particle, zeroed when `sums` (else empty). Allocates nothing after the
     /// first call.
-    pub fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
+    pub(crate) fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
         let n = self.start.len();
         self.sums.clear();
         if sums {
@@ -687,7 +690,7 @@ impl NeighborList {
 }
 
 /// Every particle's list of a [`NeighborList`], handed out one z layer at a time.
-pub struct LayerLists<'a> {
+pub(crate) struct LayerLists<'a> {
     start: *mut u32,
     count: *mut u32,
     index: *mut u16,
@@ -706,7 +709,7 @@ impl LayerLists<'_> {
     ///
     /// # Safety
     /// No two blocks alive at the same time may have overlapping ranges.
-    pub unsafe fn layer(&self, range: Range<usize>) -> ListBlock<'_> {
+    pub(crate) unsafe fn layer(&self, range: Range<usize>) -> ListBlock<'_> {
         assert!(range.start <= range.end && range.end <= self.n);
         let (len, slots) = (range.len(), self.slots);
         // SAFETY: in bounds (the arrays hold n and n * slots elements); disjoint from
@@ -729,7 +732,7 @@ impl LayerLists<'_> {
 }
 
 /// Reorders `data` by `perm` into `scratch` and swaps them (so `data[k] = old[perm[k]]`).
-pub fn apply_permutation<T: Copy + Send + Sync>(
+pub(crate) fn apply_permutation<T: Copy + Send + Sync>(
     data: &mut Vec<T>,
     scratch: &mut Vec<T>,
     perm: &[u32],

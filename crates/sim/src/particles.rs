@@ -47,7 +47,7 @@ pub struct Particles {
 
 /// Scratch buffers for reordering, one per element type, allocated once.
 #[derive(Clone, Debug, Default)]
-pub struct Scratch {
+pub(crate) struct Scratch {
     v: Vec<Vec3A>,
     s: Vec<Real>,
     t: Vec<Sym3>,
@@ -91,7 +91,7 @@ impl Particles {
     }
 
     /// Bytes of particle state per particle for `terms` (arrays above plus scratch).
-    pub fn bytes_per_particle(terms: Terms) -> usize {
+    pub(crate) fn bytes_per_particle(terms: Terms) -> usize {
         let v = std::mem::size_of::<Vec3A>();
         let t = std::mem::size_of::<Sym3>();
         let mut b = 4 + 3 * v + 3 * 4 + v + 4 + 4;
@@ -108,7 +108,7 @@ impl Particles {
 
     /// Reorders the state carried between steps by `perm` (sorted slot k <- old perm[k]).
     /// Rates and derived stresses are recomputed after sorting and are not moved.
-    pub fn permute(&mut self, perm: &[u32], scratch: &mut Scratch) {
+    pub(crate) fn permute(&mut self, perm: &[u32], scratch: &mut Scratch) {
         apply_permutation(&mut self.id, &mut scratch.i, perm);
         apply_permutation(&mut self.x, &mut scratch.v, perm);
         apply_permutation(&mut self.u, &mut scratch.v, perm);

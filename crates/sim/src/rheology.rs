@@ -40,7 +40,7 @@ define_eta!(
 /// The maximum of eta(T) over T >= 0, which the stable time step needs (model.md: 11.4731
 /// at T ~ 0.00721 for J = 10, n = 0.5; for n >= 1 the maximum can be at large T, so the
 /// search spans 1e-12..1e6 and is bounded by eta at the ends).
-pub fn eta_max(j: f64, n: f64) -> f64 {
+pub(crate) fn eta_max(j: f64, n: f64) -> f64 {
     // Log-spaced scan, then golden-section refinement around the best sample.
     let (lo, hi, samples) = (-12.0f64, 6.0f64, 1801);
     let at = |s: f64| eta_f64(10f64.powf(s), j, n);
@@ -129,7 +129,8 @@ pub fn viscoplastic_viscosity(
 /// The viscoplastic stress of paper eq. 13 ("plastic strain" epsP there):
 /// `eta1 eta(T / rate1) epsP_rate`.
 #[inline]
-pub fn viscoplastic_stress(plastic_rate: &Sym3, j: Real, n: Real, eta1: Real, rate1: Real) -> Sym3 {
+#[cfg(test)]
+fn viscoplastic_stress(plastic_rate: &Sym3, j: Real, n: Real, eta1: Real, rate1: Real) -> Sym3 {
     *plastic_rate * viscoplastic_viscosity(plastic_rate, j, n, eta1, rate1)
 }
 

@@ -118,10 +118,17 @@ fn lattice(lo: DVec3, hi: DVec3, dx: f64, mut inside: impl FnMut(DVec3) -> bool)
     out
 }
 
-/// The particle positions of `body` at spacing `dx` (m). `surface` is required for
-/// [`Body::Mesh`]: its closed, outward-wound surface as read, before `scale` and
-/// `translate`.
-pub fn sample(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
+impl Body {
+    /// The particle positions of the body at spacing `dx` (m). `surface` is required for
+    /// [`Body::Mesh`]: its closed, outward-wound surface as read, before `scale` and
+    /// `translate`.
+    pub fn sample(&self, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
+        sample(self, dx, surface)
+    }
+}
+
+/// [`Body::sample`].
+pub(crate) fn sample(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
     match body {
         Body::Sphere { center, radius, .. } => {
             let c = DVec3::from(*center);
@@ -161,12 +168,14 @@ pub fn sample(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
 
 /// Lattice points strictly inside a closed, outward-wound surface, by per-row signed ray
 /// crossings.
-pub fn sample_inside(surface: &Mesh, dx: f64) -> Vec<DVec3> {
+#[cfg(test)]
+fn sample_inside(surface: &Mesh, dx: f64) -> Vec<DVec3> {
     let vertices = vertices_f64(surface, 1.0, DVec3::ZERO);
     points_inside(&vertices, &surface.triangles, dx)
 }
 
-/// [`sample_inside`] on f64 vertices.
+/// The lattice points strictly inside a closed, outward-wound surface (f64 vertices), by
+/// per-row signed ray crossings.
 fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVec3> {
     let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for &v in vertices {

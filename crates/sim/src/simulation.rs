@@ -139,7 +139,7 @@ macro_rules! with_kernel {
 
 /// The divergence-free pressure solver (a child module: it drives the same state).
 #[path = "dfsph.rs"]
-pub mod dfsph;
+pub(crate) mod dfsph;
 
 impl Simulation {
     /// Validates `config`, places the initial particles and evaluates the initial
@@ -754,4 +754,4 @@ pub struct Snapshot {
 }
 
 /// The whole state out and back in (issue 15: checkpoint and resume).
-pub mod checkpoint;
+pub(crate) mod checkpoint;

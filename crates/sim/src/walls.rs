@@ -37,7 +37,7 @@ use rayon::prelude::*;
 
 /// The wall particles of a simulation: they follow the fluid's ids, `fluid..`.
 #[derive(Clone, Debug, Default)]
-pub struct Walls {
+pub(crate) struct Walls {
     /// Number of fluid particles; a particle with `id >= fluid` is a wall particle.
     pub fluid: u32,
     /// Set velocity of each wall particle, by `id - fluid` (m/s).
@@ -47,7 +47,7 @@ pub struct Walls {
 }
 
 impl Walls {
-    pub fn new(fluid: u32, velocity: Vec<Vec3A>) -> Walls {
+    pub(crate) fn new(fluid: u32, velocity: Vec<Vec3A>) -> Walls {
         Walls {
             fluid,
             velocity,
@@ -55,28 +55,24 @@ impl Walls {
         }
     }
 
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.velocity.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.velocity.is_empty()
     }
 
     /// Whether the particle of original index `id` is a wall particle.
     #[inline]
-    pub fn is_wall(&self, id: u32) -> bool {
+    pub(crate) fn is_wall(&self, id: u32) -> bool {
         id >= self.fluid
     }
 
     /// The set velocity of the particle `id`, a wall particle.
     #[inline]
-    pub fn velocity_of(&self, id: u32) -> Vec3A {
+    pub(crate) fn velocity_of(&self, id: u32) -> Vec3A {
         self.velocity[(id - self.fluid) as usize]
     }
 
     /// Finds the wall particles' slots in the sorted order `id`.
-    pub fn refresh(&mut self, id: &[u32]) {
+    pub(crate) fn refresh(&mut self, id: &[u32]) {
         self.slots.clear();
         let fluid = self.fluid;
         self.slots.extend(
@@ -89,7 +85,7 @@ impl Walls {
 
     /// Discards the wall particles' own rates from pass 1, so the constitutive update
     /// leaves their strain at zero.
-    pub fn clear_rates(&self, p: &mut Particles) {
+    pub(crate) fn clear_rates(&self, p: &mut Particles) {
         for &w in &self.slots {
             let w = w as usize;
             p.drho[w] = 0.0;
@@ -106,7 +102,7 @@ impl Walls {
     /// After the fluid's constitutive update, before pass 2: sets each wall particle's
     /// no-slip velocity `u~_w`, pressure and density from its fluid neighbours, in one
     /// neighbour scan (Shepard sums over the fluid particles within the support).
-    pub fn extrapolate<K: Kernel, const P: bool>(
+    pub(crate) fn extrapolate<K: Kernel, const P: bool>(
         &self,
         p: &mut Particles,
         grid: &Grid,
@@ -162,7 +158,7 @@ impl Walls {
     }
 
     /// Zeroes the wall particles' accelerations (they move at their set velocity).
-    pub fn clear_accelerations(&self, p: &mut Particles) {
+    pub(crate) fn clear_accelerations(&self, p: &mut Particles) {
         for &w in &self.slots {
             p.a[w as usize] = Vec3A::ZERO;
         }

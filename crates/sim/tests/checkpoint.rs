@@ -3,8 +3,8 @@
 //! of the restore path: a restore that dropped or reordered anything shows as a difference).
 
 use glam::DVec3;
-use ooze_sim::config::*;
 use ooze_sim::{InitialState, RestoreError, Simulation, Snapshot};
+use ooze_sim::{PressureSolver, SimConfig};
 
 mod common;
 use common::config;

@@ -3,7 +3,7 @@
 //! between wall particles and on the floor plane, and Poiseuille and Couette start-up.
 
 use glam::DVec3;
-use ooze_sim::config::*;
+use ooze_sim::{Domain, PressureSolver, SimConfig};
 use ooze_sim::{InitialState, Simulation};
 
 mod common;

@@ -1,9 +1,9 @@
 //! Physics checks of the simulator against exact answers (issue 2's acceptance list).
 
 use glam::{DMat3, DVec3};
-use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
-use ooze_sim::tensor::Sym3;
+use ooze_sim::Body;
+use ooze_sim::Sym3;
+use ooze_sim::{Domain, SimConfig, ViscosityForm};
 use ooze_sim::{InitialState, Simulation};
 
 mod common;
@@ -25,13 +25,13 @@ fn falling_ball_at(mut cfg: SimConfig, dx: f64) -> Simulation {
         radius: 0.5,
         velocity: [0.0; 3],
     };
-    let positions = shapes::sample(&ball, dx, None);
+    let positions = Body::sample(&ball, dx, None);
     let velocities = vec![DVec3::new(0.0, -3.0, 0.0); positions.len()];
     start(cfg, positions, velocities)
 }
 
 fn lattice_box(half: f64, dx: f64) -> Vec<DVec3> {
-    shapes::sample(
+    Body::sample(
         &Body::Box {
             min: [-half; 3],
             max: [half; 3],
@@ -105,7 +105,7 @@ fn linear_momentum_is_conserved_without_boundaries_or_gravity() {
     ] {
         let mut cfg = config(mu, k, nu);
         cfg.material.yield_strain = 0.01;
-        let positions = shapes::sample(
+        let positions = Body::sample(
             &Body::Sphere {
                 center: [0.0; 3],
                 radius: 0.5,
@@ -343,7 +343,7 @@ fn periodic_shear_wave(
         walls: false,
         periodic: [true; 3],
     };
-    let positions = shapes::sample(
+    let positions = Body::sample(
         &Body::Box {
             min: [0.0; 3],
             max: [side, l, side],

@@ -90,8 +90,10 @@
 //!   (`simulation.rs`, tested in `model.rs`), and the numbers above are with the fix.
 
 use glam::DVec3;
-use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
+use ooze_sim::Body;
+use ooze_sim::{
+    Discretisation, Domain, Material, SimConfig, TimeSettings, UnstableDt, ViscosityForm,
+};
 use ooze_sim::{KernelKind, Simulation};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -270,7 +272,7 @@ fn axis_thickness(sim: &Simulation, h: f64) -> f64 {
 /// The lattice of `body`, moved down by dx/2 so that its lowest layer lies on the floor (the
 /// sampler leaves dx/2 under it): the body does not start with a drop.
 fn on_floor(body: &Body, dx: f64) -> Vec<DVec3> {
-    shapes::sample(body, dx, None)
+    Body::sample(body, dx, None)
         .into_iter()
         .map(|x| x - DVec3::new(0.0, 0.5 * dx, 0.0))
         .collect()

@@ -2,7 +2,7 @@
 //! Couette start-up between walls, and a hydrostatic column in a box.
 
 use glam::DVec3;
-use ooze_sim::config::*;
+use ooze_sim::{Domain, SimConfig};
 use ooze_sim::{InitialState, Simulation};
 
 mod common;

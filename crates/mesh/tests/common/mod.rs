@@ -5,7 +5,7 @@
 use glam::DVec3;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::Mesh;
-use ooze_sim::shapes::{sample, Body};
+use ooze_sim::Body;
 use ooze_sim::KernelKind;
 
 /// The sphere drop's spacing (scenes/sphere_drop_b.toml).
@@ -27,7 +27,8 @@ pub fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
 }
 
 fn sampled(body: &Body, dx: f64, surface: Option<&Mesh>) -> ParticleFrame {
-    let pts: Vec<[f32; 3]> = sample(body, dx, surface)
+    let pts: Vec<[f32; 3]> = body
+        .sample(dx, surface)
         .iter()
         .map(|p| p.as_vec3().to_array())
         .collect();

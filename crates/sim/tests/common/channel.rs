@@ -2,14 +2,14 @@
 //! and its analytic references, shared by walls.rs and dfsph.rs.
 
 use glam::DVec3;
-use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
+use ooze_sim::Body;
+use ooze_sim::{Domain, SimConfig};
 use ooze_sim::{InitialState, Simulation};
 use std::f64::consts::PI;
 
 /// Lattice points of the box `min..max` at spacing `dx`.
 pub fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
-    shapes::sample(
+    Body::sample(
         &Body::Box {
             min,
             max,

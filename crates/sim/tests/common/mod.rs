@@ -4,7 +4,7 @@
 pub mod channel;
 
 use glam::DVec3;
-use ooze_sim::config::*;
+use ooze_sim::{Discretisation, Domain, Material, SimConfig, TimeSettings};
 use ooze_sim::{InitialState, Simulation};
 
 /// A gravity-free scene at spacing 0.1 m in a 10 m box, rho0 = 1, c = 20, with these
