@@ -177,7 +177,7 @@ fn foreign_xyz_and_ply_mesh_closed_with_splashsurfs_volume() {
     let (r, dx) = (0.01f32, 0.02f32);
     let pts = ball_points(0.3, dx);
     let xyz = dir.join("ball.xyz");
-    ooze_io::write_atomic(&xyz, |w| ooze_io::points::write_xyz(w, &pts)).unwrap();
+    ooze_io::write_atomic(&xyz, |w| ooze_io::write_xyz(w, &pts)).unwrap();
     // A PLY written by another tool: numpy, doubles, an extra property, an element first.
     let ply = dir.join("ball.ply");
     let have_numpy = python_has("numpy", "foreign PLY");

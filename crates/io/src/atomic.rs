@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 /// The temp-file name used for `path`: same folder (so the rename stays on one file
 /// system), hidden, and marked with the process id so concurrent writers do not collide.
-pub fn temp_path(path: &Path) -> PathBuf {
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -53,7 +53,7 @@ fn sync_dir(path: &Path) -> io::Result<()> {
 }
 
 /// Whether `name` is a temp file of [`temp_path`]'s form (`.NAME.PID.tmp`).
-pub fn is_temp_name(name: &str) -> bool {
+pub(crate) fn is_temp_name(name: &str) -> bool {
     name.starts_with('.')
         && name.ends_with(".tmp")
         && name[..name.len() - 4]

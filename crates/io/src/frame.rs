@@ -14,7 +14,7 @@ use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
 /// The per-vertex properties of a frame, in file order.
-pub const PROPERTIES: [&str; 11] = [
+pub(crate) const PROPERTIES: [&str; 11] = [
     "x",
     "y",
     "z",
@@ -160,7 +160,7 @@ pub(crate) fn property_value(frame: &ParticleFrame, k: usize, i: usize) -> f32 {
 }
 
 /// Checks that every per-particle array has one entry per position.
-pub fn check_lengths(frame: &ParticleFrame) -> io::Result<()> {
+pub(crate) fn check_lengths(frame: &ParticleFrame) -> io::Result<()> {
     let n = frame.len();
     let lens = [
         ("velocities", frame.velocities.len()),
@@ -227,7 +227,7 @@ pub(crate) fn parse_meta<T: std::str::FromStr>(
 /// The run's header comments (`ooze_kernel`, `ooze_h`, ...) as a [`FrameMeta`]; `None`
 /// when the file has no `ooze_h` comment (not written by ooze), an error when it has one
 /// but a value is bad.
-pub fn meta_from_comments(
+pub(crate) fn meta_from_comments(
     comments: &[String],
     path: &Path,
 ) -> Result<Option<FrameMeta>, FrameError> {
@@ -280,7 +280,7 @@ pub fn read_frame<R: BufRead>(mut source: R, path: &Path) -> Result<ParticleFram
 }
 
 /// [`read_frame`] on bytes in memory.
-pub fn read_frame_bytes(bytes: &[u8], path: &Path) -> Result<ParticleFrame, FrameError> {
+pub(crate) fn read_frame_bytes(bytes: &[u8], path: &Path) -> Result<ParticleFrame, FrameError> {
     let (header, _) = crate::ply::parse_header(bytes, path).map_err(|e| from_ply_error(e, path))?;
     let vertex = header
         .element("vertex")

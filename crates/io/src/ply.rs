@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 /// A PLY scalar type: the scalar type the PLY and VTK readers share (PLY has no 64-bit
 /// integers).
-pub use crate::scalar::Scalar as PlyType;
+pub(crate) use crate::scalar::Scalar as PlyType;
 
 impl PlyType {
     /// Parses a type name, both spellings (`uchar` and `uint8`, `float` and `float32`, ...).

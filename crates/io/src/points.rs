@@ -5,12 +5,12 @@
 //! values when the file was written by ooze.
 
 use crate::frame::{meta_from_comments, FrameError};
-pub use crate::vtk::PointSet;
+pub(crate) use crate::vtk::PointSet;
 use std::path::Path;
 
 /// The particle file formats `ooze mesh` reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PointFormat {
+pub(crate) enum PointFormat {
     Ply,
     LegacyVtk,
     Vtu,
@@ -19,7 +19,7 @@ pub enum PointFormat {
 
 impl PointFormat {
     /// By extension (case-insensitive).
-    pub fn of(path: &Path) -> Option<PointFormat> {
+    pub(crate) fn of(path: &Path) -> Option<PointFormat> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         Some(match ext.as_str() {
             "ply" => PointFormat::Ply,
@@ -55,7 +55,11 @@ pub fn read_points_file(path: &Path) -> Result<PointSet, FrameError> {
 }
 
 /// Reads particles from `bytes` in `format`; `path` names the source in errors.
-pub fn read_points(bytes: &[u8], path: &Path, format: PointFormat) -> Result<PointSet, FrameError> {
+pub(crate) fn read_points(
+    bytes: &[u8],
+    path: &Path,
+    format: PointFormat,
+) -> Result<PointSet, FrameError> {
     match format {
         PointFormat::Ply => read_ply_points(bytes, path),
         PointFormat::LegacyVtk => crate::vtk::read_legacy_vtk(bytes, path),
@@ -65,7 +69,7 @@ pub fn read_points(bytes: &[u8], path: &Path, format: PointFormat) -> Result<Poi
 }
 
 /// splashsurf's `.xyz`: packed little-endian f32 triples.
-pub fn read_xyz(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
+pub(crate) fn read_xyz(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError> {
     if !bytes.len().is_multiple_of(12) {
         return Err(FrameError::Ply {
             path: path.to_path_buf(),

@@ -14,10 +14,10 @@
 use crate::frame::{FrameError, FrameMeta, ParticleFrame};
 use ooze_sim::kernel::KernelKind;
 use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The point arrays of a frame's `.vtu`, in file order: name and components.
-pub const VTU_ARRAYS: [(&str, usize); 6] = [
+pub(crate) const VTU_ARRAYS: [(&str, usize); 6] = [
     ("velocity", 3),
     ("density", 1),
     ("pressure", 1),
@@ -53,7 +53,7 @@ impl Appended {
 }
 
 /// Standard base64 with padding.
-pub fn base64_encode(bytes: &[u8]) -> String {
+pub(crate) fn base64_encode(bytes: &[u8]) -> String {
     const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = Vec::with_capacity(bytes.len().div_ceil(3) * 4);
     for c in bytes.chunks(3) {
@@ -769,11 +769,6 @@ pub fn read_legacy_vtk(bytes: &[u8], path: &Path) -> Result<PointSet, FrameError
         return Err(bad(path, "no POINTS section"));
     }
     Ok(set)
-}
-
-/// The path of a frame's companion file: `dir/frame_NNNN.ext`.
-pub fn frame_file(dir: &Path, n: u32, ext: &str) -> PathBuf {
-    dir.join(format!("frame_{n:04}.{ext}"))
 }
 
 #[cfg(test)]

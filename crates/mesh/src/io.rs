@@ -162,7 +162,7 @@ pub fn write_vtp<W: Write>(
     } else {
         &[]
     };
-    ooze_io::vtk::write_surface_vtp(out, &mesh.vertices, normals, &mesh.triangles, attributes)
+    ooze_io::write_surface_vtp(out, &mesh.vertices, normals, &mesh.triangles, attributes)
 }
 
 /// Writes `mesh` as binary STL: one facet per triangle with its face normal, 80 zero bytes
@@ -238,13 +238,13 @@ fn read_ply_inner(
     path: &Path,
     attributes: bool,
 ) -> Result<(Mesh, VertexAttributes), MeshIoError> {
-    use ooze_io::ply::{parse_header, read_columns};
+    use ooze_io::{parse_ply_header, read_ply_columns};
     let conv = |e| ply_error(path, e);
-    let (header, _) = parse_header(bytes, path).map_err(conv)?;
+    let (header, _) = parse_ply_header(bytes, path).map_err(conv)?;
     let layout = ply_layout(&header, path, attributes)?;
     let mut vertex_props = vec!["x", "y", "z", "nx", "ny", "nz"];
     vertex_props.extend(&layout.extra);
-    let (_, mut cols) = read_columns(
+    let (_, mut cols) = read_ply_columns(
         bytes,
         path,
         &[("vertex", &vertex_props), ("face", &[layout.face_list])],
@@ -278,14 +278,14 @@ fn read_ply_inner(
         normals,
         triangles: Vec::new(),
     };
-    if let Some(Column::List { offsets, values }) = cols.get("face", layout.face_list) {
+    if let Some(PlyColumn::List { offsets, values }) = cols.get("face", layout.face_list) {
         mesh.triangles = ply_triangles(offsets, values, n, path)?;
     }
     check_finite(&mesh, path)?;
     Ok((mesh, attrs))
 }
 
-use ooze_io::ply::{Column, PlyError, PropertyKind};
+use ooze_io::{PlyColumn, PlyError, PlyPropertyKind};
 
 /// A PLY reader's error as this crate's, naming `path`.
 fn ply_error(path: &Path, e: PlyError) -> MeshIoError {
@@ -320,7 +320,7 @@ struct PlyLayout<'h> {
 
 /// Checks that the header has `x y z` and a face list, and finds the rest.
 fn ply_layout<'h>(
-    header: &'h ooze_io::ply::PlyHeader,
+    header: &'h ooze_io::PlyHeader,
     path: &Path,
     attributes: bool,
 ) -> Result<PlyLayout<'h>, MeshIoError> {
@@ -328,7 +328,7 @@ fn ply_layout<'h>(
         header
             .element(element)
             .and_then(|e| e.property(property))
-            .is_some_and(|p| matches!(p.kind, PropertyKind::Scalar(_)))
+            .is_some_and(|p| matches!(p.kind, PlyPropertyKind::Scalar(_)))
     };
     for property in ["x", "y", "z"] {
         if !scalar("vertex", property) {
@@ -343,7 +343,7 @@ fn ply_layout<'h>(
         header
             .element("face")
             .and_then(|e| e.property(name))
-            .is_some_and(|p| matches!(p.kind, PropertyKind::List(..)))
+            .is_some_and(|p| matches!(p.kind, PlyPropertyKind::List(..)))
     });
     let Some(face_list) = face_list else {
         return Err(MeshIoError::MissingProperty {
@@ -359,7 +359,7 @@ fn ply_layout<'h>(
             .map(|e| {
                 e.properties
                     .iter()
-                    .filter(|p| matches!(p.kind, PropertyKind::Scalar(_)))
+                    .filter(|p| matches!(p.kind, PlyPropertyKind::Scalar(_)))
                     .map(|p| p.name.as_str())
                     .filter(|n| !["x", "y", "z", "nx", "ny", "nz"].contains(n))
                     .collect()

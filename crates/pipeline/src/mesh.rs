@@ -326,7 +326,7 @@ pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
     if path.extension().is_some_and(|e| e == "ply") {
         return Ok(ooze_io::read_frame_file(path)?);
     }
-    let set = ooze_io::points::read_points_file(path)?;
+    let set = ooze_io::read_points_file(path)?;
     let (frame, _) = crate::mesh_files::frame_from_points(set, path, &Default::default())?;
     Ok(frame)
 }
@@ -398,7 +398,7 @@ fn write_meshes_pvd(run_dir: &Path, frames: &[FrameMeshStats]) -> anyhow::Result
         ));
     }
     let path = dir.meshes_pvd_path();
-    ooze_io::write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, &entries))
+    ooze_io::write_atomic(&path, |w| ooze_io::write_pvd(w, &entries))
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 

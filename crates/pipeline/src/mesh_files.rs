@@ -11,7 +11,7 @@
 use crate::mesh::{apply_flags, mesh_and_write, FrameMeshStats, MeshRequest, MeshSummary};
 use crate::progress::{Progress, Stage};
 use anyhow::{bail, Context};
-use ooze_io::points::PointSet;
+use ooze_io::PointSet;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{MeshFormat, MeshSettings};
 use ooze_sim::kernel::KernelKind;
@@ -266,7 +266,7 @@ pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result
     progress.begin(Stage::Mesh, jobs.len() as u64);
     let one = |(n, file, out, format): &(Option<u32>, PathBuf, PathBuf, MeshFormat)| -> anyhow::Result<FrameMeshStats> {
         let t0 = Instant::now();
-        let set = ooze_io::points::read_points_file(file)?;
+        let set = ooze_io::read_points_file(file)?;
         let (mut frame, present) = frame_from_points(set, file, &params)?;
         if let Some(n) = n {
             frame.meta.frame = *n;

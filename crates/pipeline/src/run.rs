@@ -239,7 +239,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     let end = until.unwrap_or(scene.file.time.end);
     let frames = check_frames(&scene, end, args.allow_large)?;
     let json = scene_json(&scene)?;
-    let hash = ooze_io::checkpoint::scene_hash(&json);
+    let hash = ooze_io::scene_hash(&json);
 
     match &resume {
         Some(r) => check_resume(r, &hash, &json, frames, &out_dir, &scene_path)?,
@@ -685,11 +685,11 @@ fn write_particle_frame(
     if formats.contains(&ParticleFormat::Vtu) {
         let name = frame_file_name(index, "vtu");
         let path = dir.particles_dir().join(&name);
-        write_atomic(&path, |w| ooze_io::vtk::write_frame_vtu(w, &frame))
+        write_atomic(&path, |w| ooze_io::write_frame_vtu(w, &frame))
             .with_context(|| format!("cannot write {}", path.display()))?;
         pvd.push((frame.meta.time, format!("particles/{name}")));
         let path = dir.particles_pvd_path();
-        write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, pvd))
+        write_atomic(&path, |w| ooze_io::write_pvd(w, pvd))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())

@@ -252,7 +252,7 @@ impl RunDir {
     /// Removes the temp files a killed writer left in the folder and its output folders.
     pub fn remove_stale_temps(&self) -> Result<()> {
         for d in std::iter::once(self.root.clone()).chain(self.output_dirs()) {
-            ooze_io::atomic::remove_stale_temps(&d)
+            ooze_io::remove_stale_temps(&d)
                 .with_context(|| format!("cannot clear stale temp files in {}", d.display()))?;
         }
         Ok(())

@@ -7,7 +7,7 @@
 //! time, the maximum speed and acceleration and the viscoplastic viscosity the next dt
 //! depends on, and the dt statistics. The rates and stresses a pass recomputes before it
 //! reads them are carried too (the arrays are copied whole; it costs disk, not care). The
-//! file format is `ooze_io::checkpoint`'s; this module is physics only.
+//! file format is ooze-io's (`crates/io/src/checkpoint.rs`); this module is physics only.
 
 use super::{DtStats, InitialState, Simulation};
 use crate::config::SimConfig;
