@@ -7,7 +7,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ooze_io::{FrameMeta, ParticleFrame};
-use ooze_mesh::{field, marching, mesh_frame, MeshSettings};
+use ooze_mesh::{
+    marching_cubes, mesh_frame, sample_field, sample_field_deep, FieldInput, MeshSettings,
+};
 use ooze_sim::kernel::KernelKind;
 use std::time::Duration;
 
@@ -51,7 +53,7 @@ fn bench_mesh(c: &mut Criterion) {
         .sample_size(10);
     group.throughput(Throughput::Elements(frame.len() as u64));
     for cell_size in [0.25f32, 0.5] {
-        let input = field::FieldInput {
+        let input = FieldInput {
             positions: &frame.positions,
             volumes: &volumes,
             kernel: frame.meta.kernel,
@@ -59,14 +61,14 @@ fn bench_mesh(c: &mut Criterion) {
             cell: cell_size * frame.meta.spacing,
         };
         group.bench_function(format!("field_exact/cell_{cell_size}"), |b| {
-            b.iter(|| field::sample(&input).unwrap())
+            b.iter(|| sample_field(&input).unwrap())
         });
         group.bench_function(format!("field_deep/cell_{cell_size}"), |b| {
-            b.iter(|| field::sample_with_deep(&input, Some(0.5 + ooze_mesh::DEEP_MARGIN)).unwrap())
+            b.iter(|| sample_field_deep(&input, Some(0.5 + ooze_mesh::DEEP_MARGIN)).unwrap())
         });
-        let f = field::sample_with_deep(&input, Some(0.5 + ooze_mesh::DEEP_MARGIN)).unwrap();
+        let f = sample_field_deep(&input, Some(0.5 + ooze_mesh::DEEP_MARGIN)).unwrap();
         group.bench_function(format!("marching/cell_{cell_size}"), |b| {
-            b.iter(|| marching::extract(&f, 0.5))
+            b.iter(|| marching_cubes(&f, 0.5))
         });
         let settings = MeshSettings {
             cell_size,
@@ -80,7 +82,7 @@ fn bench_mesh(c: &mut Criterion) {
     group.bench_function("write_ply/cell_0.5", |b| {
         b.iter(|| {
             let mut buf = Vec::with_capacity(1 << 22);
-            ooze_mesh::io::write_ply(&mut buf, &mesh).unwrap();
+            ooze_mesh::write_ply(&mut buf, &mesh).unwrap();
             buf
         })
     });

@@ -1,7 +1,7 @@
 //! Times the stages of meshing one particle frame (read, field, marching cubes, write):
 //! `cargo run --release -p ooze-mesh --example mesh_stages -- FRAME.ply [CELL_SIZE] [ISO] [exact]`.
 
-use ooze_mesh::{field, marching, MeshSettings};
+use ooze_mesh::{marching_cubes, sample_field_deep, FieldInput, MeshSettings};
 use std::time::Instant;
 
 fn main() {
@@ -23,7 +23,7 @@ fn main() {
     );
     let t = Instant::now();
     let volumes = ooze_mesh::particle_volumes(&frame).unwrap();
-    let input = field::FieldInput {
+    let input = FieldInput {
         positions: &frame.positions,
         volumes: &volumes,
         kernel: frame.meta.kernel,
@@ -33,7 +33,7 @@ fn main() {
     // A fourth argument `exact` samples every stored point (no deep blocks).
     let deep = (args.get(3).map(String::as_str) != Some("exact"))
         .then_some(s.iso + ooze_mesh::DEEP_MARGIN);
-    let f = field::sample_with_deep(&input, deep).unwrap();
+    let f = sample_field_deep(&input, deep).unwrap();
     println!(
         "field     {:7.3} s  ({} blocks, {} MB)",
         t.elapsed().as_secs_f64(),
@@ -41,7 +41,7 @@ fn main() {
         f.bytes() >> 20
     );
     let t = Instant::now();
-    let mesh = marching::extract(&f, s.iso);
+    let mesh = marching_cubes(&f, s.iso);
     println!(
         "marching  {:7.3} s  ({} triangles)",
         t.elapsed().as_secs_f64(),
@@ -49,7 +49,7 @@ fn main() {
     );
     let t = Instant::now();
     let mut buf = Vec::new();
-    ooze_mesh::io::write_ply(&mut buf, &mesh).unwrap();
+    ooze_mesh::write_ply(&mut buf, &mesh).unwrap();
     println!(
         "ply       {:7.3} s  ({} MB, in memory)",
         t.elapsed().as_secs_f64(),
@@ -57,7 +57,7 @@ fn main() {
     );
     let t = Instant::now();
     let mut buf = Vec::new();
-    ooze_mesh::io::write_stl(&mut buf, &mesh).unwrap();
+    ooze_mesh::write_stl(&mut buf, &mesh).unwrap();
     println!(
         "stl       {:7.3} s  ({} MB, in memory)",
         t.elapsed().as_secs_f64(),

@@ -20,7 +20,7 @@ fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh
             let mut t = s.clone();
             t.smoothing_iterations = 0;
             let mut mesh = mesh_frame(f, &t).unwrap();
-            ooze_mesh::smoothing::smooth_with(&mut mesh, s.smoothing_iterations, l, m);
+            ooze_mesh::smooth_with(&mut mesh, s.smoothing_iterations, l, m);
             mesh
         }
     }
@@ -29,7 +29,7 @@ fn mesh_it(f: &ParticleFrame, s: &MeshSettings, own: Option<(f32, f32)>) -> Mesh
 fn main() {
     let mut s = MeshSettings::default();
     let mut repeat = 1;
-    let (mut tl, mut tm) = (ooze_mesh::smoothing::LAMBDA, ooze_mesh::smoothing::MU);
+    let (mut tl, mut tm) = (ooze_mesh::SMOOTHING_LAMBDA, ooze_mesh::TAUBIN_MU);
     let mut own = false;
     let mut only = false;
     for arg in std::env::args().skip(1) {
@@ -73,7 +73,7 @@ fn main() {
     if std::env::var("AXES").is_ok() {
         for (name, f) in [("sphere", &sphere_frame), ("bunny", &bunny_frame)] {
             let h = f.meta.h;
-            let k = ooze_mesh::anisotropy::kernels(&f.positions, h, f.meta.spacing, &s.anisotropy);
+            let k = ooze_mesh::anisotropic_kernels(&f.positions, h, f.meta.spacing, &s.anisotropy);
             let longest = k
                 .ellipsoids
                 .iter()

@@ -17,7 +17,7 @@ type CellRange<'a> = (&'a (i32, i32, i32), &'a (u32, u32));
 
 /// A multiplicative hash for cell keys (the default SipHash costs more than the lookup).
 #[derive(Clone, Copy, Default)]
-pub struct BuildCellHasher;
+pub(crate) struct BuildCellHasher;
 
 impl std::hash::BuildHasher for BuildCellHasher {
     type Hasher = CellHasher;
@@ -27,7 +27,7 @@ impl std::hash::BuildHasher for BuildCellHasher {
 }
 
 /// See [`BuildCellHasher`].
-pub struct CellHasher(u64);
+pub(crate) struct CellHasher(u64);
 
 impl std::hash::Hasher for CellHasher {
     fn finish(&self) -> u64 {
@@ -44,7 +44,7 @@ impl std::hash::Hasher for CellHasher {
 }
 
 /// Particles binned in cubic cells of edge `2h` (the kernel support), for neighbour queries.
-pub struct ParticleGrid<'a> {
+pub(crate) struct ParticleGrid<'a> {
     positions: &'a [[f32; 3]],
     cell: f32,
     /// Particle indices sorted by cell.
@@ -55,7 +55,7 @@ pub struct ParticleGrid<'a> {
 
 impl<'a> ParticleGrid<'a> {
     /// Bins `positions` in cells of edge `support` (m).
-    pub fn new(positions: &'a [[f32; 3]], support: f32) -> Self {
+    pub(crate) fn new(positions: &'a [[f32; 3]], support: f32) -> Self {
         let key = |p: &[f32; 3]| {
             (
                 (p[0] / support).floor() as i32,
@@ -87,7 +87,7 @@ impl<'a> ParticleGrid<'a> {
 
     /// Calls `f(j, r)` for every particle `j` within distance `cell` of `x`.
     #[inline]
-    pub fn for_each_within(&self, x: [f32; 3], mut f: impl FnMut(usize, f32)) {
+    pub(crate) fn for_each_within(&self, x: [f32; 3], mut f: impl FnMut(usize, f32)) {
         let c = [
             (x[0] / self.cell).floor() as i32,
             (x[1] / self.cell).floor() as i32,
@@ -276,7 +276,7 @@ impl Runs<'_> {
 
 /// Interpolates each of `quantities` (one value per particle) at each of `points`, with
 /// Shepard normalisation (see the module text). Returns one vector per quantity.
-pub fn interpolate(
+pub(crate) fn interpolate(
     positions: &[[f32; 3]],
     volumes: &[f32],
     kernel: KernelKind,

@@ -63,7 +63,7 @@ pub struct Comparison {
 }
 
 /// Measures one closed mesh.
-pub fn stats(mesh: &Mesh, which: &'static str) -> Result<SurfaceStats, CompareError> {
+pub(crate) fn stats(mesh: &Mesh, which: &'static str) -> Result<SurfaceStats, CompareError> {
     if mesh.triangles.is_empty() {
         return Err(CompareError::Empty { which });
     }
@@ -162,7 +162,7 @@ fn norm(a: [f64; 3]) -> f64 {
 
 /// Squared distance from `p` to triangle `abc` (Ericson, "Real-Time Collision Detection",
 /// 5.1.5: closest point by Voronoi regions).
-pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
+pub(crate) fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> f64 {
     let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
     let (d1, d2) = (dot(ab, ap), dot(ac, ap));
     let at = |q: [f64; 3]| {
@@ -213,7 +213,7 @@ pub fn point_triangle_distance2(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 
 /// A bounding-volume hierarchy over a mesh's triangles (median splits along the longest
 /// axis, leaves of at most [`LEAF`] triangles), searched nearest-box-first, so a query costs
 /// about log(n) box tests however far the point is from the surface.
-pub struct TriangleIndex<'a> {
+pub(crate) struct TriangleIndex<'a> {
     mesh: &'a Mesh,
     nodes: Vec<Node>,
     /// Triangle ids in leaf order.
@@ -242,7 +242,7 @@ fn box_distance2(p: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> f64 {
 }
 
 impl<'a> TriangleIndex<'a> {
-    pub fn new(mesh: &'a Mesh) -> Self {
+    pub(crate) fn new(mesh: &'a Mesh) -> Self {
         let vert = |i: u32| mesh.vertices[i as usize].map(f64::from);
         let boxes: Vec<([f64; 3], [f64; 3], [f64; 3])> = mesh
             .triangles
@@ -310,7 +310,7 @@ impl<'a> TriangleIndex<'a> {
     }
 
     /// Distance from `p` to the nearest triangle (infinite for a mesh with none).
-    pub fn distance(&self, p: [f64; 3]) -> f64 {
+    pub(crate) fn distance(&self, p: [f64; 3]) -> f64 {
         if self.nodes.is_empty() {
             return f64::INFINITY;
         }

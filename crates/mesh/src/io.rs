@@ -37,7 +37,7 @@ pub fn write_ply<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
 
 /// [`write_ply`] with per-vertex attributes: one `float` vertex property per entry of
 /// `attributes` (name, one value per vertex), after the normals.
-pub fn write_ply_with<W: Write>(
+pub(crate) fn write_ply_with<W: Write>(
     out: &mut W,
     mesh: &Mesh,
     attributes: &[(&str, &[f32])],
@@ -110,7 +110,7 @@ fn check_attributes(mesh: &Mesh, attributes: &[(&str, &[f32])]) -> io::Result<()
 /// Writes `mesh` as Wavefront OBJ (text): `v x y z`, `vn nx ny nz` (when the mesh has
 /// normals) and `f a//a b//b c//c` (1-based, counter-clockwise seen from outside), which
 /// Blender, Houdini and Maya import with the normals.
-pub fn write_obj<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
+pub(crate) fn write_obj<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
     let n = mesh.vertices.len();
     let with_normals = mesh.normals.len() == n && n > 0;
     let mut buf = Vec::with_capacity(1 << 16);
@@ -152,7 +152,7 @@ pub fn write_obj<W: Write>(out: &mut W, mesh: &Mesh) -> io::Result<()> {
 
 /// Writes `mesh` as binary VTK XML PolyData (`.vtp`, ParaView) with its normals and
 /// `attributes` as point arrays.
-pub fn write_vtp<W: Write>(
+pub(crate) fn write_vtp<W: Write>(
     out: &mut W,
     mesh: &Mesh,
     attributes: &[(&str, &[f32])],
@@ -229,7 +229,7 @@ pub fn read_ply_with_attributes(
 }
 
 /// [`read_ply`] on bytes in memory.
-pub fn read_ply_bytes(bytes: &[u8], path: &Path) -> Result<Mesh, MeshIoError> {
+pub(crate) fn read_ply_bytes(bytes: &[u8], path: &Path) -> Result<Mesh, MeshIoError> {
     read_ply_inner(bytes, path, false).map(|(m, _)| m)
 }
 

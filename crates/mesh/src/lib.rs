@@ -1,35 +1,56 @@
 //! ooze-mesh: surfaces from particle frames.
 //!
 //! The colour field of a frame (Müller, Charypar & Gross 2003) is splatted onto a sparse grid
-//! around the particles ([`field`]) and triangulated by marching cubes into a closed, welded
-//! mesh ([`marching`]); meshes are written as PLY and STL ([`io`]) and compared
-//! ([`compare`]: Hausdorff and mean surface distance, area, volume).
+//! around the particles ([`sample_field`], or [`sample_field_anisotropic`] with
+//! [`anisotropic_kernels`]) and triangulated by marching cubes into a closed, welded mesh
+//! ([`marching_cubes`]), then smoothed; meshes are written as PLY and STL
+//! ([`write_mesh_file`]) and compared ([`compare`]: Hausdorff and mean surface distance,
+//! area, volume).
 //!
 //! The whole pipeline for one frame is [`mesh_frame`]; the CLI (`ooze mesh`, `ooze run`)
 //! calls exactly that.
 
-pub mod anisotropy;
-pub mod attributes;
-pub mod compare;
-pub mod field;
-pub mod io;
-pub mod marching;
-pub mod settings;
-pub mod smoothing;
-pub mod table;
+// Modules are private; what a user of the crate needs is re-exported below (the facade).
+mod anisotropy;
+mod attributes;
+mod compare;
+mod field;
+mod io;
+mod marching;
+mod settings;
+mod smoothing;
+mod table;
 
-pub use compare::{compare, Comparison, SurfaceStats};
+// Settings, meshing a frame (below), the mesh and its files, comparing two meshes.
+pub use anisotropy::AnisotropyParams;
+pub use compare::{compare, CompareError, Comparison, SurfaceStats};
 pub use field::FieldError;
-pub use io::{read_mesh_file, write_mesh_file, write_mesh_file_with, MeshIoError};
+pub use io::{
+    read_mesh_file, read_ply, read_ply_with_attributes, read_stl, write_mesh_file,
+    write_mesh_file_with, write_ply, write_stl, MeshIoError, VertexAttributes,
+};
 /// The triangle mesh, defined in `ooze-sim` (the lowest crate that needs it: a `mesh`
 /// body's surface is one); the same type, not a copy.
 pub use ooze_sim::{Mesh, Topology};
-pub use settings::{KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind};
+pub use settings::{
+    KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind, DEFAULT_SMOOTHING,
+};
+// The stages of `mesh_frame` one by one, for the benchmarks, examples and tests that time
+// or compare them: the colour field, marching cubes, the anisotropic kernels, the
+// smoothing filters' loop, and the summation densities of `ooze mesh` on bare points.
+pub use anisotropy::{kernels as anisotropic_kernels, Ellipsoid, Kernels as AnisotropicKernels};
+pub use attributes::summation_densities;
+pub use field::{
+    sample as sample_field, sample_anisotropic as sample_field_anisotropic,
+    sample_with_deep as sample_field_deep, FieldInput, SparseField,
+};
+pub use marching::extract as marching_cubes;
+pub use smoothing::{smooth_with, LAMBDA as SMOOTHING_LAMBDA, MU as TAUBIN_MU};
 
 use ooze_io::ParticleFrame;
 
 /// Blocks whose coarse colour field stays this far above the iso level all around are not
-/// sampled point by point (see [`field::sample_with_deep`]); the mesh is the same.
+/// sampled point by point (see [`sample_field_deep`]); the mesh is the same.
 pub const DEEP_MARGIN: f32 = 0.25;
 
 /// Why a frame could not be meshed.
@@ -158,7 +179,7 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
 pub const SURFACE_ATTRIBUTES: [&str; 3] = ["speed", "strain", "plastic_rate"];
 
 /// The particles' speed |u|, strain norm and plastic-rate norm interpolated at the mesh's
-/// vertices with the field's kernel and smoothing length (see [`attributes`]), in
+/// vertices with the field's kernel and smoothing length (`crates/mesh/src/attributes.rs`), in
 /// [`SURFACE_ATTRIBUTES`] order.
 pub fn surface_attributes(
     frame: &ParticleFrame,

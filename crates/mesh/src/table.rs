@@ -21,7 +21,7 @@
 //! ```
 
 /// Corner `v` of a cell at offset `CORNERS[v]` (x, y, z) from its lowest corner.
-pub const CORNERS: [[usize; 3]; 8] = [
+pub(crate) const CORNERS: [[usize; 3]; 8] = [
     [0, 0, 0],
     [1, 0, 0],
     [1, 1, 0],
@@ -33,7 +33,7 @@ pub const CORNERS: [[usize; 3]; 8] = [
 ];
 
 /// Edge `e` starts at corner offset `EDGES[e].0` and runs along axis `EDGES[e].1` (0 = x).
-pub const EDGES: [([usize; 3], usize); 12] = [
+pub(crate) const EDGES: [([usize; 3], usize); 12] = [
     ([0, 0, 0], 0),
     ([1, 0, 0], 1),
     ([0, 1, 0], 0),
@@ -50,7 +50,7 @@ pub const EDGES: [([usize; 3], usize); 12] = [
 
 /// The 256 cases (see the module doc).
 #[rustfmt::skip]
-pub static TRIANGLES: [[i8; 16]; 256] = [
+pub(crate) static TRIANGLES: [[i8; 16]; 256] = [
 /*   0:                          */  [-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1],
 /*   1: 0,                       */  [ 0,  8,  3, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1],
 /*   2:    1,                    */  [ 0,  1,  9, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1],

@@ -51,14 +51,8 @@ fn combinations() -> Vec<(String, MeshSettings)> {
     for kernel in [KernelShape::Isotropic, KernelShape::Anisotropic] {
         for (iterations, smoothing) in [
             (0, SmoothingKind::Laplacian),
-            (
-                ooze_mesh::settings::DEFAULT_SMOOTHING,
-                SmoothingKind::Laplacian,
-            ),
-            (
-                ooze_mesh::settings::DEFAULT_SMOOTHING,
-                SmoothingKind::Taubin,
-            ),
+            (ooze_mesh::DEFAULT_SMOOTHING, SmoothingKind::Laplacian),
+            (ooze_mesh::DEFAULT_SMOOTHING, SmoothingKind::Taubin),
         ] {
             let s = MeshSettings {
                 kernel,
@@ -257,37 +251,36 @@ fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
         ..Default::default()
     };
     let volumes = ooze_mesh::particle_volumes(&f).unwrap();
-    let input = ooze_mesh::field::FieldInput {
+    let input = ooze_mesh::FieldInput {
         positions: &f.positions,
         volumes: &volumes,
         kernel: f.meta.kernel,
         h: f.meta.h,
         cell: settings.cell_size * DX,
     };
-    let exact = ooze_mesh::field::sample(&input).unwrap();
+    let exact = ooze_mesh::sample_field(&input).unwrap();
     let skipping =
-        ooze_mesh::field::sample_with_deep(&input, Some(settings.iso + ooze_mesh::DEEP_MARGIN))
-            .unwrap();
+        ooze_mesh::sample_field_deep(&input, Some(settings.iso + ooze_mesh::DEEP_MARGIN)).unwrap();
     let deep = skipping.blocks.iter().filter(|b| b.is_deep()).count();
     assert!(deep > 0, "no deep blocks: the test checks nothing");
     assert!(skipping.bytes() < exact.bytes());
-    let a = ooze_mesh::marching::extract(&exact, settings.iso);
-    let b = ooze_mesh::marching::extract(&skipping, settings.iso);
+    let a = ooze_mesh::marching_cubes(&exact, settings.iso);
+    let b = ooze_mesh::marching_cubes(&skipping, settings.iso);
     assert!(a == b, "deep blocks changed the isotropic mesh");
     assert!(b == mesh_frame(&f, &settings).unwrap());
     // The same for the anisotropic field.
-    let k = ooze_mesh::anisotropy::kernels(&f.positions, f.meta.h, DX, &Default::default());
-    let centred = ooze_mesh::field::FieldInput {
+    let k = ooze_mesh::anisotropic_kernels(&f.positions, f.meta.h, DX, &Default::default());
+    let centred = ooze_mesh::FieldInput {
         positions: &k.centres,
         ..input
     };
-    let exact = ooze_mesh::field::sample_anisotropic(&centred, &k.ellipsoids, None).unwrap();
+    let exact = ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, None).unwrap();
     let deep_threshold = Some(settings.iso + ooze_mesh::DEEP_MARGIN);
     let skipping =
-        ooze_mesh::field::sample_anisotropic(&centred, &k.ellipsoids, deep_threshold).unwrap();
+        ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, deep_threshold).unwrap();
     assert!(skipping.blocks.iter().any(|b| b.is_deep()));
-    let a = ooze_mesh::marching::extract(&exact, settings.iso);
-    let b = ooze_mesh::marching::extract(&skipping, settings.iso);
+    let a = ooze_mesh::marching_cubes(&exact, settings.iso);
+    let b = ooze_mesh::marching_cubes(&skipping, settings.iso);
     assert!(a == b, "deep blocks changed the anisotropic mesh");
     let aniso = MeshSettings {
         kernel: KernelShape::Anisotropic,

@@ -6,7 +6,7 @@
 
 use crate::run_dir::{frame_file_name, RunDir};
 use anyhow::bail;
-use ooze_mesh::compare::{CompareError, Comparison, SurfaceStats};
+use ooze_mesh::{CompareError, Comparison, SurfaceStats};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 

@@ -100,7 +100,7 @@ pub fn frame_from_points(
                     path.display()
                 );
             }
-            ooze_mesh::attributes::summation_densities(&set.positions, m, meta.kernel, meta.h)
+            ooze_mesh::summation_densities(&set.positions, m, meta.kernel, meta.h)
         }
     };
     let velocities: Option<Vec<[f32; 3]>> = set

@@ -92,11 +92,11 @@ fn read_surface_with(
     attribute: Option<ooze_pov::ColorBy>,
 ) -> Result<(ooze_mesh::Mesh, Vec<f32>)> {
     let (m, values) = match attribute {
-        None => (ooze_mesh::io::read_mesh_file(path)?, Vec::new()),
+        None => (ooze_mesh::read_mesh_file(path)?, Vec::new()),
         Some(a) => {
             let bytes =
                 std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-            let (m, attrs) = ooze_mesh::io::read_ply_with_attributes(&bytes, path)?;
+            let (m, attrs) = ooze_mesh::read_ply_with_attributes(&bytes, path)?;
             let Some((_, v)) = attrs.into_iter().find(|(n, _)| n == a.name()) else {
                 bail!(
                     "{}: the mesh has no vertex property `{}` to colour by; mesh the run again with this ooze (`ooze mesh RUN_DIR`)",

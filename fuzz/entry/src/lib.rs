@@ -82,7 +82,7 @@ pub fn set(data: &[u8]) {
 
 /// A mesh body's PLY file.
 pub fn ply(data: &[u8]) {
-    if let Ok(m) = ooze_mesh::io::read_ply(data, Path::new("fuzz.ply")) {
+    if let Ok(m) = ooze_mesh::read_ply(data, Path::new("fuzz.ply")) {
         let _ = m.topology();
         let _ = m.signed_volume();
     }
@@ -90,7 +90,7 @@ pub fn ply(data: &[u8]) {
 
 /// A mesh body's STL file.
 pub fn stl(data: &[u8]) {
-    if let Ok(m) = ooze_mesh::io::read_stl(&mut Cursor::new(data), Path::new("fuzz.stl")) {
+    if let Ok(m) = ooze_mesh::read_stl(&mut Cursor::new(data), Path::new("fuzz.stl")) {
         let _ = m.topology();
     }
 }
