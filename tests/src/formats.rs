@@ -307,7 +307,7 @@ fn render_color_strain_shows_more_than_one_hue() {
     };
     let summary = ooze_pipeline::render::render(&args, &NoProgress).unwrap();
     assert!(summary.color_scale.unwrap() > 0.0);
-    let img = ooze_pov::compose::load_rgb(&dir.join("frames/frame_0007.png")).unwrap();
+    let img = ooze_pov::load_rgb(&dir.join("frames/frame_0007.png")).unwrap();
     // Hues of saturated pixels other than the sky's, in 30-degree bins: the floor is grey;
     // the viridis surface spans purple, blue, green and yellow.
     let sky = img.get_pixel(0, 0).0;

@@ -4,8 +4,8 @@
 
 use ooze_pipeline::render::render_run;
 use ooze_pipeline::{NoProgress, RunDir};
-use ooze_pov::shapes::{uv_sphere, Mesh};
 use ooze_pov::RenderSettings;
+use ooze_pov::{uv_sphere, Mesh};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -5,7 +5,7 @@
 use crate::run_dir::{stages, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
-use ooze_pov::compose::{encode_png, figure as compose_figure, load_rgb, FigureRow};
+use ooze_pov::{encode_png, figure as compose_figure, load_rgb, FigureRow};
 use std::path::{Path, PathBuf};
 
 /// `ooze figure`: which runs, where to, how large.

@@ -28,12 +28,8 @@ pub struct Point {
 fn register_font() -> Result<()> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
-        plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            ooze_pov::compose::FONT_BYTES,
-        )
-        .is_ok()
+        plotters::style::register_font("sans-serif", FontStyle::Normal, ooze_pov::FONT_BYTES)
+            .is_ok()
     });
     anyhow::ensure!(ok, "the shipped DejaVu Sans does not load as a plot font");
     Ok(())
@@ -225,7 +221,7 @@ pub fn write_plots(stem: &Path, title: &str, points: &[Point], error_label: &str
         draw(&root, title, points, error_label).map_err(|e| anyhow::anyhow!("PNG plot: {e:?}"))?;
     }
     let img = image::RgbImage::from_raw(w, h, buf).context("plot buffer has the wrong size")?;
-    let png = ooze_pov::compose::encode_png(&img)?;
+    let png = ooze_pov::encode_png(&img)?;
     let svg_path = stem.with_extension("svg");
     write_atomic(&svg_path, |f| f.write_all(svg.as_bytes()))
         .with_context(|| format!("cannot write {}", svg_path.display()))?;

@@ -10,7 +10,7 @@ use crate::progress::{Event, Progress, Stage};
 use crate::run_dir::{stages, RunDir};
 use anyhow::{bail, Context, Result};
 use ooze_io::write_atomic;
-use ooze_pov::compose::{contact_sheet_with_legend, decode_rgb, encode_png, load_rgb, write_gif};
+use ooze_pov::{contact_sheet_with_legend, decode_rgb, encode_png, load_rgb, write_gif};
 use ooze_pov::{Bounds, Camera, CameraPreset, Material, RenderSettings};
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
@@ -301,7 +301,7 @@ fn write_frame_scene(
         let levels: Option<Vec<u32>> = scale.map(|hi| {
             values
                 .iter()
-                .map(|&v| ooze_pov::colormap::level(v, hi))
+                .map(|&v| ooze_pov::color_level(v, hi))
                 .collect()
         });
         let s = ooze_pov::write_frame_inc_colored(
@@ -475,7 +475,7 @@ fn write_sheet(
         };
         tiles.push((text, load_rgb(p)?));
     }
-    let legend = settings.color_by.map(|a| ooze_pov::compose::Legend {
+    let legend = settings.color_by.map(|a| ooze_pov::Legend {
         title: a.legend_title().to_string(),
         hi: color_scale.unwrap_or(0.0) as f64,
     });

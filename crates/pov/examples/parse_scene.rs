@@ -6,7 +6,7 @@
 //! `compact` (default) is what ooze writes; `verbose` writes every float with Rust's
 //! shortest round-trip formatting and spaces, for comparison.
 
-use ooze_pov::shapes::uv_sphere;
+use ooze_pov::uv_sphere;
 use ooze_pov::{
     write_frame_inc, write_scene_ini, write_scene_pov, Camera, CameraPreset, MeshRef,
     RenderSettings,

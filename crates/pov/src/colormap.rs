@@ -64,7 +64,7 @@ const VIRIDIS: [[f64; 3]; 9] = [
 ];
 
 /// Viridis at `t` in `0..=1` (clamped), sRGB in `0..=1`, piecewise linear between stops.
-pub fn viridis(t: f64) -> [f64; 3] {
+pub(crate) fn viridis(t: f64) -> [f64; 3] {
     let t = if t.is_finite() {
         t.clamp(0.0, 1.0)
     } else {
@@ -82,7 +82,7 @@ pub fn viridis(t: f64) -> [f64; 3] {
 }
 
 /// sRGB to linear (POV-Ray's `assumed_gamma 1.0` colours).
-pub fn srgb_to_linear(c: f64) -> f64 {
+pub(crate) fn srgb_to_linear(c: f64) -> f64 {
     if c <= 0.04045 {
         c / 12.92
     } else {
@@ -91,7 +91,7 @@ pub fn srgb_to_linear(c: f64) -> f64 {
 }
 
 /// Number of colours in a coloured mesh's `texture_list`.
-pub const LEVELS: usize = 32;
+pub(crate) const LEVELS: usize = 32;
 
 /// The colour level (0..LEVELS) of `v` on the scale `0..=hi`.
 pub fn level(v: f32, hi: f32) -> u32 {

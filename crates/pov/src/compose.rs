@@ -20,9 +20,9 @@ fn font() -> FontRef<'static> {
 }
 
 /// Label text colour.
-pub const INK: Rgb<u8> = Rgb([20, 20, 20]);
+pub(crate) const INK: Rgb<u8> = Rgb([20, 20, 20]);
 /// Page colour around tiles.
-pub const PAPER: Rgb<u8> = Rgb([255, 255, 255]);
+pub(crate) const PAPER: Rgb<u8> = Rgb([255, 255, 255]);
 
 /// Reads a PNG (or any format the `image` crate is built with) as RGB.
 pub fn load_rgb(path: &Path) -> Result<RgbImage, ComposeError> {
@@ -45,7 +45,7 @@ pub fn decode_rgb(bytes: &[u8], what: &Path) -> Result<RgbImage, ComposeError> {
 }
 
 /// Width in pixels of `text` at `px` pixels per em.
-pub fn text_width(text: &str, px: f32) -> u32 {
+pub(crate) fn text_width(text: &str, px: f32) -> u32 {
     let font = font();
     let f = font.as_scaled(PxScale::from(px));
     let mut w = 0.0;
@@ -63,7 +63,7 @@ pub fn text_width(text: &str, px: f32) -> u32 {
 
 /// Draws one line of `text` with its top-left corner at `(x, y)`, `px` pixels per em,
 /// anti-aliased over what is there.
-pub fn draw_text(img: &mut RgbImage, x: i32, y: i32, px: f32, text: &str, color: Rgb<u8>) {
+pub(crate) fn draw_text(img: &mut RgbImage, x: i32, y: i32, px: f32, text: &str, color: Rgb<u8>) {
     let font = font();
     let f = font.as_scaled(PxScale::from(px));
     let mut caret = x as f32;
@@ -106,7 +106,7 @@ fn fit(img: &RgbImage, w: u32, h: u32) -> RgbImage {
 
 /// The contact sheet: `tiles` side by side (resized to the first one's size), each with
 /// its label centred underneath.
-pub fn contact_sheet(tiles: &[(String, RgbImage)]) -> Result<RgbImage, ComposeError> {
+pub(crate) fn contact_sheet(tiles: &[(String, RgbImage)]) -> Result<RgbImage, ComposeError> {
     let Some((_, first)) = tiles.first() else {
         return Err(ComposeError::Empty(
             "no frames for the contact sheet".into(),

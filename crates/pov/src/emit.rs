@@ -47,7 +47,7 @@ pub struct IncStats {
 }
 
 /// Digits after the point for normal components (angular error below 0.001 rad).
-pub const NORMAL_DECIMALS: u8 = 3;
+pub(crate) const NORMAL_DECIMALS: u8 = 3;
 
 /// Writes the `.inc` of one frame: `#declare Fluid_Present`, and, if any triangle is left,
 /// `#declare Fluid = mesh2 { vertex_vectors, normal_vectors, face_indices }` in POV-Ray's
@@ -413,7 +413,7 @@ fn vec3(v: [f64; 3], decimals: u8) -> String {
 pub const BACKGROUND: [f64; 3] = [0.70, 0.80, 0.95];
 
 /// The finish of a material preset (used for meshes coloured by an attribute).
-pub fn material_finish(material: Material) -> &'static str {
+pub(crate) fn material_finish(material: Material) -> &'static str {
     match material {
         Material::Clay => "ambient .12 diffuse .75 specular .12 roughness .08",
         Material::Jelly => "ambient .1 diffuse .6 specular .9 roughness .003",

@@ -8,7 +8,7 @@
 ///
 /// Panics in debug builds if `value` is not finite or `|value| * 10^decimals >= 2^62`;
 /// callers check with [`fits`] first.
-pub fn push_fixed(out: &mut Vec<u8>, value: f64, decimals: u8) {
+pub(crate) fn push_fixed(out: &mut Vec<u8>, value: f64, decimals: u8) {
     debug_assert!(
         fits(value, decimals),
         "{value} does not fit {decimals} decimals"
@@ -17,17 +17,17 @@ pub fn push_fixed(out: &mut Vec<u8>, value: f64, decimals: u8) {
 }
 
 /// `value * 10^decimals`, rounded half away from zero.
-pub fn scaled(value: f64, decimals: u8) -> i64 {
+pub(crate) fn scaled(value: f64, decimals: u8) -> i64 {
     (value * POW10[decimals as usize]).round() as i64
 }
 
 /// Whether `value` is finite and small enough to format with `decimals` digits.
-pub fn fits(value: f64, decimals: u8) -> bool {
+pub(crate) fn fits(value: f64, decimals: u8) -> bool {
     value.is_finite() && (value * POW10[decimals as usize]).abs() < 4.0e18
 }
 
 /// Appends the integer `q`, read as `q / 10^decimals`, compactly.
-pub fn push_scaled(out: &mut Vec<u8>, q: i64, decimals: u8) {
+pub(crate) fn push_scaled(out: &mut Vec<u8>, q: i64, decimals: u8) {
     if q == 0 {
         out.push(b'0');
         return;

@@ -117,12 +117,12 @@ fn remove_outputs(dir: &Path, prefix: &str) -> std::io::Result<()> {
 
 /// Whether a line of POV-Ray's output is the note about the missing per-user
 /// configuration file (harmless; printed by every install without `~/.povray`).
-pub fn is_user_config_note(line: &str) -> bool {
+pub(crate) fn is_user_config_note(line: &str) -> bool {
     line.contains("cannot open the user configuration file")
 }
 
 /// POV-Ray's warning lines (`Parse Warning`, `Warning:`, `Possible ... Error`).
-pub fn warnings(text: &str) -> Vec<String> {
+pub(crate) fn warnings(text: &str) -> Vec<String> {
     text.lines()
         .map(str::trim)
         .filter(|l| !is_user_config_note(l))
@@ -135,7 +135,7 @@ pub fn warnings(text: &str) -> Vec<String> {
 
 /// The part of POV-Ray's output that explains a failure: the lines that mention an error,
 /// with the source line POV-Ray quotes before them; the last 20 lines if none does.
-pub fn error_text(text: &str) -> String {
+pub(crate) fn error_text(text: &str) -> String {
     let lines: Vec<&str> = text
         .lines()
         .map(str::trim_end)

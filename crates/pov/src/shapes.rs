@@ -3,7 +3,7 @@
 
 /// ooze's one triangle-mesh type (`ooze_sim::Mesh`, also `ooze_mesh::Mesh`): this path is
 /// a re-export, not a copy. [`crate::MeshRef::from`] borrows it for the emitter.
-pub use ooze_sim::Mesh;
+pub(crate) use ooze_sim::Mesh;
 
 /// A UV sphere with `lat >= 2` bands and `lon >= 3` segments: `2 + lon (lat - 1)` vertices
 /// and `2 lon (lat - 1)` triangles (`lat = 501, lon = 1000` gives exactly 1,000,000).

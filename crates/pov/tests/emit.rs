@@ -3,7 +3,7 @@
 //! rewrites them and then fails the test (a blessed run compares nothing, so it must not
 //! pass), and is refused under CI=true. Read the diff before committing.
 
-use ooze_pov::shapes::uv_sphere;
+use ooze_pov::uv_sphere;
 use ooze_pov::{write_frame_inc, write_scene_ini, write_scene_pov, EmitError, MeshRef};
 use ooze_pov::{Camera, CameraPreset, Material, RenderSettings};
 use std::path::Path;
@@ -257,7 +257,7 @@ fn empty_and_degenerate_meshes_declare_no_fluid() {
 fn every_material_text_is_distinct_and_translucent_ones_filter() {
     let mut seen = std::collections::HashSet::new();
     for m in Material::ALL {
-        let t = ooze_pov::emit::material_text(m, m.base_color());
+        let t = ooze_pov::material_text(m, m.base_color());
         assert!(seen.insert(t.clone()));
         assert_eq!(t.contains("filter"), m.is_translucent(), "{m}: {t}");
     }

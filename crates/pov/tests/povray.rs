@@ -1,7 +1,7 @@
 //! Renders emitted scenes with the real POV-Ray (installed by scripts/setup.sh).
 //! Set OOZE_SKIP_POVRAY=1 to skip these where POV-Ray cannot be installed.
 
-use ooze_pov::shapes::{cuboid, uv_sphere, Mesh};
+use ooze_pov::{cuboid, uv_sphere, Mesh};
 use ooze_pov::{render_frame, write_frame_inc, write_scene_ini, write_scene_pov, MeshRef};
 use ooze_pov::{Camera, CameraPreset, Material, RenderSettings};
 use std::path::{Path, PathBuf};
@@ -83,7 +83,7 @@ fn sphere_renders_fluid_colour_at_centre_and_background_at_corners() {
     let img = render(&povray, &dir, &s);
     // Independently of `render_frame`'s filter: POV-Ray's whole verbose output mentions no
     // warning except the missing per-user configuration file and its option banner.
-    let mut args = ooze_pov::render::povray_args(&s, 0, "check.png");
+    let mut args = ooze_pov::povray_args(&s, 0, "check.png");
     args.retain(|a| a != "-V");
     let out = std::process::Command::new(&povray)
         .args(&args)
@@ -105,7 +105,7 @@ fn sphere_renders_fluid_colour_at_centre_and_background_at_corners() {
     assert!(user_conf.count() <= 1);
     // POV-Ray 3.7 computes in linear light (assumed_gamma 1) and writes PNGs gamma-encoded
     // for display gamma 2.2.
-    let bg = ooze_pov::emit::BACKGROUND.map(|v| (encode(v) * 255.0).round() as i32);
+    let bg = ooze_pov::BACKGROUND.map(|v| (encode(v) * 255.0).round() as i32);
     for (x, y) in [(0, 0), (63, 0), (0, 47), (63, 47)] {
         let p = img.get_pixel(x, y).0;
         for k in 0..3 {

@@ -4,7 +4,7 @@
 //!
 //! It lives here, in the lowest crate that needs it: a `mesh` body's surface is one
 //! ([`crate::shapes::sample`]); the mesher writes them (`ooze_mesh::Mesh` is this type) and
-//! the POV-Ray emitter draws them (`ooze_pov::shapes::Mesh` is this type too). Vertices are
+//! the POV-Ray emitter draws them (`ooze_pov::Mesh` is this type too). Vertices are
 //! f32, as mesh files store them; the body sampler turns them to f64 itself (exactly).
 
 use rayon::prelude::*;
