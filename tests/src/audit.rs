@@ -5,8 +5,8 @@
 use crate::util::{root, temp_dir};
 use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
 use ooze_mesh::MeshSettings;
-use ooze_pipeline::mesh::mesh_run;
-use ooze_pipeline::run::{check_frames, MAX_FRAMES};
+use ooze_pipeline::mesh_run;
+use ooze_pipeline::{check_frames, MAX_FRAMES};
 use ooze_pipeline::{NoProgress, RunDir, Scene};
 use ooze_sim::KernelKind;
 use std::path::Path;

@@ -2,8 +2,8 @@
 //! (`# expect: ...`), naming the file, and `ooze run` leaves no output behind.
 
 use crate::util::{root, temp_dir};
-use ooze_pipeline::run::{run, RunSettings};
 use ooze_pipeline::NoProgress;
+use ooze_pipeline::{run, RunSettings};
 
 #[test]
 fn every_bad_input_fixture_gives_its_expected_message_and_writes_nothing() {

@@ -7,7 +7,7 @@
 
 use crate::util::{root, temp_dir};
 use ooze_io::read_frame_file;
-use ooze_pipeline::run::{run, RunSettings};
+use ooze_pipeline::{run, RunSettings};
 use ooze_pipeline::{NoProgress, RunDir, RunReport};
 use std::path::PathBuf;
 
@@ -23,7 +23,7 @@ fn run_scene_with(name: &str, set: &[&str]) -> (PathBuf, RunReport) {
         no_render: true,
         overrides: set
             .iter()
-            .map(|s| ooze_pipeline::scene::parse_assignment(s).expect("a valid --set"))
+            .map(|s| ooze_pipeline::parse_assignment(s).expect("a valid --set"))
             .collect(),
         ..RunSettings::new(root().join(format!("scenes/{name}.toml")), &out)
     };

@@ -6,21 +6,21 @@
 //! message, elsewhere.
 
 use crate::util::{root, temp_dir};
-use ooze_pipeline::mesh::MeshRequest as MeshArgs;
-use ooze_pipeline::run::{run, RunSettings};
+use ooze_pipeline::MeshRequest as MeshArgs;
 use ooze_pipeline::NoProgress;
+use ooze_pipeline::{run, RunSettings};
 
 fn mesh_run(
     dir: &std::path::Path,
     settings: &MeshSettings,
     frames: Option<std::ops::RangeInclusive<u32>>,
     _quiet: bool,
-) -> anyhow::Result<ooze_pipeline::mesh::MeshSummary> {
-    ooze_pipeline::mesh::mesh_run(dir, settings, frames, &NoProgress)
+) -> anyhow::Result<ooze_pipeline::MeshSummary> {
+    ooze_pipeline::mesh_run(dir, settings, frames, &NoProgress)
 }
 
-fn mesh_cmd(request: &MeshArgs) -> anyhow::Result<ooze_pipeline::mesh::MeshSummary> {
-    ooze_pipeline::mesh::mesh(request, &NoProgress)
+fn mesh_cmd(request: &MeshArgs) -> anyhow::Result<ooze_pipeline::MeshSummary> {
+    ooze_pipeline::mesh(request, &NoProgress)
 }
 use ooze_mesh::{read_mesh_file, MeshFormat, MeshSettings};
 use std::path::{Path, PathBuf};
@@ -55,7 +55,7 @@ fn drop_run(name: &str, until: f64, set: &[&str]) -> PathBuf {
         no_render: true,
         overrides: set
             .iter()
-            .map(|s| ooze_pipeline::scene::parse_assignment(s).expect("a valid --set"))
+            .map(|s| ooze_pipeline::parse_assignment(s).expect("a valid --set"))
             .collect(),
         ..RunSettings::new(root().join("scenes/sphere_drop_b.toml"), &out)
     };
@@ -118,10 +118,10 @@ fn particle_formats_key_picks_the_files_and_vtu_only_runs_mesh() {
     let t = mesh_run(&both, &MeshSettings::default(), None, true).unwrap();
     assert_eq!(s.frames[1].triangles, t.frames[1].triangles);
     assert_eq!(s.frames[1].volume, t.frames[1].volume);
-    let e = ooze_pipeline::scene::Scene::load_with_overrides(
+    let e = ooze_pipeline::Scene::load_with_overrides(
         &root().join("scenes/sphere_drop_b.toml"),
         None,
-        &[ooze_pipeline::scene::parse_assignment("output.particle_formats=[\"vtk\"]").unwrap()],
+        &[ooze_pipeline::parse_assignment("output.particle_formats=[\"vtk\"]").unwrap()],
     )
     .unwrap_err();
     assert!(
@@ -292,7 +292,7 @@ fn render_color_strain_shows_more_than_one_hue() {
     // After impact (the sphere's bottom reaches the floor at about 0.45 s).
     let dir = drop_run("formats-color", 0.7, &["time.fps=10"]);
     mesh_run(&dir, &MeshSettings::default(), Some(7..=7), true).unwrap();
-    let args = ooze_pipeline::render::RenderRequest {
+    let args = ooze_pipeline::RenderRequest {
         run_dir: dir.clone(),
         width: Some(160),
         height: Some(120),
@@ -305,7 +305,7 @@ fn render_color_strain_shows_more_than_one_hue() {
         threads: None,
         scene_only: false,
     };
-    let summary = ooze_pipeline::render::render(&args, &NoProgress).unwrap();
+    let summary = ooze_pipeline::render(&args, &NoProgress).unwrap();
     assert!(summary.color_scale.unwrap() > 0.0);
     let img = ooze_pov::load_rgb(&dir.join("frames/frame_0007.png")).unwrap();
     // Hues of saturated pixels other than the sky's, in 30-degree bins: the floor is grey;

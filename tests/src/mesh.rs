@@ -5,9 +5,9 @@
 use crate::util::{root, temp_dir};
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{read_mesh_file, MeshFormat, MeshSettings};
-use ooze_pipeline::compare::{compare_files, resolve};
-use ooze_pipeline::mesh::{mesh, parse_frames, MeshRequest, MeshSummary};
 use ooze_pipeline::NoProgress;
+use ooze_pipeline::{compare_files, resolve_mesh};
+use ooze_pipeline::{mesh, parse_frames, MeshRequest, MeshSummary};
 use ooze_sim::kernel::KernelKind;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -64,7 +64,7 @@ fn mesh_run(
     settings: &MeshSettings,
     frames: Option<std::ops::RangeInclusive<u32>>,
 ) -> anyhow::Result<MeshSummary> {
-    ooze_pipeline::mesh::mesh_run(dir, settings, frames, &NoProgress)
+    ooze_pipeline::mesh_run(dir, settings, frames, &NoProgress)
 }
 
 fn have(tool: &str, probe: &[&str]) -> bool {
@@ -277,7 +277,7 @@ fn missing_and_truncated_frames_are_errors_naming_the_file() {
 fn compare_takes_files_or_run_directories_and_refuses_open_meshes() {
     let dir = run_dir("mesh-compare", 2);
     mesh_run(&dir, &MeshSettings::default(), None).unwrap();
-    let a = resolve(&dir, Some(0)).unwrap();
+    let a = resolve_mesh(&dir, Some(0)).unwrap();
     assert!(a.ends_with("meshes/frame_0000.ply"));
     let same = compare_files(&a, &dir.join("meshes/frame_0000.stl")).unwrap();
     assert!(
@@ -285,7 +285,7 @@ fn compare_takes_files_or_run_directories_and_refuses_open_meshes() {
         "{same:?}"
     );
     // Frame 1 is frame 0 moved down by one spacing: every distance is at most DX.
-    let moved = compare_files(&a, &resolve(&dir, Some(1)).unwrap()).unwrap();
+    let moved = compare_files(&a, &resolve_mesh(&dir, Some(1)).unwrap()).unwrap();
     assert!(
         (moved.centroid_difference[1] + DX as f64).abs() < 1e-4,
         "{moved:?}"
@@ -294,7 +294,7 @@ fn compare_takes_files_or_run_directories_and_refuses_open_meshes() {
         moved.hausdorff <= DX as f64 * 1.001 && moved.hausdorff > 0.5 * DX as f64,
         "{moved:?}"
     );
-    assert!(resolve(&dir, None)
+    assert!(resolve_mesh(&dir, None)
         .unwrap_err()
         .to_string()
         .contains("--frame"));

@@ -4,12 +4,12 @@
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use ooze_mesh::MeshFormat;
-use ooze_pipeline::mesh::{parse_format, parse_frames, FrameSpan, MeshRequest};
-use ooze_pipeline::render::{frame_range, parse_camera, parse_material, RenderRequest};
-use ooze_pipeline::run::RunSettings;
-use ooze_pipeline::scene::parse_assignment;
-use ooze_pipeline::study::{Metric, StudySettings};
-use ooze_pipeline::{figure::FigureSettings, Quality};
+use ooze_pipeline::parse_assignment;
+use ooze_pipeline::RunSettings;
+use ooze_pipeline::{frame_range, parse_camera, parse_material, RenderRequest};
+use ooze_pipeline::{parse_format, parse_frames, FrameSpan, MeshRequest};
+use ooze_pipeline::{FigureSettings, Quality};
+use ooze_pipeline::{Metric, StudySettings};
 use ooze_pov::{CameraPreset, Material};
 use std::ops::RangeInclusive;
 use std::path::PathBuf;
@@ -18,13 +18,13 @@ use std::path::PathBuf;
 /// surfaces and render them with POV-Ray.
 #[derive(Debug, Parser)]
 #[command(name = "ooze", version, about)]
-pub struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
     pub command: Command,
 }
 
 #[derive(Debug, Subcommand)]
-pub enum Command {
+pub(crate) enum Command {
     /// Simulate a scene and write particle frames (then meshes and pictures, as the scene says).
     Run(RunArgs),
     /// Extract surface meshes (PLY, STL) from a run's particle frames.
@@ -42,7 +42,7 @@ pub enum Command {
 
 /// `--quiet`, which every subcommand with a progress bar takes.
 #[derive(Debug, Args, Clone, Default)]
-pub struct ProgressArgs {
+pub(crate) struct ProgressArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -50,7 +50,7 @@ pub struct ProgressArgs {
 
 /// The simulation flags of `run` and `study` (for a study: of every run).
 #[derive(Debug, Args, Clone, Default)]
-pub struct SimArgs {
+pub(crate) struct SimArgs {
     /// Stop at this simulated time (s) instead of the scene's time.end.
     #[arg(long)]
     pub until: Option<f64>,
@@ -64,7 +64,7 @@ pub struct SimArgs {
 }
 
 #[derive(Debug, Args, Clone, Default)]
-pub struct RunArgs {
+pub(crate) struct RunArgs {
     /// Scene file (TOML). Default: scenes/sphere_drop_b.toml.
     pub scene: Option<PathBuf>,
     /// Output directory. Default: out/<scene name>.
@@ -103,7 +103,7 @@ pub struct RunArgs {
 
 /// A speed/accuracy preset (`ooze_pipeline::Quality`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum QualityArg {
+pub(crate) enum QualityArg {
     /// A quarter of the particles: about 10x faster than `default`, for checking a set-up.
     Draft,
     /// The paper's particle count.
@@ -113,7 +113,7 @@ pub enum QualityArg {
 }
 
 impl RunArgs {
-    pub fn settings(&self) -> Result<RunSettings> {
+    pub(crate) fn settings(&self) -> Result<RunSettings> {
         let mut overrides = Vec::new();
         for s in &self.sim.set {
             overrides.push(parse_assignment(s).map_err(|e| anyhow::anyhow!("--set {s}: {e}"))?);
@@ -140,7 +140,7 @@ impl RunArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct MeshArgs {
+pub(crate) struct MeshArgs {
     /// A run directory (holds `particles/frame_NNNN.ply` or `.vtu`), a particle file
     /// (.ply, .vtk, .vtu, .vtp, .xyz), or a sequence of them with `{}` for the frame
     /// number (`frame_{}.ply`).
@@ -156,7 +156,7 @@ pub struct MeshArgs {
     pub support_scale: Option<f32>,
     /// Kernel shape of the colour field: isotropic or anisotropic (default anisotropic, or
     /// the run's scene).
-    #[arg(long, value_parser = ooze_pipeline::mesh::parse_kernel)]
+    #[arg(long, value_parser = ooze_pipeline::parse_kernel)]
     pub kernel: Option<ooze_mesh::KernelShape>,
     /// Smoothing iterations on the extracted mesh, volume kept (default 10, or the run's
     /// scene; 0 = none).
@@ -198,7 +198,7 @@ pub struct MeshArgs {
 }
 
 impl MeshArgs {
-    pub fn request(&self) -> MeshRequest {
+    pub(crate) fn request(&self) -> MeshRequest {
         MeshRequest {
             run_dir: self.run_dir.clone(),
             cell_size: self.cell_size,
@@ -219,7 +219,7 @@ impl MeshArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct CompareArgs {
+pub(crate) struct CompareArgs {
     /// First surface: a .ply/.stl mesh, or a run directory (with --frame).
     pub a: PathBuf,
     /// Second surface: a .ply/.stl mesh, or a run directory (with --frame or --frame-b).
@@ -236,7 +236,7 @@ pub struct CompareArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct RenderArgs {
+pub(crate) struct RenderArgs {
     /// Run directory (holds meshes/ and run.json).
     pub run_dir: PathBuf,
     /// Image width in pixels (overrides the scene's render.width).
@@ -259,7 +259,7 @@ pub struct RenderArgs {
     pub camera: Option<CameraPreset>,
     /// Colour the surface by a mesh vertex attribute: speed, strain, plastic_rate
     /// (overrides render.color_by), viridis map, legend in the contact sheet.
-    #[arg(long, value_parser = ooze_pipeline::render::parse_color)]
+    #[arg(long, value_parser = ooze_pipeline::parse_color)]
     pub color: Option<ooze_pov::ColorBy>,
     /// Turn anti-aliasing off (faster).
     #[arg(long)]
@@ -279,7 +279,7 @@ fn parse_frame_range(s: &str) -> Result<RangeInclusive<u32>, String> {
 }
 
 impl RenderArgs {
-    pub fn request(&self) -> RenderRequest {
+    pub(crate) fn request(&self) -> RenderRequest {
         RenderRequest {
             run_dir: self.run_dir.clone(),
             width: self.width,
@@ -297,7 +297,7 @@ impl RenderArgs {
 }
 
 #[derive(Debug, Args)]
-pub struct FigureArgs {
+pub(crate) struct FigureArgs {
     /// Rendered run directories, one row each, top to bottom.
     #[arg(required = true)]
     pub runs: Vec<PathBuf>,
@@ -310,7 +310,7 @@ pub struct FigureArgs {
 }
 
 impl FigureArgs {
-    pub fn settings(&self) -> FigureSettings {
+    pub(crate) fn settings(&self) -> FigureSettings {
         FigureSettings {
             runs: self.runs.clone(),
             out: self.out.clone(),
@@ -320,7 +320,7 @@ impl FigureArgs {
 }
 
 #[derive(Debug, Args, Clone)]
-pub struct StudyArgs {
+pub(crate) struct StudyArgs {
     /// Scene file (TOML).
     #[arg(required_unless_present = "replot")]
     pub scene: Option<PathBuf>,
@@ -359,9 +359,9 @@ pub struct StudyArgs {
     pub progress: ProgressArgs,
 }
 
-/// An error measure against the reference (`ooze_pipeline::study::Metric`).
+/// An error measure against the reference (`ooze_pipeline::Metric`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum MetricArg {
+pub(crate) enum MetricArg {
     /// Symmetric Hausdorff distance of the final surfaces (m).
     Hausdorff,
     /// Mean surface distance of the final surfaces, both ways averaged (m).
@@ -373,7 +373,7 @@ pub enum MetricArg {
 }
 
 impl MetricArg {
-    pub fn metric(self) -> Metric {
+    pub(crate) fn metric(self) -> Metric {
         match self {
             MetricArg::Hausdorff => Metric::Hausdorff,
             MetricArg::Mean => Metric::Mean,
@@ -384,7 +384,7 @@ impl MetricArg {
 }
 
 impl StudyArgs {
-    pub fn settings(&self) -> Result<StudySettings> {
+    pub(crate) fn settings(&self) -> Result<StudySettings> {
         let Some(scene) = self.scene.clone() else {
             anyhow::bail!("ooze study: give a SCENE (or --replot DIR)")
         };

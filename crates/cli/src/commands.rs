@@ -3,49 +3,51 @@
 use crate::cli::{Cli, Command, StudyArgs};
 use crate::progress::Bars;
 use anyhow::{Context, Result};
-use ooze_pipeline::mesh::MeshSummary;
-use ooze_pipeline::render::RenderSummary;
-use ooze_pipeline::run::RunOutcome;
-use ooze_pipeline::{compare, figure, mesh, render, run, study};
+use ooze_pipeline::MeshSummary;
+use ooze_pipeline::RenderSummary;
+use ooze_pipeline::RunOutcome;
 
 /// Runs the parsed command.
-pub fn dispatch(cli: Cli) -> Result<()> {
+pub(crate) fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => {
             let settings = args.settings()?;
             crate::signals::install();
             let bars = Bars::new(args.progress.quiet);
-            let progress = ooze_pipeline::cancel::WithCancel {
+            let progress = ooze_pipeline::WithCancel {
                 inner: &bars,
                 flag: &crate::signals::CANCEL,
             };
-            let outcome = run::run(&settings, &progress)?;
+            let outcome = ooze_pipeline::run(&settings, &progress)?;
             if !args.progress.quiet {
                 print_run(&outcome);
             }
         }
         Command::Mesh(args) => {
-            let summary = mesh::mesh(&args.request(), &Bars::new(args.progress.quiet))?;
+            let summary = ooze_pipeline::mesh(&args.request(), &Bars::new(args.progress.quiet))?;
             print_mesh(&summary, args.json)?;
         }
         Command::Compare(args) => {
-            let c = compare::compare(&args.a, &args.b, args.frame, args.frame_b)?;
+            let c = ooze_pipeline::compare(&args.a, &args.b, args.frame, args.frame_b)?;
             if args.json {
                 let text = serde_json::to_string_pretty(&c).context("cannot format JSON")?;
                 println!("{text}");
             } else {
-                print!("{}", compare::report(&c.a_path, &c.b_path, &c.comparison));
+                print!(
+                    "{}",
+                    ooze_pipeline::compare_report(&c.a_path, &c.b_path, &c.comparison)
+                );
             }
         }
         Command::Render(args) => {
-            let s = render::render(&args.request(), &Bars::new(args.progress.quiet))?;
+            let s = ooze_pipeline::render(&args.request(), &Bars::new(args.progress.quiet))?;
             if !args.progress.quiet {
                 print_render(&s);
             }
         }
         Command::Study(args) => study_command(&args)?,
         Command::Figure(args) => {
-            let out = figure::figure(&args.settings())?;
+            let out = ooze_pipeline::figure(&args.settings())?;
             println!("figure: {}", out.display());
         }
     }
@@ -102,14 +104,14 @@ fn print_render(s: &RenderSummary) {
 fn study_command(args: &StudyArgs) -> Result<()> {
     let quiet = args.progress.quiet;
     if let Some(dir) = &args.replot {
-        let n = study::replot(dir, args.metric.metric())?;
+        let n = ooze_pipeline::replot_study(dir, args.metric.metric())?;
         if !quiet {
             let plot = dir.join("study.png");
             println!("ooze study: {n} runs -> {}", plot.display());
         }
         return Ok(());
     }
-    let out = study::study(&args.settings()?, &Bars::new(quiet))?;
+    let out = ooze_pipeline::study(&args.settings()?, &Bars::new(quiet))?;
     if !quiet {
         let table = out.out_dir.join("study.md");
         println!("ooze study: {} runs -> {}", out.rows.len(), table.display());

@@ -2,10 +2,11 @@
 //! results printed (`commands`), progress bars (`progress`), SIGINT/SIGTERM during `ooze run` (`signals`). `main` only calls
 //! [`main_with_args`].
 
-pub mod cli;
-pub mod commands;
-pub mod progress;
-pub mod signals;
+// Modules are private: the crate's one entry point is `main_with_args`.
+mod cli;
+mod commands;
+mod progress;
+mod signals;
 
 use clap::Parser;
 use std::ffi::OsString;
@@ -27,7 +28,7 @@ pub fn main_with_args<I: IntoIterator<Item = OsString>>(args: I) -> ExitCode {
     };
     match commands::dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) if e.is::<ooze_pipeline::cancel::Interrupted>() => {
+        Err(e) if e.is::<ooze_pipeline::Interrupted>() => {
             let (name, code) = signals::caught().unwrap_or(("a signal", 130));
             eprintln!("ooze run: {name}: {e}");
             ExitCode::from(code)

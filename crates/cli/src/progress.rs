@@ -6,7 +6,7 @@ use ooze_pipeline::{Event, Progress, Stage};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-pub struct Bars {
+pub(crate) struct Bars {
     quiet: bool,
     state: Mutex<State>,
 }
@@ -18,7 +18,7 @@ struct State {
 }
 
 impl Bars {
-    pub fn new(quiet: bool) -> Bars {
+    pub(crate) fn new(quiet: bool) -> Bars {
         let now = Instant::now();
         Bars {
             quiet,

@@ -9,7 +9,7 @@
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 /// Set by the handler.
-pub static CANCEL: AtomicBool = AtomicBool::new(false);
+pub(crate) static CANCEL: AtomicBool = AtomicBool::new(false);
 /// The signal caught first (0: none).
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
@@ -24,7 +24,7 @@ extern "C" fn handle(sig: libc::c_int) {
 
 /// Installs the handler for SIGINT and SIGTERM (SA_RESTART: system calls in progress are
 /// resumed, so a write is never cut by the signal).
-pub fn install() {
+pub(crate) fn install() {
     #[cfg(unix)]
     unsafe {
         let mut action: libc::sigaction = std::mem::zeroed();
@@ -38,7 +38,7 @@ pub fn install() {
 }
 
 /// The signal caught, by name and exit code (128 + its number), if one was.
-pub fn caught() -> Option<(&'static str, u8)> {
+pub(crate) fn caught() -> Option<(&'static str, u8)> {
     let sig = SIGNAL.load(Ordering::SeqCst);
     #[cfg(unix)]
     let name = match sig {

@@ -2,7 +2,7 @@
 //! Set OOZE_SKIP_POVRAY=1 to skip where POV-Ray cannot be installed (refused under CI=true:
 //! there a missing POV-Ray fails the run).
 
-use ooze_pipeline::render::render_run;
+use ooze_pipeline::render_run;
 use ooze_pipeline::{NoProgress, RunDir};
 use ooze_pov::RenderSettings;
 use ooze_pov::{uv_sphere, Mesh};
@@ -282,7 +282,7 @@ fn figure_lays_runs_out_as_labelled_rows() {
         render_run(&r.0, &s, None, &NoProgress).unwrap();
     }
     assert_eq!(
-        ooze_pipeline::figure::run_label(&b.0).unwrap(),
+        ooze_pipeline::run_label(&b.0).unwrap(),
         vec![
             "fig_b".to_string(),
             "\u{3bc} = 100, k = 0.2, \u{3bd} = 1".to_string()

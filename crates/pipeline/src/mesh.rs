@@ -280,7 +280,7 @@ pub fn mesh(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshS
 /// Applies the flags that override mesh settings (`--cell-size`, `--iso`,
 /// `--support-scale`, `--format`, `--kernel`, `--smoothing-iterations`, and splashsurf's `--cube-size` and
 /// `--surface-threshold`, which must not contradict them).
-pub fn apply_flags(args: &MeshRequest, settings: &mut MeshSettings) -> anyhow::Result<()> {
+pub(crate) fn apply_flags(args: &MeshRequest, settings: &mut MeshSettings) -> anyhow::Result<()> {
     if let (Some(a), Some(b)) = (args.cell_size, args.cube_size) {
         if (a * 2.0 - b).abs() > 1e-6 * b.abs() {
             bail!("--cell-size {a} (spacings) and --cube-size {b} (radii) disagree: give one");
@@ -322,7 +322,7 @@ fn all_attributes() -> Vec<&'static str> {
 }
 
 /// Reads one of a run's particle frames, `.ply` or `.vtu` (ooze's own, with its header).
-pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
+pub(crate) fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
     if path.extension().is_some_and(|e| e == "ply") {
         return Ok(ooze_io::read_frame_file(path)?);
     }
@@ -333,7 +333,7 @@ pub fn read_run_frame(path: &Path) -> anyhow::Result<ooze_io::ParticleFrame> {
 
 /// Meshes `frame` and writes it in each of `formats` to `out(format)`, with the surface
 /// attributes named in `attributes` (interpolated from the particles) in PLY and VTK.
-pub fn mesh_and_write(
+pub(crate) fn mesh_and_write(
     frame: &ooze_io::ParticleFrame,
     settings: &MeshSettings,
     source: &Path,

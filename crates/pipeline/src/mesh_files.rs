@@ -21,7 +21,7 @@ use std::time::Instant;
 
 /// What a particle file without ooze's header needs, from the flags.
 #[derive(Clone, Debug, Default)]
-pub struct ForeignParams {
+pub(crate) struct ForeignParams {
     /// Particle radius (m).
     pub radius: Option<f32>,
     /// Smoothing length in radii.
@@ -32,21 +32,21 @@ pub struct ForeignParams {
 
 /// Default smoothing length for files without ooze's header, in radii (h = 1.3 dx, the
 /// default `particles.smoothing_ratio`).
-pub const DEFAULT_SMOOTHING_RADII: f32 = 2.6;
+pub(crate) const DEFAULT_SMOOTHING_RADII: f32 = 2.6;
 /// Default rest density, as splashsurf's.
-pub const DEFAULT_REST_DENSITY: f32 = 1000.0;
+pub(crate) const DEFAULT_REST_DENSITY: f32 = 1000.0;
 
 /// Which surface attributes a frame built from a file can give: the ones whose particle
 /// quantities the file carries.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct Present {
+pub(crate) struct Present {
     pub velocity: bool,
     pub strain: bool,
     pub plastic_rate: bool,
 }
 
 /// Builds a frame from a point set (see the module text). `path` names the file in errors.
-pub fn frame_from_points(
+pub(crate) fn frame_from_points(
     set: PointSet,
     path: &Path,
     params: &ForeignParams,
@@ -127,7 +127,7 @@ pub fn frame_from_points(
 
 /// The files of an input: one file, or every file matching a `{}` pattern (the `{}`
 /// standing for a run of digits), by number.
-pub fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> {
+pub(crate) fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> {
     let text = input.to_string_lossy();
     if !text.contains("{}") {
         if !input.is_file() {
@@ -222,7 +222,10 @@ fn output_format(path: &Path) -> anyhow::Result<MeshFormat> {
 }
 
 /// `ooze mesh` on particle files.
-pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
+pub(crate) fn mesh_files(
+    args: &MeshRequest,
+    progress: &dyn Progress,
+) -> anyhow::Result<MeshSummary> {
     let start = Instant::now();
     let files = input_files(&args.run_dir)?;
     let sequence = args.run_dir.to_string_lossy().contains("{}");

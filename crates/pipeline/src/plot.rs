@@ -15,7 +15,7 @@ pub const SIZE: (u32, u32) = (1000, 700);
 
 /// One run on the plot.
 #[derive(Clone, Debug)]
-pub struct Point {
+pub(crate) struct Point {
     /// Wall time (s).
     pub cost: f64,
     pub error: f64,
@@ -207,7 +207,12 @@ fn draw<DB: DrawingBackend>(
 }
 
 /// Writes `STEM.png` and `STEM.svg`, each atomically.
-pub fn write_plots(stem: &Path, title: &str, points: &[Point], error_label: &str) -> Result<()> {
+pub(crate) fn write_plots(
+    stem: &Path,
+    title: &str,
+    points: &[Point],
+    error_label: &str,
+) -> Result<()> {
     register_font()?;
     let (w, h) = SIZE;
     let mut svg = String::new();

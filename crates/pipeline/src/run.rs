@@ -5,7 +5,7 @@
 use crate::cancel::Interrupted;
 use crate::mesh::mesh_run;
 use crate::progress::{Progress, Stage};
-pub use crate::quality::Quality;
+pub(crate) use crate::quality::Quality;
 use crate::render::render_run;
 use crate::report::{Interruption, Resume, RunReport, RunStatus};
 use crate::run_dir::{frame_file_name, RunDir};
@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The scene `ooze run` takes when given none.
-pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
+pub(crate) const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
 
 /// What to run and how.
 #[derive(Debug, Clone, Default)]
@@ -85,7 +85,7 @@ pub struct RunOutcome {
 pub const MAX_FRAMES: u64 = 100_000;
 /// The most time steps a run takes without `--allow-large`, estimated before the run as
 /// `end / dt` of the first step (about a day for a scene of a few thousand particles).
-pub const MAX_STEPS: f64 = 1e8;
+pub(crate) const MAX_STEPS: f64 = 1e8;
 
 /// Refuses a frame count above [`MAX_FRAMES`] (unless `allow`) or above the frame file
 /// names' range, before any work; the message names `time.fps` and the limit.
@@ -111,7 +111,7 @@ pub fn check_frames(scene: &Scene, end: f64, allow: bool) -> Result<u32> {
 /// Refuses a run whose estimated step count `end / dt` (the first step's dt, plus up to two
 /// landing steps per frame) exceeds [`MAX_STEPS`] unless `allow`; the message names the
 /// scene key that sets dt.
-pub fn check_steps(
+pub(crate) fn check_steps(
     scene: &Scene,
     sim: &Simulation,
     end: f64,
@@ -149,7 +149,7 @@ fn scene_json(scene: &Scene) -> Result<String> {
 
 /// The dotted keys whose values differ between two JSON trees (`material.nu`,
 /// `body.0.radius`), for naming what changed in a scene.
-pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+pub(crate) fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
     use serde_json::Value;
     fn walk(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
         let key = |k: &str| {
@@ -193,11 +193,6 @@ pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String>
     let mut out = Vec::new();
     walk(a, b, "", &mut out);
     out
-}
-
-/// The particle frame file of frame `index` in `run_dir` ([`RunDir::particle_frame`]).
-pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
-    RunDir::new(run_dir).particle_frame(index)
 }
 
 /// Runs `ooze run` with `args` (simulates, then meshes and renders as the scene and `args`

@@ -21,21 +21,21 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// The run report's file name.
-pub const REPORT_FILE: &str = "run.json";
+pub(crate) const REPORT_FILE: &str = "run.json";
 
 /// The checkpoint's file name (the latest; replaced atomically).
-pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+pub(crate) const CHECKPOINT_FILE: &str = "checkpoint.bin";
 
 /// The folders of a run's outputs (what `--force` clears).
 const OUTPUT_DIRS: [&str; 4] = ["particles", "meshes", "pov", "frames"];
 
 /// The file name of frame `n`: `frame_NNNN.EXT`.
-pub fn frame_file_name(n: u32, ext: &str) -> String {
+pub(crate) fn frame_file_name(n: u32, ext: &str) -> String {
     format!("frame_{n:04}.{ext}")
 }
 
 /// The frame number of a file named `frame_NNNN.EXT` (four digits or more), else None.
-pub fn frame_number(name: &str, ext: &str) -> Option<u32> {
+pub(crate) fn frame_number(name: &str, ext: &str) -> Option<u32> {
     let digits = name.strip_prefix("frame_")?.strip_suffix(ext)?;
     let digits = digits.strip_suffix('.')?;
     if digits.len() >= 4 && digits.bytes().all(|b| b.is_ascii_digit()) {
@@ -54,7 +54,7 @@ fn frame_number_digits<'a>(name: &'a str, ext: &str) -> Option<&'a str> {
 
 /// The `frame_NNNN.EXT` files in `dir`, by frame number; a frame number beyond 32 bits is
 /// an error naming the file.
-pub fn list_frames(dir: &Path, ext: &str) -> Result<Vec<(u32, PathBuf)>> {
+pub(crate) fn list_frames(dir: &Path, ext: &str) -> Result<Vec<(u32, PathBuf)>> {
     let cannot = || format!("{}: cannot list the folder", dir.display());
     let mut frames = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(cannot)? {
@@ -363,7 +363,7 @@ pub struct FrameInfo {
 }
 
 /// The initial, middle and final of `items` (fewer when there are fewer than three).
-pub fn stages<T>(items: &[T]) -> Vec<(&'static str, &T)> {
+pub(crate) fn stages<T>(items: &[T]) -> Vec<(&'static str, &T)> {
     match items.len() {
         0 => vec![],
         1 => vec![("initial", &items[0])],

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 type Result<T, E = SceneError> = std::result::Result<T, E>;
 
 /// The scene-file format version this build reads.
-pub const SCENE_VERSION: u32 = 1;
+pub(crate) const SCENE_VERSION: u32 = 1;
 
 /// A scene file as parsed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -521,7 +521,7 @@ fn load_surface(
 }
 
 /// MemAvailable from /proc/meminfo, or 8 GiB where it cannot be read.
-pub fn available_memory_bytes() -> f64 {
+pub(crate) fn available_memory_bytes() -> f64 {
     std::fs::read_to_string("/proc/meminfo")
         .ok()
         .and_then(|s| {

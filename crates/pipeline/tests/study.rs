@@ -1,11 +1,11 @@
 //! `ooze study` end to end on a tiny scene (about 100 particles, 0.1 s), the Pareto front on
 //! hand-made points, scene-key overrides, and the errors that come before anything runs.
 
-use ooze_pipeline::scene::{parse_value, Scene};
-use ooze_pipeline::study::{
-    combinations, finest, pareto_front, parse_knob, StudyOutcome, StudySettings, CSV_COLUMNS,
-    MAX_RUNS,
+use ooze_pipeline::{
+    finest_value, knob_combinations, pareto_front, parse_knob, StudyOutcome, StudySettings,
+    MAX_STUDY_RUNS, STUDY_CSV_COLUMNS,
 };
+use ooze_pipeline::{parse_value, Scene};
 use ooze_pipeline::{NoProgress, Quality, RunDir};
 use std::path::{Path, PathBuf};
 
@@ -35,7 +35,7 @@ fn args(vary: &[&str], out: &Path) -> StudySettings {
 }
 
 fn study(settings: &StudySettings) -> anyhow::Result<StudyOutcome> {
-    ooze_pipeline::study::study(settings, &NoProgress)
+    ooze_pipeline::study(settings, &NoProgress)
 }
 
 #[test]
@@ -80,7 +80,7 @@ fn tiny_two_by_two_study_writes_csv_table_and_plot() {
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let mut want = vec!["run", "particles.resolution", "particles.kernel"];
-    want.extend(CSV_COLUMNS);
+    want.extend(STUDY_CSV_COLUMNS);
     assert_eq!(header, want);
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     assert_eq!(rows.len(), 4);
@@ -117,7 +117,7 @@ fn tiny_two_by_two_study_writes_csv_table_and_plot() {
     assert!(svg.starts_with("<svg"), "not an SVG");
     assert!(svg.contains("Pareto front"));
     let png = image::open(dir.0.join("study.png")).expect("a PNG");
-    assert_eq!((png.width(), png.height()), ooze_pipeline::plot::SIZE);
+    assert_eq!((png.width(), png.height()), ooze_pipeline::PLOT_SIZE);
     // Each run is a normal run directory with its final mesh.
     for row in &out.rows {
         assert!(row.run_dir.join("run.json").is_file());
@@ -155,14 +155,17 @@ fn pareto_front_on_hand_made_points() {
 fn knobs_combinations_and_default_reference() {
     let k = parse_knob("particles.resolution=0.5,1,2").unwrap();
     assert_eq!(k.values.len(), 3);
-    assert_eq!(finest(&k), toml::Value::Integer(2));
+    assert_eq!(finest_value(&k), toml::Value::Integer(2));
     let c = parse_knob("time.cfl=0.1,0.25").unwrap();
-    assert_eq!(finest(&c), toml::Value::Float(0.1));
+    assert_eq!(finest_value(&c), toml::Value::Float(0.1));
     let m = parse_knob("domain.min=[-4, 0, -4],[-5, 0, -5]").unwrap();
     assert_eq!(m.values.len(), 2);
     let kern = parse_knob("particles.kernel=wendland_c2,cubic_spline").unwrap();
-    assert_eq!(finest(&kern), toml::Value::String("wendland_c2".into()));
-    assert_eq!(combinations(&[k.clone(), c.clone(), kern]).len(), 12);
+    assert_eq!(
+        finest_value(&kern),
+        toml::Value::String("wendland_c2".into())
+    );
+    assert_eq!(knob_combinations(&[k.clone(), c.clone(), kern]).len(), 12);
     assert!(parse_knob("particles.resolution=1,1")
         .unwrap_err()
         .to_string()
@@ -221,7 +224,7 @@ fn too_many_combinations_need_force() {
     no_output(
         e,
         &dir.0,
-        &["72 combinations", &MAX_RUNS.to_string(), "--force"],
+        &["72 combinations", &MAX_STUDY_RUNS.to_string(), "--force"],
     );
 }
 

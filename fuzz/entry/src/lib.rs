@@ -1,7 +1,7 @@
 //! One function per fuzz target: each feeds arbitrary bytes to one of ooze's input readers
 //! and must return (an error is fine) without a panic, an abort or unbounded memory.
 
-use ooze_pipeline::scene::{parse_assignment, Scene};
+use ooze_pipeline::{parse_assignment, Scene};
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -16,7 +16,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn build(scene: &Scene) {
-    let _ = ooze_pipeline::run::check_frames(scene, scene.file.time.end, false);
+    let _ = ooze_pipeline::check_frames(scene, scene.file.time.end, false);
     if scene.estimated_particles() < SIMULATE_BELOW {
         let initial = scene.initial_state();
         if initial.positions.len() as f64 <= 2.0 * SIMULATE_BELOW {

@@ -114,7 +114,7 @@ fn energy_history(r: &RunReport) -> Vec<(f64, f64)> {
 /// interpolated to the run's frame times), divided by the largest |energy| of the reference
 /// (potential energy is zero on the floor, so this is about the drop's initial energy): 0 for
 /// identical histories.
-pub fn energy_distance(run: &RunReport, reference: &RunReport) -> f64 {
+pub(super) fn energy_distance(run: &RunReport, reference: &RunReport) -> f64 {
     let a = energy_history(run);
     let b = energy_history(reference);
     if a.is_empty() || b.is_empty() {

@@ -17,9 +17,9 @@ mod rss;
 mod runs;
 mod tables;
 
-pub use metrics::{energy_distance, pareto_front};
-pub use plan::{combinations, finest, parse_knob, parse_reference};
-pub use tables::{replot, to_csv, to_markdown, CSV_COLUMNS};
+pub use metrics::pareto_front;
+pub use plan::{combinations, finest, parse_knob};
+pub use tables::{replot, CSV_COLUMNS};
 
 use crate::progress::Progress;
 use anyhow::Result;

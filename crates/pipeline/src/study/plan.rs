@@ -48,7 +48,7 @@ pub fn parse_knob(spec: &str) -> Result<Knob> {
 }
 
 /// Parses `--reference KEY=V,KEY=V`.
-pub fn parse_reference(spec: &str) -> Result<Vec<(String, toml::Value)>> {
+pub(super) fn parse_reference(spec: &str) -> Result<Vec<(String, toml::Value)>> {
     split_top(spec)
         .iter()
         .map(|a| {

@@ -101,7 +101,7 @@ fn csv_field(s: &str) -> String {
 }
 
 /// `study.csv`: one row per run; columns `run`, the varied keys, then [`CSV_COLUMNS`].
-pub fn to_csv(s: &StudyOutcome) -> String {
+pub(super) fn to_csv(s: &StudyOutcome) -> String {
     let mut out = String::from("run");
     for k in &s.knobs {
         out.push(',');
@@ -148,7 +148,7 @@ fn mib(b: f64) -> String {
 }
 
 /// `study.md`: the table, Pareto runs marked, sorted by cost.
-pub fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str) -> String {
+pub(super) fn to_markdown(s: &StudyOutcome, command: &str, metric: Metric, scene: &str) -> String {
     let mut out = format!("# Study of {scene}\n\n`{command}`\n\n");
     let _ = writeln!(
         out,
