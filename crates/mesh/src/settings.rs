@@ -16,7 +16,7 @@ pub enum KernelShape {
     /// The frame's own spherical kernel around each particle (Müller et al. 2003).
     Isotropic,
     /// Ellipsoids from each particle's neighbourhood, centres diffused (Yu & Turk 2013;
-    /// [`crate::anisotropy`]).
+    /// [`crate::AnisotropyParams`]).
     Anisotropic,
 }
 
@@ -145,7 +145,7 @@ pub struct MeshSettings {
     /// default. Ignored for the isotropic kernel.
     pub anisotropy: AnisotropyParams,
     /// Smoothing iterations applied to the extracted mesh, with each component's volume
-    /// restored ([`crate::smoothing`]). Default [`DEFAULT_SMOOTHING`]; 0 turns it off. Each
+    /// restored ([`SmoothingKind`]). Default [`DEFAULT_SMOOTHING`]; 0 turns it off. Each
     /// iteration costs about one pass over the vertices; more iterations round the lattice
     /// lumps further and thin features (ears, sheets) too.
     pub smoothing_iterations: u32,

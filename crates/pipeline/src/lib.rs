@@ -51,7 +51,7 @@ pub use render::{
     frame_range, parse_camera, parse_color, parse_material, render, render_run, RenderRequest,
     RenderSummary,
 };
-pub use run::{check_frames, run, RunOutcome, RunSettings, MAX_FRAMES};
+pub use run::{check_frames, run, RunOutcome, RunSettings, MAX_FRAMES, MAX_STEPS};
 pub use study::{
     combinations as knob_combinations, finest as finest_value, pareto_front, parse_knob,
     replot as replot_study, study, Knob, Metric, StudyOutcome, StudyRow, StudySettings,

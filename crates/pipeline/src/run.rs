@@ -25,7 +25,7 @@ pub struct RunSettings {
     /// Scene file (TOML). Default: scenes/sphere_drop_b.toml, or with `resume` the resumed
     /// run's.
     pub scene: Option<PathBuf>,
-    /// Output directory. Default: out/<scene name>, or with `resume` that folder.
+    /// Output directory. Default: `out/<scene name>`, or with `resume` that folder.
     pub out: Option<PathBuf>,
     /// Stop at this simulated time (s) instead of the scene's time.end.
     pub until: Option<f64>,
@@ -33,9 +33,9 @@ pub struct RunSettings {
     pub threads: Option<usize>,
     /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
     pub resolution: Option<f64>,
-    /// Do not mesh the frames, whatever the scene's [mesh] section says.
+    /// Do not mesh the frames, whatever the scene's `[mesh]` section says.
     pub no_mesh: bool,
-    /// Do not render the frames, whatever the scene's [render] section says.
+    /// Do not render the frames, whatever the scene's `[render]` section says.
     pub no_render: bool,
     /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
     /// `overrides` and `resolution` override its values.
@@ -85,7 +85,7 @@ pub struct RunOutcome {
 pub const MAX_FRAMES: u64 = 100_000;
 /// The most time steps a run takes without `--allow-large`, estimated before the run as
 /// `end / dt` of the first step (about a day for a scene of a few thousand particles).
-pub(crate) const MAX_STEPS: f64 = 1e8;
+pub const MAX_STEPS: f64 = 1e8;
 
 /// Refuses a frame count above [`MAX_FRAMES`] (unless `allow`) or above the frame file
 /// names' range, before any work; the message names `time.fps` and the limit.

@@ -142,7 +142,7 @@ pub struct Legend {
     pub hi: f64,
 }
 
-/// [`contact_sheet`] with a legend strip underneath when `legend` is given: the title,
+/// The contact sheet (tiles in a grid) with a legend strip underneath when `legend` is given: the title,
 /// the viridis bar, `0` at its left end and `hi` at its right.
 pub fn contact_sheet_with_legend(
     tiles: &[(String, RgbImage)],

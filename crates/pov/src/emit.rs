@@ -64,8 +64,8 @@ pub fn write_frame_inc<W: Write>(
     write_frame_inc_colored(w, frame, mesh, decimals, None)
 }
 
-/// [`write_frame_inc`] with per-vertex colours: `levels[i]` (below
-/// [`crate::colormap::LEVELS`]) picks vertex `i`'s colour from a `texture_list` of the
+/// [`write_frame_inc`] with per-vertex colours: `levels[i]` (0 to 31, see
+/// [`crate::color_level`]) picks vertex `i`'s colour from a `texture_list` of the
 /// viridis map, each entry `texture { pigment { rgb ... } finish { Fluid_Finish } }`
 /// (`scene.pov` declares `Fluid_Finish` before the include); POV-Ray blends the three
 /// vertex colours across each triangle.

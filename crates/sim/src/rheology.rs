@@ -66,7 +66,7 @@ pub(crate) fn eta_max(j: f64, n: f64) -> f64 {
 /// for n <= 1 (docs/timestep.md: the stiffness that a perturbation of a flowing state
 /// feels is the tangent of the stress T eta(T), not the secant eta; 11.5326 for J = 10,
 /// n = 0.5, against eta_max 11.4731). d(T eta)/dT is taken by central differences in f64
-/// on the same log-spaced scan as [`eta_max`], refined by golden section.
+/// on the same log-spaced scan as `eta_max`, refined by golden section.
 pub fn eta_tangent_max(j: f64, n: f64) -> f64 {
     let f = |t: f64| t * eta_f64(t, j, n);
     let tangent = |s: f64| {

@@ -41,7 +41,7 @@ pub struct InitialState {
     pub velocities: Vec<DVec3>,
     /// Initial elastic strain epsE per particle; ignored without elasticity.
     pub strain: Vec<Sym3>,
-    /// Wall particles (see [`crate::walls`]): positions (m) ...
+    /// Wall particles (`walls.rs`): positions (m) ...
     pub wall_positions: Vec<DVec3>,
     /// ... and each one's set velocity (m/s; empty: at rest).
     pub wall_velocities: Vec<DVec3>,
@@ -413,7 +413,7 @@ impl Simulation {
         Ok(true)
     }
 
-    /// One step of size `dt` (s): leapfrog, or DFSPH's (see [`dfsph`]).
+    /// One step of size `dt` (s): leapfrog, or DFSPH's (`dfsph.rs`).
     pub fn step_by(&mut self, dt: f64) -> Result<(), SimError> {
         if self.dfsph.is_some() {
             return self.step_divergence_free(dt);
