@@ -244,7 +244,7 @@ fn run<K: Kernel>(scene: &Scene, until: f64) {
     };
     let b = Boundaries {
         floor: d.floor,
-        walls: d.walls,
+        face_planes: d.face_planes,
         min: Vec3A::from(d.min.map(|v| v as f32)),
         max: Vec3A::from(d.max.map(|v| v as f32)),
         friction: d.friction as f32,

@@ -1,4 +1,5 @@
-//! Boundaries: the floor (plane y = 0), and optional walls on the domain's faces.
+//! Boundaries: the floor (plane y = 0), and optional planes on the domain's faces (the
+//! scene's `domain.walls`; not the wall particles of `walls.rs`).
 //!
 //! A particle that would cross a boundary is put back on it, its normal velocity into
 //! the boundary is removed (inelastic contact), and its tangential velocity is reduced
@@ -12,7 +13,7 @@ use glam::Vec3A;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Boundaries {
     pub floor: bool,
-    pub walls: bool,
+    pub face_planes: bool,
     pub min: Vec3A,
     pub max: Vec3A,
     pub friction: Real,
@@ -32,7 +33,7 @@ impl Boundaries {
             x.y = 0.0;
             self.contact(u, 1, 1.0);
         }
-        if self.walls {
+        if self.face_planes {
             for axis in (0..3).filter(|&a| !self.periodic[a]) {
                 if x[axis] <= self.min[axis] {
                     x[axis] = self.min[axis];
@@ -85,7 +86,7 @@ mod tests {
     fn floor_stops_penetration_and_friction_is_coulomb() {
         let b = Boundaries {
             floor: true,
-            walls: false,
+            face_planes: false,
             min: Vec3A::splat(-1.0),
             max: Vec3A::splat(1.0),
             friction: 0.5,
@@ -104,10 +105,10 @@ mod tests {
     }
 
     #[test]
-    fn walls_keep_particles_inside() {
+    fn face_planes_keep_particles_inside() {
         let b = Boundaries {
             floor: false,
-            walls: true,
+            face_planes: true,
             min: Vec3A::ZERO,
             max: Vec3A::ONE,
             friction: 0.0,

@@ -96,7 +96,7 @@ impl Discretisation {
     }
 }
 
-/// `[domain]`: where particles may be, gravity, the floor and walls.
+/// `[domain]`: where particles may be, gravity, the floor and the face planes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Domain {
@@ -110,13 +110,16 @@ pub struct Domain {
     /// The floor, the plane y = 0, that no particle crosses.
     #[serde(default = "yes")]
     pub floor: bool,
-    /// Coulomb friction coefficient of the floor and walls (dimensionless, >= 0; 0 = slip).
+    /// Coulomb friction coefficient of the floor and the face planes (dimensionless, >= 0;
+    /// 0 = slip).
     #[serde(default = "default_friction")]
     pub friction: f64,
-    /// Axis-aligned walls on the domain's faces (x and z, and the top), same friction.
-    #[serde(default)]
-    pub walls: bool,
-    /// Periodic axes `[x, y, z]`: the domain wraps along them (no walls there; y periodic
+    /// Planes on the domain's faces (x and z, and the top) that act as the floor does, same
+    /// friction. The scene key is `domain.walls` (kept so that scene files and run.json
+    /// read as before); "wall" otherwise means the wall particles of `[[wall]]`.
+    #[serde(default, rename = "walls")]
+    pub face_planes: bool,
+    /// Periodic axes `[x, y, z]`: the domain wraps along them (no face planes there; y periodic
     /// needs `floor = false`). Each periodic extent must hold at least 3 cells of edge 2h.
     #[serde(default)]
     pub periodic: [bool; 3],

@@ -41,7 +41,7 @@ impl Default for Discretisation {
 
 impl Default for Domain {
     /// The 8 x 4 x 8 m box of the sphere drop over the floor y = 0, g = 9.81 m/s^2 down,
-    /// friction 0.5, no face walls, nothing periodic.
+    /// friction 0.5, no face planes, nothing periodic.
     fn default() -> Self {
         Domain {
             min: [-4.0, 0.0, -4.0],
@@ -49,7 +49,7 @@ impl Default for Domain {
             gravity: [0.0, -9.81, 0.0],
             floor: true,
             friction: 0.5,
-            walls: false,
+            face_planes: false,
             periodic: [false; 3],
         }
     }

@@ -265,7 +265,7 @@ impl Dfsph {
                 sign: 1.0,
             });
         }
-        if d.walls {
+        if d.face_planes {
             for axis in (0..3).filter(|&a| !d.periodic[a]) {
                 if !(axis == 1 && d.floor && d.min[1] >= 0.0) {
                     planes.push(Plane {

@@ -189,7 +189,7 @@ impl Simulation {
         let (min, max) = (DVec3::from(d.min), DVec3::from(d.max));
         let boundaries = Boundaries {
             floor: d.floor,
-            walls: d.walls,
+            face_planes: d.face_planes,
             min: min.as_vec3().into(),
             max: max.as_vec3().into(),
             friction: d.friction as Real,

@@ -36,7 +36,7 @@ fn column(nu: f64, c: f64, floor_plane: bool) -> (SimConfig, InitialState) {
             gravity: [0.0, -G, 0.0],
             floor: true,
             friction: 0.5,
-            walls: true,
+            face_planes: true,
             periodic: [false, false, true],
         };
         (d, Vec::new())
@@ -47,7 +47,7 @@ fn column(nu: f64, c: f64, floor_plane: bool) -> (SimConfig, InitialState) {
             gravity: [0.0, -G, 0.0],
             floor: false,
             friction: 0.0,
-            walls: false,
+            face_planes: false,
             periodic: [false, false, true],
         };
         let w = [

@@ -340,7 +340,7 @@ fn periodic_shear_wave(
         gravity: [0.0; 3],
         floor: false,
         friction: 0.0,
-        walls: false,
+        face_planes: false,
         periodic: [true; 3],
     };
     let positions = Body::sample(

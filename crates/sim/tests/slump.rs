@@ -289,7 +289,7 @@ fn slump(t: f64, setup: &Setup) -> Outcome {
         gravity: [0.0, -G, 0.0],
         floor: true,
         friction: setup.friction,
-        walls: false,
+        face_planes: false,
         periodic: [false; 3],
     };
     let cfg = setup.config(t, domain);
@@ -461,7 +461,7 @@ fn a_layer_on_the_tilted_floor_flows_only_above_the_yield_stress() {
             gravity: [G * slope, -G * (1.0 - slope * slope).sqrt(), 0.0],
             floor: true,
             friction: setup.friction,
-            walls: false,
+            face_planes: false,
             periodic: [true, false, true],
         };
         let positions = on_floor(

@@ -76,7 +76,7 @@ fn hydrostatic_column_settles_to_rho0_g_depth() {
         gravity: [0.0, -g, 0.0],
         floor: false,
         friction: 0.0,
-        walls: false,
+        face_planes: false,
         periodic: [false, false, true],
     };
     let positions = lattice([0.0; 3], [width, height, depth], dx);

@@ -35,7 +35,7 @@ pub fn channel(mut cfg: SimConfig, force: f64, top_speed: f64) -> Simulation {
         gravity: [force, 0.0, 0.0],
         floor: false,
         friction: 0.0,
-        walls: false,
+        face_planes: false,
         periodic: [true, false, true],
     };
     let positions = lattice([0.0; 3], [side, l, side], dx);
