@@ -8,7 +8,9 @@
 //! `density` array or, without one, the SPH sum `sum_j m W(x_i - x_j, h)` (what splashsurf
 //! computes, so both tools see the same colour field).
 
-use crate::mesh::{apply_flags, mesh_and_write, FrameMeshStats, MeshRequest, MeshSummary};
+use crate::mesh::{
+    apply_flags, mesh_and_write, FrameMeshStats, FrameSpan, MeshRequest, MeshSummary,
+};
 use crate::progress::{Progress, Stage};
 use anyhow::{bail, Context};
 use ooze_io::PointSet;
@@ -221,15 +223,17 @@ fn output_format(path: &Path) -> anyhow::Result<MeshFormat> {
     }
 }
 
-/// `ooze mesh` on particle files.
-pub(crate) fn mesh_files(
-    args: &MeshRequest,
-    progress: &dyn Progress,
-) -> anyhow::Result<MeshSummary> {
-    let start = Instant::now();
-    let files = input_files(&args.run_dir)?;
-    let sequence = args.run_dir.to_string_lossy().contains("{}");
-    let files: Vec<_> = match args.frames {
+/// One particle file to mesh: its frame number (if its name has one), the file, the
+/// mesh file to write and that file's format.
+type Job = (Option<u32>, PathBuf, PathBuf, MeshFormat);
+
+/// The files whose frame number is in `span` (all of them without one; a file with no
+/// number is always kept).
+fn in_span(
+    files: Vec<(Option<u32>, PathBuf)>,
+    span: Option<FrameSpan>,
+) -> Vec<(Option<u32>, PathBuf)> {
+    match span {
         None => files,
         Some(span) => files
             .into_iter()
@@ -239,7 +243,54 @@ pub(crate) fn mesh_files(
                 })
             })
             .collect(),
-    };
+    }
+}
+
+/// Meshes one particle file and writes its mesh, with the surface attributes that the
+/// file has (speed from velocities, strain, plastic rate).
+fn mesh_file(
+    (n, file, out, format): &Job,
+    settings: &MeshSettings,
+    params: &ForeignParams,
+) -> anyhow::Result<FrameMeshStats> {
+    let t0 = Instant::now();
+    let set = ooze_io::read_points_file(file)?;
+    let (mut frame, present) = frame_from_points(set, file, params)?;
+    if let Some(n) = n {
+        frame.meta.frame = *n;
+    }
+    let mut attributes = Vec::new();
+    if present.velocity {
+        attributes.push("speed");
+    }
+    if present.strain {
+        attributes.push("strain");
+    }
+    if present.plastic_rate {
+        attributes.push("plastic_rate");
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    let stats = mesh_and_write(&frame, settings, file, &[*format], &attributes, |_| {
+        out.clone()
+    })?;
+    Ok(FrameMeshStats {
+        seconds: t0.elapsed().as_secs_f64(),
+        ..stats
+    })
+}
+
+/// `ooze mesh` on particle files.
+pub(crate) fn mesh_files(
+    args: &MeshRequest,
+    progress: &dyn Progress,
+) -> anyhow::Result<MeshSummary> {
+    let start = Instant::now();
+    let files = input_files(&args.run_dir)?;
+    let sequence = args.run_dir.to_string_lossy().contains("{}");
+    let files = in_span(files, args.frames);
     if files.is_empty() {
         bail!("{}: no file in the --frames range", args.run_dir.display());
     }
@@ -258,7 +309,7 @@ pub(crate) fn mesh_files(
         rest_density: args.rest_density,
     };
     // Check every output name before meshing anything.
-    let jobs: Vec<(Option<u32>, PathBuf, PathBuf, MeshFormat)> = files
+    let jobs: Vec<Job> = files
         .into_iter()
         .map(|(n, f)| {
             let out = output_path(args, &f, n, sequence)?;
@@ -267,32 +318,10 @@ pub(crate) fn mesh_files(
         })
         .collect::<anyhow::Result<_>>()?;
     progress.begin(Stage::Mesh, jobs.len() as u64);
-    let one = |(n, file, out, format): &(Option<u32>, PathBuf, PathBuf, MeshFormat)| -> anyhow::Result<FrameMeshStats> {
-        let t0 = Instant::now();
-        let set = ooze_io::read_points_file(file)?;
-        let (mut frame, present) = frame_from_points(set, file, &params)?;
-        if let Some(n) = n {
-            frame.meta.frame = *n;
-        }
-        let mut attributes = Vec::new();
-        if present.velocity {
-            attributes.push("speed");
-        }
-        if present.strain {
-            attributes.push("strain");
-        }
-        if present.plastic_rate {
-            attributes.push("plastic_rate");
-        }
-        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-        }
-        let stats = mesh_and_write(&frame, &settings, file, &[*format], &attributes, |_| out.clone())?;
+    let one = |job: &Job| -> anyhow::Result<FrameMeshStats> {
+        let stats = mesh_file(job, &settings, &params)?;
         progress.advance(Stage::Mesh);
-        Ok(FrameMeshStats {
-            seconds: t0.elapsed().as_secs_f64(),
-            ..stats
-        })
+        Ok(stats)
     };
     // Large files one at a time (each meshed by all threads), small ones in parallel.
     let largest = jobs

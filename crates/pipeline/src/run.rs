@@ -214,6 +214,86 @@ struct ResumePoint {
 }
 
 fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
+    let mut run = prepare(args, progress)?;
+    let simulated = simulate(&mut run, progress)?;
+    let wall = run.wall();
+    let (dir, report) = (&run.dir, &mut run.report);
+    let error = match simulated {
+        Simulated::Stopped => {
+            report.finish(&run.sim, wall, None);
+            return Err(interrupt(dir, report, Stage::Simulate)?.into());
+        }
+        Simulated::Failed(e) => Some(e),
+        Simulated::Done => None,
+    };
+    // `complete` only once meshing and rendering are done too: a run killed (kill -9)
+    // while meshing stays `running`, and `--resume` meshes it again.
+    if error.is_some() {
+        report.status = RunStatus::Failed;
+    }
+    report.finish(&run.sim, wall, error.as_ref().map(|e| format!("{e:#}")));
+    dir.write_report(report)?;
+    if let Some(e) = error {
+        return Err(e);
+    }
+    if let Err(e) = mesh_and_render(&run.scene, args, dir, report, progress) {
+        if report.status == RunStatus::Running {
+            report.status = RunStatus::Failed;
+            report.error = Some(format!("{e:#}"));
+            dir.write_report(report)?;
+        }
+        return Err(e);
+    }
+    report.status = RunStatus::Complete;
+    dir.write_report(report)?;
+    Ok(RunOutcome {
+        out_dir: run.out_dir,
+        report: run.report,
+    })
+}
+
+/// A run ready to simulate: its scene checked, the simulation started (or restored from
+/// the checkpoint), the output folder prepared and the report begun (status `running`).
+struct Prepared {
+    scene_path: PathBuf,
+    scene: Scene,
+    out_dir: PathBuf,
+    dir: RunDir,
+    sim: Simulation,
+    /// The frame the simulation stands at (0, or the resumed checkpoint's), and the last.
+    first: u32,
+    frames: u32,
+    /// The scene as JSON, and its hash, for the checkpoints.
+    json: String,
+    hash: String,
+    report: RunReport,
+    resumed: bool,
+    /// Wall-clock seconds of the runs this one resumes, and when this one started.
+    wall_before: f64,
+    started: Instant,
+}
+
+impl Prepared {
+    /// Writes the checkpoint of the simulation's current state, labelled `frame`.
+    fn checkpoint(&self, frame: u32) -> Result<()> {
+        self.dir.write_checkpoint(&ooze_io::Checkpoint {
+            scene_json: self.json.clone(),
+            scene_hash: self.hash.clone(),
+            frame,
+            state: self.sim.state(),
+        })
+    }
+
+    /// Wall-clock seconds so far, the resumed runs' included.
+    fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+}
+
+/// Loads and checks everything a run needs before it writes anything: the scene (with
+/// the resumed run's overrides), the frame and step counts, the earlier run or checkpoint
+/// in the output folder; then starts the simulation and prepares the folder.
+fn prepare(args: &RunSettings, progress: &dyn Progress) -> Result<Prepared> {
     let resume = read_resume(args)?;
     let RunScene {
         scene_path,
@@ -256,8 +336,6 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     // Only now, with the scene known to be good, touch the output folder.
     prepare_out_dir(&dir, resume.is_none() && args.force)?;
 
-    let fps = scene.file.time.fps;
-    let every = scene.file.output.checkpoint_interval(frames);
     let resumed = resume.is_some();
     let (mut report, wall_before) = match resume {
         None => {
@@ -270,90 +348,91 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         Some(r) => resumed_report(r.report, &mut sim, first, end, until),
     };
     report.status = RunStatus::Running;
-    let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
-        dir.write_checkpoint(&ooze_io::Checkpoint {
-            scene_json: json.clone(),
-            scene_hash: hash.clone(),
-            frame,
-            state: sim.state(),
-        })
-    };
+    Ok(Prepared {
+        scene_path,
+        scene,
+        out_dir,
+        dir,
+        sim,
+        first,
+        frames,
+        json,
+        hash,
+        report,
+        resumed,
+        wall_before,
+        started,
+    })
+}
+
+/// How the simulation of a run ended.
+enum Simulated {
+    /// At its last frame.
+    Done,
+    /// Cancelled (`Progress::cancelled`) at a step boundary, with a checkpoint there.
+    Stopped,
+    /// The simulator refused to go on (a NaN, a particle out of the domain, ...).
+    Failed(anyhow::Error),
+}
+
+/// Simulates frame after frame from `run.first`: each frame's particle files, a checkpoint
+/// every `output.checkpoint_interval` frames and at the last, and run.json after each.
+fn simulate(run: &mut Prepared, progress: &dyn Progress) -> Result<Simulated> {
+    let (first, frames) = (run.first, run.frames);
+    let fps = run.scene.file.time.fps;
+    let every = run.scene.file.output.checkpoint_interval(frames);
     progress.begin(Stage::Simulate, (frames - first) as u64);
-    let formats = &scene.file.output.particle_formats;
+    let formats = &run.scene.file.output.particle_formats;
     anyhow::ensure!(
         !formats.is_empty(),
         "{}: output.particle_formats = []: must name at least one of \"ply\", \"vtu\"",
-        scene_path.display()
+        run.scene_path.display()
     );
-    let mut pvd = kept_pvd_entries(&report, first);
+    let mut pvd = kept_pvd_entries(&run.report, first);
     // A new run only: one resumed from "frame 0" has frame 0 on disk and in run.json, and
     // its state may be past it (a SIGINT checkpoint within the first interval). Doing this
     // on a resume used to count frame 0 twice (26 frames of 25, found by the kill -9 test).
-    if !resumed {
-        write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;
+    if !run.resumed {
+        write_particle_frame(&run.dir, &run.sim, 0, formats, &mut pvd)?;
         // So that a run killed before its first interval still resumes.
-        checkpoint(&sim, 0)?;
-        report.push_frame(&mut sim);
+        run.checkpoint(0)?;
+        run.report.push_frame(&mut run.sim);
     }
-    report.finish(&sim, wall_before, None);
-    dir.write_report(&report)?;
-    let mut result = Ok(());
-    let mut stopped = false;
+    run.report.finish(&run.sim, run.wall_before, None);
+    run.dir.write_report(&run.report)?;
+    let mut outcome = Simulated::Done;
     for f in first + 1..=frames {
         let target = f as f64 / fps;
-        let step = sim.advance_to_or_stop(
+        let step = run.sim.advance_to_or_stop(
             target,
             |s| progress.simulated(s.time(), s.steps()),
             || progress.cancelled(),
         );
         match step {
             Err(e) => {
-                result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
+                outcome = Simulated::Failed(anyhow::anyhow!("{}: {e}", run.scene_path.display()));
                 break;
             }
             Ok(false) => {
                 // Cancelled at a step boundary: the state so far, after frame f - 1.
-                checkpoint(&sim, f - 1)?;
-                stopped = true;
+                run.checkpoint(f - 1)?;
+                outcome = Simulated::Stopped;
                 break;
             }
             Ok(true) => {}
         }
-        write_particle_frame(&dir, &sim, f, formats, &mut pvd)?;
+        write_particle_frame(&run.dir, &run.sim, f, formats, &mut pvd)?;
         if f % every == 0 || f == frames {
-            checkpoint(&sim, f)?;
+            run.checkpoint(f)?;
         }
-        report.push_frame(&mut sim);
+        run.report.push_frame(&mut run.sim);
         progress.advance(Stage::Simulate);
-        report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), None);
-        dir.write_report(&report)?;
+        let wall = run.wall();
+        run.report.finish(&run.sim, wall, None);
+        run.dir.write_report(&run.report)?;
     }
     progress.end(Stage::Simulate);
-    let wall = || wall_before + started.elapsed().as_secs_f64();
-    if stopped {
-        report.finish(&sim, wall(), None);
-        return Err(interrupt(&dir, &mut report, Stage::Simulate)?.into());
-    }
-    let error = result.as_ref().err().map(|e| format!("{e:#}"));
-    // `complete` only once meshing and rendering are done too: a run killed (kill -9)
-    // while meshing stays `running`, and `--resume` meshes it again.
-    if error.is_some() {
-        report.status = RunStatus::Failed;
-    }
-    report.finish(&sim, wall(), error);
-    dir.write_report(&report)?;
-    result?;
-    if let Err(e) = mesh_and_render(&scene, args, &dir, &mut report, progress) {
-        if report.status == RunStatus::Running {
-            report.status = RunStatus::Failed;
-            report.error = Some(format!("{e:#}"));
-            dir.write_report(&report)?;
-        }
-        return Err(e);
-    }
-    report.status = RunStatus::Complete;
-    dir.write_report(&report)?;
-    Ok(RunOutcome { out_dir, report })
+    Ok(outcome)
 }
 
 /// The scene a run simulates and what it was loaded with.

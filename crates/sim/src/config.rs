@@ -308,84 +308,118 @@ pub(crate) fn periodic_cells(min: f64, max: f64, h: f64) -> usize {
 impl SimConfig {
     /// Checks every parameter; the error names the first bad key and its value.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let m = &self.material;
-        positive("material.rho0", m.rho0)?;
-        positive("material.sound_speed", m.sound_speed)?;
-        non_negative("material.nu", m.nu)?;
-        non_negative("material.mu", m.mu)?;
-        non_negative("material.k", m.k)?;
-        non_negative("material.D", m.yield_strain)?;
-        non_negative("material.J", m.jump_number)?;
-        positive("material.n", m.power_index)?;
-        positive("material.eta1", m.eta1)?;
-        positive("material.rate1", m.rate1)?;
-        let p = &self.particles;
-        positive("particles.spacing", p.spacing)?;
-        positive("particles.smoothing_ratio", p.smoothing_ratio)?;
-        positive("particles.resolution", p.resolution)?;
-        let d = &self.domain;
-        finite3("domain.min", d.min)?;
-        finite3("domain.max", d.max)?;
-        finite3("domain.gravity", d.gravity)?;
-        non_negative("domain.friction", d.friction)?;
+        self.material.validate()?;
+        self.particles.validate()?;
+        self.domain.validate(self.particles.h())?;
+        self.time.validate()?;
+        self.solver.validate()
+    }
+}
+
+impl Material {
+    /// `[material]`'s ranges.
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("material.rho0", self.rho0)?;
+        positive("material.sound_speed", self.sound_speed)?;
+        non_negative("material.nu", self.nu)?;
+        non_negative("material.mu", self.mu)?;
+        non_negative("material.k", self.k)?;
+        non_negative("material.D", self.yield_strain)?;
+        non_negative("material.J", self.jump_number)?;
+        positive("material.n", self.power_index)?;
+        positive("material.eta1", self.eta1)?;
+        positive("material.rate1", self.rate1)
+    }
+}
+
+impl Discretisation {
+    /// `[particles]`'s ranges.
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("particles.spacing", self.spacing)?;
+        positive("particles.smoothing_ratio", self.smoothing_ratio)?;
+        positive("particles.resolution", self.resolution)
+    }
+}
+
+impl Domain {
+    /// `[domain]`: finite corners and gravity, a box with volume, a floor inside it and
+    /// not along a periodic y, and each periodic extent at least 3 kernel supports (`h`
+    /// the smoothing length).
+    fn validate(&self, h: f64) -> Result<(), ConfigError> {
+        finite3("domain.min", self.min)?;
+        finite3("domain.max", self.max)?;
+        finite3("domain.gravity", self.gravity)?;
+        non_negative("domain.friction", self.friction)?;
         for a in 0..3 {
-            if d.max[a] <= d.min[a] {
+            if self.max[a] <= self.min[a] {
                 return Err(ConfigError::new(
                     "domain.max",
-                    format!("{:?}", d.max),
+                    format!("{:?}", self.max),
                     "must exceed domain.min on every axis",
                 ));
             }
         }
-        if d.floor && d.periodic[1] {
+        if self.floor && self.periodic[1] {
             return Err(ConfigError::new(
                 "domain.periodic",
-                format!("{:?}", d.periodic),
+                format!("{:?}", self.periodic),
                 "y cannot be periodic with a floor (set domain.floor = false)",
             ));
         }
         for a in 0..3 {
             // Counted exactly as the grid counts them (neighbors.rs: f32 extent and cell,
             // floor): an extent of exactly 3 x 2h can round to 2.9999998 cells there.
-            if d.periodic[a] && periodic_cells(d.min[a], d.max[a], p.h()) < 3 {
+            if self.periodic[a] && periodic_cells(self.min[a], self.max[a], h) < 3 {
                 return Err(ConfigError::new(
                     "domain.periodic",
-                    format!("{:?}", d.periodic),
-                    format!("axis {a} is {:.4} m long: a periodic extent needs at least 3 kernel supports (3 x 2h = {:.4} m)", d.max[a] - d.min[a], 6.0 * p.h()),
+                    format!("{:?}", self.periodic),
+                    format!("axis {a} is {:.4} m long: a periodic extent needs at least 3 kernel supports (3 x 2h = {:.4} m)", self.max[a] - self.min[a], 6.0 * h),
                 ));
             }
         }
-        if d.floor && !(d.min[1] <= 0.0 && d.max[1] > 0.0) {
+        if self.floor && !(self.min[1] <= 0.0 && self.max[1] > 0.0) {
             return Err(ConfigError::new(
                 "domain.min",
-                format!("{:?}", d.min),
+                format!("{:?}", self.min),
                 "with a floor, the domain must contain y = 0",
             ));
         }
-        let t = &self.time;
-        positive("time.end", t.end)?;
-        positive("time.fps", t.fps)?;
-        positive("time.cfl", t.cfl)?;
-        if t.cfl > 1.0 {
+        Ok(())
+    }
+}
+
+impl TimeSettings {
+    /// `[time]`'s ranges.
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("time.end", self.end)?;
+        positive("time.fps", self.fps)?;
+        positive("time.cfl", self.cfl)?;
+        if self.cfl > 1.0 {
             return Err(ConfigError::new(
                 "time.cfl",
-                t.cfl,
+                self.cfl,
                 "must be at most 1 (0.25 is the stable default)",
             ));
         }
-        if let Some(v) = t.dt_max {
+        if let Some(v) = self.dt_max {
             positive("time.dt_max", v)?;
         }
-        if let Some(v) = t.dt {
+        if let Some(v) = self.dt {
             positive("time.dt", v)?;
         }
-        let s = &self.solver;
-        positive("solver.density_tolerance", s.density_tolerance)?;
-        positive("solver.divergence_tolerance", s.divergence_tolerance)?;
-        if s.max_iterations < 2 {
+        Ok(())
+    }
+}
+
+impl Solver {
+    /// `[solver]`'s ranges.
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("solver.density_tolerance", self.density_tolerance)?;
+        positive("solver.divergence_tolerance", self.divergence_tolerance)?;
+        if self.max_iterations < 2 {
             return Err(ConfigError::new(
                 "solver.max_iterations",
-                s.max_iterations,
+                self.max_iterations,
                 "must be at least 2 (the density solve takes two iterations at least)",
             ));
         }

@@ -17,7 +17,7 @@
 //! of model.md at the current maximum speed and acceleration.
 
 use crate::boundary::Boundaries;
-use crate::config::{PressureSolver, SimConfig, UnstableDt, ViscosityForm};
+use crate::config::{Domain, PressureSolver, SimConfig, UnstableDt, ViscosityForm};
 use crate::error::SimError;
 use crate::kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use crate::neighbors::{Grid, NeighborList};
@@ -119,6 +119,113 @@ pub struct Simulation {
     dfsph: Option<dfsph::Dfsph>,
 }
 
+/// The time-step bounds of model.md for `config` (DFSPH: every bound but the sound
+/// speed's).
+fn step_bounds(config: &SimConfig, terms: Terms, divergence_free: bool) -> StepBounds {
+    let m = &config.material;
+    let t = &config.time;
+    StepBounds {
+        h: config.particles.h(),
+        cfl: t.cfl,
+        c: if divergence_free { 0.0 } else { m.sound_speed },
+        rho0: m.rho0,
+        nu: m.nu,
+        mu: m.mu,
+        k: m.k,
+        plastic: terms.plastic,
+        eta_sup: (m.power_index <= 1.0)
+            .then(|| eta_tangent_max(m.jump_number, m.power_index) * m.eta1),
+        n: m.power_index,
+        cap: t.dt_max.unwrap_or(f64::INFINITY),
+    }
+}
+
+/// The passes' constants: the material and gravity in the hot path's precision.
+fn coefficients(config: &SimConfig) -> Coefficients {
+    let m = &config.material;
+    let g = config.domain.gravity;
+    Coefficients {
+        rho0: m.rho0 as Real,
+        c2: (m.sound_speed * m.sound_speed) as Real,
+        nu: m.nu as Real,
+        mu: m.mu as Real,
+        k: m.k as Real,
+        yield_strain: m.yield_strain as Real,
+        j: m.jump_number as Real,
+        n: m.power_index as Real,
+        eta1: m.eta1 as Real,
+        rate1: m.rate1 as Real,
+        gravity: Vec3A::new(g[0] as Real, g[1] as Real, g[2] as Real),
+    }
+}
+
+/// The floor, face planes and periodic axes of `d`.
+fn boundaries(d: &Domain) -> Boundaries {
+    Boundaries {
+        floor: d.floor,
+        face_planes: d.face_planes,
+        min: DVec3::from(d.min).as_vec3().into(),
+        max: DVec3::from(d.max).as_vec3().into(),
+        friction: d.friction as Real,
+        periodic: d.periodic,
+    }
+}
+
+/// The particle arrays, fluid particles first and then the wall particles, each at rest
+/// density with mass rho0 dx^3, or the first initial position that is not finite, outside
+/// the domain or (a fluid particle) below the floor.
+fn place_particles(
+    config: &SimConfig,
+    initial: &InitialState,
+    terms: Terms,
+    spacing: f64,
+) -> Result<Particles, SimError> {
+    let (m, d) = (&config.material, &config.domain);
+    let (min, max) = (DVec3::from(d.min), DVec3::from(d.max));
+    let n = initial.positions.len();
+    let n_wall = initial.wall_positions.len();
+    let mut p = Particles::with_terms(n + n_wall, terms);
+    let mass = (m.rho0 * spacing.powi(3)) as Real;
+    for i in 0..n + n_wall {
+        let wall = i >= n;
+        let x = if wall {
+            initial.wall_positions[i - n]
+        } else {
+            initial.positions[i]
+        };
+        let problem = if !x.is_finite() {
+            Some("not finite")
+        } else if !(x.cmpge(min).all() && x.cmple(max).all()) {
+            Some("outside the domain")
+        } else if d.floor && x.y < 0.0 && !wall {
+            Some("below the floor (y < 0)")
+        } else {
+            None
+        };
+        if let Some(problem) = problem {
+            return Err(SimError::BadInitialParticle {
+                kind: if wall { "wall particle" } else { "particle" },
+                particle: if wall { i - n } else { i } as u32,
+                position: x.to_array(),
+                problem,
+            });
+        }
+        p.x[i] = x.as_vec3().into();
+        let u = if wall {
+            initial.wall_velocities.get(i - n)
+        } else {
+            initial.velocities.get(i)
+        };
+        p.u[i] = u.copied().unwrap_or(DVec3::ZERO).as_vec3().into();
+        p.mass[i] = mass;
+        p.rho[i] = m.rho0 as Real;
+        if terms.elastic && !wall {
+            p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
+        }
+    }
+    Ok(p)
+}
+
 /// Runs `$body` with `K` bound to the scene's kernel type.
 macro_rules! with_kernel {
     ($kind:expr, $h:expr, |$k:ident: $K:ident| $body:expr) => {
@@ -150,97 +257,21 @@ impl Simulation {
         if n == 0 {
             return Err(SimError::NoParticles);
         }
-        let m = &config.material;
-        let terms = Terms::of(m);
+        let terms = Terms::of(&config.material);
         let spacing = config.particles.effective_spacing();
         let h = config.particles.h();
-        let t = &config.time;
         let divergence_free = config.solver.pressure == PressureSolver::DivergenceFree;
-        let bounds = StepBounds {
-            h,
-            cfl: t.cfl,
-            // DFSPH: every bound but the sound speed's.
-            c: if divergence_free { 0.0 } else { m.sound_speed },
-            rho0: m.rho0,
-            nu: m.nu,
-            mu: m.mu,
-            k: m.k,
-            plastic: terms.plastic,
-            eta_sup: (m.power_index <= 1.0)
-                .then(|| eta_tangent_max(m.jump_number, m.power_index) * m.eta1),
-            n: m.power_index,
-            cap: t.dt_max.unwrap_or(f64::INFINITY),
-        };
-        let g = config.domain.gravity;
-        let coef = Coefficients {
-            rho0: m.rho0 as Real,
-            c2: (m.sound_speed * m.sound_speed) as Real,
-            nu: m.nu as Real,
-            mu: m.mu as Real,
-            k: m.k as Real,
-            yield_strain: m.yield_strain as Real,
-            j: m.jump_number as Real,
-            n: m.power_index as Real,
-            eta1: m.eta1 as Real,
-            rate1: m.rate1 as Real,
-            gravity: Vec3A::new(g[0] as Real, g[1] as Real, g[2] as Real),
-        };
-        let d = &config.domain;
-        let (min, max) = (DVec3::from(d.min), DVec3::from(d.max));
-        let boundaries = Boundaries {
-            floor: d.floor,
-            face_planes: d.face_planes,
-            min: min.as_vec3().into(),
-            max: max.as_vec3().into(),
-            friction: d.friction as Real,
-            periodic: d.periodic,
-        };
+        let bounds = step_bounds(&config, terms, divergence_free);
+        let coef = coefficients(&config);
+        let boundaries = boundaries(&config.domain);
         let n_wall = initial.wall_positions.len();
-        let mut p = Particles::with_terms(n + n_wall, terms);
-        let mass = (m.rho0 * spacing.powi(3)) as Real;
-        for i in 0..n + n_wall {
-            let wall = i >= n;
-            let x = if wall {
-                initial.wall_positions[i - n]
-            } else {
-                initial.positions[i]
-            };
-            let problem = if !x.is_finite() {
-                Some("not finite")
-            } else if !(x.cmpge(min).all() && x.cmple(max).all()) {
-                Some("outside the domain")
-            } else if d.floor && x.y < 0.0 && !wall {
-                Some("below the floor (y < 0)")
-            } else {
-                None
-            };
-            if let Some(problem) = problem {
-                return Err(SimError::BadInitialParticle {
-                    kind: if wall { "wall particle" } else { "particle" },
-                    particle: if wall { i - n } else { i } as u32,
-                    position: x.to_array(),
-                    problem,
-                });
-            }
-            p.x[i] = x.as_vec3().into();
-            let u = if wall {
-                initial.wall_velocities.get(i - n)
-            } else {
-                initial.velocities.get(i)
-            };
-            p.u[i] = u.copied().unwrap_or(DVec3::ZERO).as_vec3().into();
-            p.mass[i] = mass;
-            p.rho[i] = m.rho0 as Real;
-            if terms.elastic && !wall {
-                p.eps_e[i] = initial.strain.get(i).copied().unwrap_or(Sym3::ZERO);
-            }
-        }
+        let p = place_particles(&config, &initial, terms, spacing)?;
         let grid = Grid::with_periodic(
             boundaries.min,
             boundaries.max,
             2.0 * h as Real,
             n + n_wall,
-            d.periodic,
+            config.domain.periodic,
         );
         let walls = (n_wall > 0).then(|| Walls::new(n as u32, p.u[n..].to_vec()));
         let config_h_ratio = config.particles.smoothing_ratio;
