@@ -14,7 +14,7 @@
 use crate::frame::{FrameError, FrameMeta, ParticleFrame};
 use ooze_sim::kernel::KernelKind;
 use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod legacy;
 mod xml_read;
@@ -25,7 +25,7 @@ use xml_read::base64_decode;
 pub use xml_read::read_vtu;
 
 /// The point arrays of a frame's `.vtu`, in file order: name and components.
-pub const VTU_ARRAYS: [(&str, usize); 6] = [
+pub(crate) const VTU_ARRAYS: [(&str, usize); 6] = [
     ("velocity", 3),
     ("density", 1),
     ("pressure", 1),
@@ -61,7 +61,7 @@ impl Appended {
 }
 
 /// Standard base64 with padding.
-pub fn base64_encode(bytes: &[u8]) -> String {
+pub(crate) fn base64_encode(bytes: &[u8]) -> String {
     const T: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = Vec::with_capacity(bytes.len().div_ceil(3) * 4);
     for c in bytes.chunks(3) {
@@ -282,11 +282,6 @@ impl VtkType {
             _ => return None,
         })
     }
-}
-
-/// The path of a frame's companion file: `dir/frame_NNNN.ext`.
-pub fn frame_file(dir: &Path, n: u32, ext: &str) -> PathBuf {
-    dir.join(format!("frame_{n:04}.{ext}"))
 }
 
 #[cfg(test)]

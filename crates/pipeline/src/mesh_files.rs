@@ -8,10 +8,12 @@
 //! `density` array or, without one, the SPH sum `sum_j m W(x_i - x_j, h)` (what splashsurf
 //! computes, so both tools see the same colour field).
 
-use crate::mesh::{apply_flags, mesh_and_write, FrameMeshStats, MeshRequest, MeshSummary};
+use crate::mesh::{
+    apply_flags, mesh_and_write, FrameMeshStats, FrameSpan, MeshRequest, MeshSummary,
+};
 use crate::progress::{Progress, Stage};
 use anyhow::{bail, Context};
-use ooze_io::points::PointSet;
+use ooze_io::PointSet;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::{MeshFormat, MeshSettings};
 use ooze_sim::kernel::KernelKind;
@@ -32,9 +34,9 @@ pub struct ForeignParams {
 
 /// Default smoothing length for files without ooze's header, in radii (h = 1.3 dx, the
 /// default `particles.smoothing_ratio`).
-pub const DEFAULT_SMOOTHING_RADII: f32 = 2.6;
+pub(crate) const DEFAULT_SMOOTHING_RADII: f32 = 2.6;
 /// Default rest density, as splashsurf's.
-pub const DEFAULT_REST_DENSITY: f32 = 1000.0;
+pub(crate) const DEFAULT_REST_DENSITY: f32 = 1000.0;
 
 /// Which surface attributes a frame built from a file can give: the ones whose particle
 /// quantities the file carries.
@@ -100,7 +102,7 @@ pub fn frame_from_points(
                     path.display()
                 );
             }
-            ooze_mesh::attributes::summation_densities(&set.positions, m, meta.kernel, meta.h)
+            ooze_mesh::summation_densities(&set.positions, m, meta.kernel, meta.h)
         }
     };
     let velocities: Option<Vec<[f32; 3]>> = set
@@ -127,7 +129,7 @@ pub fn frame_from_points(
 
 /// The files of an input: one file, or every file matching a `{}` pattern (the `{}`
 /// standing for a run of digits), by number.
-pub fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> {
+pub(crate) fn input_files(input: &Path) -> anyhow::Result<Vec<(Option<u32>, PathBuf)>> {
     let text = input.to_string_lossy();
     if !text.contains("{}") {
         if !input.is_file() {
@@ -221,12 +223,17 @@ fn output_format(path: &Path) -> anyhow::Result<MeshFormat> {
     }
 }
 
-/// `ooze mesh` on particle files.
-pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result<MeshSummary> {
-    let start = Instant::now();
-    let files = input_files(&args.run_dir)?;
-    let sequence = args.run_dir.to_string_lossy().contains("{}");
-    let files: Vec<_> = match args.frames {
+/// One particle file to mesh: its frame number (if its name has one), the file, the
+/// mesh file to write and that file's format.
+type Job = (Option<u32>, PathBuf, PathBuf, MeshFormat);
+
+/// The files whose frame number is in `span` (all of them without one; a file with no
+/// number is always kept).
+fn in_span(
+    files: Vec<(Option<u32>, PathBuf)>,
+    span: Option<FrameSpan>,
+) -> Vec<(Option<u32>, PathBuf)> {
+    match span {
         None => files,
         Some(span) => files
             .into_iter()
@@ -236,7 +243,54 @@ pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result
                 })
             })
             .collect(),
-    };
+    }
+}
+
+/// Meshes one particle file and writes its mesh, with the surface attributes that the
+/// file has (speed from velocities, strain, plastic rate).
+fn mesh_file(
+    (n, file, out, format): &Job,
+    settings: &MeshSettings,
+    params: &ForeignParams,
+) -> anyhow::Result<FrameMeshStats> {
+    let t0 = Instant::now();
+    let set = ooze_io::read_points_file(file)?;
+    let (mut frame, present) = frame_from_points(set, file, params)?;
+    if let Some(n) = n {
+        frame.meta.frame = *n;
+    }
+    let mut attributes = Vec::new();
+    if present.velocity {
+        attributes.push("speed");
+    }
+    if present.strain {
+        attributes.push("strain");
+    }
+    if present.plastic_rate {
+        attributes.push("plastic_rate");
+    }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    let stats = mesh_and_write(&frame, settings, file, &[*format], &attributes, |_| {
+        out.clone()
+    })?;
+    Ok(FrameMeshStats {
+        seconds: t0.elapsed().as_secs_f64(),
+        ..stats
+    })
+}
+
+/// `ooze mesh` on particle files.
+pub(crate) fn mesh_files(
+    args: &MeshRequest,
+    progress: &dyn Progress,
+) -> anyhow::Result<MeshSummary> {
+    let start = Instant::now();
+    let files = input_files(&args.run_dir)?;
+    let sequence = args.run_dir.to_string_lossy().contains("{}");
+    let files = in_span(files, args.frames);
     if files.is_empty() {
         bail!("{}: no file in the --frames range", args.run_dir.display());
     }
@@ -255,7 +309,7 @@ pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result
         rest_density: args.rest_density,
     };
     // Check every output name before meshing anything.
-    let jobs: Vec<(Option<u32>, PathBuf, PathBuf, MeshFormat)> = files
+    let jobs: Vec<Job> = files
         .into_iter()
         .map(|(n, f)| {
             let out = output_path(args, &f, n, sequence)?;
@@ -264,32 +318,10 @@ pub fn mesh_files(args: &MeshRequest, progress: &dyn Progress) -> anyhow::Result
         })
         .collect::<anyhow::Result<_>>()?;
     progress.begin(Stage::Mesh, jobs.len() as u64);
-    let one = |(n, file, out, format): &(Option<u32>, PathBuf, PathBuf, MeshFormat)| -> anyhow::Result<FrameMeshStats> {
-        let t0 = Instant::now();
-        let set = ooze_io::points::read_points_file(file)?;
-        let (mut frame, present) = frame_from_points(set, file, &params)?;
-        if let Some(n) = n {
-            frame.meta.frame = *n;
-        }
-        let mut attributes = Vec::new();
-        if present.velocity {
-            attributes.push("speed");
-        }
-        if present.strain {
-            attributes.push("strain");
-        }
-        if present.plastic_rate {
-            attributes.push("plastic_rate");
-        }
-        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-        }
-        let stats = mesh_and_write(&frame, &settings, file, &[*format], &attributes, |_| out.clone())?;
+    let one = |job: &Job| -> anyhow::Result<FrameMeshStats> {
+        let stats = mesh_file(job, &settings, &params)?;
         progress.advance(Stage::Mesh);
-        Ok(FrameMeshStats {
-            seconds: t0.elapsed().as_secs_f64(),
-            ..stats
-        })
+        Ok(stats)
     };
     // Large files one at a time (each meshed by all threads), small ones in parallel.
     let largest = jobs

@@ -5,7 +5,7 @@
 use crate::cancel::Interrupted;
 use crate::mesh::mesh_run;
 use crate::progress::{Progress, Stage};
-pub use crate::quality::Quality;
+pub(crate) use crate::quality::Quality;
 use crate::render::render_run;
 use crate::report::{Interruption, Resume, RunReport, RunStatus};
 use crate::run_dir::{frame_file_name, RunDir};
@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The scene `ooze run` takes when given none.
-pub const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
+pub(crate) const DEFAULT_SCENE: &str = "scenes/sphere_drop_b.toml";
 
 /// What to run and how.
 #[derive(Debug, Clone, Default)]
@@ -25,7 +25,7 @@ pub struct RunSettings {
     /// Scene file (TOML). Default: scenes/sphere_drop_b.toml, or with `resume` the resumed
     /// run's.
     pub scene: Option<PathBuf>,
-    /// Output directory. Default: out/<scene name>, or with `resume` that folder.
+    /// Output directory. Default: `out/<scene name>`, or with `resume` that folder.
     pub out: Option<PathBuf>,
     /// Stop at this simulated time (s) instead of the scene's time.end.
     pub until: Option<f64>,
@@ -33,9 +33,9 @@ pub struct RunSettings {
     pub threads: Option<usize>,
     /// Particle-count multiplier (overrides particles.resolution): 10, 100, 400 ...
     pub resolution: Option<f64>,
-    /// Do not mesh the frames, whatever the scene's [mesh] section says.
+    /// Do not mesh the frames, whatever the scene's `[mesh]` section says.
     pub no_mesh: bool,
-    /// Do not render the frames, whatever the scene's [render] section says.
+    /// Do not render the frames, whatever the scene's `[render]` section says.
     pub no_render: bool,
     /// Speed/accuracy preset (knob values from the sphere-drop study, docs/tradeoff.md);
     /// `overrides` and `resolution` override its values.
@@ -111,7 +111,7 @@ pub fn check_frames(scene: &Scene, end: f64, allow: bool) -> Result<u32> {
 /// Refuses a run whose estimated step count `end / dt` (the first step's dt, plus up to two
 /// landing steps per frame) exceeds [`MAX_STEPS`] unless `allow`; the message names the
 /// scene key that sets dt.
-pub fn check_steps(
+pub(crate) fn check_steps(
     scene: &Scene,
     sim: &Simulation,
     end: f64,
@@ -149,7 +149,7 @@ fn scene_json(scene: &Scene) -> Result<String> {
 
 /// The dotted keys whose values differ between two JSON trees (`material.nu`,
 /// `body.0.radius`), for naming what changed in a scene.
-pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+pub(crate) fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
     use serde_json::Value;
     fn walk(a: &Value, b: &Value, prefix: &str, out: &mut Vec<String>) {
         let key = |k: &str| {
@@ -195,11 +195,6 @@ pub fn changed_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String>
     out
 }
 
-/// The particle frame file of frame `index` in `run_dir` ([`RunDir::particle_frame`]).
-pub fn frame_path(run_dir: &Path, index: u32) -> PathBuf {
-    RunDir::new(run_dir).particle_frame(index)
-}
-
 /// Runs `ooze run` with `args` (simulates, then meshes and renders as the scene and `args`
 /// say), on a thread pool of `args.threads` workers.
 pub fn run(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
@@ -219,6 +214,86 @@ struct ResumePoint {
 }
 
 fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome> {
+    let mut run = prepare(args, progress)?;
+    let simulated = simulate(&mut run, progress)?;
+    let wall = run.wall();
+    let (dir, report) = (&run.dir, &mut run.report);
+    let error = match simulated {
+        Simulated::Stopped => {
+            report.finish(&run.sim, wall, None);
+            return Err(interrupt(dir, report, Stage::Simulate)?.into());
+        }
+        Simulated::Failed(e) => Some(e),
+        Simulated::Done => None,
+    };
+    // `complete` only once meshing and rendering are done too: a run killed (kill -9)
+    // while meshing stays `running`, and `--resume` meshes it again.
+    if error.is_some() {
+        report.status = RunStatus::Failed;
+    }
+    report.finish(&run.sim, wall, error.as_ref().map(|e| format!("{e:#}")));
+    dir.write_report(report)?;
+    if let Some(e) = error {
+        return Err(e);
+    }
+    if let Err(e) = mesh_and_render(&run.scene, args, dir, report, progress) {
+        if report.status == RunStatus::Running {
+            report.status = RunStatus::Failed;
+            report.error = Some(format!("{e:#}"));
+            dir.write_report(report)?;
+        }
+        return Err(e);
+    }
+    report.status = RunStatus::Complete;
+    dir.write_report(report)?;
+    Ok(RunOutcome {
+        out_dir: run.out_dir,
+        report: run.report,
+    })
+}
+
+/// A run ready to simulate: its scene checked, the simulation started (or restored from
+/// the checkpoint), the output folder prepared and the report begun (status `running`).
+struct Prepared {
+    scene_path: PathBuf,
+    scene: Scene,
+    out_dir: PathBuf,
+    dir: RunDir,
+    sim: Simulation,
+    /// The frame the simulation stands at (0, or the resumed checkpoint's), and the last.
+    first: u32,
+    frames: u32,
+    /// The scene as JSON, and its hash, for the checkpoints.
+    json: String,
+    hash: String,
+    report: RunReport,
+    resumed: bool,
+    /// Wall-clock seconds of the runs this one resumes, and when this one started.
+    wall_before: f64,
+    started: Instant,
+}
+
+impl Prepared {
+    /// Writes the checkpoint of the simulation's current state, labelled `frame`.
+    fn checkpoint(&self, frame: u32) -> Result<()> {
+        self.dir.write_checkpoint(&ooze_io::Checkpoint {
+            scene_json: self.json.clone(),
+            scene_hash: self.hash.clone(),
+            frame,
+            state: self.sim.state(),
+        })
+    }
+
+    /// Wall-clock seconds so far, the resumed runs' included.
+    fn wall(&self) -> f64 {
+        self.wall_before + self.started.elapsed().as_secs_f64()
+    }
+}
+
+/// Loads and checks everything a run needs before it writes anything: the scene (with
+/// the resumed run's overrides), the frame and step counts, the earlier run or checkpoint
+/// in the output folder; then starts the simulation and prepares the folder.
+fn prepare(args: &RunSettings, progress: &dyn Progress) -> Result<Prepared> {
     let resume = read_resume(args)?;
     let RunScene {
         scene_path,
@@ -239,7 +314,7 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     let end = until.unwrap_or(scene.file.time.end);
     let frames = check_frames(&scene, end, args.allow_large)?;
     let json = scene_json(&scene)?;
-    let hash = ooze_io::checkpoint::scene_hash(&json);
+    let hash = ooze_io::scene_hash(&json);
 
     match &resume {
         Some(r) => check_resume(r, &hash, &json, frames, &out_dir, &scene_path)?,
@@ -261,8 +336,6 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
     // Only now, with the scene known to be good, touch the output folder.
     prepare_out_dir(&dir, resume.is_none() && args.force)?;
 
-    let fps = scene.file.time.fps;
-    let every = scene.file.output.checkpoint_interval(frames);
     let resumed = resume.is_some();
     let (mut report, wall_before) = match resume {
         None => {
@@ -275,90 +348,91 @@ fn run_in_pool(args: &RunSettings, progress: &dyn Progress) -> Result<RunOutcome
         Some(r) => resumed_report(r.report, &mut sim, first, end, until),
     };
     report.status = RunStatus::Running;
-    let checkpoint = |sim: &Simulation, frame: u32| -> Result<()> {
-        dir.write_checkpoint(&ooze_io::Checkpoint {
-            scene_json: json.clone(),
-            scene_hash: hash.clone(),
-            frame,
-            state: sim.state(),
-        })
-    };
+    Ok(Prepared {
+        scene_path,
+        scene,
+        out_dir,
+        dir,
+        sim,
+        first,
+        frames,
+        json,
+        hash,
+        report,
+        resumed,
+        wall_before,
+        started,
+    })
+}
+
+/// How the simulation of a run ended.
+enum Simulated {
+    /// At its last frame.
+    Done,
+    /// Cancelled (`Progress::cancelled`) at a step boundary, with a checkpoint there.
+    Stopped,
+    /// The simulator refused to go on (a NaN, a particle out of the domain, ...).
+    Failed(anyhow::Error),
+}
+
+/// Simulates frame after frame from `run.first`: each frame's particle files, a checkpoint
+/// every `output.checkpoint_interval` frames and at the last, and run.json after each.
+fn simulate(run: &mut Prepared, progress: &dyn Progress) -> Result<Simulated> {
+    let (first, frames) = (run.first, run.frames);
+    let fps = run.scene.file.time.fps;
+    let every = run.scene.file.output.checkpoint_interval(frames);
     progress.begin(Stage::Simulate, (frames - first) as u64);
-    let formats = &scene.file.output.particle_formats;
+    let formats = &run.scene.file.output.particle_formats;
     anyhow::ensure!(
         !formats.is_empty(),
         "{}: output.particle_formats = []: must name at least one of \"ply\", \"vtu\"",
-        scene_path.display()
+        run.scene_path.display()
     );
-    let mut pvd = kept_pvd_entries(&report, first);
+    let mut pvd = kept_pvd_entries(&run.report, first);
     // A new run only: one resumed from "frame 0" has frame 0 on disk and in run.json, and
     // its state may be past it (a SIGINT checkpoint within the first interval). Doing this
     // on a resume used to count frame 0 twice (26 frames of 25, found by the kill -9 test).
-    if !resumed {
-        write_particle_frame(&dir, &sim, 0, formats, &mut pvd)?;
+    if !run.resumed {
+        write_particle_frame(&run.dir, &run.sim, 0, formats, &mut pvd)?;
         // So that a run killed before its first interval still resumes.
-        checkpoint(&sim, 0)?;
-        report.push_frame(&mut sim);
+        run.checkpoint(0)?;
+        run.report.push_frame(&mut run.sim);
     }
-    report.finish(&sim, wall_before, None);
-    dir.write_report(&report)?;
-    let mut result = Ok(());
-    let mut stopped = false;
+    run.report.finish(&run.sim, run.wall_before, None);
+    run.dir.write_report(&run.report)?;
+    let mut outcome = Simulated::Done;
     for f in first + 1..=frames {
         let target = f as f64 / fps;
-        let step = sim.advance_to_or_stop(
+        let step = run.sim.advance_to_or_stop(
             target,
             |s| progress.simulated(s.time(), s.steps()),
             || progress.cancelled(),
         );
         match step {
             Err(e) => {
-                result = Err(anyhow::anyhow!("{}: {e}", scene_path.display()));
+                outcome = Simulated::Failed(anyhow::anyhow!("{}: {e}", run.scene_path.display()));
                 break;
             }
             Ok(false) => {
                 // Cancelled at a step boundary: the state so far, after frame f - 1.
-                checkpoint(&sim, f - 1)?;
-                stopped = true;
+                run.checkpoint(f - 1)?;
+                outcome = Simulated::Stopped;
                 break;
             }
             Ok(true) => {}
         }
-        write_particle_frame(&dir, &sim, f, formats, &mut pvd)?;
+        write_particle_frame(&run.dir, &run.sim, f, formats, &mut pvd)?;
         if f % every == 0 || f == frames {
-            checkpoint(&sim, f)?;
+            run.checkpoint(f)?;
         }
-        report.push_frame(&mut sim);
+        run.report.push_frame(&mut run.sim);
         progress.advance(Stage::Simulate);
-        report.finish(&sim, wall_before + started.elapsed().as_secs_f64(), None);
-        dir.write_report(&report)?;
+        let wall = run.wall();
+        run.report.finish(&run.sim, wall, None);
+        run.dir.write_report(&run.report)?;
     }
     progress.end(Stage::Simulate);
-    let wall = || wall_before + started.elapsed().as_secs_f64();
-    if stopped {
-        report.finish(&sim, wall(), None);
-        return Err(interrupt(&dir, &mut report, Stage::Simulate)?.into());
-    }
-    let error = result.as_ref().err().map(|e| format!("{e:#}"));
-    // `complete` only once meshing and rendering are done too: a run killed (kill -9)
-    // while meshing stays `running`, and `--resume` meshes it again.
-    if error.is_some() {
-        report.status = RunStatus::Failed;
-    }
-    report.finish(&sim, wall(), error);
-    dir.write_report(&report)?;
-    result?;
-    if let Err(e) = mesh_and_render(&scene, args, &dir, &mut report, progress) {
-        if report.status == RunStatus::Running {
-            report.status = RunStatus::Failed;
-            report.error = Some(format!("{e:#}"));
-            dir.write_report(&report)?;
-        }
-        return Err(e);
-    }
-    report.status = RunStatus::Complete;
-    dir.write_report(&report)?;
-    Ok(RunOutcome { out_dir, report })
+    Ok(outcome)
 }
 
 /// The scene a run simulates and what it was loaded with.
@@ -685,11 +759,11 @@ fn write_particle_frame(
     if formats.contains(&ParticleFormat::Vtu) {
         let name = frame_file_name(index, "vtu");
         let path = dir.particles_dir().join(&name);
-        write_atomic(&path, |w| ooze_io::vtk::write_frame_vtu(w, &frame))
+        write_atomic(&path, |w| ooze_io::write_frame_vtu(w, &frame))
             .with_context(|| format!("cannot write {}", path.display()))?;
         pvd.push((frame.meta.time, format!("particles/{name}")));
         let path = dir.particles_pvd_path();
-        write_atomic(&path, |w| ooze_io::vtk::write_pvd(w, pvd))
+        write_atomic(&path, |w| ooze_io::write_pvd(w, pvd))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())

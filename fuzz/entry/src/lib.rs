@@ -1,7 +1,7 @@
 //! One function per fuzz target: each feeds arbitrary bytes to one of ooze's input readers
 //! and must return (an error is fine) without a panic, an abort or unbounded memory.
 
-use ooze_pipeline::scene::{parse_assignment, Scene};
+use ooze_pipeline::{parse_assignment, Scene};
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -16,7 +16,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn build(scene: &Scene) {
-    let _ = ooze_pipeline::run::check_frames(scene, scene.file.time.end, false);
+    let _ = ooze_pipeline::check_frames(scene, scene.file.time.end, false);
     if scene.estimated_particles() < SIMULATE_BELOW {
         let initial = scene.initial_state();
         if initial.positions.len() as f64 <= 2.0 * SIMULATE_BELOW {
@@ -82,7 +82,7 @@ pub fn set(data: &[u8]) {
 
 /// A mesh body's PLY file.
 pub fn ply(data: &[u8]) {
-    if let Ok(m) = ooze_mesh::io::read_ply(data, Path::new("fuzz.ply")) {
+    if let Ok(m) = ooze_mesh::read_ply(data, Path::new("fuzz.ply")) {
         let _ = m.topology();
         let _ = m.signed_volume();
     }
@@ -90,7 +90,7 @@ pub fn ply(data: &[u8]) {
 
 /// A mesh body's STL file.
 pub fn stl(data: &[u8]) {
-    if let Ok(m) = ooze_mesh::io::read_stl(&mut Cursor::new(data), Path::new("fuzz.stl")) {
+    if let Ok(m) = ooze_mesh::read_stl(&mut Cursor::new(data), Path::new("fuzz.stl")) {
         let _ = m.topology();
     }
 }
@@ -108,7 +108,7 @@ pub fn frame(data: &[u8]) {
 /// legacy VTK, VTK XML, splashsurf's XYZ), the rest is the file. Read, turned into a frame
 /// with a given radius as `--particle-radius` does, then meshed when it is small.
 pub fn points(data: &[u8]) {
-    use ooze_io::points::{read_points, PointFormat};
+    use ooze_io::{read_points, PointFormat};
     let Some((&pick, bytes)) = data.split_first() else {
         return;
     };
@@ -125,11 +125,11 @@ pub fn points(data: &[u8]) {
     if set.positions.len() >= 5000 || set.positions.iter().flatten().any(|c| !c.is_finite()) {
         return;
     }
-    let params = ooze_pipeline::mesh_files::ForeignParams {
+    let params = ooze_pipeline::ForeignParams {
         radius: Some(0.05),
         ..Default::default()
     };
-    if let Ok((f, _)) = ooze_pipeline::mesh_files::frame_from_points(set, path, &params) {
+    if let Ok((f, _)) = ooze_pipeline::frame_from_points(set, path, &params) {
         let _ = ooze_mesh::mesh_frame(&f, &ooze_mesh::MeshSettings::default());
     }
 }

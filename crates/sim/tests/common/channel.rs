@@ -2,14 +2,14 @@
 //! and its analytic references, shared by walls.rs and dfsph.rs.
 
 use glam::DVec3;
-use ooze_sim::config::*;
-use ooze_sim::shapes::{self, Body};
+use ooze_sim::Body;
+use ooze_sim::{Domain, SimConfig};
 use ooze_sim::{InitialState, Simulation};
 use std::f64::consts::PI;
 
 /// Lattice points of the box `min..max` at spacing `dx`.
 pub fn lattice(min: [f64; 3], max: [f64; 3], dx: f64) -> Vec<DVec3> {
-    shapes::sample(
+    Body::sample(
         &Body::Box {
             min,
             max,
@@ -35,7 +35,7 @@ pub fn channel(mut cfg: SimConfig, force: f64, top_speed: f64) -> Simulation {
         gravity: [force, 0.0, 0.0],
         floor: false,
         friction: 0.0,
-        walls: false,
+        face_planes: false,
         periodic: [true, false, true],
     };
     let positions = lattice([0.0; 3], [side, l, side], dx);
