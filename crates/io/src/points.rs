@@ -55,11 +55,7 @@ pub fn read_points_file(path: &Path) -> Result<PointSet, FrameError> {
 }
 
 /// Reads particles from `bytes` in `format`; `path` names the source in errors.
-pub fn read_points(
-    bytes: &[u8],
-    path: &Path,
-    format: PointFormat,
-) -> Result<PointSet, FrameError> {
+pub fn read_points(bytes: &[u8], path: &Path, format: PointFormat) -> Result<PointSet, FrameError> {
     match format {
         PointFormat::Ply => read_ply_points(bytes, path),
         PointFormat::LegacyVtk => crate::vtk::read_legacy_vtk(bytes, path),

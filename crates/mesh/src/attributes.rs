@@ -97,7 +97,10 @@ impl<'a> ParticleGrid<'a> {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    let Some(&(a, b)) = self.ranges.get(&neighbour_cell((c[0], c[1], c[2]), dx, dy, dz)) else {
+                    let Some(&(a, b)) =
+                        self.ranges
+                            .get(&neighbour_cell((c[0], c[1], c[2]), dx, dy, dz))
+                    else {
                         continue;
                     };
                     for &j in &self.order[a as usize..b as usize] {
@@ -165,7 +168,11 @@ pub fn summation_densities(
 /// point at 3e16 m panicked here in a debug build); a wrapped cell's particles are far
 /// away and fail the distance test, so the sums stay exact.
 fn neighbour_cell(c: (i32, i32, i32), dx: i32, dy: i32, dz: i32) -> (i32, i32, i32) {
-    (c.0.wrapping_add(dx), c.1.wrapping_add(dy), c.2.wrapping_add(dz))
+    (
+        c.0.wrapping_add(dx),
+        c.1.wrapping_add(dy),
+        c.2.wrapping_add(dz),
+    )
 }
 
 /// Lanes of the density sum (AVX2 holds 8 f32).

@@ -243,7 +243,7 @@ pub fn check_isotropic_size(input: &FieldInput<'_>) -> Result<(), FieldError> {
 }
 
 /// Samples the anisotropic colour field `c(x) = sum_j V_j det(G_j) sigma P(|G_j (x - xbar_j)|)`
-/// (Yu & Turk 2013; [`crate::anisotropy`]): `input.positions` are the kernel centres `xbar`,
+/// (Yu & Turk 2013; [`anisotropic_kernels`](crate::anisotropic_kernels)): `input.positions` are the kernel centres `xbar`,
 /// `ellipsoids[j]` particle j's kernel; `input.h` sets only the coarse stride of the deep
 /// blocks (see [`sample_with_deep`]). Each particle is splatted onto the points inside its
 /// ellipsoid `|G d| < 2`: the x and y ranges from the ellipsoid's bounding box, the z range of

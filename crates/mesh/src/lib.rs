@@ -33,7 +33,8 @@ pub use io::{
 /// body's surface is one); the same type, not a copy.
 pub use ooze_sim::{Mesh, Topology};
 pub use settings::{
-    KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind, DEFAULT_SMOOTHING,
+    KernelShape, MeshFormat, MeshSettings, SettingsError, SmoothingKind, DEFAULT_ISO,
+    DEFAULT_SMOOTHING,
 };
 // The stages of `mesh_frame` one by one, for the benchmarks, examples and tests that time
 // or compare them: the colour field, marching cubes, the anisotropic kernels, the

@@ -39,7 +39,7 @@ pub const LAMBDA: f32 = 0.5;
 /// Taubin's mu (the inflating step), with `1/lambda + 1/mu = 0.113`.
 pub const MU: f32 = -0.53;
 
-/// Which filter [`smooth`] applies.
+/// Which filter the mesh smoothing (`mesh.smoothing`) applies.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SmoothingKind {

@@ -42,11 +42,11 @@ pub use compare::{
 };
 pub use figure::{figure, run_label, FigureSettings};
 // A point set of another tool as a frame (what `ooze mesh FILE` meshes).
-pub use mesh_files::{frame_from_points, ForeignParams, Present};
 pub use mesh::{
     mesh, mesh_run, parse_format, parse_frames, parse_kernel, FrameMeshStats, FrameSpan,
     MeshRequest, MeshSummary,
 };
+pub use mesh_files::{frame_from_points, ForeignParams, Present};
 /// The size (pixels) of the study's plot.
 pub use plot::SIZE as PLOT_SIZE;
 pub use render::{
