@@ -89,9 +89,6 @@ use crate::neighbors::apply_permutation;
 use crate::passes::update_elastic;
 use serde::{Deserialize, Serialize};
 
-#[path = "dfsph_solve.rs"]
-mod solve;
-
 /// Minimum work per rayon task.
 const MIN_LEN: usize = 256;
 /// Per-particle errors are summed in chunks of this size, then in order: the same sum for
@@ -114,12 +111,6 @@ const OMEGA: Real = 0.35;
 fn omega(smoothing_ratio: f64) -> Real {
     OMEGA * (1.3 / smoothing_ratio).powi(3).min(1.0) as Real
 }
-/// The boundaries (wall samples, planes) enter the solves twice, as a mirror image of
-/// the fluid with the fluid particle's pressure and the reflected velocity: with them
-/// once (Akinci et al. 2012), a uniform pressure pushed the fluid into the wall by y |grad
-/// rho_b|, and the fluid next to a wall had to carry about twice the pressure (the
-/// hydrostatic column's wall layers read +110%, each layer's mean +15-20%).
-const MIRROR: Real = 2.0;
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -219,23 +210,14 @@ pub(crate) struct Dfsph {
     settings: Solver,
     fluid: u32,
     alpha: Vec<Real>,
-    /// Gradient of the boundaries' density share at each fluid particle: sum_b m_b grad
-    /// W_ib over the wall samples plus grad(rest V) of the planes (kg/m^4) ...
+    /// Gradient of the planes' density share, sum rho0 V'(d) n (kg/m^4).
     plane_grad: Vec<Vec3A>,
-    /// ... and the wall samples' share of D rho/Dt at rest, sum_b m_b u_b . grad W_ib.
-    wall_rate: Vec<Real>,
     /// Total kappa of the last density and divergence solves (for the pressure output).
     kappa: Vec<Real>,
     kappa_v: Vec<Real>,
-    /// The CG's y = kappa / rho, residual, search direction, A times it (or the
-    /// preconditioned residual), G of the direction, and the particles not solved for
-    /// (scratch; see [`solve`]).
-    y: Vec<Real>,
-    r: Vec<Real>,
-    dir: Vec<Real>,
-    q: Vec<Real>,
-    w: Vec<Vec3A>,
-    fixed: Vec<bool>,
+    /// This iteration's kappa increment, and each particle's error (scratch).
+    delta: Vec<Real>,
+    err: Vec<Real>,
     scratch: Vec<Real>,
     planes: Vec<Plane>,
     table: HalfSpace,
@@ -249,27 +231,6 @@ pub(crate) struct Dfsph {
     nbr: Neighbours,
     /// The iterations' relaxation, [`omega`] of the scene's h / dx.
     omega: Real,
-    /// The density the solves hold: the summation density of the cubic lattice the
-    /// scenes start on, rho0 dx^3 sum W ([`lattice_density`]).
-    rest: Real,
-}
-
-/// rho0 dx^3 sum_lattice W(|x|): the summation density inside a cubic lattice of spacing
-/// dx of particles of mass rho0 dx^3 (0.9973 rho0 for the cubic spline at h = 1.3 dx).
-/// Holding rho0 instead, a column at rest on that lattice read 0.27% below it everywhere
-/// inside, had no pressure, fell until compressed, and lost its lattice.
-fn lattice_density<K: Kernel>(k: K, dx: f64, rho0: f64) -> f64 {
-    let n = (k.support() as f64 / dx).ceil() as i32;
-    let mut sum = 0.0;
-    for a in -n..=n {
-        for b in -n..=n {
-            for c in -n..=n {
-                let r = dx * ((a * a + b * b + c * c) as f64).sqrt();
-                sum += k.w(r as Real) as f64;
-            }
-        }
-    }
-    rho0 * dx * dx * dx * sum
 }
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
@@ -295,11 +256,6 @@ impl Dfsph {
     pub(crate) fn new(config: &SimConfig, fluid: usize, total: usize) -> Dfsph {
         let h = config.particles.h() as Real;
         let table = with_kernel!(config.particles.kernel, h, |k: K| HalfSpace::new::<K>(k));
-        let dx = config.particles.effective_spacing();
-        let rho0 = config.material.rho0;
-        let rest = with_kernel!(config.particles.kernel, h, |k: K| {
-            lattice_density::<K>(k, dx, rho0)
-        }) as Real;
         let d = &config.domain;
         let mut planes = Vec::new();
         if d.floor {
@@ -330,15 +286,10 @@ impl Dfsph {
             fluid: fluid as u32,
             alpha: vec![0.0; total],
             plane_grad: vec![Vec3A::ZERO; total],
-            wall_rate: vec![0.0; total],
             kappa: vec![0.0; total],
             kappa_v: vec![0.0; total],
-            y: Vec::new(),
-            r: Vec::new(),
-            dir: Vec::new(),
-            q: Vec::new(),
-            w: Vec::new(),
-            fixed: Vec::new(),
+            delta: vec![0.0; total],
+            err: vec![0.0; total],
             scratch: Vec::new(),
             planes,
             table,
@@ -348,7 +299,6 @@ impl Dfsph {
             warnings: Vec::new(),
             nbr: Neighbours::default(),
             omega: omega(config.particles.smoothing_ratio),
-            rest,
         }
     }
 
@@ -533,6 +483,127 @@ impl Simulation {
         result
     }
 
+    fn solve_with(
+        &mut self,
+        s: &mut Dfsph,
+        dt: Real,
+        density: bool,
+    ) -> Result<(u32, f64), SimError> {
+        let (tol, min_iter, name) = if density {
+            (s.settings.density_tolerance, 2, "density")
+        } else {
+            (s.settings.divergence_tolerance, 1, "divergence")
+        };
+        let max_iter = s.settings.max_iterations;
+        let rho0 = self.coef.rho0;
+        let n_fluid = self.len().max(1) as f64;
+        let p = &mut self.p;
+        let (rho, id) = (&p.rho, &p.id);
+        let fluid = s.fluid;
+        let kappa = if density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
+        let (ms, alpha, pg, nbr) = (&p.mass, &s.alpha, &s.plane_grad, &s.nbr);
+        // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
+        // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
+        // pushes compressed particles apart but never pulls a free surface together
+        // (departures: see the module documentation).
+        let project = density;
+        let relax = s.omega;
+        kappa.fill(0.0);
+        let inv_dt2 = 1.0 / (dt * dt);
+        let mut start = 0.0;
+        let mut error;
+        let mut l = 0u32;
+        loop {
+            // Residual of each fluid particle, the projected kappa update, its error.
+            let u = &p.u;
+            kappa
+                .par_iter_mut()
+                .zip(s.delta.par_iter_mut())
+                .zip(s.err.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, ((kap, del), err))| {
+                    if id[i] >= fluid {
+                        (*del, *err) = (0.0, 0.0);
+                        return;
+                    }
+                    let ui = u[i];
+                    let mut div = ui.dot(pg[i]);
+                    for (j, g) in nbr.of(i) {
+                        div += ms[j] * (ui - u[j]).dot(g);
+                    }
+                    let offset = if density { rho[i] - rho0 } else { 0.0 };
+                    let resid = offset + dt * div;
+                    let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
+                    if project {
+                        new = new.max(0.0);
+                    }
+                    *del = new - *kap;
+                    *kap = new;
+                    // The density solve's error is the compression left, the divergence
+                    // solve's the rate of either sign.
+                    *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
+                });
+            error = ordered_sum(&s.err) / n_fluid;
+            if l == 0 {
+                start = error;
+            }
+            if !error.is_finite() || !s.delta.iter().all(|d| d.is_finite()) {
+                let i = (0..p.len())
+                    .filter(|&i| !s.delta[i].is_finite() || !s.err[i].is_finite())
+                    .min_by_key(|&i| id[i])
+                    .unwrap_or(0);
+                return Err(SimError::NonFinite {
+                    step: self.step,
+                    time: self.time,
+                    particle: id[i],
+                    quantity: "pressure",
+                    value: format!("kappa increment {}", s.delta[i]),
+                });
+            }
+            if l >= min_iter && error > DIVERGED * start.max(tol) {
+                let i = (0..p.len())
+                    .max_by(|&a, &b| s.err[a].total_cmp(&s.err[b]))
+                    .unwrap_or(0);
+                return Err(SimError::SolverDiverged {
+                    step: self.step,
+                    time: self.time,
+                    solve: name,
+                    particle: id[i],
+                    quantity: if density {
+                        "predicted compression"
+                    } else {
+                        "compression rate x dt"
+                    },
+                    value: s.err[i] as f64,
+                    start,
+                    reached: error,
+                });
+            }
+            correct(&mut p.u, rho, id, fluid, ms, pg, nbr, &s.delta, dt);
+            l += 1;
+            if l >= min_iter && error <= tol {
+                break;
+            }
+            if l >= max_iter {
+                s.warnings.push(SolverWarning {
+                    step: self.step,
+                    time: self.time,
+                    solve: name.to_string(),
+                    iterations: l,
+                    error,
+                    tolerance: tol,
+                });
+                break;
+            }
+        }
+        Ok((l, error))
+    }
+
     /// The solver's statistics since the last call (None with the weakly compressible
     /// solver), and resets them.
     pub fn take_solver_frame(&mut self) -> Option<SolverFrame> {
@@ -611,64 +682,58 @@ fn density_with<K: Kernel, const P: bool>(
     let s2 = k.support() * k.support();
     let (x, id) = (&p.x, &p.id);
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
-    let rest = s.rest;
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    let u = &p.u;
     let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
         .rho
         .par_chunks_mut(CHUNK)
         .zip(s.alpha.par_chunks_mut(CHUNK))
         .zip(s.plane_grad.par_chunks_mut(CHUNK))
-        .zip(s.wall_rate.par_chunks_mut(CHUNK))
         .enumerate()
-        .map(|(c, (((rho, alpha), pg), wr))| {
+        .map(|(c, ((rho, alpha), pg))| {
             let mut count = Vec::with_capacity(rho.len());
             let (mut js, mut gs) = (Vec::new(), Vec::new());
-            for (l, (((rho, alpha), pg), wr)) in rho.iter_mut().zip(alpha).zip(pg).zip(wr).enumerate() {
+            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
                 let i = c * CHUNK + l;
                 let xi = x[i];
                 if id[i] >= fluid {
-                    (*rho, *alpha, *pg, *wr) = (rho0, 0.0, Vec3A::ZERO, 0.0);
+                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
                     count.push(0);
                     continue;
                 }
                 let before = js.len();
                 let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
-                let (mut wall, mut rate) = (Vec3A::ZERO, 0.0);
                 grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
                     let dist = r2.sqrt();
                     r += ms[j] * k.w(dist);
                     if j == i {
                         return;
                     }
-                    let mg = d * (k.grad_over_r(dist) * ms[j]);
+                    let g = d * k.grad_over_r(dist);
+                    js.push(j as u32);
+                    gs.push(g);
+                    let mg = g * ms[j];
+                    sum += mg;
                     if id[j] < fluid {
-                        js.push(j as u32);
-                        gs.push(d * k.grad_over_r(dist));
-                        sum += mg;
                         sq += mg.length_squared();
-                    } else {
-                        wall += mg;
-                        rate += u[j].dot(mg);
                     }
                 });
                 count.push((js.len() - before) as u32);
+                let mut grad = Vec3A::ZERO;
                 for pl in planes {
                     let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
                     let (v, a) = table.at(dist);
                     if v > 0.0 {
-                        r += rest * v;
-                        // grad(rest V) = -rest A(d) n, n the plane's normal into the material.
-                        wall[pl.axis] -= rest * a * pl.sign;
+                        r += rho0 * v;
+                        // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
+                        grad[pl.axis] -= rho0 * a * pl.sign;
                     }
                 }
-                sum += wall * MIRROR;
+                sum += grad;
                 let denom = sum.length_squared() + sq;
                 *rho = r;
                 *alpha = if denom > tiny { r / denom } else { 0.0 };
-                *pg = wall;
-                *wr = rate;
+                *pg = grad;
             }
             (count, js, gs)
         })

@@ -143,13 +143,6 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
     let wc = weakly_compressible_dt();
     let (mut cfg, initial) = column(0.1, 20.0, false);
     divergence_free(&mut cfg);
-    if let Ok(t) = std::env::var("DF_TOL") {
-        cfg.solver.density_tolerance = t.parse().unwrap();
-        cfg.solver.divergence_tolerance = t.parse().unwrap();
-    }
-    if let Ok(t) = std::env::var("DF_MAXIT") {
-        cfg.solver.max_iterations = t.parse().unwrap();
-    }
     let sim = Simulation::new(cfg, initial).unwrap();
     let (ke, profile, dt) = settle_and_profile(sim, "dfsph walls");
     eprintln!(
