@@ -481,3 +481,51 @@ fn sigint_while_rendering_leaves_whole_pictures_and_an_interrupted_run() {
         assert!(matches!(dims, Ok((64, 48))), "frames/{p}: {dims:?}");
     }
 }
+
+/// Issue 11: with DFSPH, a run stopped with `--until` and resumed reports in run.json the
+/// solver's statistics an uninterrupted run reports: the totals over every step, the
+/// warnings and each frame's iterations (the totals used to restart from zero).
+#[test]
+fn a_resumed_dfsph_run_reports_the_uninterrupted_runs_solver_statistics() {
+    let tmp = Dir(std::env::temp_dir().join(format!("ooze-resume-df-{}", std::process::id())));
+    std::fs::create_dir_all(&tmp.0).unwrap();
+    let scene = tmp.0.join("resume.toml");
+    std::fs::write(&scene, SCENE).unwrap();
+    let (whole, cut) = (tmp.0.join("whole"), tmp.0.join("cut"));
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let run = |out: &Path, until: &[&str]| {
+        let mut args = vec![
+            "run".to_string(),
+            s(&scene),
+            "--out".into(),
+            s(out),
+            "--set".into(),
+            "solver.pressure=divergence_free".into(),
+            "--quiet".into(),
+            "--no-mesh".into(),
+            "--no-render".into(),
+        ];
+        args.extend(until.iter().map(|a| a.to_string()));
+        let args: Vec<&str> = args.iter().map(|a| a.as_str()).collect();
+        assert_ok(&ooze(&args));
+    };
+    run(&whole, &[]);
+    run(&cut, &["--until", "0.3"]);
+    assert_ok(&ooze(&[
+        "run",
+        "--resume",
+        &s(&cut),
+        "--until",
+        "0.6",
+        "--quiet",
+        "--no-mesh",
+        "--no-render",
+    ]));
+    let (a, b) = (run_json(&whole), run_json(&cut));
+    assert_eq!(b["resumes"].as_array().unwrap().len(), 1);
+    assert_eq!(a["steps"], b["steps"]);
+    assert!(a["solver_totals"]["steps"].as_u64().unwrap() > 0);
+    for key in ["solver_totals", "solver_frames", "solver_warnings"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+}

@@ -1,22 +1,26 @@
 //! Checkpoint files: the whole simulation state ([`ooze_sim::State`]) with the scene it
 //! belongs to, binary little-endian, written atomically (issue 15).
 //!
-//! Layout: the magic `OOZECKP1`; a u32 length and that many bytes of UTF-8 JSON, the scene
+//! Layout: the magic `OOZECKP2`; a u32 length and that many bytes of UTF-8 JSON, the scene
 //! as parsed (for naming changed keys on resume); a u32 length and the scene's hash (hex);
 //! u32 frame (the last frame written before the checkpoint); the state's scalars as raw
 //! f64/u64 bits (time, step, max speed, max acceleration, eta present); the dt statistics
 //! (steps, min, max, sum, then a u32 count of (u8 bound, u64 steps)); then every particle
-//! array as a u64 element count and its raw f32/u32 values. Floats are stored as bits, so
+//! array as a u64 element count and its raw f32/u32 values; a u32 length and DFSPH's
+//! statistics ([`SolverState::to_bytes`]; length 0 without DFSPH). Files with the magic
+//! `OOZECKP1` end after the arrays and read as a state without solver statistics. Floats are stored as bits, so
 //! a state read back is the state written, exactly.
 
 use glam::Vec3A;
 use ooze_sim::particles::Particles;
 use ooze_sim::tensor::{Sym3, Sym3A};
-use ooze_sim::{DtLimit, DtStats, State};
+use ooze_sim::{DtLimit, DtStats, SolverState, State};
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"OOZECKP1";
+const MAGIC: &[u8; 8] = b"OOZECKP2";
+/// The layout before the solver's section (read as a state without one).
+const MAGIC_1: &[u8; 8] = b"OOZECKP1";
 /// The most elements one array may claim (2^32: more particles than any run holds), so a
 /// corrupt count is refused before it is allocated.
 const MAX_ELEMENTS: u64 = 1 << 32;
@@ -127,6 +131,9 @@ pub fn write_checkpoint<W: Write>(w: &mut W, c: &Checkpoint) -> io::Result<()> {
         put_f32s(w, sym3s(v).into_iter())?;
     }
     put_f32s(w, sym3as(&p.stress_over_rho2).into_iter())?;
+    let solver = s.solver.as_ref().map_or(Vec::new(), |s| s.to_bytes());
+    w.write_all(&(solver.len() as u32).to_le_bytes())?;
+    w.write_all(&solver)?;
     Ok(())
 }
 
@@ -208,7 +215,9 @@ impl<R: Read> In<'_, R> {
 /// Reads a checkpoint written by [`write_checkpoint`]; `path` names the source in errors.
 pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, CheckpointError> {
     let mut i = In { r, path };
-    if &i.bytes::<8>()? != MAGIC {
+    let magic = i.bytes::<8>()?;
+    let version_1 = &magic == MAGIC_1;
+    if &magic != MAGIC && !version_1 {
         return Err(CheckpointError::Magic {
             path: path.to_path_buf(),
         });
@@ -276,6 +285,11 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
             })
             .collect(),
     };
+    let solver = if version_1 {
+        None
+    } else {
+        read_solver(&mut i)?
+    };
     let mut rest = [0u8; 1];
     if i.r.read(&mut rest).unwrap_or(0) != 0 {
         return Err(i.corrupt("trailing bytes"));
@@ -292,8 +306,34 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
             eta_present,
             dt_stats,
             particles,
+            solver,
         },
     })
+}
+
+/// The DFSPH section: a u32 length (0: none) and [`SolverState::to_bytes`].
+fn read_solver<R: Read>(i: &mut In<R>) -> Result<Option<SolverState>, CheckpointError> {
+    let len = i.u32()?;
+    if len == 0 {
+        return Ok(None);
+    }
+    if len > 1 << 30 {
+        return Err(i.corrupt(format!("solver section of {len} bytes")));
+    }
+    let mut bytes = vec![0u8; len as usize];
+    i.r.read_exact(&mut bytes).map_err(|e| {
+        if e.kind() == io::ErrorKind::UnexpectedEof {
+            i.corrupt("truncated")
+        } else {
+            CheckpointError::Io {
+                path: i.path.to_path_buf(),
+                source: e,
+            }
+        }
+    })?;
+    SolverState::from_bytes(&bytes)
+        .map(Some)
+        .map_err(|e| i.corrupt(e.to_string()))
 }
 
 /// Reads the checkpoint at `path`.
@@ -309,6 +349,7 @@ pub fn read_checkpoint_file(path: &Path) -> Result<Checkpoint, CheckpointError> 
 mod tests {
     use super::*;
     use ooze_sim::particles::Terms;
+    use ooze_sim::{SolverFrame, SolverWarning};
 
     fn sample() -> Checkpoint {
         let terms = Terms {
@@ -362,6 +403,30 @@ mod tests {
                 eta_present: 11.47,
                 dt_stats,
                 particles: p,
+                solver: Some(ooze_sim::SolverState {
+                    frame: SolverFrame {
+                        steps: 3,
+                        dt_min: 2.7e-3,
+                        dt_max: 1.0 / 3.0,
+                        density_iterations: 6,
+                        density_iterations_max: 2,
+                        ..Default::default()
+                    },
+                    total: SolverFrame {
+                        steps: 12,
+                        density_error: 8.7e-4,
+                        divergence_error: 0.1 + 0.2,
+                        ..Default::default()
+                    },
+                    warnings: vec![SolverWarning {
+                        step: 5,
+                        time: 0.1,
+                        solve: "divergence".into(),
+                        iterations: 100,
+                        error: 2e-3,
+                        tolerance: 1e-3,
+                    }],
+                }),
             },
         }
     }

@@ -550,6 +550,11 @@ fn resumed_report(
     // test, which then counted 24 frames of 25).
     if report.frames.len() == first as usize {
         report.push_frame(sim);
+    } else if report.frames.last().is_some_and(|f| f.time == sim.time()) {
+        // The checkpoint (written before run.json took its frame) carries DFSPH's
+        // statistics of that frame's steps, which the report holds already. (A checkpoint
+        // of a cancelled run is past its frame: those steps belong to the next frame.)
+        let _ = sim.take_solver_frame();
     }
     report.resumes.push(Resume {
         from_frame: first,

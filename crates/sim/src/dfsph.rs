@@ -145,6 +145,147 @@ pub struct SolverWarning {
     pub tolerance: f64,
 }
 
+/// The solver's statistics a checkpoint carries, so that a resumed run reports what the
+/// uninterrupted one does: this frame's so far, the run's, and the warnings. (The solves
+/// start from zero pressure, and alpha and the neighbours are recomputed on restore, so
+/// nothing else of the solver's state carries.)
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SolverState {
+    pub frame: SolverFrame,
+    pub total: SolverFrame,
+    pub warnings: Vec<SolverWarning>,
+}
+
+/// Why [`SolverState::from_bytes`] refused its input.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("solver statistics: {0}")]
+pub struct SolverStateError(pub String);
+
+impl SolverFrame {
+    fn put(&self, out: &mut Vec<u8>) {
+        for v in [
+            self.steps,
+            self.density_iterations,
+            self.divergence_iterations,
+        ] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [self.density_iterations_max, self.divergence_iterations_max] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [
+            self.density_error,
+            self.divergence_error,
+            self.dt_min,
+            self.dt_max,
+        ] {
+            out.extend_from_slice(&v.to_bits().to_le_bytes());
+        }
+    }
+
+    fn get(r: &mut Bytes) -> Result<SolverFrame, SolverStateError> {
+        Ok(SolverFrame {
+            steps: r.u64()?,
+            density_iterations: r.u64()?,
+            divergence_iterations: r.u64()?,
+            density_iterations_max: r.u32()?,
+            divergence_iterations_max: r.u32()?,
+            density_error: r.f64()?,
+            divergence_error: r.f64()?,
+            dt_min: r.f64()?,
+            dt_max: r.f64()?,
+        })
+    }
+}
+
+/// A little-endian reader over a byte slice.
+struct Bytes<'a>(&'a [u8]);
+
+impl Bytes<'_> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], SolverStateError> {
+        if self.0.len() < N {
+            return Err(SolverStateError(format!(
+                "{} bytes left, {N} wanted",
+                self.0.len()
+            )));
+        }
+        let (head, rest) = self.0.split_at(N);
+        self.0 = rest;
+        Ok(head.try_into().expect("N bytes"))
+    }
+    fn u32(&mut self) -> Result<u32, SolverStateError> {
+        Ok(u32::from_le_bytes(self.take()?))
+    }
+    fn u64(&mut self) -> Result<u64, SolverStateError> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f64(&mut self) -> Result<f64, SolverStateError> {
+        Ok(f64::from_bits(self.u64()?))
+    }
+}
+
+impl SolverState {
+    /// Little-endian bytes: the frame's and the total's fields (3 u64, 2 u32, 4 f64 as
+    /// bits), a u32 warning count, and per warning its step (u64), time (f64), solve (0
+    /// density, 1 divergence), iterations (u32), error and tolerance (f64). Exact.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        self.frame.put(&mut out);
+        self.total.put(&mut out);
+        out.extend_from_slice(&(self.warnings.len() as u32).to_le_bytes());
+        for w in &self.warnings {
+            out.extend_from_slice(&w.step.to_le_bytes());
+            out.extend_from_slice(&w.time.to_bits().to_le_bytes());
+            out.push(u8::from(w.solve != "density"));
+            out.extend_from_slice(&w.iterations.to_le_bytes());
+            out.extend_from_slice(&w.error.to_bits().to_le_bytes());
+            out.extend_from_slice(&w.tolerance.to_bits().to_le_bytes());
+        }
+        out
+    }
+
+    /// Reads [`SolverState::to_bytes`]'s output; all of `bytes` must be used.
+    pub fn from_bytes(bytes: &[u8]) -> Result<SolverState, SolverStateError> {
+        let mut r = Bytes(bytes);
+        let frame = SolverFrame::get(&mut r)?;
+        let total = SolverFrame::get(&mut r)?;
+        let n = r.u32()? as usize;
+        // Each warning takes 37 bytes: a count beyond what is left is corrupt.
+        if n > r.0.len() / 37 {
+            return Err(SolverStateError(format!(
+                "{n} warnings in {} bytes",
+                r.0.len()
+            )));
+        }
+        let mut warnings = Vec::with_capacity(n);
+        for _ in 0..n {
+            let step = r.u64()?;
+            let time = r.f64()?;
+            let solve = match r.take::<1>()?[0] {
+                0 => "density",
+                1 => "divergence",
+                c => return Err(SolverStateError(format!("solve code {c}"))),
+            };
+            warnings.push(SolverWarning {
+                step,
+                time,
+                solve: solve.to_string(),
+                iterations: r.u32()?,
+                error: r.f64()?,
+                tolerance: r.f64()?,
+            });
+        }
+        if !r.0.is_empty() {
+            return Err(SolverStateError(format!("{} trailing bytes", r.0.len())));
+        }
+        Ok(SolverState {
+            frame,
+            total,
+            warnings,
+        })
+    }
+}
+
 /// A plane particles rest on: `x[axis]` stays on the `sign` side of `face`.
 #[derive(Clone, Copy, Debug)]
 struct Plane {
@@ -498,93 +639,50 @@ impl Simulation {
         let rho0 = self.coef.rho0;
         let n_fluid = self.len().max(1) as f64;
         let p = &mut self.p;
-        let (rho, id) = (&p.rho, &p.id);
         let fluid = s.fluid;
-        let kappa = if density {
-            &mut s.kappa
-        } else {
-            &mut s.kappa_v
-        };
-        let (ms, alpha, pg, nbr) = (&p.mass, &s.alpha, &s.plane_grad, &s.nbr);
         // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
         // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
         // pushes compressed particles apart but never pulls a free surface together
         // (departures: see the module documentation).
-        let project = density;
-        let relax = s.omega;
-        kappa.fill(0.0);
-        let inv_dt2 = 1.0 / (dt * dt);
+        let sweep = Sweep {
+            rho0,
+            relax: s.omega,
+            inv_dt2: 1.0 / (dt * dt),
+            dt,
+            density,
+        };
+        if density {
+            s.kappa.fill(0.0);
+        } else {
+            s.kappa_v.fill(0.0);
+        }
         let mut start = 0.0;
         let mut error;
         let mut l = 0u32;
         loop {
-            // Residual of each fluid particle, the projected kappa update, its error.
-            let u = &p.u;
-            kappa
-                .par_iter_mut()
-                .zip(s.delta.par_iter_mut())
-                .zip(s.err.par_iter_mut())
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(i, ((kap, del), err))| {
-                    if id[i] >= fluid {
-                        (*del, *err) = (0.0, 0.0);
-                        return;
-                    }
-                    let ui = u[i];
-                    let mut div = ui.dot(pg[i]);
-                    for (j, g) in nbr.of(i) {
-                        div += ms[j] * (ui - u[j]).dot(g);
-                    }
-                    let offset = if density { rho[i] - rho0 } else { 0.0 };
-                    let resid = offset + dt * div;
-                    let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
-                    if project {
-                        new = new.max(0.0);
-                    }
-                    *del = new - *kap;
-                    *kap = new;
-                    // The density solve's error is the compression left, the divergence
-                    // solve's the rate of either sign.
-                    *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
-                });
+            sweep.run(p, s);
             error = ordered_sum(&s.err) / n_fluid;
             if l == 0 {
                 start = error;
             }
             if !error.is_finite() || !s.delta.iter().all(|d| d.is_finite()) {
-                let i = (0..p.len())
-                    .filter(|&i| !s.delta[i].is_finite() || !s.err[i].is_finite())
-                    .min_by_key(|&i| id[i])
-                    .unwrap_or(0);
-                return Err(SimError::NonFinite {
-                    step: self.step,
-                    time: self.time,
-                    particle: id[i],
-                    quantity: "pressure",
-                    value: format!("kappa increment {}", s.delta[i]),
-                });
+                return Err(non_finite_pressure(self.step, self.time, &p.id, s));
             }
             if l >= min_iter && error > DIVERGED * start.max(tol) {
-                let i = (0..p.len())
-                    .max_by(|&a, &b| s.err[a].total_cmp(&s.err[b]))
-                    .unwrap_or(0);
-                return Err(SimError::SolverDiverged {
-                    step: self.step,
-                    time: self.time,
-                    solve: name,
-                    particle: id[i],
-                    quantity: if density {
-                        "predicted compression"
-                    } else {
-                        "compression rate x dt"
-                    },
-                    value: s.err[i] as f64,
-                    start,
-                    reached: error,
-                });
+                return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
             }
-            correct(&mut p.u, rho, id, fluid, ms, pg, nbr, &s.delta, dt);
+            let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
+            correct(
+                &mut p.u,
+                rho,
+                id,
+                fluid,
+                ms,
+                &s.plane_grad,
+                &s.nbr,
+                &s.delta,
+                dt,
+            );
             l += 1;
             if l >= min_iter && error <= tol {
                 break;
@@ -613,6 +711,22 @@ impl Simulation {
     /// The solver's statistics over the whole run (None with the weakly compressible solver).
     pub fn solver_totals(&self) -> Option<&SolverFrame> {
         self.dfsph.as_ref().map(|s| &s.total)
+    }
+
+    /// The statistics a checkpoint carries (None with the weakly compressible solver).
+    pub(super) fn solver_state(&self) -> Option<SolverState> {
+        self.dfsph.as_ref().map(|s| SolverState {
+            frame: s.frame.clone(),
+            total: s.total.clone(),
+            warnings: s.warnings.clone(),
+        })
+    }
+
+    /// Puts back what [`Simulation::solver_state`] saved.
+    pub(super) fn set_solver_state(&mut self, state: SolverState) {
+        if let Some(s) = self.dfsph.as_mut() {
+            (s.frame, s.total, s.warnings) = (state.frame, state.total, state.warnings);
+        }
     }
 
     /// Solves that stopped at `solver.max_iterations`.
@@ -666,6 +780,111 @@ fn correct(
         });
 }
 
+/// One relaxed Jacobi sweep of a solve (see [`Simulation::solve_with`]).
+struct Sweep {
+    rho0: Real,
+    relax: Real,
+    inv_dt2: Real,
+    dt: Real,
+    /// The constant-density solve (offset rho - rho0, kappa >= 0), or the divergence-free.
+    density: bool,
+}
+
+impl Sweep {
+    /// Each fluid particle's residual at `p.u`, the kappa update (into the solve's kappa
+    /// and `s.delta`) and its error (`s.err`).
+    fn run(&self, p: &Particles, s: &mut Dfsph) {
+        let (rho, id, u, ms) = (&p.rho, &p.id, &p.u, &p.mass);
+        let (alpha, pg, nbr, fluid) = (&s.alpha, &s.plane_grad, &s.nbr, s.fluid);
+        let kappa = if self.density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
+        let Sweep {
+            rho0,
+            relax,
+            inv_dt2,
+            dt,
+            density,
+        } = *self;
+        let project = density;
+        kappa
+            .par_iter_mut()
+            .zip(s.delta.par_iter_mut())
+            .zip(s.err.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_LEN)
+            .for_each(|(i, ((kap, del), err))| {
+                if id[i] >= fluid {
+                    (*del, *err) = (0.0, 0.0);
+                    return;
+                }
+                let ui = u[i];
+                let mut div = ui.dot(pg[i]);
+                for (j, g) in nbr.of(i) {
+                    div += ms[j] * (ui - u[j]).dot(g);
+                }
+                let offset = if density { rho[i] - rho0 } else { 0.0 };
+                let resid = offset + dt * div;
+                let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
+                if project {
+                    new = new.max(0.0);
+                }
+                *del = new - *kap;
+                *kap = new;
+                // The density solve's error is the compression left, the divergence
+                // solve's the rate of either sign.
+                *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
+            });
+    }
+}
+
+/// The error for a non-finite kappa increment or error (the lowest id among them).
+fn non_finite_pressure(step: u64, time: f64, id: &[u32], s: &Dfsph) -> SimError {
+    let i = (0..id.len())
+        .filter(|&i| !s.delta[i].is_finite() || !s.err[i].is_finite())
+        .min_by_key(|&i| id[i])
+        .unwrap_or(0);
+    SimError::NonFinite {
+        step,
+        time,
+        particle: id[i],
+        quantity: "pressure",
+        value: format!("kappa increment {}", s.delta[i]),
+    }
+}
+
+/// The error for a solve whose mean error grew from `start` to `reached`, naming the
+/// particle with the largest error.
+fn diverged(
+    step: u64,
+    time: f64,
+    id: &[u32],
+    s: &Dfsph,
+    solve: &'static str,
+    start: f64,
+    reached: f64,
+) -> SimError {
+    let i = (0..id.len())
+        .max_by(|&a, &b| s.err[a].total_cmp(&s.err[b]))
+        .unwrap_or(0);
+    SimError::SolverDiverged {
+        step,
+        time,
+        solve,
+        particle: id[i],
+        quantity: if solve == "density" {
+            "predicted compression"
+        } else {
+            "compression rate x dt"
+        },
+        value: s.err[i] as f64,
+        start,
+        reached,
+    }
+}
+
 /// Summation density (fluid, wall samples, planes), alpha and the planes' gradient for
 /// every fluid particle; stores each fluid particle's neighbours and kernel gradients for
 /// the solves ([`Dfsph::nbr`]), so that the grid is scanned once per step. Wall particles
@@ -679,7 +898,6 @@ fn density_with<K: Kernel, const P: bool>(
 ) {
     /// Particles per task; each task fills its own part of the lists.
     const CHUNK: usize = 512;
-    let s2 = k.support() * k.support();
     let (x, id) = (&p.x, &p.id);
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
@@ -702,35 +920,11 @@ fn density_with<K: Kernel, const P: bool>(
                     continue;
                 }
                 let before = js.len();
-                let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
-                grid.for_each_neighbor::<P>(x, xi, s2, |j, d, r2| {
-                    let dist = r2.sqrt();
-                    r += ms[j] * k.w(dist);
-                    if j == i {
-                        return;
-                    }
-                    let g = d * k.grad_over_r(dist);
-                    js.push(j as u32);
-                    gs.push(g);
-                    let mg = g * ms[j];
-                    sum += mg;
-                    if id[j] < fluid {
-                        sq += mg.length_squared();
-                    }
-                });
+                let (r, sum, sq) =
+                    neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, &mut js, &mut gs);
                 count.push((js.len() - before) as u32);
-                let mut grad = Vec3A::ZERO;
-                for pl in planes {
-                    let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
-                    let (v, a) = table.at(dist);
-                    if v > 0.0 {
-                        r += rho0 * v;
-                        // grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
-                        grad[pl.axis] -= rho0 * a * pl.sign;
-                    }
-                }
-                sum += grad;
-                let denom = sum.length_squared() + sq;
+                let (r, grad) = planes_share(planes, table, half_dx, rho0, xi, r);
+                let denom = (sum + grad).length_squared() + sq;
                 *rho = r;
                 *alpha = if denom > tiny { r / denom } else { 0.0 };
                 *pg = grad;
@@ -738,19 +932,84 @@ fn density_with<K: Kernel, const P: bool>(
             (count, js, gs)
         })
         .collect();
-    let nbr = &mut s.nbr;
-    nbr.start.clear();
-    nbr.j.clear();
-    nbr.grad.clear();
-    nbr.start.push(0);
-    let mut at = 0u32;
-    for (count, js, gs) in &parts {
-        for &c in count {
-            at += c;
-            nbr.start.push(at);
+    s.nbr.assemble(&parts);
+}
+
+/// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
+/// included) and sum_j |m_j grad W_ij|^2 (fluid only); appends each neighbour j != i and
+/// grad W_ij to `js`, `gs`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn neighbour_sums<K: Kernel, const P: bool>(
+    grid: &Grid,
+    k: K,
+    x: &[Vec3A],
+    ms: &[Real],
+    id: &[u32],
+    fluid: u32,
+    i: usize,
+    js: &mut Vec<u32>,
+    gs: &mut Vec<Vec3A>,
+) -> (Real, Vec3A, Real) {
+    let s2 = k.support() * k.support();
+    let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+    grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
+        let dist = r2.sqrt();
+        r += ms[j] * k.w(dist);
+        if j == i {
+            return;
         }
-        nbr.j.extend_from_slice(js);
-        nbr.grad.extend_from_slice(gs);
+        let g = d * k.grad_over_r(dist);
+        js.push(j as u32);
+        gs.push(g);
+        let mg = g * ms[j];
+        sum += mg;
+        if id[j] < fluid {
+            sq += mg.length_squared();
+        }
+    });
+    (r, sum, sq)
+}
+
+/// The planes' share of the density at `xi` added to `r`, and its gradient
+/// grad(rho0 V) = -rho0 A(d) n, n the plane's normal into the material.
+#[inline]
+fn planes_share(
+    planes: &[Plane],
+    table: &HalfSpace,
+    half_dx: Real,
+    rho0: Real,
+    xi: Vec3A,
+    mut r: Real,
+) -> (Real, Vec3A) {
+    let mut grad = Vec3A::ZERO;
+    for pl in planes {
+        let dist = pl.sign * (xi[pl.axis] - pl.face) + half_dx;
+        let (v, a) = table.at(dist);
+        if v > 0.0 {
+            r += rho0 * v;
+            grad[pl.axis] -= rho0 * a * pl.sign;
+        }
+    }
+    (r, grad)
+}
+
+impl Neighbours {
+    /// The CSR lists from each task's (counts, neighbours, gradients), in task order.
+    fn assemble(&mut self, parts: &[(Vec<u32>, Vec<u32>, Vec<Vec3A>)]) {
+        self.start.clear();
+        self.j.clear();
+        self.grad.clear();
+        self.start.push(0);
+        let mut at = 0u32;
+        for (count, js, gs) in parts {
+            for &c in count {
+                at += c;
+                self.start.push(at);
+            }
+            self.j.extend_from_slice(js);
+            self.grad.extend_from_slice(gs);
+        }
     }
 }
 

@@ -37,7 +37,7 @@ pub use kernel::KernelKind;
 pub use mesh::{Mesh, Topology};
 pub use shapes::Body;
 pub use simulation::checkpoint::{RestoreError, State};
-pub use simulation::dfsph::{SolverFrame, SolverWarning};
+pub use simulation::dfsph::{SolverFrame, SolverState, SolverStateError, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
 pub use timestep::DtLimit;

@@ -139,6 +139,13 @@ fn a_restored_dfsph_simulation_continues_bit_for_bit() {
         assert_same(&second, &whole, f);
     }
     assert_eq!(second.steps(), whole.steps());
+    // The solver's statistics carry too: run.json's totals and warnings of a resumed run
+    // are the uninterrupted run's (the totals count every step from the start).
+    let totals = whole.solver_totals().unwrap();
+    assert_eq!(second.solver_totals(), Some(totals));
+    assert_eq!(totals.steps, whole.steps());
+    assert_eq!(second.solver_warnings(), whole.solver_warnings());
+    assert_eq!(second.take_solver_frame(), whole.take_solver_frame());
 }
 
 #[test]

@@ -9,6 +9,7 @@
 //! reads them are carried too (the arrays are copied whole; it costs disk, not care). The
 //! file format is `ooze_io::checkpoint`'s; this module is physics only.
 
+use super::dfsph::SolverState;
 use super::{DtStats, InitialState, Simulation};
 use crate::config::SimConfig;
 use crate::error::SimError;
@@ -29,6 +30,9 @@ pub struct State {
     pub dt_stats: DtStats,
     /// Every particle array, fluid and wall particles, in grid-sorted order.
     pub particles: Particles,
+    /// DFSPH's statistics (iterations, errors, warnings) so far; None with the weakly
+    /// compressible solver, or from a checkpoint written before they were kept.
+    pub solver: Option<SolverState>,
 }
 
 /// Why a state does not fit a simulation.
@@ -47,6 +51,7 @@ impl Simulation {
             eta_present: self.eta_present,
             dt_stats: self.dt_stats.clone(),
             particles: self.p.clone(),
+            solver: self.solver_state(),
         }
     }
 
@@ -108,6 +113,9 @@ impl Simulation {
             // DFSPH's step starts from the grid, alpha and neighbours of the current
             // positions (the state is sorted, so the sort keeps its order).
             sim.dfsph_restore()?;
+            if let Some(solver) = state.solver {
+                sim.set_solver_state(solver);
+            }
         }
         Ok(sim)
     }
