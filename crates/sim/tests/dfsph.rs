@@ -137,6 +137,22 @@ fn weakly_compressible_dt() -> f64 {
 /// from zero, which does not propagate a pressure through 20 layers; a warm start (full
 /// or half of last step's kappa) made the column swing (kinetic energy 0.84 of its peak
 /// with the full one) or left the layer means 2-11% off (half).
+///
+/// Tried since (commit 887a9bd, reverted in the next): a preconditioned conjugate
+/// gradient on A = dt^2 D G (symmetric in the mass-weighted product, its diagonal 1/alpha)
+/// with an active set for kappa >= 0, warm-started from last step's p / rho^2. Three
+/// findings: (1) the cubic lattice sums to 0.9973 rho0, so the interior read "not
+/// compressed" and was left at zero pressure: the column fell and lost its lattice
+/// (holding the lattice's own summation density fixes it); (2) with the wall samples
+/// entering once (Akinci), a uniform pressure pushes the fluid into the wall, and the
+/// layers next to the floor read +110%, every layer's mean +15-20% (the side walls);
+/// entering twice (a mirror with the reflected velocity, which keeps A symmetric) brought
+/// the layer means inside to +-2% at first, but the predicted density then over-counts the
+/// wall and the column did not settle; (3) even converged (tolerance 1e-5, cold start)
+/// the per-particle pressure scatters by +-100% once the lattice is lost (D G's
+/// near-null, particle-scale modes), and the layer means stayed 2-12% off. Next: keep the
+/// lattice (a per-particle rest density from the start) and report a Shepard-averaged
+/// pressure, or a consistent pressure boundary (Band et al. 2018).
 #[test]
 #[ignore = "issue 11 target not met: the DFSPH column's pressure is not hydrostatic (see the doc comment)"]
 fn dfsph_hydrostatic_column_between_wall_particles() {
