@@ -42,7 +42,7 @@ pub use shapes::Body;
 pub use error::SimError;
 pub use particles::{Particles, Terms};
 pub use simulation::checkpoint::{RestoreError, State};
-pub use simulation::dfsph::{SolverFrame, SolverWarning};
+pub use simulation::dfsph::{SolverFrame, SolverState, SolverStateError, SolverWarning};
 pub use simulation::{DtStats, InitialState, Simulation, Snapshot};
 pub use stats::FrameStats;
 pub use tensor::{Sym3, Sym3A};
