@@ -372,6 +372,74 @@ impl Grid {
         }
     }
 
+    /// The candidate ranges of [`Grid::for_each_owned_neighbor`], for a caller that runs
+    /// its own range filter over [`Grid::coordinates`]: calls `f(range, c)` for each
+    /// sorted-index range that may hold neighbours `i` owns, with `c` the point to test
+    /// them against (`xi` or its periodic image), in increasing `j` order within each
+    /// range (and, without periodic axes, overall). Without periodic axes only the 5 rows
+    /// that can hold owned neighbours are visited: the rest of `i`'s row, the next row of
+    /// its layer, and the 3 rows of the next layer.
+    #[inline(always)]
+    pub fn for_each_owned_range<const PERIODIC: bool>(
+        &self,
+        i: usize,
+        xi: Vec3A,
+        (hi, wrap): (usize, usize),
+        mut f: impl FnMut(Range<usize>, Vec3A),
+    ) {
+        // The ranges are collected first and `f` called from this function's own loop,
+        // never from a closure here: `f` may hold code that only inlines into this
+        // function's caller (`passes`' lanes).
+        let mut ranges = [(0usize, 0usize, Vec3A::ZERO); 54];
+        let mut count = 0;
+        let mut push = |range: Range<usize>, c: Vec3A| {
+            if !range.is_empty() {
+                ranges[count] = (range.start, range.end, c);
+                count += 1;
+            }
+        };
+        if PERIODIC {
+            debug_assert!(self.is_periodic());
+            self.for_each_neighbor_range(xi, |range, shift| {
+                let c = xi - shift;
+                push(range.start.max(i + 1)..range.end.min(hi), c);
+                push(range.start..range.end.min(wrap), c);
+            });
+        } else {
+            debug_assert!(!self.is_periodic());
+            let Some(c) = self.coords(xi) else { return };
+            let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
+            let mut row = |y: usize, z: usize, from: usize| {
+                let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
+                let start = (self.cell_start[first] as usize).max(from);
+                push(start..self.cell_start[last + 1] as usize, xi);
+            };
+            row(c[1], c[2], i + 1);
+            if c[1] + 1 < self.dims[1] {
+                row(c[1] + 1, c[2], 0);
+            }
+            if c[2] + 1 < self.dims[2] {
+                for y in c[1].saturating_sub(1)..=(c[1] + 1).min(self.dims[1] - 1) {
+                    row(y, c[2] + 1, 0);
+                }
+            }
+        }
+        for &(start, end, c) in &ranges[..count] {
+            f(start..end, c);
+        }
+    }
+
+    /// The sorted positions as three coordinate arrays (see [`Grid::store_positions`]),
+    /// each with [`Grid::PADDING`] elements past the particles, so that a range filter may
+    /// load that many past a range's end.
+    #[inline]
+    pub fn coordinates(&self) -> [&[Real]; 3] {
+        [&self.soa[0], &self.soa[1], &self.soa[2]]
+    }
+
+    /// Elements of padding of [`Grid::coordinates`].
+    pub const PADDING: usize = GROUP;
+
     /// [`Grid::for_each_neighbor`] with the kernel gradient: calls `f(j, grad_i W_ij)` for
     /// every particle `j` within `kernel`'s support of `xi` (`i` itself included, with a
     /// zero gradient). For sums over the whole neighbourhood, such as a pressure solver's

@@ -14,17 +14,20 @@
 //! fixed by the grid's layers (see [`rates`] and [`momentum`]): results do not depend on the
 //! number of threads. Which terms run is
 //! chosen by const generics, so a term a scene does not need costs nothing in the pair
-//! loop. The pair arithmetic runs on [`LANES`] neighbours at once.
+//! loop. The pair arithmetic runs on several neighbours at once (the lanes of
+//! [`lanes::Lanes`]: 8 with fused multiply-adds where the CPU has AVX2 and FMA, else 4).
+
+mod lanes;
 
 use crate::kernel::Kernel;
-use crate::neighbors::{neighbor, Grid, NeighborList, RateSums};
+use crate::neighbors::{neighbor, Grid, LayerLists, NeighborList, RateSums};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
+use lanes::{for_each_layer, LayerPass, Lanes};
 use rayon::prelude::*;
-use wide::f32x4;
 
 /// Material constants in the hot path's precision.
 #[derive(Clone, Copy, Debug)]
@@ -46,6 +49,13 @@ pub struct Coefficients {
 const MIN_LEN: usize = 256;
 /// The same for loops of a few instructions a particle (fills).
 const FILL_MIN_LEN: usize = 4096;
+/// Owned neighbours pass 1 buffers per particle before it sums them (a multiple of every
+/// lane count; about 33 at h = 1.3 dx).
+const BUF: usize = 256;
+/// The most lanes of any [`Lanes`] width.
+const MAX_LANES: usize = 8;
+/// Owned neighbours pass 2 decodes from the list at a time (a multiple of every lane count).
+const CHUNK: usize = 64;
 
 /// Pass 1: d rho/dt and (if `ELASTIC`) sym(grad u), into `p.drho` and `p.strain_rate`;
 /// and the owned neighbour lists for pass 2, into `list`.
@@ -62,8 +72,9 @@ const FILL_MIN_LEN: usize = 4096;
 /// three sums is `m_j Q_ij` for `i` and `m_i Q_ij` for `j` (`Q` is `(u_i - u_j) . grad_i
 /// W_ij` for d rho/dt, `(u_j - u_i) (x) grad_i W_ij` and `(x_j - x_i) (x) grad_i W_ij`
 /// for the gradient and the moment; the pair's two grad W and two differences change
-/// sign together), so the owner adds one half to itself and the other to `j`, the
-/// layers run one colour at a time. Only the owned half of the candidates is tested.
+/// sign together), so the owner computes `Q` once, adds `m_j Q` to itself and `m_i Q` to
+/// `j`, the layers running one colour at a time. Only the owned half of the candidates is
+/// tested.
 pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
@@ -71,7 +82,6 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     kernel: K,
 ) {
     let n = p.len();
-    let support2 = kernel.support() * kernel.support();
     let (lists, sums) = list.layers_mut(ELASTIC);
     if !ELASTIC {
         p.drho
@@ -79,262 +89,309 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
             .with_min_len(FILL_MIN_LEN)
             .for_each(|d| *d = 0.0);
     }
-    {
-        let (x, u, mass) = (&p.x, &p.u, &p.mass);
-        let drho = SharedSlice(p.drho.as_mut_ptr(), n);
-        let acc = SharedSlice(sums.as_mut_ptr(), sums.len());
-        let layer = |z: usize| {
-            let bounds = grid.owned_bounds_of_layer(z);
-            // SAFETY: one task per layer, and layers are disjoint.
-            let mut block = unsafe { lists.layer(grid.layer_range(z)) };
-            // The owned neighbours of one particle, in chunks of BUF (one, but for very
-            // large smoothing ratios).
-            let mut js = [0u32; BUF];
-            for i in grid.layer_range(z) {
-                let xi = x[i];
-                let ctx = PairCtx {
-                    i,
-                    xi,
-                    ui: u[i],
-                    mi: mass[i],
-                    x,
-                    u,
-                    mass,
-                    grid,
-                    drho,
-                    acc,
-                };
-                let mut own = PairSums([f32x4::ZERO; 16]);
-                // The range filter first, then the sums: the filter loop holds no sums.
-                let mut k = 0;
-                grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
-                    if k < BUF {
-                        js[k] = j as u32;
-                    }
-                    k += 1;
-                });
-                if k <= BUF {
-                    own.add::<K, ELASTIC, PERIODIC>(&js[..k], &ctx, kernel);
-                    block.set(i, &js[..k]);
-                } else {
-                    // More than BUF: a second scan sums them BUF at a time (pass 2 scans
-                    // the grid for this particle too).
-                    block.overflow(i);
-                    k = 0;
-                    grid.for_each_owned_neighbor::<PERIODIC>(x, i, xi, bounds, support2, |j, _| {
-                        js[k] = j as u32;
-                        k += 1;
-                        if k == BUF {
-                            own.add::<K, ELASTIC, PERIODIC>(&js, &ctx, kernel);
-                            k = 0;
-                        }
-                    });
-                    own.add::<K, ELASTIC, PERIODIC>(&js[..k], &ctx, kernel);
-                }
-                // SAFETY: i is in layer z, written by this task only.
-                unsafe { own.store::<ELASTIC>(&ctx) };
-            }
-        };
-        for colour in 0..grid.colour_count() {
-            (0..grid.layer_count())
-                .into_par_iter()
-                .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
-                .for_each(|z| vex(|| layer(z)));
-        }
-    }
+    let pass = RatesPass::<K, ELASTIC, PERIODIC> {
+        x: &p.x,
+        u: &p.u,
+        mass: &p.mass,
+        grid,
+        lists,
+        kernel,
+        support2: kernel.support() * kernel.support(),
+        drho: SharedSlice(p.drho.as_mut_ptr(), n),
+        acc: SharedSlice(sums.as_mut_ptr(), sums.len()),
+    };
+    for_each_layer(grid, &pass);
     if ELASTIC {
-        p.drho
-            .par_iter_mut()
-            .zip(p.strain_rate.par_iter_mut())
-            .zip(p.rho.par_iter())
-            .zip(sums.par_iter())
-            .with_min_len(4 * MIN_LEN)
-            .for_each(|(((drho, rate), &rho), s)| {
-                let s: [Real; 16] = std::array::from_fn(|k| s[k / 4].as_array_ref()[k % 4]);
-                *drho = s[0];
-                let inv_rho = 1.0 / rho;
-                // s[1 + 3 b + a] sums the row a, column b entry.
-                let grad_u = Mat3::from_cols_array(&std::array::from_fn(|k| s[1 + k]));
-                let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| s[10 + k]);
-                let moment = Mat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz]);
-                // moment / rho_i is the identity for a full, regular neighbourhood.
-                *rate = if (moment * inv_rho).determinant() > 0.05 {
-                    Sym3::sym_part(&(grad_u * moment.inverse()))
-                } else {
-                    Sym3::sym_part(&grad_u) * inv_rho
-                };
-            });
+        velocity_gradients(p, sums);
     }
 }
 
-/// Runs `f` compiled for AVX2 where the CPU has it, else as it is. Only the instruction
-/// encoding changes (VEX: three operands, fewer register copies and spills; measured 17%
-/// fewer instructions per step): `f` does the same operations in the same order, and LLVM
-/// fuses no `a * b + c` into an FMA without a flag Rust never sets, so results are
-/// bit-identical either way. `f` is inlined into the AVX2 function (a closure with one
-/// call site).
-#[inline(always)]
-fn vex<R>(f: impl FnOnce() -> R) -> R {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx2")]
-        unsafe fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
-            f()
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2.
-            return unsafe { with_avx2(f) };
-        }
-    }
-    f()
+/// The end of pass 1 when elastic: d rho/dt and sym(grad u) from each particle's
+/// [`RateSums`], with the Bonet & Lok correction where the moment matrix allows it.
+fn velocity_gradients(p: &mut Particles, sums: &[RateSums]) {
+    p.drho
+        .par_iter_mut()
+        .zip(p.strain_rate.par_iter_mut())
+        .zip(p.rho.par_iter())
+        .zip(sums.par_iter())
+        .with_min_len(4 * MIN_LEN)
+        .for_each(|(((drho, rate), &rho), s)| {
+            let s: [Real; 16] = std::array::from_fn(|k| s[k / 4].as_array_ref()[k % 4]);
+            *drho = s[0];
+            let inv_rho = 1.0 / rho;
+            // s[1 + 3 b + a] sums the row a, column b entry.
+            let grad_u = Mat3::from_cols_array(&std::array::from_fn(|k| s[1 + k]));
+            let [xx, yy, zz, xy, xz, yz] = std::array::from_fn(|k| s[10 + k]);
+            let moment = Mat3::from_cols_array(&[xx, xy, xz, xy, yy, yz, xz, yz, zz]);
+            // moment / rho_i is the identity for a full, regular neighbourhood.
+            *rate = if (moment * inv_rho).determinant() > 0.05 {
+                Sym3::sym_part(&(grad_u * moment.inverse()))
+            } else {
+                Sym3::sym_part(&grad_u) * inv_rho
+            };
+        });
 }
 
-/// SIMD width of the pair loops: pair quantities are computed for `LANES` neighbours at
-/// once (`wide::f32x4`, an SSE register on x86_64) and summed per lane; the lanes are
-/// added in a fixed order at the end.
-pub const LANES: usize = 4;
-/// Owned neighbours pass 1 buffers per particle before it sums them (a multiple of
-/// `LANES`; about 33 at h = 1.3 dx).
-const BUF: usize = 256;
-
-/// Four vectors as the lanes of three: `[v0, v1, v2, v3]` to `(x, y, z)`, lane `l` from `v_l`.
-#[inline(always)]
-fn transpose3(v: [Vec3A; LANES]) -> [f32x4; 3] {
-    let [a, b, c, _] = f32x4::transpose(v.map(|v| f32x4::new(v.extend(0.0).to_array())));
-    [a, b, c]
-}
-
-/// Three lane vectors back to four vectors: lane `l` of `(x, y, z)` to vector `l`.
-#[inline(always)]
-fn untranspose3(v: [f32x4; 3]) -> [Vec3A; LANES] {
-    f32x4::transpose([v[0], v[1], v[2], f32x4::ZERO])
-        .map(|v| Vec3A::from_vec4(glam::Vec4::from_array(v.to_array())))
-}
-
-/// What pass 1's pair sums of particle `i` read and write.
-struct PairCtx<'a> {
-    i: usize,
-    xi: Vec3A,
-    ui: Vec3A,
-    mi: Real,
+/// What pass 1 reads and writes, one z layer at a time ([`LayerPass`]).
+struct RatesPass<'a, K, const ELASTIC: bool, const PERIODIC: bool> {
     x: &'a [Vec3A],
     u: &'a [Vec3A],
     mass: &'a [Real],
     grid: &'a Grid,
+    lists: LayerLists<'a>,
+    kernel: K,
+    support2: Real,
     /// d rho/dt, written directly when not elastic.
     drho: SharedSlice<Real>,
     /// The [`RateSums`] when elastic.
     acc: SharedSlice<RateSums>,
 }
 
-/// Pass 1's per-lane sums of the owner `i`, in the order of [`RateSums`] (d rho/dt, grad
-/// u, moment); only the first when not elastic.
-struct PairSums([f32x4; 16]);
-
-impl PairSums {
-    /// Adds the sums over the owned neighbours `js` of `c.i`, `LANES` at a time; their other
-    /// halves are scattered to the neighbours. A short last group is padded with the
-    /// particle itself (zero separation: zero terms), whose lanes are not scattered.
+impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
+    for RatesPass<'_, K, ELASTIC, PERIODIC>
+{
     #[inline(always)]
-    fn add<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
-        &mut self,
-        js: &[u32],
-        c: &PairCtx,
-        kernel: K,
-    ) {
-        let sums = self;
-        let (x, u, mass) = (c.x, c.u, c.mass);
-        let mi = f32x4::splat(c.mi);
-        for group in js.chunks(LANES) {
-            let idx: [usize; LANES] =
-                std::array::from_fn(|l| group.get(l).map_or(c.i, |&j| j as usize));
-            debug_assert!(idx
-                .iter()
-                .all(|&j| j < x.len() && j < u.len() && j < mass.len()));
+    fn run<L: Lanes>(&self, z: usize) {
+        let grid = self.grid;
+        let bounds = grid.owned_bounds_of_layer(z);
+        // SAFETY: one task per layer, and layers are disjoint.
+        let mut block = unsafe { self.lists.layer(grid.layer_range(z)) };
+        // The owned neighbours of one particle, in chunks of BUF (one, but for very
+        // large smoothing ratios).
+        let mut js = [0u32; BUF];
+        for i in grid.layer_range(z) {
+            let xi = self.x[i];
+            let mut own = [L::zero(); 16];
+            // The range filter first, then the sums: the filter loop holds no sums.
+            let count = self.owned_window::<L>(i, xi, bounds, 0, &mut js);
+            if count <= BUF {
+                self.add_pairs(i, &js[..count], &mut own);
+                block.set(i, &js[..count]);
+            } else {
+                // More than BUF: the sums take them BUF at a time, one scan each (pass 2
+                // scans the grid for this particle too).
+                block.overflow(i);
+                for first in (0..count).step_by(BUF) {
+                    self.owned_window::<L>(i, xi, bounds, first, &mut js);
+                    self.add_pairs(i, &js[..(count - first).min(BUF)], &mut own);
+                }
+            }
+            // SAFETY: i is in layer z, written by this task only.
+            unsafe { self.store_own(i, &own) };
+        }
+    }
+}
+
+impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELASTIC, PERIODIC> {
+    /// Writes the owned neighbours of `i` from the `first`-th on (as many as fit) to
+    /// `js`; returns how many `i` owns. The range filter runs on `L`'s lanes over the
+    /// grid's coordinate arrays.
+    #[inline(always)]
+    fn owned_window<L: Lanes>(
+        &self,
+        i: usize,
+        xi: Vec3A,
+        bounds: (usize, usize),
+        first: usize,
+        js: &mut [u32; BUF],
+    ) -> usize {
+        let [xs, ys, zs] = self.grid.coordinates();
+        let radius2 = L::splat(self.support2);
+        let mut k = 0usize;
+        self.grid.for_each_owned_range::<PERIODIC>(
+            i,
+            xi,
+            bounds,
+            #[inline(always)]
+            |range, c| {
+                let (cx, cy, cz) = (L::splat(c.x), L::splat(c.y), L::splat(c.z));
+                let mut s = range.start;
+                while s < range.end {
+                    // SAFETY: s < range.end <= the particle count, and the arrays hold
+                    // Grid::PADDING >= L::N elements past it.
+                    let (dx, dy, dz) = unsafe {
+                        (
+                            cx - L::load(xs.as_ptr().add(s)),
+                            cy - L::load(ys.as_ptr().add(s)),
+                            cz - L::load(zs.as_ptr().add(s)),
+                        )
+                    };
+                    // The grid filter's order of operations, so that both find the
+                    // same pairs.
+                    let r2 = (dx * dx + dy * dy) + dz * dz;
+                    let left = range.end - s;
+                    let mut bits = r2.lt_bits(radius2);
+                    if left < L::N {
+                        bits &= (1 << left) - 1;
+                    }
+                    while bits != 0 {
+                        let j = s + bits.trailing_zeros() as usize;
+                        if let Some(slot) = k.checked_sub(first).and_then(|s| js.get_mut(s)) {
+                            *slot = j as u32;
+                        }
+                        k += 1;
+                        bits &= bits - 1;
+                    }
+                    s += L::N;
+                }
+            },
+        );
+        k
+    }
+
+    /// Adds the pair terms of `i` and its owned neighbours `js`, `L::N` at a time, to
+    /// `own` (per lane, in the order of [`RateSums`]: d rho/dt, grad u, moment; only the
+    /// first when not elastic) and their other halves to the neighbours. A short last
+    /// group is padded with the particle itself (zero separation: zero terms), whose lanes
+    /// are not scattered.
+    #[inline(always)]
+    fn add_pairs<L: Lanes>(&self, i: usize, js: &[u32], own: &mut [L; 16]) {
+        let (u, mass) = (self.u, self.mass);
+        let (ui, mi) = (u[i], mass[i]);
+        for group in js.chunks(L::N) {
+            let idx = lane_indices(i, group);
+            let idx = |l: usize| idx[l];
+            let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
             // SAFETY: the indices come from the grid's sorted range of particles (or are
             // the particle itself), all below the length of each array read here.
-            let get = |v: &[Vec3A], j: usize| unsafe { *v.get_unchecked(j) };
-            let d = transpose3(idx.map(|j| {
-                let d = c.xi - get(x, j);
-                if PERIODIC {
-                    c.grid.min_image(d)
-                } else {
-                    d
-                }
-            }));
-            let du = transpose3(idx.map(|j| c.ui - get(u, j)));
-            // SAFETY: as `get`.
-            let m = f32x4::new(idx.map(|j| unsafe { *mass.get_unchecked(j) }));
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let gr = kernel.grad_over_r4(r2.sqrt());
-            let g = [d[0] * gr, d[1] * gr, d[2] * gr];
+            let du = differences(
+                ui,
+                L::gather3(
+                    #[inline(always)]
+                    |l| unsafe { *u.get_unchecked(idx(l)) },
+                ),
+            );
+            let m = L::gather(
+                #[inline(always)]
+                |l| unsafe { *mass.get_unchecked(idx(l)) },
+            );
+            let (_, g) = kernel_gradients(self.kernel, d);
             // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
-            let q = du[0] * g[0] + du[1] * g[1] + du[2] * g[2];
-            sums.0[0] += m * q;
+            let q = dot(du, g);
+            own[0] = m.mul_add(q, own[0]);
             if ELASTIC {
+                let pq = velocity_moment_terms(q, du, d, g);
                 // Eq. 8: (grad u)_ab = sum_j m_j/rho_i (u_j - u_i)_a (grad_i W)_b; and the
-                // moment sum_j m_j (x_j - x_i)_a (grad_i W)_b. Each with the mass folded
-                // into the first factor, once for i (m_j) and once for j (m_i).
-                let mut other = [f32x4::ZERO; 16];
-                other[0] = mi * q;
-                for (mass, s) in [(m, &mut sums.0), (mi, &mut other)] {
-                    let w = [-mass * du[0], -mass * du[1], -mass * du[2]];
-                    let v = [-mass * d[0], -mass * d[1], -mass * d[2]];
-                    for b in 0..3 {
-                        for a in 0..3 {
-                            s[1 + 3 * b + a] += w[a] * g[b];
-                        }
-                    }
-                    s[10] += v[0] * g[0];
-                    s[11] += v[1] * g[1];
-                    s[12] += v[2] * g[2];
-                    s[13] += v[0] * g[1];
-                    s[14] += v[0] * g[2];
-                    s[15] += v[1] * g[2];
+                // moment sum_j m_j (x_j - x_i)_a (grad_i W)_b: -m Q with Q = du (x) g and
+                // d (x) g.
+                for k in 1..16 {
+                    own[k] = m.neg_mul_add(pq[k], own[k]);
                 }
-                // Lane l of each group of four to the neighbour of lane l.
-                let t: [[f32x4; 4]; 4] = std::array::from_fn(|b| {
-                    f32x4::transpose(std::array::from_fn(|r| other[4 * b + r]))
-                });
-                for (l, &j) in group.iter().enumerate() {
-                    // SAFETY: j is owned by i, so it lies in layer z or the next one
-                    // (see `Grid::owned_bounds`); no task running meanwhile writes there.
-                    unsafe {
-                        c.acc
-                            .add_sums(j as usize, [t[0][l], t[1][l], t[2][l], t[3][l]])
-                    };
+                let neg_mi = L::splat(-mi);
+                let mut other = [L::splat(mi) * q; 16];
+                for k in 1..16 {
+                    other[k] = neg_mi * pq[k];
                 }
+                // SAFETY: j is owned by i, so it lies in layer z or the next one (see
+                // `Grid::owned_bounds`); no task running meanwhile writes there; the
+                // neighbours of a group are distinct.
+                unsafe {
+                    L::scatter_add16(
+                        &other,
+                        group.len(),
+                        #[inline(always)]
+                        |l| self.acc.ptr16(group[l] as usize),
+                    )
+                };
             } else {
-                let other = (mi * q).to_array();
-                for (&j, &o) in group.iter().zip(&other) {
+                (L::splat(mi) * q).for_each_lane(
+                    group.len(),
+                    #[inline(always)]
+                    |l, v| {
                     // SAFETY: as above.
-                    unsafe { c.drho.add(j as usize, o) };
-                }
+                    unsafe { self.drho.add(group[l] as usize, v) }
+                    },
+                );
             }
         }
     }
 
     /// Adds the owner's sums (lanes in a fixed order) to its [`RateSums`], or its
-    /// d rho/dt. Safety: no other task accesses particle `c.i` meanwhile.
+    /// d rho/dt. Safety: no other task accesses particle `i` meanwhile.
     #[inline(always)]
-    unsafe fn store<const ELASTIC: bool>(&self, c: &PairCtx) {
+    unsafe fn store_own<L: Lanes>(&self, i: usize, own: &[L; 16]) {
         if ELASTIC {
-            let v: [f32x4; 4] = std::array::from_fn(|b| {
-                let [l0, l1, l2, l3] = f32x4::transpose(std::array::from_fn(|r| self.0[4 * b + r]));
-                (l0 + l2) + (l1 + l3)
-            });
-            unsafe { c.acc.add_sums(c.i, v) };
+            let s = L::sum16(own);
+            let p = self.acc.ptr16(i);
+            for (k, v) in s.iter().enumerate() {
+                // SAFETY: 16 floats at p, accessed by this task only (the contract).
+                unsafe { *p.add(k) += v };
+            }
         } else {
-            unsafe { c.drho.add(c.i, lane_sum(self.0[0])) };
+            unsafe { self.drho.add(i, own[0].lane_sum()) };
         }
     }
 }
 
-/// The lanes of a per-lane sum, added in a fixed order.
+/// The neighbour of each lane: `group`, padded with the particle `i` itself.
 #[inline(always)]
-fn lane_sum(v: f32x4) -> Real {
-    let v = v.to_array();
-    (v[0] + v[2]) + (v[1] + v[3])
+fn lane_indices(i: usize, group: &[u32]) -> [usize; MAX_LANES] {
+    let mut idx = [i; MAX_LANES];
+    for (slot, &j) in idx.iter_mut().zip(group) {
+        *slot = j as usize;
+    }
+    idx
+}
+
+/// `x_i - x_j` for the pair of each lane (`idx(l)` is `j`), the minimum image when
+/// `PERIODIC`.
+#[inline(always)]
+fn separations<L: Lanes, const PERIODIC: bool>(
+    x: &[Vec3A],
+    grid: &Grid,
+    i: usize,
+    idx: impl Fn(usize) -> usize,
+) -> [L; 3] {
+    let xi = x[i];
+    // SAFETY: every index is below x.len() (the callers' lists hold sorted indices of
+    // this step's particles).
+    let get = |l: usize| unsafe { *x.get_unchecked(idx(l)) };
+    if PERIODIC {
+        L::gather3(
+            #[inline(always)]
+            |l| grid.min_image(xi - get(l)),
+        )
+    } else {
+        differences(xi, L::gather3(get))
+    }
+}
+
+/// `a - b` per lane, with `a` the same in every lane.
+#[inline(always)]
+fn differences<L: Lanes>(a: Vec3A, b: [L; 3]) -> [L; 3] {
+    [L::splat(a.x) - b[0], L::splat(a.y) - b[1], L::splat(a.z) - b[2]]
+}
+
+#[inline(always)]
+fn dot<L: Lanes>(a: [L; 3], b: [L; 3]) -> L {
+    a[2].mul_add(b[2], a[1].mul_add(b[1], a[0] * b[0]))
+}
+
+/// `|d|^2` and `grad_i W_ij = d (1/r) dW/dr` per lane.
+#[inline(always)]
+fn kernel_gradients<L: Lanes, K: Kernel>(kernel: K, d: [L; 3]) -> (L, [L; 3]) {
+    let r2 = dot(d, d);
+    let gr = L::grad_over_r(kernel, r2.sqrt());
+    (r2, [d[0] * gr, d[1] * gr, d[2] * gr])
+}
+
+/// Pass 1's pair terms in the order of [`RateSums`]: `q`, then `du_a g_b` at `1 + 3 b + a`,
+/// then `d (x) g` as (xx, yy, zz, xy, xz, yz).
+#[inline(always)]
+fn velocity_moment_terms<L: Lanes>(q: L, du: [L; 3], d: [L; 3], g: [L; 3]) -> [L; 16] {
+    let mut t = [q; 16];
+    for b in 0..3 {
+        for a in 0..3 {
+            t[1 + 3 * b + a] = du[a] * g[b];
+        }
+    }
+    t[10] = d[0] * g[0];
+    t[11] = d[1] * g[1];
+    t[12] = d[2] * g[2];
+    t[13] = d[0] * g[1];
+    t[14] = d[0] * g[2];
+    t[15] = d[1] * g[2];
+    t
 }
 
 /// Update without elasticity: rho += dt d rho/dt, p = c^2 (rho - rho0), store p / rho^2.
@@ -431,134 +488,233 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     kernel: K,
     c: &Coefficients,
 ) {
-    let (x, u, mass, rho) = (&p.x, &p.u, &p.mass, &p.rho);
-    let (pr, st) = (&p.p_over_rho2, &p.stress_over_rho2);
-    let support2 = kernel.support() * kernel.support();
-    let eps_h2 = 0.01 * kernel.h() * kernel.h();
-    let n = x.len();
     p.a.par_iter_mut()
         .with_min_len(FILL_MIN_LEN)
         .for_each(|a| *a = c.gravity);
-    let acc = SharedSlice(p.a.as_mut_ptr(), n);
-    let layer = |z: usize| {
-        let (hi, wrap) = grid.owned_bounds_of_layer(z);
-        for i in grid.layer_range(z) {
-            let (xi, ui, rhoi, mi) = (x[i], u[i], rho[i], mass[i]);
-            let (sti, pri) = if ELASTIC {
-                (st[i], 0.0)
-            } else {
-                (Sym3A::ZERO, pr[i])
-            };
-            let mut own = [f32x4::ZERO; 3];
-            // The owned pairs `js`, LANES at a time; a short group is padded with the
-            // particle itself (zero separation: zero terms), whose lanes are not written.
-            let mut pairs = |js: &[u32]| {
-                for group in js.chunks(LANES) {
-                    let idx: [usize; LANES] =
-                        std::array::from_fn(|l| group.get(l).map_or(i, |&j| j as usize));
-                    debug_assert!(idx.iter().all(|&j| j < n));
-                    // SAFETY: every index is below n, the length of each particle array
-                    // read here (the list holds sorted indices of this step's particles).
-                    let get = |v: &[Vec3A], j: usize| unsafe { *v.get_unchecked(j) };
-                    let gets = |v: &[Real], j: usize| unsafe { *v.get_unchecked(j) };
-                    let d = transpose3(idx.map(|j| {
-                        let d = xi - get(x, j);
-                        if PERIODIC {
-                            grid.min_image(d)
-                        } else {
-                            d
-                        }
-                    }));
-                    let du = transpose3(idx.map(|j| ui - get(u, j)));
-                    let m = f32x4::new(idx.map(|j| gets(mass, j)));
-                    let rho_j = f32x4::new(idx.map(|j| gets(rho, j)));
-                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let gr = kernel.grad_over_r4(r2.sqrt());
-                    let g = [d[0] * gr, d[1] * gr, d[2] * gr];
-                    let mut f = if ELASTIC {
-                        // SAFETY: as `get`; `st` has one entry per particle when elastic.
-                        let get_s = |j: usize| unsafe { *st.get_unchecked(j) };
-                        // (S_i + S_j) . g, with S = (xx, yy, zz, xy, xz, yz).
-                        let [xx, yy, zz] = transpose3(idx.map(|j| sti.diag + get_s(j).diag));
-                        let [xy, xz, yz] = transpose3(idx.map(|j| sti.off + get_s(j).off));
-                        [
-                            xx * g[0] + xy * g[1] + xz * g[2],
-                            xy * g[0] + yy * g[1] + yz * g[2],
-                            xz * g[0] + yz * g[1] + zz * g[2],
-                        ]
-                    } else {
-                        let q = -f32x4::new(idx.map(|j| pri + gets(pr, j)));
-                        [g[0] * q, g[1] * q, g[2] * q]
-                    };
-                    let rr = f32x4::splat(rhoi) * rho_j;
-                    match VISC {
-                        // Morris et al. 1997 (model.md): always dissipative.
-                        VISC_MORRIS => {
-                            let dg = d[0] * g[0] + d[1] * g[1] + d[2] * g[2];
-                            let v =
-                                f32x4::splat(2.0 * c.nu) * dg / (rr * (r2 + f32x4::splat(eps_h2)));
-                            for a in 0..3 {
-                                f[a] += du[a] * v;
-                            }
-                        }
-                        // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
-                        VISC_LAPLACIAN => {
-                            let v = f32x4::splat(-c.nu) * kernel.laplacian4(r2.sqrt()) / rr;
-                            for a in 0..3 {
-                                f[a] += du[a] * v;
-                            }
-                        }
-                        _ => {}
+    let pass = MomentumPass::<K, ELASTIC, VISC, PERIODIC> {
+        x: &p.x,
+        u: &p.u,
+        mass: &p.mass,
+        rho: &p.rho,
+        p_over_rho2: &p.p_over_rho2,
+        stress: &p.stress_over_rho2,
+        grid,
+        list,
+        kernel,
+        support2: kernel.support() * kernel.support(),
+        eps_h2: 0.01 * kernel.h() * kernel.h(),
+        nu: c.nu,
+        acc: SharedSlice(p.a.as_mut_ptr(), p.a.len()),
+    };
+    for_each_layer(grid, &pass);
+}
+
+/// What pass 2 reads and writes, one z layer at a time ([`LayerPass`]).
+struct MomentumPass<'a, K, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> {
+    x: &'a [Vec3A],
+    u: &'a [Vec3A],
+    mass: &'a [Real],
+    rho: &'a [Real],
+    p_over_rho2: &'a [Real],
+    stress: &'a [Sym3A],
+    grid: &'a Grid,
+    list: &'a NeighborList,
+    kernel: K,
+    support2: Real,
+    eps_h2: Real,
+    nu: Real,
+    /// The accelerations.
+    acc: SharedSlice<Vec3A>,
+}
+
+impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> LayerPass
+    for MomentumPass<'_, K, ELASTIC, VISC, PERIODIC>
+{
+    #[inline(always)]
+    fn run<L: Lanes>(&self, z: usize) {
+        let bounds = self.grid.owned_bounds_of_layer(z);
+        for i in self.grid.layer_range(z) {
+            let mut own = [L::zero(); 3];
+            self.for_each_owned_chunk(
+                i,
+                bounds,
+                #[inline(always)]
+                |js| self.add_forces(i, js, &mut own),
+            );
+            let own = Vec3A::new(own[0].lane_sum(), own[1].lane_sum(), own[2].lane_sum());
+            // SAFETY: i is in layer z, written by this task only.
+            unsafe { self.acc.add(i, own) };
+        }
+    }
+}
+
+impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
+    MomentumPass<'_, K, ELASTIC, VISC, PERIODIC>
+{
+    /// Calls `f` with the owned neighbours of `i`, [`CHUNK`] at a time, in list order:
+    /// from its list, or from the grid where the list had no room (one scan per chunk,
+    /// so that `f` is never called from the scan's closures, which may be compiled out
+    /// of line).
+    #[inline(always)]
+    fn for_each_owned_chunk(&self, i: usize, bounds: (usize, usize), mut f: impl FnMut(&[u32])) {
+        let n = self.x.len();
+        let mut buf = [0u32; CHUNK];
+        match self.list.get(i) {
+            Some(offsets) => {
+                for chunk in offsets.chunks(CHUNK) {
+                    for (j, &d) in buf.iter_mut().zip(chunk) {
+                        *j = neighbor(i, d, n) as u32;
                     }
-                    for a in 0..3 {
-                        own[a] += f[a] * m;
-                    }
-                    let mi = f32x4::splat(mi);
-                    let out = untranspose3([f[0] * mi, f[1] * mi, f[2] * mi]);
-                    for (&j, &v) in group.iter().zip(&out) {
-                        // SAFETY: j is owned by i, so it lies in layer z or the next one
-                        // (see `Grid::owned_bounds`); no task running meanwhile writes there.
-                        unsafe { acc.sub(j as usize, v) };
-                    }
-                }
-            };
-            match list.get(i) {
-                Some(offsets) => {
-                    let mut buf = [0u32; 16 * LANES];
-                    for chunk in offsets.chunks(buf.len()) {
-                        for (j, &d) in buf.iter_mut().zip(chunk) {
-                            *j = neighbor(i, d, n) as u32;
-                        }
-                        pairs(&buf[..chunk.len()]);
-                    }
-                }
-                None => {
-                    // More owned neighbours than the list had room for: from the grid.
-                    let mut buf = [0u32; 16 * LANES];
-                    let mut k = 0;
-                    grid.for_each_neighbor::<PERIODIC>(x, xi, support2, |j, _, _| {
-                        if (j > i && j < hi) || j < wrap {
-                            buf[k] = j as u32;
-                            k += 1;
-                            if k == buf.len() {
-                                pairs(&buf);
-                                k = 0;
-                            }
-                        }
-                    });
-                    pairs(&buf[..k]);
+                    f(&buf[..chunk.len()]);
                 }
             }
-            let own = Vec3A::new(lane_sum(own[0]), lane_sum(own[1]), lane_sum(own[2]));
-            // SAFETY: i is in layer z, written by this task only.
-            unsafe { acc.add(i, own) };
+            None => {
+                let mut first = 0;
+                loop {
+                    let count = self.owned_window(i, bounds, first, &mut buf);
+                    f(&buf[..count.saturating_sub(first).min(CHUNK)]);
+                    first += CHUNK;
+                    if first >= count {
+                        break;
+                    }
+                }
+            }
         }
-    };
-    for colour in 0..grid.colour_count() {
-        (0..grid.layer_count())
-            .into_par_iter()
-            .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
-            .for_each(|z| vex(|| layer(z)));
+    }
+
+    /// Writes the owned neighbours of `i` from the `first`-th on (as many as fit) to
+    /// `buf`, found in the grid; returns how many `i` owns.
+    #[inline(always)]
+    fn owned_window(
+        &self,
+        i: usize,
+        (hi, wrap): (usize, usize),
+        first: usize,
+        buf: &mut [u32; CHUNK],
+    ) -> usize {
+        let mut k = 0usize;
+        self.grid
+            .for_each_neighbor::<PERIODIC>(self.x, self.x[i], self.support2, |j, _, _| {
+                if (j > i && j < hi) || j < wrap {
+                    if let Some(slot) = k.checked_sub(first).and_then(|s| buf.get_mut(s)) {
+                        *slot = j as u32;
+                    }
+                    k += 1;
+                }
+            });
+        k
+    }
+
+    /// Adds `m_j F_ij` to `own` (per lane) and subtracts `m_i F_ij` from each owned
+    /// neighbour `j` of `js`, `L::N` at a time; a short group is padded with the particle
+    /// itself (zero separation: zero terms), whose lanes are not written.
+    #[inline(always)]
+    fn add_forces<L: Lanes>(&self, i: usize, js: &[u32], own: &mut [L; 3]) {
+        let (u, mass, rho) = (self.u, self.mass, self.rho);
+        let mi = L::splat(mass[i]);
+        let rho_i = L::splat(rho[i]);
+        for group in js.chunks(L::N) {
+            let idx = lane_indices(i, group);
+            let idx = |l: usize| idx[l];
+            debug_assert!((0..L::N).all(|l| idx(l) < self.x.len()));
+            let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
+            // SAFETY: every index is below the particle count, the length of each
+            // particle array read here (the list holds sorted indices of this step's
+            // particles).
+            let gets = |v: &[Real], l: usize| unsafe { *v.get_unchecked(idx(l)) };
+            let du = differences(
+                u[i],
+                L::gather3(
+                    #[inline(always)]
+                    |l| unsafe { *u.get_unchecked(idx(l)) },
+                ),
+            );
+            let m = L::gather(
+                #[inline(always)]
+                |l| gets(mass, l),
+            );
+            let rr = rho_i
+                * L::gather(
+                    #[inline(always)]
+                    |l| gets(rho, l),
+                );
+            let (r2, g) = kernel_gradients(self.kernel, d);
+            let mut f = self.stress_force(i, &idx, g);
+            self.add_viscous_force(&mut f, d, du, g, r2, rr);
+            for a in 0..3 {
+                own[a] = f[a].mul_add(m, own[a]);
+            }
+            L::scatter3(
+                [f[0] * mi, f[1] * mi, f[2] * mi],
+                group.len(),
+                #[inline(always)]
+                |l, v| {
+                    // SAFETY: j is owned by i, so it lies in layer z or the next one (see
+                    // `Grid::owned_bounds`); no task running meanwhile writes there.
+                    unsafe { self.acc.sub(group[l] as usize, v) }
+                },
+            );
+        }
+    }
+
+    /// `(S_i/rho_i^2 + S_j/rho_j^2) . grad_i W_ij` per lane: the stress tensors when
+    /// `ELASTIC`, else the pressure alone, `-(p_i/rho_i^2 + p_j/rho_j^2) grad_i W_ij`.
+    #[inline(always)]
+    fn stress_force<L: Lanes>(&self, i: usize, idx: &impl Fn(usize) -> usize, g: [L; 3]) -> [L; 3] {
+        if ELASTIC {
+            let st = self.stress;
+            let si = st[i];
+            // SAFETY: as in `add_forces`; `stress` has one entry per particle when elastic.
+            let get = |l: usize| unsafe { *st.get_unchecked(idx(l)) };
+            // (S_i + S_j) . g, with S = (xx, yy, zz, xy, xz, yz).
+            let [xx, yy, zz] = L::gather3(
+                #[inline(always)]
+                |l| si.diag + get(l).diag,
+            );
+            let [xy, xz, yz] = L::gather3(
+                #[inline(always)]
+                |l| si.off + get(l).off,
+            );
+            [
+                xz.mul_add(g[2], xy.mul_add(g[1], xx * g[0])),
+                yz.mul_add(g[2], yy.mul_add(g[1], xy * g[0])),
+                zz.mul_add(g[2], yz.mul_add(g[1], xz * g[0])),
+            ]
+        } else {
+            let pr = self.p_over_rho2;
+            let pri = pr[i];
+            // SAFETY: as in `add_forces`.
+            let q = -L::gather(
+                #[inline(always)]
+                |l| pri + unsafe { *pr.get_unchecked(idx(l)) },
+            );
+            [g[0] * q, g[1] * q, g[2] * q]
+        }
+    }
+
+    /// Adds the viscous force per unit mass of the form `VISC` to `f`.
+    #[inline(always)]
+    fn add_viscous_force<L: Lanes>(
+        &self,
+        f: &mut [L; 3],
+        d: [L; 3],
+        du: [L; 3],
+        g: [L; 3],
+        r2: L,
+        rr: L,
+    ) {
+        let v = match VISC {
+            // Morris et al. 1997 (model.md): always dissipative.
+            VISC_MORRIS => {
+                L::splat(2.0 * self.nu) * dot(d, g) / (rr * (r2 + L::splat(self.eps_h2)))
+            }
+            // The paper's literal form, nu m_j (u_j - u_i)/(rho_i rho_j) lap W.
+            VISC_LAPLACIAN => L::splat(-self.nu) * L::laplacian(self.kernel, r2.sqrt()) / rr,
+            _ => return,
+        };
+        for a in 0..3 {
+            f[a] = du[a].mul_add(v, f[a]);
+        }
     }
 }
 
@@ -592,14 +748,13 @@ impl<T: Copy + std::ops::AddAssign + std::ops::SubAssign> SharedSlice<T> {
 }
 
 impl SharedSlice<RateSums> {
-    /// `a[k] += v`, vector by vector. Safety: as [`SharedSlice::add`].
+    /// The 16 floats of element `k`, for [`Lanes::scatter_add16`]; they may be accessed
+    /// only while no other thread accesses element `k`.
     #[inline(always)]
-    unsafe fn add_sums(self, k: usize, v: RateSums) {
+    fn ptr16(self, k: usize) -> *mut Real {
         assert!(k < self.1);
-        let a = unsafe { &mut *self.0.add(k) };
-        for (a, v) in a.iter_mut().zip(v) {
-            *a += v;
-        }
+        // SAFETY: in bounds (asserted); a RateSums is 16 contiguous floats.
+        unsafe { self.0.add(k) as *mut Real }
     }
 }
 

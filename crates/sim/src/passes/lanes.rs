@@ -1,0 +1,423 @@
+//! The pair loops' SIMD lanes: one trait ([`Lanes`]) that the pair arithmetic of both
+//! passes is written in, and two widths of it.
+//!
+//! - [`F8`]: 8 lanes of f32 in an AVX register, with fused multiply-adds; used where the
+//!   CPU has AVX2 and FMA (a runtime check, [`for_each_layer`]).
+//! - `wide::f32x4`: 4 lanes in an SSE register, without fusion (x86_64's baseline, and
+//!   other CPUs).
+//!
+//! The two round differently (fused multiply-adds, and the lanes' sums added in another
+//! order), so a run's results depend on which the CPU takes; for one CPU they do not
+//! depend on the thread count.
+
+use crate::kernel::Kernel;
+use crate::neighbors::Grid;
+use crate::Real;
+use glam::Vec3A;
+use rayon::prelude::*;
+use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
+use wide::f32x4;
+
+/// Lane-parallel f32 arithmetic: lane `l` of every value belongs to the pair of lane `l`.
+pub(super) trait Lanes:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+{
+    /// The lane count.
+    const N: usize;
+    fn splat(v: Real) -> Self;
+    #[inline(always)]
+    fn zero() -> Self {
+        Self::splat(0.0)
+    }
+    fn sqrt(self) -> Self;
+    /// `self * b + c`, with one rounding where the width fuses it.
+    fn mul_add(self, b: Self, c: Self) -> Self;
+    /// `c - self * b`, with one rounding where the width fuses it.
+    fn neg_mul_add(self, b: Self, c: Self) -> Self;
+    /// The kernel's `grad_over_r` per lane.
+    fn grad_over_r<K: Kernel>(kernel: K, r: Self) -> Self;
+    /// The kernel's Laplacian per lane.
+    fn laplacian<K: Kernel>(kernel: K, r: Self) -> Self;
+    /// Lane `l` is `f(l)`.
+    fn gather(f: impl Fn(usize) -> Real) -> Self;
+    /// Lane `l` of `(x, y, z)` holds the components of `f(l)`.
+    fn gather3(f: impl Fn(usize) -> Vec3A) -> [Self; 3];
+    /// Calls `f(l, lane l of (x, y, z))` for each `l < count`, in order.
+    fn scatter3(v: [Self; 3], count: usize, f: impl FnMut(usize, Vec3A));
+    /// Calls `f(l, lane l)` for each `l < count`, in order.
+    fn for_each_lane(self, count: usize, f: impl FnMut(usize, Real));
+    /// Adds lane `l` of the 16 values `v` to the 16 floats at `f(l)`, for `l < count`.
+    ///
+    /// # Safety
+    /// Each `f(l)` must point to 16 floats that nothing else accesses meanwhile.
+    unsafe fn scatter_add16(v: &[Self; 16], count: usize, f: impl FnMut(usize) -> *mut Real);
+    /// The lanes of each of 16 values added up, in an order fixed by the width.
+    fn sum16(v: &[Self; 16]) -> [Real; 16];
+    /// The lanes added up, in an order fixed by the width.
+    fn lane_sum(self) -> Real;
+    /// `N` floats from `p`.
+    ///
+    /// # Safety
+    /// `p` must point to `N` readable floats.
+    unsafe fn load(p: *const Real) -> Self;
+    /// Bit `l` set where lane `l` of `self` is below that of `b`.
+    fn lt_bits(self, b: Self) -> u32;
+}
+
+impl Lanes for f32x4 {
+    const N: usize = 4;
+    #[inline(always)]
+    fn splat(v: Real) -> Self {
+        f32x4::splat(v)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32x4::sqrt(self)
+    }
+    #[inline(always)]
+    fn mul_add(self, b: Self, c: Self) -> Self {
+        self * b + c
+    }
+    #[inline(always)]
+    fn neg_mul_add(self, b: Self, c: Self) -> Self {
+        c - self * b
+    }
+    #[inline(always)]
+    fn grad_over_r<K: Kernel>(kernel: K, r: Self) -> Self {
+        kernel.grad_over_r4(r)
+    }
+    #[inline(always)]
+    fn laplacian<K: Kernel>(kernel: K, r: Self) -> Self {
+        kernel.laplacian4(r)
+    }
+    #[inline(always)]
+    fn gather(f: impl Fn(usize) -> Real) -> Self {
+        f32x4::new(std::array::from_fn(f))
+    }
+    #[inline(always)]
+    fn gather3(f: impl Fn(usize) -> Vec3A) -> [Self; 3] {
+        let v: [f32x4; 4] = std::array::from_fn(|l| f32x4::new(f(l).extend(0.0).to_array()));
+        let [a, b, c, _] = f32x4::transpose(v);
+        [a, b, c]
+    }
+    #[inline(always)]
+    fn scatter3(v: [Self; 3], count: usize, mut f: impl FnMut(usize, Vec3A)) {
+        let out = f32x4::transpose([v[0], v[1], v[2], f32x4::ZERO]);
+        for (l, v) in out.iter().enumerate().take(count) {
+            f(l, Vec3A::from_vec4(glam::Vec4::from_array(v.to_array())));
+        }
+    }
+    #[inline(always)]
+    fn for_each_lane(self, count: usize, mut f: impl FnMut(usize, Real)) {
+        for (l, &v) in self.to_array().iter().enumerate().take(count) {
+            f(l, v);
+        }
+    }
+    #[inline(always)]
+    unsafe fn scatter_add16(v: &[Self; 16], count: usize, mut f: impl FnMut(usize) -> *mut Real) {
+        // Lane l of each group of four rows, as one vector per neighbour and group.
+        let t: [[f32x4; 4]; 4] =
+            std::array::from_fn(|b| f32x4::transpose(std::array::from_fn(|r| v[4 * b + r])));
+        for l in 0..count {
+            let p = f(l) as *mut f32x4;
+            for (b, t) in t.iter().enumerate() {
+                // SAFETY: 16 floats at p (the caller's contract), 4 vectors; unaligned
+                // access is fine for the read-modify-write of a copy.
+                unsafe {
+                    let q = p.add(b);
+                    q.write_unaligned(q.read_unaligned() + t[l]);
+                }
+            }
+        }
+    }
+    #[inline(always)]
+    fn sum16(v: &[Self; 16]) -> [Real; 16] {
+        let mut out = [0.0; 16];
+        for b in 0..4 {
+            let [l0, l1, l2, l3] = f32x4::transpose(std::array::from_fn(|r| v[4 * b + r]));
+            out[4 * b..4 * b + 4].copy_from_slice(&((l0 + l2) + (l1 + l3)).to_array());
+        }
+        out
+    }
+    #[inline(always)]
+    fn lane_sum(self) -> Real {
+        let v = self.to_array();
+        (v[0] + v[2]) + (v[1] + v[3])
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const Real) -> Self {
+        // SAFETY: 4 readable floats at p (the caller's contract).
+        unsafe { (p as *const f32x4).read_unaligned() }
+    }
+    #[inline(always)]
+    fn lt_bits(self, b: Self) -> u32 {
+        use wide::CmpLt;
+        self.cmp_lt(b).move_mask() as u32
+    }
+}
+
+/// 8 lanes in an AVX register. Every method runs AVX2/FMA instructions: values of this
+/// type are made only inside `run_layer`, which [`for_each_layer`] enters after
+/// checking that the CPU has both, and every method is inlined into it.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{Kernel, Lanes, Real, Vec3A};
+    use std::arch::x86_64::*;
+    use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
+    use wide::f32x4;
+
+    #[derive(Clone, Copy)]
+    #[repr(transparent)]
+    pub(in crate::passes) struct F8(__m256);
+
+    // SAFETY (every `unsafe` block of this module): AVX2 and FMA are present (the type's
+    // contract above); memory accesses are stated where they occur.
+    macro_rules! binop {
+        ($tr:ident, $f:ident, $op:ident) => {
+            impl $tr for F8 {
+                type Output = F8;
+                #[inline(always)]
+                fn $f(self, b: F8) -> F8 {
+                    unsafe { F8($op(self.0, b.0)) }
+                }
+            }
+        };
+    }
+    binop!(Add, add, _mm256_add_ps);
+    binop!(Sub, sub, _mm256_sub_ps);
+    binop!(Mul, mul, _mm256_mul_ps);
+    binop!(Div, div, _mm256_div_ps);
+
+    impl Neg for F8 {
+        type Output = F8;
+        #[inline(always)]
+        fn neg(self) -> F8 {
+            unsafe { F8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))) }
+        }
+    }
+    impl AddAssign for F8 {
+        #[inline(always)]
+        fn add_assign(&mut self, b: F8) {
+            *self = *self + b;
+        }
+    }
+
+    #[inline(always)]
+    fn halves(v: F8) -> [f32x4; 2] {
+        // SAFETY: as above; __m128 and f32x4 are both one SSE register.
+        unsafe {
+            let lo = _mm256_castps256_ps128(v.0);
+            let hi = _mm256_extractf128_ps::<1>(v.0);
+            [
+                std::mem::transmute::<__m128, f32x4>(lo),
+                std::mem::transmute::<__m128, f32x4>(hi),
+            ]
+        }
+    }
+
+    #[inline(always)]
+    fn join(lo: f32x4, hi: f32x4) -> F8 {
+        // SAFETY: as `halves`.
+        unsafe {
+            F8(_mm256_set_m128(
+                std::mem::transmute::<f32x4, __m128>(hi),
+                std::mem::transmute::<f32x4, __m128>(lo),
+            ))
+        }
+    }
+
+    /// `lo` and `hi` as the two halves of one register.
+    #[inline(always)]
+    fn pair(lo: Vec3A, hi: Vec3A) -> __m256 {
+        unsafe { _mm256_set_m128(__m128::from(hi), __m128::from(lo)) }
+    }
+
+    /// Rows `(a, b, c, d)` of four lanes each, in both 128-bit halves, to columns.
+    #[inline(always)]
+    fn transpose4(r: [__m256; 4]) -> [__m256; 4] {
+        unsafe {
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            [
+                _mm256_shuffle_ps::<0x44>(t0, t2),
+                _mm256_shuffle_ps::<0xEE>(t0, t2),
+                _mm256_shuffle_ps::<0x44>(t1, t3),
+                _mm256_shuffle_ps::<0xEE>(t1, t3),
+            ]
+        }
+    }
+
+    /// Eight rows of eight to columns: `out[l][k] = r[k][l]`.
+    #[inline(always)]
+    fn transpose8(r: &[F8]) -> [__m256; 8] {
+        let a = transpose4([r[0].0, r[1].0, r[2].0, r[3].0]);
+        let b = transpose4([r[4].0, r[5].0, r[6].0, r[7].0]);
+        unsafe {
+            [
+                _mm256_permute2f128_ps::<0x20>(a[0], b[0]),
+                _mm256_permute2f128_ps::<0x20>(a[1], b[1]),
+                _mm256_permute2f128_ps::<0x20>(a[2], b[2]),
+                _mm256_permute2f128_ps::<0x20>(a[3], b[3]),
+                _mm256_permute2f128_ps::<0x31>(a[0], b[0]),
+                _mm256_permute2f128_ps::<0x31>(a[1], b[1]),
+                _mm256_permute2f128_ps::<0x31>(a[2], b[2]),
+                _mm256_permute2f128_ps::<0x31>(a[3], b[3]),
+            ]
+        }
+    }
+
+    impl Lanes for F8 {
+        const N: usize = 8;
+        #[inline(always)]
+        fn splat(v: Real) -> Self {
+            unsafe { F8(_mm256_set1_ps(v)) }
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            unsafe { F8(_mm256_sqrt_ps(self.0)) }
+        }
+        #[inline(always)]
+        fn mul_add(self, b: Self, c: Self) -> Self {
+            unsafe { F8(_mm256_fmadd_ps(self.0, b.0, c.0)) }
+        }
+        #[inline(always)]
+        fn neg_mul_add(self, b: Self, c: Self) -> Self {
+            unsafe { F8(_mm256_fnmadd_ps(self.0, b.0, c.0)) }
+        }
+        #[inline(always)]
+        fn grad_over_r<K: Kernel>(kernel: K, r: Self) -> Self {
+            let [lo, hi] = halves(r);
+            join(kernel.grad_over_r4(lo), kernel.grad_over_r4(hi))
+        }
+        #[inline(always)]
+        fn laplacian<K: Kernel>(kernel: K, r: Self) -> Self {
+            let [lo, hi] = halves(r);
+            join(kernel.laplacian4(lo), kernel.laplacian4(hi))
+        }
+        #[inline(always)]
+        fn gather(f: impl Fn(usize) -> Real) -> Self {
+            unsafe { F8(_mm256_setr_ps(f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7))) }
+        }
+        #[inline(always)]
+        fn gather3(f: impl Fn(usize) -> Vec3A) -> [Self; 3] {
+            let [x, y, z, _] = transpose4([
+                pair(f(0), f(4)),
+                pair(f(1), f(5)),
+                pair(f(2), f(6)),
+                pair(f(3), f(7)),
+            ]);
+            [F8(x), F8(y), F8(z)]
+        }
+        #[inline(always)]
+        fn scatter3(v: [Self; 3], count: usize, mut f: impl FnMut(usize, Vec3A)) {
+            let r = unsafe { transpose4([v[0].0, v[1].0, v[2].0, _mm256_setzero_ps()]) };
+            for l in 0..count {
+                let q = unsafe {
+                    if l < 4 {
+                        _mm256_castps256_ps128(r[l])
+                    } else {
+                        _mm256_extractf128_ps::<1>(r[l - 4])
+                    }
+                };
+                f(l, Vec3A::from(q));
+            }
+        }
+        #[inline(always)]
+        fn for_each_lane(self, count: usize, mut f: impl FnMut(usize, Real)) {
+            let mut a = [0.0; 8];
+            unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
+            for (l, &v) in a.iter().enumerate().take(count) {
+                f(l, v);
+            }
+        }
+        #[inline(always)]
+        unsafe fn scatter_add16(v: &[Self; 16], count: usize, mut f: impl FnMut(usize) -> *mut Real) {
+            let lo = transpose8(&v[..8]);
+            let hi = transpose8(&v[8..]);
+            for l in 0..count {
+                let p = f(l);
+                // SAFETY: 16 floats at p (the caller's contract).
+                unsafe {
+                    _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), lo[l]));
+                    let p = p.add(8);
+                    _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), hi[l]));
+                }
+            }
+        }
+        #[inline(always)]
+        fn sum16(v: &[Self; 16]) -> [Real; 16] {
+            let mut h = [f32x4::ZERO; 16];
+            for k in 0..16 {
+                let [lo, hi] = halves(v[k]);
+                h[k] = lo + hi;
+            }
+            <f32x4 as Lanes>::sum16(&h)
+        }
+        #[inline(always)]
+        fn lane_sum(self) -> Real {
+            let [lo, hi] = halves(self);
+            (lo + hi).lane_sum()
+        }
+        #[inline(always)]
+        unsafe fn load(p: *const Real) -> Self {
+            // SAFETY: 8 readable floats at p (the caller's contract).
+            unsafe { F8(_mm256_loadu_ps(p)) }
+        }
+        #[inline(always)]
+        fn lt_bits(self, b: Self) -> u32 {
+            unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, b.0)) as u32 }
+        }
+    }
+
+    /// Runs layer `z` of `pass` on [`F8`], compiled for AVX2 and FMA. `LayerPass::run` and
+    /// everything it calls that touches an `F8` are `#[inline(always)]` (closures
+    /// included), so that they are inlined here and the `F8` methods become single
+    /// instructions (a function or closure left out of line could not inline them).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(in crate::passes) unsafe fn run_layer<P: super::LayerPass>(pass: &P, z: usize) {
+        pass.run::<F8>(z)
+    }
+}
+
+/// One z layer of a pass ([`for_each_layer`]), for any lane width.
+pub(super) trait LayerPass: Sync {
+    /// The pass over the particles of layer `z`; must be `#[inline(always)]`, so that it
+    /// compiles into the caller's instruction set.
+    fn run<L: Lanes>(&self, z: usize);
+}
+
+/// Runs `pass` over every non-empty z layer of `grid`, one colour at a time
+/// ([`Grid::layer_colour`]), one task per layer: 8 lanes with FMA where the CPU has
+/// AVX2 and FMA, else 4.
+pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
+    #[cfg(target_arch = "x86_64")]
+    let wide8 =
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let wide8 = false;
+    for colour in 0..grid.colour_count() {
+        (0..grid.layer_count())
+            .into_par_iter()
+            .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
+            .for_each(|z| {
+                #[cfg(target_arch = "x86_64")]
+                if wide8 {
+                    // SAFETY: the CPU has AVX2 and FMA (checked above).
+                    return unsafe { avx::run_layer(pass, z) };
+                }
+                let _ = wide8;
+                pass.run::<f32x4>(z)
+            });
+    }
+}
