@@ -390,42 +390,47 @@ impl Grid {
         // The ranges are collected first and `f` called from this function's own loop,
         // never from a closure here: `f` may hold code that only inlines into this
         // function's caller (`passes`' lanes).
-        let mut ranges = [(0usize, 0usize, Vec3A::ZERO); 54];
-        let mut count = 0;
-        let mut push = |range: Range<usize>, c: Vec3A| {
-            if !range.is_empty() {
-                ranges[count] = (range.start, range.end, c);
-                count += 1;
-            }
-        };
         if PERIODIC {
             debug_assert!(self.is_periodic());
+            let mut ranges = [(0usize, 0usize, Vec3A::ZERO); 54];
+            let mut count = 0;
             self.for_each_neighbor_range(xi, |range, shift| {
                 let c = xi - shift;
-                push(range.start.max(i + 1)..range.end.min(hi), c);
-                push(range.start..range.end.min(wrap), c);
+                for r in [range.start.max(i + 1)..range.end.min(hi), range.start..range.end.min(wrap)] {
+                    if !r.is_empty() {
+                        ranges[count] = (r.start, r.end, c);
+                        count += 1;
+                    }
+                }
             });
+            for &(start, end, c) in &ranges[..count] {
+                f(start..end, c);
+            }
         } else {
             debug_assert!(!self.is_periodic());
             let Some(c) = self.coords(xi) else { return };
             let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
-            let mut row = |y: usize, z: usize, from: usize| {
+            let row = |y: usize, z: usize| {
                 let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
-                let start = (self.cell_start[first] as usize).max(from);
-                push(start..self.cell_start[last + 1] as usize, xi);
+                (self.cell_start[first] as usize, self.cell_start[last + 1] as usize)
             };
-            row(c[1], c[2], i + 1);
+            let mut rows = [(0usize, 0usize); 5];
+            let (start, end) = row(c[1], c[2]);
+            rows[0] = (start.max(i + 1), end);
             if c[1] + 1 < self.dims[1] {
-                row(c[1] + 1, c[2], 0);
+                rows[1] = row(c[1] + 1, c[2]);
             }
             if c[2] + 1 < self.dims[2] {
-                for y in c[1].saturating_sub(1)..=(c[1] + 1).min(self.dims[1] - 1) {
-                    row(y, c[2] + 1, 0);
+                let y0 = c[1].saturating_sub(1);
+                for y in y0..=(c[1] + 1).min(self.dims[1] - 1) {
+                    rows[2 + y - y0] = row(y, c[2] + 1);
                 }
             }
-        }
-        for &(start, end, c) in &ranges[..count] {
-            f(start..end, c);
+            for &(start, end) in &rows {
+                if start < end {
+                    f(start..end, xi);
+                }
+            }
         }
     }
 
