@@ -219,14 +219,15 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
                     // The grid filter's order of operations, so that both find the
                     // same pairs.
                     let r2 = (dx * dx + dy * dy) + dz * dz;
-                    let left = range.end - s;
                     let mut bits = r2.lt_bits(radius2);
+                    let left = range.end - s;
                     if left < L::N {
                         bits &= (1 << left) - 1;
                     }
                     while bits != 0 {
                         let j = s + bits.trailing_zeros() as usize;
-                        if let Some(slot) = k.checked_sub(first).and_then(|s| js.get_mut(s)) {
+                        // Below `first` this wraps to a large slot, which is skipped.
+                        if let Some(slot) = js.get_mut(k.wrapping_sub(first)) {
                             *slot = j as u32;
                         }
                         k += 1;

@@ -274,6 +274,19 @@ mod avx {
         }
     }
 
+    /// `p[0..8] += lo`, `p[8..16] += hi`.
+    ///
+    /// # Safety
+    /// 16 floats at `p`, accessed by nothing else meanwhile.
+    #[inline(always)]
+    unsafe fn add16(p: *mut Real, lo: __m256, hi: __m256) {
+        unsafe {
+            _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), lo));
+            let p = p.add(8);
+            _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), hi));
+        }
+    }
+
     impl Lanes for F8 {
         const N: usize = 8;
         #[inline(always)]
@@ -319,15 +332,22 @@ mod avx {
         #[inline(always)]
         fn scatter3(v: [Self; 3], count: usize, mut f: impl FnMut(usize, Vec3A)) {
             let r = unsafe { transpose4([v[0].0, v[1].0, v[2].0, _mm256_setzero_ps()]) };
-            for l in 0..count {
-                let q = unsafe {
-                    if l < 4 {
-                        _mm256_castps256_ps128(r[l])
-                    } else {
-                        _mm256_extractf128_ps::<1>(r[l - 4])
-                    }
-                };
-                f(l, Vec3A::from(q));
+            let lane = |l: usize| unsafe {
+                Vec3A::from(if l < 4 {
+                    _mm256_castps256_ps128(r[l])
+                } else {
+                    _mm256_extractf128_ps::<1>(r[l - 4])
+                })
+            };
+            // A whole group with constant lane numbers, so that `r` stays in registers.
+            if count == 8 {
+                for l in 0..8 {
+                    f(l, lane(l));
+                }
+            } else {
+                for l in 0..count {
+                    f(l, lane(l));
+                }
             }
         }
         #[inline(always)]
@@ -342,13 +362,15 @@ mod avx {
         unsafe fn scatter_add16(v: &[Self; 16], count: usize, mut f: impl FnMut(usize) -> *mut Real) {
             let lo = transpose8(&v[..8]);
             let hi = transpose8(&v[8..]);
-            for l in 0..count {
-                let p = f(l);
-                // SAFETY: 16 floats at p (the caller's contract).
-                unsafe {
-                    _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), lo[l]));
-                    let p = p.add(8);
-                    _mm256_storeu_ps(p, _mm256_add_ps(_mm256_loadu_ps(p), hi[l]));
+            // A whole group with constant lane numbers, so that `lo` and `hi` stay in
+            // registers. SAFETY: 16 floats at each f(l) (the caller's contract).
+            if count == 8 {
+                for l in 0..8 {
+                    unsafe { add16(f(l), lo[l], hi[l]) };
+                }
+            } else {
+                for l in 0..count {
+                    unsafe { add16(f(l), lo[l], hi[l]) };
                 }
             }
         }
