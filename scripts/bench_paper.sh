@@ -32,23 +32,29 @@ if [ -n "$scaling" ]; then
   s=${scenes[0]:-sphere_drop_b}
   [ ${#until_arg[@]} -gt 0 ] || until_arg=(--until 0.1)
   for r in $scaling; do
-    "$target/release/ooze" run "scenes/$s.toml" --no-mesh --no-render --quiet --force --threads "$threads" \
+    mkdir -p "$out/scaling_$s/$r"
+    # CPU seconds (user + system) as well as wall: on a shared machine the wall time
+    # measures the load, the CPU time the work.
+    /usr/bin/time -f "%U %S" -o "$out/scaling_$s/$r/cpu.txt" \
+      "$target/release/ooze" run "scenes/$s.toml" --no-mesh --no-render --quiet --force --threads "$threads" \
       --resolution "$r" --out "$out/scaling_$s/$r" "${until_arg[@]}" >/dev/null
   done
   python3 - "$out/scaling_$s" $scaling <<'PY'
 import json, math, sys
 rows = [json.load(open(f"{sys.argv[1]}/{r}/run.json")) for r in sys.argv[2:]]
-print(f"{'resolution':>10} {'particles':>9} {'steps':>7} {'wall_s':>8} {'ms/step':>8}  dt set by")
-for r, j in zip(sys.argv[2:], rows):
+cpu = [sum(map(float, open(f"{sys.argv[1]}/{r}/cpu.txt").read().split()[-2:])) for r in sys.argv[2:]]
+print(f"{'resolution':>10} {'particles':>9} {'steps':>7} {'wall_s':>8} {'ms/step':>8} {'cpu_s':>8} {'cpu_ms/step':>11}  dt set by")
+for r, j, c in zip(sys.argv[2:], rows, cpu):
     print(f"{r:>10} {j['particles']:>9} {j['steps']:>7} {j['wall_time_s']:>8.2f} "
-          f"{1e3 * j['wall_time_s'] / j['steps']:>8.2f}  {j['dt']['dominant']}")
+          f"{1e3 * j['wall_time_s'] / j['steps']:>8.2f} {c:>8.2f} {1e3 * c / j['steps']:>11.2f}  {j['dt']['dominant']}")
 def slope(ys):
     xs = [math.log(j["particles"]) for j in rows]
     ys = [math.log(y) for y in ys]
     mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
 print(f"fits: steps ~ N^{slope([j['steps'] for j in rows]):.3f}, "
-      f"wall ~ N^{slope([j['wall_time_s'] for j in rows]):.3f}")
+      f"wall ~ N^{slope([j['wall_time_s'] for j in rows]):.3f}, cpu ~ N^{slope(cpu):.3f}, "
+      f"cpu per step ~ N^{slope([c / j['steps'] for j, c in zip(rows, cpu)]):.3f}")
 PY
   exit 0
 fi

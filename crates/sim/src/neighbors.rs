@@ -396,7 +396,10 @@ impl Grid {
             let mut count = 0;
             self.for_each_neighbor_range(xi, |range, shift| {
                 let c = xi - shift;
-                for r in [range.start.max(i + 1)..range.end.min(hi), range.start..range.end.min(wrap)] {
+                for r in [
+                    range.start.max(i + 1)..range.end.min(hi),
+                    range.start..range.end.min(wrap),
+                ] {
                     if !r.is_empty() {
                         ranges[count] = (r.start, r.end, c);
                         count += 1;
@@ -412,7 +415,10 @@ impl Grid {
             let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
             let row = |y: usize, z: usize| {
                 let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
-                (self.cell_start[first] as usize, self.cell_start[last + 1] as usize)
+                (
+                    self.cell_start[first] as usize,
+                    self.cell_start[last + 1] as usize,
+                )
             };
             let mut rows = [(0usize, 0usize); 5];
             let (start, end) = row(c[1], c[2]);

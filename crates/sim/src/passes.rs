@@ -26,7 +26,7 @@ use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
 use crate::Real;
 use glam::{Mat3, Vec3A};
-use lanes::{for_each_layer, LayerPass, Lanes};
+use lanes::{for_each_layer, Lanes, LayerPass};
 use rayon::prelude::*;
 
 /// Material constants in the hot path's precision.
@@ -299,8 +299,8 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
                     group.len(),
                     #[inline(always)]
                     |l, v| {
-                    // SAFETY: as above.
-                    unsafe { self.drho.add(group[l] as usize, v) }
+                        // SAFETY: as above.
+                        unsafe { self.drho.add(group[l] as usize, v) }
                     },
                 );
             }
@@ -360,7 +360,11 @@ fn separations<L: Lanes, const PERIODIC: bool>(
 /// `a - b` per lane, with `a` the same in every lane.
 #[inline(always)]
 fn differences<L: Lanes>(a: Vec3A, b: [L; 3]) -> [L; 3] {
-    [L::splat(a.x) - b[0], L::splat(a.y) - b[1], L::splat(a.z) - b[2]]
+    [
+        L::splat(a.x) - b[0],
+        L::splat(a.y) - b[1],
+        L::splat(a.z) - b[2],
+    ]
 }
 
 #[inline(always)]

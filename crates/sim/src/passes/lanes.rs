@@ -317,7 +317,18 @@ mod avx {
         }
         #[inline(always)]
         fn gather(f: impl Fn(usize) -> Real) -> Self {
-            unsafe { F8(_mm256_setr_ps(f(0), f(1), f(2), f(3), f(4), f(5), f(6), f(7))) }
+            unsafe {
+                F8(_mm256_setr_ps(
+                    f(0),
+                    f(1),
+                    f(2),
+                    f(3),
+                    f(4),
+                    f(5),
+                    f(6),
+                    f(7),
+                ))
+            }
         }
         #[inline(always)]
         fn gather3(f: impl Fn(usize) -> Vec3A) -> [Self; 3] {
@@ -359,7 +370,11 @@ mod avx {
             }
         }
         #[inline(always)]
-        unsafe fn scatter_add16(v: &[Self; 16], count: usize, mut f: impl FnMut(usize) -> *mut Real) {
+        unsafe fn scatter_add16(
+            v: &[Self; 16],
+            count: usize,
+            mut f: impl FnMut(usize) -> *mut Real,
+        ) {
             let lo = transpose8(&v[..8]);
             let hi = transpose8(&v[8..]);
             // A whole group with constant lane numbers, so that `lo` and `hi` stay in
