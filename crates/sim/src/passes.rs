@@ -828,9 +828,10 @@ mod tests {
         (p, grid, CubicSpline::new(h), c)
     }
 
-    /// Pass 2's accelerations with `slots` list slots per particle; and whether a list
-    /// overflowed (so the grid fallback ran).
-    fn accelerations(slots: usize) -> (Vec<Vec3A>, bool) {
+    /// Pass 2's accelerations with `slots` list slots per particle, on 4 lanes or on the
+    /// widest the CPU has; and whether a list overflowed (so the grid fallback ran).
+    fn accelerations(slots: usize, four_lanes: bool) -> (Vec<Vec3A>, bool) {
+        lanes::FOUR_LANES.with(|f| f.set(four_lanes));
         let (mut p, grid, k, c) = cloud();
         let mut list = NeighborList::new(p.len(), slots);
         let stress = p.stress_over_rho2.clone();
@@ -843,11 +844,18 @@ mod tests {
 
     /// Each pair once, scattered to both particles, against eq. 14 summed over every
     /// neighbour of every particle directly, in f64 (the independent reference); and the
-    /// grid fallback of an overflowing list giving the very same result as the list.
+    /// grid fallback of an overflowing list giving the very same result as the list. Both
+    /// lane widths (the 8-lane one where the CPU has AVX2 and FMA).
     #[test]
     fn momentum_pass_matches_the_direct_double_sum() {
+        for four_lanes in [false, true] {
+            momentum_pass_matches_the_direct_double_sum_on(four_lanes);
+        }
+    }
+
+    fn momentum_pass_matches_the_direct_double_sum_on(four_lanes: bool) {
         let (p, _, k, c) = cloud();
-        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3));
+        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3), four_lanes);
         assert!(!overflowed);
         let eps_h2 = 0.01 * (k.h() as f64).powi(2);
         let mut worst = 0.0f64;
@@ -875,10 +883,15 @@ mod tests {
             worst = worst.max((ai.as_dvec3() - want).length());
             scale = scale.max(want.length());
         }
-        // Measured: 2.92e-5 of 185.8 (1.6e-7, f32 round-off); 1.5x that.
-        assert!(worst < 2.4e-7 * scale, "worst {worst} of {scale}");
+        // Measured: 2.92e-5 (4 lanes), 2.87e-5 (8 lanes with FMA) of 185.8 (1.6e-7, f32
+        // round-off); 1.5x that.
+        assert!(
+            worst < 2.4e-7 * scale,
+            "worst {worst} of {scale} (four lanes: {four_lanes})"
+        );
+        eprintln!("four lanes {four_lanes}: worst {worst:.3e} of {scale:.1}");
         // Two slots per particle on average: the lists overflow and pass 2 scans the grid.
-        let (b, overflowed) = accelerations(2);
+        let (b, overflowed) = accelerations(2, four_lanes);
         assert!(overflowed);
         assert_eq!(a, b);
     }

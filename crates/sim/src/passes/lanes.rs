@@ -1,7 +1,7 @@
 //! The pair loops' SIMD lanes: one trait ([`Lanes`]) that the pair arithmetic of both
 //! passes is written in, and two widths of it.
 //!
-//! - [`F8`]: 8 lanes of f32 in an AVX register, with fused multiply-adds; used where the
+//! - `F8`: 8 lanes of f32 in an AVX register, with fused multiply-adds; used where the
 //!   CPU has AVX2 and FMA (a runtime check, [`for_each_layer`]).
 //! - `wide::f32x4`: 4 lanes in an SSE register, without fusion (x86_64's baseline, and
 //!   other CPUs).
@@ -427,6 +427,13 @@ mod avx {
     }
 }
 
+#[cfg(test)]
+thread_local! {
+    /// Tests set this to run [`for_each_layer`] on 4 lanes on any CPU (read on the calling
+    /// thread, before the layers are handed out).
+    pub(super) static FOUR_LANES: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 /// One z layer of a pass ([`for_each_layer`]), for any lane width.
 pub(super) trait LayerPass: Sync {
     /// The pass over the particles of layer `z`; must be `#[inline(always)]`, so that it
@@ -443,6 +450,8 @@ pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
         std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
     #[cfg(not(target_arch = "x86_64"))]
     let wide8 = false;
+    #[cfg(test)]
+    let wide8 = wide8 && !FOUR_LANES.with(|f| f.get());
     for colour in 0..grid.colour_count() {
         (0..grid.layer_count())
             .into_par_iter()
