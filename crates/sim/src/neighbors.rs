@@ -7,7 +7,7 @@
 //! nothing.
 //!
 //! Each pair is evaluated once in both passes: the particle that *owns* a pair finds it
-//! ([`Grid::for_each_owned_neighbor`]) and keeps it in its [`NeighborList`] (see
+//! (in the ranges of [`Grid::for_each_owned_range`]) and keeps it in its [`NeighborList`] (see
 //! [`Grid::owned_bounds`]), and the pair's two contributions go to both particles. The owner's z layer of cells is the
 //! other's layer or the one below it, so a pass that runs the layers of one colour
 //! ([`Grid::layer_colour`]) at a time writes disjoint memory from each layer, in an order
@@ -336,44 +336,8 @@ impl Grid {
         }
     }
 
-    /// [`Grid::for_each_neighbor`] for the neighbours particle `i` owns: calls `f(j, x_i -
-    /// x_j)` for every `j` with `i < j < hi` or `j < wrap` ([`Grid::owned_bounds`]) closer
-    /// to `xi` (= `positions[i]`) than `sqrt(radius2)`, in increasing `j` order within
-    /// each range. Only the owned part of each range is tested, about half of the
-    /// candidates.
-    #[inline]
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn for_each_owned_neighbor<const PERIODIC: bool>(
-        &self,
-        positions: &[Vec3A],
-        i: usize,
-        xi: Vec3A,
-        (hi, wrap): (usize, usize),
-        radius2: Real,
-        mut f: impl FnMut(usize, Vec3A),
-    ) {
-        let mut scan = |range: Range<usize>, xs_i: Vec3A| {
-            let later = range.start.max(i + 1)..range.end.min(hi);
-            if !later.is_empty() {
-                self.filter(later, xs_i, radius2, |j| f(j, xs_i - positions[j]));
-            }
-            if PERIODIC {
-                let wrapped = range.start..range.end.min(wrap);
-                if !wrapped.is_empty() {
-                    self.filter(wrapped, xs_i, radius2, |j| f(j, xs_i - positions[j]));
-                }
-            }
-        };
-        if PERIODIC {
-            debug_assert!(self.is_periodic());
-            self.for_each_neighbor_range(xi, |range, shift| scan(range, xi - shift));
-        } else {
-            debug_assert!(!self.is_periodic());
-            self.for_each_row(xi, |range| scan(range, xi));
-        }
-    }
-
-    /// The candidate ranges of [`Grid::for_each_owned_neighbor`], for a caller that runs
+    /// The candidate ranges of the neighbours particle `i` owns (`i < j < hi` or `j < wrap`,
+    /// [`Grid::owned_bounds`]), for a caller that runs
     /// its own range filter over [`Grid::coordinates`]: calls `f(range, c)` for each
     /// sorted-index range that may hold neighbours `i` owns, with `c` the point to test
     /// them against (`xi` or its periodic image), in increasing `j` order within each
