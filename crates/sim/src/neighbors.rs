@@ -345,7 +345,7 @@ impl Grid {
     /// that can hold owned neighbours are visited: the rest of `i`'s row, the next row of
     /// its layer, and the 3 rows of the next layer.
     #[inline(always)]
-    pub fn for_each_owned_range<const PERIODIC: bool>(
+    pub(crate) fn for_each_owned_range<const PERIODIC: bool>(
         &self,
         i: usize,
         xi: Vec3A,
@@ -409,12 +409,12 @@ impl Grid {
     /// each with [`Grid::PADDING`] elements past the particles, so that a range filter may
     /// load that many past a range's end.
     #[inline]
-    pub fn coordinates(&self) -> [&[Real]; 3] {
+    pub(crate) fn coordinates(&self) -> [&[Real]; 3] {
         [&self.soa[0], &self.soa[1], &self.soa[2]]
     }
 
     /// Elements of padding of [`Grid::coordinates`].
-    pub const PADDING: usize = GROUP;
+    pub(crate) const PADDING: usize = GROUP;
 
     /// [`Grid::for_each_neighbor`] with the kernel gradient: calls `f(j, grad_i W_ij)` for
     /// every particle `j` within `kernel`'s support of `xi` (`i` itself included, with a
