@@ -7,7 +7,7 @@ usage: scripts/bench_mesh.py [--out DIR] [--repeat N] [--cases a,b,...] [--threa
 Both tools get the same particle file, particle radius r = spacing / 2, smoothing length
 (splashsurf's `-l` = h / r), cube size (splashsurf's `-c` in r, ooze's `--cell-size` in
 spacings = c / 2), iso threshold and rest density, and the same number of threads. Each
-run reads the frame and writes a PLY. Reported per tool: wall time (best of --repeat runs),
+run reads the frame and writes a PLY. Reported per tool: wall time (median of --repeat runs),
 CPU time, peak resident memory, triangles and enclosed volume (from `ooze compare`, which
 also checks that both meshes are closed and gives the Hausdorff distance between them).
 
@@ -36,8 +36,9 @@ particles), `ooze mesh RUN --format ply` against `splashsurf reconstruct RUN/par
 against splashsurf's default (both isotropic, unsmoothed); defaults = ooze's defaults
 (anisotropic, 10 smoothing iterations, normals) against splashsurf with
 `--mesh-smoothing-iters 10 --mesh-smoothing-weights=on --normals=on`. Each tool runs
---repeat times, alternating with the other; the table gives the smallest wall and CPU time of
-each and their ratios (ooze / splashsurf: the issue's target is <= 0.5).
+--repeat times, alternating with the other; the table gives the median wall and CPU time of
+each and the median of the pairs' ratios (ooze / splashsurf, each ooze run against the
+splashsurf run right after it: the issue's target is <= 0.5).
 
 splashsurf recomputes densities from the positions (SPH sum); ooze uses the frame's. For
 the balls and drop400_sum the frame carries the SPH sum, so both see the same colour field;
@@ -47,6 +48,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -95,15 +97,23 @@ SPLASHSURF_FIELD = {"iso": [], "defaults": ["--mesh-smoothing-iters", 10,
 
 
 def alternate(ooze_cmd, ss_cmd, repeat, env):
-    """Runs the two commands alternately `repeat` times; the smallest wall and CPU time of
-    each (separately) and its largest peak RSS."""
+    """Runs the two commands alternately `repeat` times, back to back; the median wall and
+    CPU time of each (separately), the median of the per-pair wall ratios (ooze's run
+    against the splashsurf run right after it, so that both saw the same machine load), and
+    the largest peak RSS."""
     runs = {"ooze": [], "splashsurf": []}
     for _ in range(repeat):
         for tool, cmd in (("ooze", ooze_cmd), ("splashsurf", ss_cmd)):
             runs[tool].append(timed(cmd, env))
-    return {tool: {"wall_s": min(m[0] for m in ms), "cpu_s": min(m[1] for m in ms),
-                   "peak_mib": max(m[2] for m in ms), "runs": len(ms)}
-            for tool, ms in runs.items()}
+    out = {tool: {"wall_s": statistics.median(m[0] for m in ms),
+                  "cpu_s": statistics.median(m[1] for m in ms),
+                  "wall_runs": [m[0] for m in ms], "cpu_runs": [m[1] for m in ms],
+                  "peak_mib": max(m[2] for m in ms), "runs": len(ms)}
+           for tool, ms in runs.items()}
+    pairs = list(zip(runs["ooze"], runs["splashsurf"]))
+    out["pair_wall_ratio"] = statistics.median(o[0] / s[0] for o, s in pairs)
+    out["pair_cpu_ratio"] = statistics.median(o[1] / s[1] for o, s in pairs)
+    return out
 
 
 def frame_meta(path):
@@ -223,6 +233,7 @@ def main():
                     "splashsurf": {**best["splashsurf"], "triangles": cj["b"]["triangles"],
                                    "volume": cj["b"]["volume"]},
                     "volume_rel_diff": cj["volume_relative_difference"],
+                    "pair_wall_ratio": best["pair_wall_ratio"], "pair_cpu_ratio": best["pair_cpu_ratio"],
                     "hausdorff_over_dx": cj["hausdorff"] / (2 * r),
                     "commands": {"ooze": " ".join(map(str, ooze_cmd)),
                                  "splashsurf": " ".join(map(str, ss_cmd))},
@@ -261,6 +272,7 @@ def main():
                     "splashsurf": {**best["splashsurf"], "triangles": c["b"]["triangles"],
                                    "volume": c["b"]["volume"]},
                     "volume_rel_diff": c["volume_relative_difference"],
+                    "pair_wall_ratio": best["pair_wall_ratio"], "pair_cpu_ratio": best["pair_cpu_ratio"],
                     "hausdorff_over_dx": c["hausdorff"] / dx,
                     "commands": {"ooze": " ".join(map(str, ooze_cmd)),
                                  "splashsurf": " ".join(map(str, ss_cmd))},
@@ -294,20 +306,22 @@ def main():
             "ooze": {**best["ooze"], "triangles": c["a"]["triangles"], "volume": c["a"]["volume"]},
             "splashsurf": {**best["splashsurf"], "triangles": c["b"]["triangles"], "volume": c["b"]["volume"]},
             "volume_rel_diff": c["volume_relative_difference"], "hausdorff_over_dx": c["hausdorff"] / dx,
+            "pair_wall_ratio": best["pair_wall_ratio"], "pair_cpu_ratio": best["pair_cpu_ratio"],
             "commands": {"ooze": " ".join(map(str, ooze_cmd)), "splashsurf": " ".join(map(str, ss_cmd))},
         })
     (out / "bench_mesh.json").write_text(json.dumps(rows, indent=2))
     load = os.getloadavg()
-    print(f"\n{a.threads} threads, {a.repeat} alternate runs each, smallest times; load average "
+    print(f"\n{a.threads} threads, {a.repeat} alternate runs each, median times; load average "
           f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores. Times include "
-          "reading the frames and writing the PLY.\n")
+          "reading the frames and writing the PLY. Ratios: the median over the alternated pairs "
+          "of ooze's run / the splashsurf run right after it.\n")
     print("| case | pairing | particles | cube | tool | wall (s) | CPU (s) | peak RSS (MiB) | triangles | "
           "volume | ooze/splashsurf wall | CPU | vol. diff | Hausdorff |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         o, s = r["ooze"], r["splashsurf"]
         for tool, m in (("ooze", o), ("splashsurf", s)):
-            extra = (f"{o['wall_s'] / s['wall_s']:.2f}x | {o['cpu_s'] / s['cpu_s']:.2f}x | "
+            extra = (f"{r['pair_wall_ratio']:.2f}x | {r['pair_cpu_ratio']:.2f}x | "
                      f"{100 * r['volume_rel_diff']:+.3f}% | {r['hausdorff_over_dx']:.3f} dx"
                      if tool == "ooze" else " | | | ")
             print(f"| {r['case']} | {r['pairing']} | {r['particles']} | {r['cube_over_r']} r | {tool} | "

@@ -23,6 +23,12 @@ pub trait Kernel: Copy + Send + Sync + 'static {
     }
     /// W(r, h) (1/m^3).
     fn w(&self, r: Real) -> Real;
+    /// W(r, h) in row form: the same polynomial written without branches (each piece
+    /// clamped at 0 instead of selected), so that a loop over a row of points vectorises.
+    /// The mesher's splat and summation densities evaluate it 8 points at a time. Equal to
+    /// [`Kernel::w`] to rounding for every r >= 0 (tested against it below), and exactly 0
+    /// for r >= 2h, so lanes past the support add nothing.
+    fn w_row(&self, r: Real) -> Real;
     /// (1/r) dW/dr (1/m^5), finite at r = 0, so that grad_i W_ij = x_ij * grad_over_r(r).
     fn grad_over_r(&self, r: Real) -> Real;
     /// The Laplacian of W, d2W/dr2 + (2/r) dW/dr (1/m^5). Used only by the paper's literal
@@ -107,6 +113,15 @@ impl Kernel for CubicSpline {
             0.0
         }
     }
+    /// sigma (0.25 (2 - q)+^3 - (1 - q)+^3): for q < 1 this is 1 - 1.5 q^2 + 0.75 q^3
+    /// expanded, for 1 <= q < 2 the outer piece, beyond 2 zero.
+    #[inline(always)]
+    fn w_row(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        let a = (2.0 - q).max(0.0);
+        let b = (1.0 - q).max(0.0);
+        self.sigma * (0.25 * a * a * a - b * b * b)
+    }
     #[inline]
     fn grad_over_r(&self, r: Real) -> Real {
         let q = r * self.inv_h;
@@ -188,6 +203,14 @@ impl Kernel for WendlandC2 {
         } else {
             0.0
         }
+    }
+    /// alpha (1 - q/2)+^4 (1 + 2q): the clamp makes it 0 from q = 2 on.
+    #[inline(always)]
+    fn w_row(&self, r: Real) -> Real {
+        let q = r * self.inv_h;
+        let t = (1.0 - 0.5 * q).max(0.0);
+        let t2 = t * t;
+        self.alpha * t2 * t2 * (1.0 + 2.0 * q)
     }
     #[inline]
     fn grad_over_r(&self, r: Real) -> Real {
@@ -300,6 +323,49 @@ mod tests {
                 assert_eq!(l[lane], k.laplacian(r), "lap at r = {r}");
             }
         }
+    }
+
+    /// The row form against the point kernel at 200,001 distances from 0 to 2.5h (both
+    /// pieces, q = 1 and the support edge among them), for three smoothing lengths: equal
+    /// to a few ulps of W(0) (measured: at most 3.9e-7 W(0) for the cubic spline, whose
+    /// inner piece 0.25 (2 - q)^3 - (1 - q)^3 cancels near q = 0, and 0 for Wendland, the
+    /// same expression; asserted 6e-7 W(0)), and exactly 0 from 2h on.
+    fn check_row_form<K: Kernel>() -> f64 {
+        let mut worst = 0.0f64;
+        for h in [0.01, 0.37, 2.0] {
+            let k = K::new(h);
+            let w0 = k.w(0.0) as f64;
+            let n = 200_000;
+            for i in 0..=n {
+                let r = (2.5 * h as f64 * i as f64 / n as f64) as Real;
+                let (row, point) = (k.w_row(r) as f64, k.w(r) as f64);
+                let err = (row - point).abs() / w0;
+                worst = worst.max(err);
+                assert!(err < 6e-7, "h = {h}, r = {r}: row form {row} vs {point}");
+                if r >= 2.0 * h {
+                    assert_eq!(
+                        row, 0.0,
+                        "h = {h}, r = {r}: row form not 0 past the support"
+                    );
+                }
+            }
+            // The pieces' boundaries themselves, and just either side of them.
+            for q in [1.0, 2.0] {
+                let r = q * h;
+                for r in [r, r.next_up(), r.next_down()] {
+                    let err = (k.w_row(r) as f64 - k.w(r) as f64).abs() / w0;
+                    assert!(err < 6e-7, "h = {h}, r = {r}: {err}");
+                }
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn row_forms_match_the_point_kernels() {
+        let cubic = check_row_form::<CubicSpline>();
+        let wendland = check_row_form::<WendlandC2>();
+        eprintln!("largest |w_row - w| / W(0): cubic {cubic:.2e}, Wendland {wendland:.2e}");
     }
 
     #[test]

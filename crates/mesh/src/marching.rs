@@ -11,61 +11,84 @@
 //! differences at the edge's two ends, interpolated like the position), which points outward
 //! because c falls off outside.
 
-use crate::field::{local, SparseField, BLOCK};
+use crate::field::{local, Block, SparseField, BLOCK};
 use crate::table::{CORNERS, EDGES, TRIANGLES};
 use crate::Mesh;
 use rayon::prelude::*;
 
 const B: i64 = BLOCK as i64;
-/// Padded block edge: local coordinates -1..=BLOCK+1.
-const P: usize = BLOCK + 3;
 /// Keeps interpolated vertices off the grid points, so no triangle collapses to a line.
 const T_MIN: f32 = 1e-3;
+/// Bits 0..BLOCK of a row mask: the block's own points.
+const OWN: u32 = (1 << BLOCK) - 1;
 
-#[inline]
-fn pidx(x: i64, y: i64, z: i64) -> usize {
-    (x + 1) as usize + P * ((y + 1) as usize + P * (z + 1) as usize)
+/// A block and its 26 neighbours (`None` where not stored: c = 0), read at local
+/// coordinates -1..=BLOCK+1 of the centre block.
+struct Neighbourhood<'a> {
+    blocks: [Option<&'a Block>; 27],
 }
 
-/// The block's values with a one-point frame below and two above, from its 26 neighbours.
-fn padded(field: &SparseField, coord: [i64; 3], pad: &mut [f32]) {
-    pad.fill(0.0);
-    for ox in -1..=1i64 {
-        for oy in -1..=1i64 {
-            for oz in -1..=1i64 {
-                let Some(nb) = field.block([coord[0] + ox, coord[1] + oy, coord[2] + oz]) else {
-                    continue;
-                };
-                // The range of local coordinates (of the centre block) this neighbour covers.
-                let span = |o: i64| match o {
-                    -1 => (-1, -1),
-                    0 => (0, B - 1),
-                    _ => (B, B + 1),
-                };
-                let (sx, sy, sz) = (span(ox), span(oy), span(oz));
-                for z in sz.0..=sz.1 {
-                    for y in sy.0..=sy.1 {
-                        for x in sx.0..=sx.1 {
-                            let l = local(
-                                (x - ox * B) as usize,
-                                (y - oy * B) as usize,
-                                (z - oz * B) as usize,
-                            );
-                            pad[pidx(x, y, z)] = nb.get(l);
-                        }
-                    }
-                }
-            }
+impl<'a> Neighbourhood<'a> {
+    fn new(field: &'a SparseField, coord: [i64; 3]) -> Self {
+        Neighbourhood {
+            blocks: std::array::from_fn(|o| {
+                let d = [o as i64 / 9 - 1, (o as i64 / 3) % 3 - 1, o as i64 % 3 - 1];
+                field.block([coord[0] + d[0], coord[1] + d[1], coord[2] + d[2]])
+            }),
         }
+    }
+
+    /// c at local point (x, y, z) of the centre block, each in -1..=BLOCK+1.
+    #[inline]
+    fn value(&self, x: i64, y: i64, z: i64) -> f32 {
+        let o = |v: i64| (v >= 0) as i64 + (v >= B) as i64;
+        let (ox, oy, oz) = (o(x), o(y), o(z));
+        match self.blocks[(ox * 9 + oy * 3 + oz) as usize] {
+            Some(b) => b.get(local(
+                (x - (ox - 1) * B) as usize,
+                (y - (oy - 1) * B) as usize,
+                (z - (oz - 1) * B) as usize,
+            )),
+            None => 0.0,
+        }
+    }
+
+    /// Bit z (0..=BLOCK) set where the point (x, y, z) is inside (c > iso); x and y in
+    /// 0..=BLOCK. The first BLOCK bits come from one block row, 16 comparisons that
+    /// vectorise, the last from the block above.
+    #[inline]
+    fn row_mask(&self, x: i64, y: i64, iso: f32) -> u32 {
+        let (ox, oy) = ((x >= B) as i64, (y >= B) as i64);
+        let (lx, ly) = ((x - ox * B) as usize, (y - oy * B) as usize);
+        let column = ((ox + 1) * 9 + (oy + 1) * 3) as usize;
+        let inside = |v: f32| (v > iso) as u32;
+        let own = match self.blocks[column + 1] {
+            Some(b) if !b.is_deep() => {
+                let row: &[f32; BLOCK] = b.values[local(lx, ly, 0)..][..BLOCK]
+                    .try_into()
+                    .expect("a block row is BLOCK long");
+                row.iter()
+                    .enumerate()
+                    .fold(0, |m, (z, &v)| m | inside(v) << z)
+            }
+            Some(b) => OWN * inside(b.min),
+            None => OWN * inside(0.0),
+        };
+        let top = self.blocks[column + 2].map_or(0.0, |b| b.get(local(lx, ly, 0)));
+        own | inside(top) << BLOCK
     }
 }
 
-/// Vertices owned by one block, sorted by `key = local point index * 3 + axis`.
+/// What pass 1 finds in one block: the vertices on the crossing edges it owns, sorted by
+/// `key = local point index * 3 + axis`, and its cells that cross the level (lowest
+/// corner in the block), sorted in the order their triangles are written (z slowest, x
+/// fastest), each packed as `((z * BLOCK + y) * BLOCK + x) << 8 | case`.
 #[derive(Default)]
 struct Owned {
     keys: Vec<u32>,
     positions: Vec<[f32; 3]>,
     normals: Vec<[f32; 3]>,
+    cells: Vec<u32>,
 }
 
 impl Owned {
@@ -81,13 +104,10 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
     for (ci, &bi) in candidates.iter().enumerate() {
         slot[bi] = ci as u32;
     }
-    // Pass 1: vertices on the crossing edges each block owns.
+    // Pass 1: vertices on the crossing edges each block owns, and its crossing cells.
     let owned: Vec<Owned> = candidates
         .par_iter()
-        .map_init(
-            || vec![0.0f32; P * P * P],
-            |pad, &bi| block_vertices(field, field.blocks[bi].coord, iso, pad),
-        )
+        .map(|&bi| block_surface(field, field.blocks[bi].coord, iso))
         .collect();
     let mut offsets = Vec::with_capacity(owned.len() + 1);
     let mut total = 0u32;
@@ -101,13 +121,10 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
         owned: &owned,
         offsets: &offsets,
     };
-    // Pass 2: triangles of the cells whose lowest corner is in each block.
-    let triangles: Vec<Vec<[u32; 3]>> = candidates
-        .par_iter()
-        .map_init(
-            || vec![0.0f32; P * P * P],
-            |pad, &bi| welded.block_triangles(field.blocks[bi].coord, iso, pad),
-        )
+    // Pass 2: the triangles of each block's crossing cells.
+    let triangles: Vec<Vec<[u32; 3]>> = (0..candidates.len())
+        .into_par_iter()
+        .map(|ci| welded.block_triangles(field.blocks[candidates[ci]].coord, &owned[ci].cells))
         .collect();
 
     let mut mesh = Mesh::default();
@@ -144,60 +161,105 @@ fn crossing_blocks(field: &SparseField, iso: f32) -> Vec<usize> {
         .collect()
 }
 
-/// The vertices on the crossing edges whose lower end lies in block `coord`, with their
-/// normals (see the module text); `pad` is scratch of `P^3` values.
-fn block_vertices(field: &SparseField, coord: [i64; 3], iso: f32, pad: &mut [f32]) -> Owned {
-    padded(field, coord, pad);
-    let cell = field.cell;
+/// Pass 1 on block `coord`: which points are inside, as one bit mask per row along z
+/// (`masks[x][y]`, points 0..=BLOCK on each axis), from which the crossing edges and cells
+/// follow by bit operations; then the vertices on the crossing edges the block owns, with
+/// their normals (see the module text), and the crossing cells with their cases.
+fn block_surface(field: &SparseField, coord: [i64; 3], iso: f32) -> Owned {
+    const N: usize = BLOCK + 1;
+    let around = Neighbourhood::new(field, coord);
+    let mut masks = [[0u32; N]; N];
+    for (x, column) in masks.iter_mut().enumerate() {
+        for (y, m) in column.iter_mut().enumerate() {
+            *m = around.row_mask(x as i64, y as i64, iso);
+        }
+    }
     let mut out = Owned::default();
-    let grad = |pad: &[f32], x: i64, y: i64, z: i64| -> [f32; 3] {
-        [
-            pad[pidx(x + 1, y, z)] - pad[pidx(x - 1, y, z)],
-            pad[pidx(x, y + 1, z)] - pad[pidx(x, y - 1, z)],
-            pad[pidx(x, y, z + 1)] - pad[pidx(x, y, z - 1)],
-        ]
-    };
-    // x, y, z order: keys come out sorted (z is fastest in `local`).
-    for x in 0..B {
-        for y in 0..B {
-            for z in 0..B {
-                let v0 = pad[pidx(x, y, z)];
-                for a in 0..3 {
-                    let q = [
-                        x + (a == 0) as i64,
-                        y + (a == 1) as i64,
-                        z + (a == 2) as i64,
-                    ];
-                    let v1 = pad[pidx(q[0], q[1], q[2])];
-                    if (v0 > iso) == (v1 > iso) {
-                        continue;
+    for x in 0..BLOCK {
+        for y in 0..BLOCK {
+            let m = masks[x][y];
+            // Edges from each point of the row along x, y, z whose ends differ.
+            let crossing =
+                [m ^ masks[x + 1][y], m ^ masks[x][y + 1], m ^ (m >> 1)].map(|e| e & OWN);
+            let mut any = crossing[0] | crossing[1] | crossing[2];
+            while any != 0 {
+                let z = any.trailing_zeros() as usize;
+                any &= any - 1;
+                for (a, edges) in crossing.iter().enumerate() {
+                    if edges >> z & 1 != 0 {
+                        out.add_vertex(&around, coord, [x, y, z], a, iso, field.cell);
                     }
-                    let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
-                    let mut p = [
-                        (coord[0] * B + x) as f32,
-                        (coord[1] * B + y) as f32,
-                        (coord[2] * B + z) as f32,
-                    ];
-                    p[a] += t;
-                    let (g0, g1) = (grad(pad, x, y, z), grad(pad, q[0], q[1], q[2]));
-                    let g = [0, 1, 2].map(|k| -(g0[k] + t * (g1[k] - g0[k])));
-                    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
-                    let n = if len > 0.0 && len.is_finite() {
-                        g.map(|v| v / len)
-                    } else {
-                        let mut n = [0.0; 3];
-                        n[a] = if v0 > iso { 1.0 } else { -1.0 };
-                        n
-                    };
-                    out.keys
-                        .push(local(x as usize, y as usize, z as usize) as u32 * 3 + a as u32);
-                    out.positions.push(p.map(|v| v * cell));
-                    out.normals.push(n);
                 }
+            }
+            // Cells whose 8 corners are neither all inside nor all outside.
+            let (m1, m2, m3) = (masks[x + 1][y], masks[x][y + 1], masks[x + 1][y + 1]);
+            let (all, any) = (m & m1 & m2 & m3, m | m1 | m2 | m3);
+            let mut mixed = (any | any >> 1) & !(all & all >> 1) & OWN;
+            while mixed != 0 {
+                let z = mixed.trailing_zeros() as usize;
+                mixed &= mixed - 1;
+                let case = CORNERS.iter().enumerate().fold(0u32, |case, (v, c)| {
+                    case | (masks[x + c[0]][y + c[1]] >> (z + c[2]) & 1) << v
+                });
+                out.cells
+                    .push((((z * BLOCK + y) * BLOCK + x) as u32) << 8 | case);
             }
         }
     }
+    out.cells.sort_unstable();
     out
+}
+
+impl Owned {
+    /// The vertex on the crossing edge from local point `p` along axis `a`: position by
+    /// linear interpolation, normal from the central-difference gradient at both ends.
+    #[inline]
+    fn add_vertex(
+        &mut self,
+        around: &Neighbourhood<'_>,
+        coord: [i64; 3],
+        p: [usize; 3],
+        a: usize,
+        iso: f32,
+        cell: f32,
+    ) {
+        let [x, y, z] = p.map(|v| v as i64);
+        let value = |x, y, z| around.value(x, y, z);
+        let grad = |x: i64, y: i64, z: i64| -> [f32; 3] {
+            [
+                value(x + 1, y, z) - value(x - 1, y, z),
+                value(x, y + 1, z) - value(x, y - 1, z),
+                value(x, y, z + 1) - value(x, y, z - 1),
+            ]
+        };
+        let q = [
+            x + (a == 0) as i64,
+            y + (a == 1) as i64,
+            z + (a == 2) as i64,
+        ];
+        let (v0, v1) = (value(x, y, z), value(q[0], q[1], q[2]));
+        let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
+        let mut pos = [
+            (coord[0] * B + x) as f32,
+            (coord[1] * B + y) as f32,
+            (coord[2] * B + z) as f32,
+        ];
+        pos[a] += t;
+        let (g0, g1) = (grad(x, y, z), grad(q[0], q[1], q[2]));
+        let g = [0, 1, 2].map(|k| -(g0[k] + t * (g1[k] - g0[k])));
+        let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        let n = if len > 0.0 && len.is_finite() {
+            g.map(|v| v / len)
+        } else {
+            let mut n = [0.0; 3];
+            n[a] = if v0 > iso { 1.0 } else { -1.0 };
+            n
+        };
+        self.keys
+            .push(local(p[0], p[1], p[2]) as u32 * 3 + a as u32);
+        self.positions.push(pos.map(|v| v * cell));
+        self.normals.push(n);
+    }
 }
 
 /// The vertices of pass 1, as pass 2 finds them: block index -> candidate slot, each
@@ -210,10 +272,8 @@ struct Welded<'a> {
 }
 
 impl Welded<'_> {
-    /// The triangles of the cells whose lowest corner lies in block `coord`, wound
-    /// outwards; `pad` is scratch of `P^3` values.
-    fn block_triangles(&self, coord: [i64; 3], iso: f32, pad: &mut [f32]) -> Vec<[u32; 3]> {
-        padded(self.field, coord, pad);
+    /// The triangles of block `coord`'s crossing `cells` (from pass 1), wound outwards.
+    fn block_triangles(&self, coord: [i64; 3], cells: &[u32]) -> Vec<[u32; 3]> {
         // Slot of the block at offset (ox, oy, oz) in {0, 1}^3.
         let nb_slot: [u32; 8] = std::array::from_fn(|o| {
             let n = [
@@ -238,28 +298,18 @@ impl Welded<'_> {
             self.offsets[s as usize]
                 + found.expect("marching cubes: a crossing edge has no vertex (invariant broken)")
         };
-        let mut tris = Vec::new();
-        for z in 0..B {
-            for y in 0..B {
-                for x in 0..B {
-                    let mut case = 0usize;
-                    for (v, c) in CORNERS.iter().enumerate() {
-                        if pad[pidx(x + c[0] as i64, y + c[1] as i64, z + c[2] as i64)] > iso {
-                            case |= 1 << v;
-                        }
-                    }
-                    if case == 0 || case == 255 {
-                        continue;
-                    }
-                    for t in TRIANGLES[case].chunks_exact(3).take_while(|t| t[0] >= 0) {
-                        let id = |e: i8| {
-                            let (o, axis) = EDGES[e as usize];
-                            vertex([x + o[0] as i64, y + o[1] as i64, z + o[2] as i64], axis)
-                        };
-                        // The table winds clockwise seen from outside: reverse.
-                        tris.push([id(t[2]), id(t[1]), id(t[0])]);
-                    }
-                }
+        let mut tris = Vec::with_capacity(cells.len() * 2);
+        for &packed in cells {
+            let case = (packed & 0xff) as usize;
+            let i = (packed >> 8) as i64;
+            let (x, y, z) = (i % B, (i / B) % B, i / (B * B));
+            for t in TRIANGLES[case].chunks_exact(3).take_while(|t| t[0] >= 0) {
+                let id = |e: i8| {
+                    let (o, axis) = EDGES[e as usize];
+                    vertex([x + o[0] as i64, y + o[1] as i64, z + o[2] as i64], axis)
+                };
+                // The table winds clockwise seen from outside: reverse.
+                tris.push([id(t[2]), id(t[1]), id(t[0])]);
             }
         }
         tris
