@@ -10,7 +10,7 @@
 //! write the same memory and the result does not depend on the thread count.
 
 use crate::anisotropy::Ellipsoid;
-use ooze_sim::kernel::KernelKind;
+use ooze_kernels::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -207,10 +207,10 @@ pub fn sample_with_deep(
     deep_above: Option<f32>,
 ) -> Result<SparseField, FieldError> {
     match input.kernel {
-        KernelKind::CubicSpline => sample_with(|_| Iso(RowCubic::new(input.h)), input, deep_above),
-        KernelKind::WendlandC2 => {
-            sample_with(|_| Iso(RowWendland::new(input.h)), input, deep_above)
+        KernelKind::CubicSpline => {
+            sample_with(|_| Iso(CubicSpline::new(input.h)), input, deep_above)
         }
+        KernelKind::WendlandC2 => sample_with(|_| Iso(WendlandC2::new(input.h)), input, deep_above),
     }
 }
 
@@ -232,11 +232,11 @@ pub fn check_isotropic_size(input: &FieldInput<'_>) -> Result<(), FieldError> {
     let binned = bin(input, cell * BIN as f32)?;
     match input.kernel {
         KernelKind::CubicSpline => {
-            let k = Iso(RowCubic::new(input.h));
+            let k = Iso(CubicSpline::new(input.h));
             check_size(&binned, &k, cell, k.reach())
         }
         KernelKind::WendlandC2 => {
-            let k = Iso(RowWendland::new(input.h));
+            let k = Iso(WendlandC2::new(input.h));
             check_size(&binned, &k, cell, k.reach())
         }
     }
@@ -280,7 +280,7 @@ pub fn sample_anisotropic(
             |order| {
                 let (ell, reach) = make(order);
                 Aniso {
-                    profile: RowCubic::new(1.0),
+                    profile: CubicSpline::new(1.0),
                     h: input.h,
                     ell,
                     reach,
@@ -293,7 +293,7 @@ pub fn sample_anisotropic(
             |order| {
                 let (ell, reach) = make(order);
                 Aniso {
-                    profile: RowWendland::new(1.0),
+                    profile: WendlandC2::new(1.0),
                     h: input.h,
                     ell,
                     reach,
@@ -314,15 +314,11 @@ trait Splatter: Sync {
     fn reach(&self) -> f32;
     /// Particle k's support half-extents along x, y, z (m).
     fn extent(&self, k: usize) -> [f32; 3];
-    /// The kernel value of particle k at offset `d = x - p`, times `vol`.
-    fn weight(&self, k: usize, d: [f32; 3], vol: f32) -> f32;
-    /// Adds particle k to the block's values.
-    #[allow(clippy::too_many_arguments)]
-    fn splat(
+    /// Adds particle k to the `N`^3 values of lattice `lat`.
+    fn splat<const N: usize>(
         &self,
         values: &mut [f32],
-        origin: [i64; 3],
-        cell: f32,
+        lat: &Lattice,
         p: [f32; 3],
         vol: f32,
         k: usize,
@@ -332,7 +328,7 @@ trait Splatter: Sync {
 /// The isotropic kernel, the same for every particle.
 struct Iso<K>(K);
 
-impl<K: RowKernel> Splatter for Iso<K> {
+impl<K: Kernel> Splatter for Iso<K> {
     fn h(&self) -> f32 {
         self.0.h()
     }
@@ -343,20 +339,15 @@ impl<K: RowKernel> Splatter for Iso<K> {
         [self.0.support(); 3]
     }
     #[inline(always)]
-    fn weight(&self, _: usize, d: [f32; 3], vol: f32) -> f32 {
-        vol * self.0.w((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
-    }
-    #[inline(always)]
-    fn splat(
+    fn splat<const N: usize>(
         &self,
         values: &mut [f32],
-        origin: [i64; 3],
-        cell: f32,
+        lat: &Lattice,
         p: [f32; 3],
         vol: f32,
         _: usize,
     ) {
-        splat(&self.0, values, origin, cell, self.0.support(), p, vol)
+        splat_sphere::<K, N>(&self.0, values, lat, p, vol)
     }
 }
 
@@ -368,7 +359,7 @@ struct Aniso<K> {
     reach: f32,
 }
 
-impl<K: RowKernel> Splatter for Aniso<K> {
+impl<K: Kernel> Splatter for Aniso<K> {
     fn h(&self) -> f32 {
         self.h
     }
@@ -379,102 +370,21 @@ impl<K: RowKernel> Splatter for Aniso<K> {
         self.ell[k].extent
     }
     #[inline(always)]
-    fn weight(&self, k: usize, d: [f32; 3], vol: f32) -> f32 {
-        let e = &self.ell[k];
-        vol * e.det * self.profile.w(e.q2(d).max(0.0).sqrt())
-    }
-    #[inline(always)]
-    fn splat(
+    fn splat<const N: usize>(
         &self,
         values: &mut [f32],
-        origin: [i64; 3],
-        cell: f32,
+        lat: &Lattice,
         p: [f32; 3],
         vol: f32,
         k: usize,
     ) {
-        splat_ellipsoid(&self.profile, values, origin, cell, p, vol, &self.ell[k])
+        splat_ellipsoid::<K, N>(&self.profile, values, lat, p, vol, &self.ell[k])
     }
 }
 
 /// Samples every stored point exactly (no deep blocks); see [`sample_with_deep`].
 pub fn sample(input: &FieldInput<'_>) -> Result<SparseField, FieldError> {
     sample_with_deep(input, None)
-}
-
-/// A kernel evaluated without branches, so the splat's rows vectorise. Each one is the same
-/// formula as its `ooze_sim::kernel` counterpart (the tests compare them to 1e-6).
-trait RowKernel: Copy + Send + Sync {
-    fn support(&self) -> f32;
-    fn h(&self) -> f32 {
-        0.5 * self.support()
-    }
-    fn w(&self, r: f32) -> f32;
-}
-
-/// The cubic spline of model.md: sigma (1 - 1.5 q^2 + 0.75 q^3) for q < 1,
-/// sigma 0.25 (2 - q)^3 for 1 <= q < 2, sigma = 1/(pi h^3).
-#[derive(Clone, Copy)]
-struct RowCubic {
-    inv_h: f32,
-    sigma: f32,
-    support: f32,
-}
-
-impl RowCubic {
-    fn new(h: f32) -> Self {
-        RowCubic {
-            inv_h: 1.0 / h,
-            sigma: 1.0 / (std::f32::consts::PI * h * h * h),
-            support: 2.0 * h,
-        }
-    }
-}
-
-impl RowKernel for RowCubic {
-    fn support(&self) -> f32 {
-        self.support
-    }
-    /// Written as sigma (0.25 (2 - q)+^3 - (1 - q)+^3), which equals both branches above
-    /// and needs no select.
-    #[inline(always)]
-    fn w(&self, r: f32) -> f32 {
-        let q = r * self.inv_h;
-        let a = (2.0 - q).max(0.0);
-        let b = (1.0 - q).max(0.0);
-        self.sigma * (0.25 * a * a * a - b * b * b)
-    }
-}
-
-/// Wendland C2 of model.md: 21/(16 pi h^3) (1 - q/2)^4 (1 + 2q) for q < 2.
-#[derive(Clone, Copy)]
-struct RowWendland {
-    inv_h: f32,
-    alpha: f32,
-    support: f32,
-}
-
-impl RowWendland {
-    fn new(h: f32) -> Self {
-        RowWendland {
-            inv_h: 1.0 / h,
-            alpha: 21.0 / (16.0 * std::f32::consts::PI * h * h * h),
-            support: 2.0 * h,
-        }
-    }
-}
-
-impl RowKernel for RowWendland {
-    fn support(&self) -> f32 {
-        self.support
-    }
-    #[inline(always)]
-    fn w(&self, r: f32) -> f32 {
-        let q = r * self.inv_h;
-        let t = (1.0 - 0.5 * q).max(0.0);
-        let t2 = t * t;
-        self.alpha * t2 * t2 * (1.0 + 2.0 * q)
-    }
 }
 
 /// Particles sorted by the bin (of [`BIN`]^3 points) that holds them.
@@ -736,16 +646,8 @@ impl<S: Splatter> Blocks<'_, S> {
     /// Block `coord` sampled at every point.
     fn fill(&self, coord: [i64; 3]) -> Block {
         let mut values = vec![0.0f32; BLOCK_POINTS].into_boxed_slice();
-        let sources = self.sources(coord);
-        let job = Fill {
-            kernel: self.kernel,
-            origin: [0, 1, 2].map(|a| coord[a] * B),
-            cell: self.cell,
-            pos: &self.binned.pos,
-            vol: &self.binned.vol,
-            sources: &sources,
-        };
-        fill(&job, &mut values);
+        let lat = Lattice::new(coord, 1, self.cell);
+        splat_all::<S, BLOCK>(self, &lat, &self.sources(coord), &mut values);
         let (min, max) = values
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
@@ -808,8 +710,7 @@ fn deep_blocks<S: Splatter>(
         .map(|(&key, &needed)| {
             needed.then(|| {
                 let coord = unpack(key);
-                let origin = [0, 1, 2].map(|a| coord[a] * B);
-                coarse_values(grid, origin, stride, &grid.sources(coord))
+                coarse_values(grid, coord, stride, &grid.sources(coord))
             })
         })
         .collect();
@@ -879,223 +780,296 @@ fn deep_candidates<S: Splatter>(grid: &Blocks<'_, S>, active: &[u64]) -> Vec<boo
         .collect()
 }
 
-/// The field on the block's points `origin + stride * (i, j, k)`, `(i * n + j) * n + k`
-/// with `n = BLOCK / stride`; with AVX2 where the CPU has it, as [`fill`].
+/// The field on the block's points `origin + stride * (i, j, k)`, at `(i * n + j) * n + k`
+/// with `n = BLOCK / stride`.
 fn coarse_values<S: Splatter>(
     grid: &Blocks<'_, S>,
-    origin: [i64; 3],
+    coord: [i64; 3],
     stride: usize,
     sources: &[(usize, usize)],
 ) -> Vec<f32> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { coarse_values_avx2(grid, origin, stride, sources) };
-        }
-    }
-    coarse_values_generic(grid, origin, stride, sources)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn coarse_values_avx2<S: Splatter>(
-    grid: &Blocks<'_, S>,
-    origin: [i64; 3],
-    stride: usize,
-    sources: &[(usize, usize)],
-) -> Vec<f32> {
-    coarse_values_generic(grid, origin, stride, sources)
-}
-
-#[inline(always)]
-fn coarse_values_generic<S: Splatter>(
-    grid: &Blocks<'_, S>,
-    origin: [i64; 3],
-    stride: usize,
-    sources: &[(usize, usize)],
-) -> Vec<f32> {
-    let (kernel, binned, cell) = (grid.kernel, grid.binned, grid.cell);
     let n = BLOCK / stride;
     let mut values = vec![0.0f32; n * n * n];
-    let step = stride as f32 * cell;
-    for &(s, e) in sources {
-        for i in s..e {
-            let (p, ext) = (binned.pos[i], kernel.extent(i));
-            // The coarse points within the particle's support box along axis a, if any.
-            let range = |a: usize| {
-                let base = origin[a] as f32 * cell;
-                let lo = ((p[a] - ext[a] - base) / step).ceil().max(0.0);
-                let hi = ((p[a] + ext[a] - base) / step).floor().min(n as f32 - 1.0);
-                (hi >= lo).then_some((lo as usize, hi as usize))
-            };
-            let Some((x0, x1)) = range(0) else { continue };
-            let Some((y0, y1)) = range(1) else { continue };
-            let Some((z0, z1)) = range(2) else { continue };
-            let v = binned.vol[i];
-            for x in x0..=x1 {
-                let dx = (origin[0] + (x * stride) as i64) as f32 * cell - p[0];
-                for y in y0..=y1 {
-                    let dy = (origin[1] + (y * stride) as i64) as f32 * cell - p[1];
-                    for z in z0..=z1 {
-                        let dz = (origin[2] + (z * stride) as i64) as f32 * cell - p[2];
-                        values[(x * n + y) * n + z] += kernel.weight(i, [dx, dy, dz], v);
-                    }
-                }
-            }
-        }
+    let lat = Lattice::new(coord, stride as i64, grid.cell);
+    match n {
+        8 => splat_all::<S, 8>(grid, &lat, sources, &mut values),
+        4 => splat_all::<S, 4>(grid, &lat, sources, &mut values),
+        2 => splat_all::<S, 2>(grid, &lat, sources, &mut values),
+        _ => splat_all::<S, 1>(grid, &lat, sources, &mut values),
     }
     values
 }
 
-/// One block's splat: the particles in `sources` (ranges into `pos`/`vol`).
-struct Fill<'a, S> {
-    kernel: &'a S,
+/// The points of one block that a splat adds to: `N` per axis, point `i` along axis `a` at
+/// grid index `origin[a] + i * stride` (so at `(origin[a] + i * stride) * cell` m), its
+/// value at `(i * N + j) * N + k`. A block's own points have stride 1 and `N = BLOCK`; the
+/// deep pass's coarse points a larger stride.
+struct Lattice {
     origin: [i64; 3],
+    stride: i64,
     cell: f32,
-    pos: &'a [[f32; 3]],
-    vol: &'a [f32],
-    sources: &'a [(usize, usize)],
+    inv: f32,
 }
 
-/// Fills a block, with AVX2 where the CPU has it (same arithmetic, wider registers: the
+impl Lattice {
+    fn new(block: [i64; 3], stride: i64, cell: f32) -> Self {
+        Lattice {
+            origin: block.map(|v| v * B),
+            stride,
+            cell,
+            inv: 1.0 / cell,
+        }
+    }
+
+    /// Coordinate (m) of lattice point `i` along axis `a`.
+    #[inline(always)]
+    fn at(&self, a: usize, i: i64) -> f32 {
+        (self.origin[a] + i * self.stride) as f32 * self.cell
+    }
+
+    /// The lattice points along axis `a` between grid indices `lo` and `hi` (inclusive):
+    /// an inclusive range of lattice indices, empty when the first exceeds the second.
+    #[inline(always)]
+    fn clip<const N: usize>(&self, (lo, hi): (i64, i64), a: usize) -> (i64, i64) {
+        // The stride is BLOCK / N: a constant, so the divisions below are shifts.
+        let (o, s) = (self.origin[a], (BLOCK / N) as i64);
+        debug_assert_eq!(s, self.stride);
+        (
+            (lo - o + s - 1).div_euclid(s).max(0),
+            (hi - o).div_euclid(s).min(N as i64 - 1),
+        )
+    }
+
+    /// The lattice points along axis `a` within `half` of coordinate `c` (m).
+    #[inline(always)]
+    fn range<const N: usize>(&self, c: f32, half: f32, a: usize) -> (i64, i64) {
+        let lo = ((c - half) * self.inv).ceil() as i64;
+        let hi = ((c + half) * self.inv).floor() as i64;
+        self.clip::<N>((lo, hi), a)
+    }
+}
+
+/// Adds every particle of `sources` (ranges into the binned arrays) to the lattice's
+/// values, with AVX2 where the CPU has it (the same arithmetic with wider registers: the
 /// values do not change, as no operation is fused).
-fn fill<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
+fn splat_all<S: Splatter, const N: usize>(
+    grid: &Blocks<'_, S>,
+    lat: &Lattice,
+    sources: &[(usize, usize)],
+    values: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { fill_avx2(job, values) };
+            return unsafe { splat_all_avx2::<S, N>(grid, lat, sources, values) };
         }
     }
-    fill_generic(job, values)
+    splat_all_generic::<S, N>(grid, lat, sources, values)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn fill_avx2<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
-    fill_generic(job, values)
+unsafe fn splat_all_avx2<S: Splatter, const N: usize>(
+    grid: &Blocks<'_, S>,
+    lat: &Lattice,
+    sources: &[(usize, usize)],
+    values: &mut [f32],
+) {
+    splat_all_generic::<S, N>(grid, lat, sources, values)
 }
 
 #[inline(always)]
-fn fill_generic<S: Splatter>(job: &Fill<'_, S>, values: &mut [f32]) {
-    for &(s, e) in job.sources {
+fn splat_all_generic<S: Splatter, const N: usize>(
+    grid: &Blocks<'_, S>,
+    lat: &Lattice,
+    sources: &[(usize, usize)],
+    values: &mut [f32],
+) {
+    let (pos, vol) = (&grid.binned.pos, &grid.binned.vol);
+    for &(s, e) in sources {
         for i in s..e {
-            job.kernel
-                .splat(values, job.origin, job.cell, job.pos[i], job.vol[i], i);
+            grid.kernel.splat::<N>(values, lat, pos[i], vol[i], i);
         }
     }
 }
 
-/// The points along axis `a` of the block (lowest point `origin`) within `half` of
-/// coordinate `c` (m), `inv` the inverse cell: an inclusive range, empty when lo > hi.
-#[inline(always)]
-fn point_range(c: f32, half: f32, inv: f32, origin: [i64; 3], a: usize) -> (i64, i64) {
-    let lo = (((c - half) * inv).ceil() as i64).max(origin[a]);
-    let hi = (((c + half) * inv).floor() as i64).min(origin[a] + B - 1);
-    (lo, hi)
+/// The z offsets of a particle's rows: the rows' points are visited in whole chunks of
+/// [`LANES`] (or one chunk of `N` where a row is shorter), fixed-length loops that
+/// vectorise without a scalar remainder. The chunks start at the particle's lowest point
+/// (moved down where the last would leave the row), so a particle spanning up to `LANES`
+/// points costs one chunk per row wherever it lies. Every point of a chunk gets the
+/// kernel's value: exactly 0 outside the support (the row form clamps at q = 2), so the
+/// padding points are unchanged.
+struct Chunks {
+    /// Lattice index of the first chunk's first point.
+    start: usize,
+    count: usize,
+    /// dz^2 at each point of the chunks (m^2).
+    dz2: [f32; 2 * LANES],
+    /// The smallest dz^2 of each chunk: a row at squared distance `dxy` from the particle
+    /// reaches chunk c only if `dxy + min[c]` is inside the support.
+    min: [f32; 2],
 }
 
-/// Adds `value(dz)` to the points `z0..=z1` of the block row starting at `row`, `dz` being
-/// the point's z offset from `pz` (m). The points are visited in whole chunks of [`LANES`]:
-/// fixed-length loops that vectorise without a scalar remainder. The chunks start at `z0`
-/// (moved down where the last would leave the row), so a row of up to `LANES` points costs
-/// one chunk wherever it lies. `value` must be exactly 0 at the chunks' points outside
-/// `z0..=z1` (the row kernels clamp at q = 2, and `z0..=z1` is the exact support), so those
-/// points are unchanged.
+impl Chunks {
+    /// The chunks covering lattice points `z0..=z1` (non-empty) along z, `pz` the
+    /// particle's z (m).
+    #[inline(always)]
+    fn new<const N: usize>(lat: &Lattice, (z0, z1): (i64, i64), pz: f32) -> Self {
+        let (start, count, width) = if N <= LANES {
+            (0, 1, N)
+        } else {
+            let count = ((z1 - z0 + 1) as usize).div_ceil(LANES);
+            ((z0 as usize).min(N - count * LANES), count, LANES)
+        };
+        let mut out = Chunks {
+            start,
+            count,
+            dz2: [0.0; 2 * LANES],
+            min: [f32::INFINITY; 2],
+        };
+        for c in 0..count {
+            for l in 0..width {
+                let dz = lat.at(2, (start + c * width + l) as i64) - pz;
+                out.dz2[c * width + l] = dz * dz;
+                out.min[c] = out.min[c].min(dz * dz);
+            }
+        }
+        out
+    }
+
+    /// Adds `value(dxy + dz^2)` to every point of the chunks of the row starting at `row`
+    /// whose chunk reaches within `r2max` of the particle.
+    #[inline(always)]
+    fn add<const N: usize>(
+        &self,
+        values: &mut [f32],
+        row: usize,
+        dxy: f32,
+        r2max: f32,
+        value: impl Fn(f32) -> f32,
+    ) {
+        if N <= LANES {
+            if dxy + self.min[0] < r2max {
+                let chunk: &mut [f32; N] = (&mut values[row..row + N])
+                    .try_into()
+                    .expect("a row is N long");
+                let dz2: &[f32; N] = self.dz2[..N].try_into().expect("N <= LANES");
+                for (v, &d) in chunk.iter_mut().zip(dz2) {
+                    *v += value(dxy + d);
+                }
+            }
+            return;
+        }
+        for c in 0..self.count {
+            if dxy + self.min[c] < r2max {
+                let s = row + self.start + c * LANES;
+                let chunk: &mut [f32; LANES] = (&mut values[s..s + LANES])
+                    .try_into()
+                    .expect("a chunk is LANES long");
+                let dz2: &[f32; LANES] = self.dz2[c * LANES..(c + 1) * LANES]
+                    .try_into()
+                    .expect("two chunks");
+                for (v, &d) in chunk.iter_mut().zip(dz2) {
+                    *v += value(dxy + d);
+                }
+            }
+        }
+    }
+}
+
+/// Adds `vol * W(|x - p|)` to every point x of the lattice with |x - p| < 2h. The per-row
+/// work is two products and a sum: the x range is set once per particle, the y range once
+/// per x, and the z chunks with their dz^2 once per particle ([`Chunks`]).
 #[inline(always)]
-fn add_row(
+fn splat_sphere<K: Kernel, const N: usize>(
+    kernel: &K,
+    values: &mut [f32],
+    lat: &Lattice,
+    p: [f32; 3],
+    vol: f32,
+) {
+    let support = kernel.support();
+    let r2max = support * support;
+    let z = lat.range::<N>(p[2], support, 2);
+    if z.0 > z.1 {
+        return;
+    }
+    let chunks = Chunks::new::<N>(lat, z, p[2]);
+    let (x0, x1) = lat.range::<N>(p[0], support, 0);
+    for x in x0..=x1 {
+        let dx = lat.at(0, x) - p[0];
+        let rx = r2max - dx * dx;
+        if rx <= 0.0 {
+            continue;
+        }
+        let (y0, y1) = lat.range::<N>(p[1], rx.sqrt(), 1);
+        for y in y0..=y1 {
+            let dy = lat.at(1, y) - p[1];
+            let dxy = dx * dx + dy * dy;
+            let row = (x as usize * N + y as usize) * N;
+            chunks.add::<N>(values, row, dxy, r2max, |r2| vol * kernel.w_row(r2.sqrt()));
+        }
+    }
+}
+
+/// Adds `value(dz)` to the lattice points `z0..=z1` (non-empty) of the row starting at
+/// `row`, `dz` being the point's z offset from `pz` (m), in chunks as [`Chunks`] does
+/// (`value` must be exactly 0 at the chunks' points outside `z0..=z1`).
+#[inline(always)]
+fn add_row<const N: usize>(
     values: &mut [f32],
     row: usize,
-    origin_z: i64,
+    lat: &Lattice,
     (z0, z1): (i64, i64),
-    cell: f32,
     pz: f32,
     value: impl Fn(f32) -> f32,
 ) {
-    let (lo, len) = ((z0 - origin_z) as usize, (z1 - z0 + 1) as usize);
+    if N <= LANES {
+        for (z, v) in values[row..row + N].iter_mut().enumerate() {
+            *v += value(lat.at(2, z as i64) - pz);
+        }
+        return;
+    }
+    let (lo, len) = (z0 as usize, (z1 - z0 + 1) as usize);
     let chunks = len.div_ceil(LANES);
-    let start = lo.min(BLOCK - chunks * LANES);
+    let start = lo.min(N - chunks * LANES);
     for c in 0..chunks {
         let s = start + c * LANES;
         let chunk: &mut [f32; LANES] = (&mut values[row + s..row + s + LANES])
             .try_into()
             .expect("a chunk is LANES long");
-        let zbase = (origin_z + s as i64) as f32;
         for (l, v) in chunk.iter_mut().enumerate() {
-            let dz = (zbase + l as f32) * cell - pz;
-            *v += value(dz);
+            *v += value(lat.at(2, (s + l) as i64) - pz);
         }
     }
 }
 
-/// Adds `vol * W(|x - p|)` to every point x of the block (lowest point `origin`) with
-/// |x - p| < support. The z range of each row is solved exactly, so no point outside the
-/// support is visited but for a chunk's padding (see [`add_row`]).
-#[inline(always)]
-fn splat<K: RowKernel>(
-    kernel: &K,
-    values: &mut [f32],
-    origin: [i64; 3],
-    cell: f32,
-    support: f32,
-    p: [f32; 3],
-    vol: f32,
-) {
-    let inv = 1.0 / cell;
-    let r2max = support * support;
-    let (x0, x1) = point_range(p[0], support, inv, origin, 0);
-    for x in x0..=x1 {
-        let dx = x as f32 * cell - p[0];
-        let rx = r2max - dx * dx;
-        if rx <= 0.0 {
-            continue;
-        }
-        let (y0, y1) = point_range(p[1], rx.sqrt(), inv, origin, 1);
-        for y in y0..=y1 {
-            let dy = y as f32 * cell - p[1];
-            let ry = rx - dy * dy;
-            if ry <= 0.0 {
-                continue;
-            }
-            let z = point_range(p[2], ry.sqrt(), inv, origin, 2);
-            if z.0 > z.1 {
-                continue;
-            }
-            let dxy = dx * dx + dy * dy;
-            let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
-            add_row(values, row, origin[2], z, cell, p[2], |dz| {
-                vol * kernel.w((dxy + dz * dz).sqrt())
-            });
-        }
-    }
-}
-
-/// Adds `vol det(G) P(|G (x - p)|)` to every point x of the block inside the ellipsoid
+/// Adds `vol det(G) P(|G (x - p)|)` to every lattice point x inside the ellipsoid
 /// `|G (x - p)| < 2`. Rows along z are cut to the exact root interval of the quadratic
-/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then added as in [`splat`] (points of a chunk
+/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then added by [`add_row`] (points of a chunk
 /// outside the ellipsoid get P = 0 exactly).
 #[inline(always)]
-fn splat_ellipsoid<K: RowKernel>(
+fn splat_ellipsoid<K: Kernel, const N: usize>(
     profile: &K,
     values: &mut [f32],
-    origin: [i64; 3],
-    cell: f32,
+    lat: &Lattice,
     p: [f32; 3],
     vol: f32,
     e: &Ellipsoid,
 ) {
-    let inv = 1.0 / cell;
+    let inv = lat.inv;
     let amp = vol * e.det;
     let [qxx, qyy, qzz, qxy, qxz, qyz] = e.q;
-    let (x0, x1) = point_range(p[0], e.extent[0], inv, origin, 0);
-    let (y0, y1) = point_range(p[1], e.extent[1], inv, origin, 1);
+    let (x0, x1) = lat.range::<N>(p[0], e.extent[0], 0);
+    let (y0, y1) = lat.range::<N>(p[1], e.extent[1], 1);
     let c2 = qzz;
     let inv2c2 = 0.5 / c2;
     for x in x0..=x1 {
-        let dx = x as f32 * cell - p[0];
+        let dx = lat.at(0, x) - p[0];
         for y in y0..=y1 {
-            let dy = y as f32 * cell - p[1];
+            let dy = lat.at(1, y) - p[1];
             let c1 = 2.0 * (qxz * dx + qyz * dy);
             let c0 = qxx * dx * dx + qyy * dy * dy + 2.0 * qxy * dx * dy;
             let disc = c1 * c1 - 4.0 * c2 * (c0 - 4.0);
@@ -1104,14 +1078,19 @@ fn splat_ellipsoid<K: RowKernel>(
             }
             let root = disc.sqrt();
             let (zlo, zhi) = ((-c1 - root) * inv2c2, (-c1 + root) * inv2c2);
-            let z0 = (((p[2] + zlo) * inv).ceil() as i64).max(origin[2]);
-            let z1 = (((p[2] + zhi) * inv).floor() as i64).min(origin[2] + B - 1);
-            if z0 > z1 {
+            let z = lat.clip::<N>(
+                (
+                    ((p[2] + zlo) * inv).ceil() as i64,
+                    ((p[2] + zhi) * inv).floor() as i64,
+                ),
+                2,
+            );
+            if z.0 > z.1 {
                 continue;
             }
-            let row = local((x - origin[0]) as usize, (y - origin[1]) as usize, 0);
-            add_row(values, row, origin[2], (z0, z1), cell, p[2], |dz| {
-                amp * profile.w((c0 + dz * (c1 + c2 * dz)).max(0.0).sqrt())
+            let row = (x as usize * N + y as usize) * N;
+            add_row::<N>(values, row, lat, z, p[2], |dz| {
+                amp * profile.w_row((c0 + dz * (c1 + c2 * dz)).max(0.0).sqrt())
             });
         }
     }
