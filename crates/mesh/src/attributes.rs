@@ -123,95 +123,90 @@ pub fn summation_densities(
     kernel: KernelKind,
     h: f32,
 ) -> Vec<f32> {
-    // The kernels of ooze_sim::kernel, term for term, with both pieces computed and one
-    // selected, so that the lanes below vectorise (the tests compare with a brute-force sum).
-    let inv_h = 1.0 / h;
     match kernel {
-        KernelKind::CubicSpline => {
-            let sigma = 1.0 / (std::f32::consts::PI * h * h * h);
-            summation_with(positions, mass, 2.0 * h, move |r| {
-                let q = r * inv_h;
-                let t = 2.0 - q;
-                let inner = sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q);
-                let outer = sigma * 0.25 * t * t * t;
-                if q < 1.0 {
-                    inner
-                } else if q < 2.0 {
-                    outer
-                } else {
-                    0.0
-                }
-            })
-        }
-        KernelKind::WendlandC2 => {
-            let alpha = 21.0 / (16.0 * std::f32::consts::PI * h * h * h);
-            summation_with(positions, mass, 2.0 * h, move |r| {
-                let q = r * inv_h;
-                let t = 1.0 - 0.5 * q;
-                let t2 = t * t;
-                let v = alpha * t2 * t2 * (1.0 + 2.0 * q);
-                if q < 2.0 {
-                    v
-                } else {
-                    0.0
-                }
-            })
-        }
+        KernelKind::CubicSpline => summation_with(positions, mass, CubicSpline::new(h)),
+        KernelKind::WendlandC2 => summation_with(positions, mass, WendlandC2::new(h)),
     }
 }
 
-/// Lanes of the density sum (AVX2 holds 8 f32).
+/// Lanes of the sums below (AVX2 holds 8 f32).
 const LANES: usize = 8;
 
-/// The density sum with `w(r)`, the kernel inside its support `support` (outside it the
-/// lanes are masked). Cell by cell (cells of edge `support`): the particles are copied in
-/// cell order into coordinate arrays, so that the three cells `z - 1 ..= z + 1` of each of
-/// the 9 neighbour columns are one contiguous run, summed `LANES` at a time.
-fn summation_with(
-    positions: &[[f32; 3]],
-    mass: f32,
-    support: f32,
-    w: impl Fn(f32) -> f32 + Sync + Copy,
-) -> Vec<f32> {
-    let grid = ParticleGrid::new(positions, support);
-    let coord = |a: usize| -> Vec<f32> {
-        let mut v: Vec<f32> = grid
-            .order
-            .iter()
-            .map(|&i| positions[i as usize][a])
-            .collect();
-        // Padding for the last run's whole chunk (masked by index).
-        v.extend([0.0; LANES]);
-        v
-    };
-    let (xs, ys, zs) = (coord(0), coord(1), coord(2));
-    let cells: Vec<CellRange<'_>> = grid.ranges.iter().collect();
-    let r2max = grid.cell * grid.cell;
-    let per_cell: Vec<Vec<(u32, f32)>> = cells
+/// The particles copied in the order of a [`ParticleGrid`] (cells of edge `support`) into
+/// coordinate arrays, so that the three cells `z - 1 ..= z + 1` of each of a cell's 9
+/// neighbour columns are one contiguous run, summed `LANES` at a time.
+struct CellOrdered<'a> {
+    grid: ParticleGrid<'a>,
+    /// x, y, z of the particles in cell order, with `LANES` entries of padding.
+    xyz: [Vec<f32>; 3],
+}
+
+impl<'a> CellOrdered<'a> {
+    fn new(positions: &'a [[f32; 3]], support: f32) -> Self {
+        let grid = ParticleGrid::new(positions, support);
+        let xyz = [0, 1, 2].map(|a| {
+            let mut v: Vec<f32> = grid
+                .order
+                .iter()
+                .map(|&i| positions[i as usize][a])
+                .collect();
+            v.extend([0.0; LANES]);
+            v
+        });
+        CellOrdered { grid, xyz }
+    }
+
+    /// `v[order[k]]` for every k, padded like the coordinates.
+    fn sorted(&self, v: &[f32]) -> Vec<f32> {
+        let mut out: Vec<f32> = self.grid.order.iter().map(|&i| v[i as usize]).collect();
+        out.extend([0.0; LANES]);
+        out
+    }
+
+    /// The cell holding point `x`.
+    fn cell_of(&self, x: [f32; 3]) -> (i32, i32, i32) {
+        let c = |a: usize| (x[a] / self.grid.cell).floor() as i32;
+        (c(0), c(1), c(2))
+    }
+
+    /// The runs (ranges in cell order) of the 27 cells around cell `c`, one per column.
+    fn runs(&self, c: (i32, i32, i32)) -> Vec<(usize, usize)> {
+        let mut runs = Vec::with_capacity(9);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                let run = (-1..=1)
+                    .filter_map(|dz| self.grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)))
+                    .fold(None, |acc: Option<(u32, u32)>, &(s, e)| {
+                        Some(acc.map_or((s, e), |(s0, _)| (s0, e)))
+                    });
+                if let Some((s, e)) = run {
+                    runs.push((s as usize, e as usize));
+                }
+            }
+        }
+        runs
+    }
+}
+
+/// The density sum with the kernel's row form ([`Kernel::w_row`], exactly 0 outside the
+/// support, so only the lanes past a run's end are masked), cell by cell.
+fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Vec<f32> {
+    let cells = CellOrdered::new(positions, kernel.support());
+    let list: Vec<CellRange<'_>> = cells.grid.ranges.iter().collect();
+    let per_cell: Vec<Vec<(u32, f32)>> = list
         .par_iter()
         .with_min_len(64)
         .map(|(c, &(a, b))| {
-            let mut runs: Vec<(usize, usize)> = Vec::with_capacity(9);
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    let run = (-1..=1)
-                        .filter_map(|dz| grid.ranges.get(&(c.0 + dx, c.1 + dy, c.2 + dz)))
-                        .fold(None, |acc: Option<(u32, u32)>, &(s, e)| {
-                            Some(acc.map_or((s, e), |(s0, _)| (s0, e)))
-                        });
-                    if let Some((s, e)) = run {
-                        runs.push((s as usize, e as usize));
-                    }
-                }
-            }
+            let runs = cells.runs(**c);
+            let sums = Runs {
+                runs: &runs,
+                xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
+            };
             (a as usize..b as usize)
                 .map(|k| {
-                    let sum = Runs {
-                        runs: &runs,
-                        xyz: [&xs, &ys, &zs],
-                        r2max,
-                    };
-                    (grid.order[k], sum.density([xs[k], ys[k], zs[k]], w) * mass)
+                    let x = [cells.xyz[0][k], cells.xyz[1][k], cells.xyz[2][k]];
+                    let rho = sums.weighted(x, &kernel, None, &[])[0] * mass;
+                    (cells.grid.order[k], rho)
                 })
                 .collect()
         })
@@ -224,53 +219,88 @@ fn summation_with(
 }
 
 /// Contiguous runs of particles (ranges into the coordinate arrays `xyz`, which hold
-/// `LANES` entries of padding) within the support `r2max` (squared) of a cell's particles.
+/// `LANES` entries of padding) around one cell.
 struct Runs<'a> {
     runs: &'a [(usize, usize)],
     xyz: [&'a [f32]; 3],
-    r2max: f32,
 }
 
 impl Runs<'_> {
-    /// `sum_j w(|x - x_j|)` over the runs' particles within the support, with AVX2 where
-    /// the CPU has it (the same arithmetic, nothing fused).
+    /// `[sum_j w_j, sum_j w_j q_j for each q in quantities]` with
+    /// `w_j = V_j W(|x - x_j|)` (`V_j = 1` without volumes) over the runs' particles, `LANES`
+    /// at a time in f32, with AVX2 where the CPU has it (the same arithmetic, nothing fused).
+    /// `volumes` and `quantities` are in cell order, padded like the coordinates.
     #[inline]
-    fn density(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
+    fn weighted<K: Kernel>(
+        &self,
+        x: [f32; 3],
+        kernel: &K,
+        volumes: Option<&[f32]>,
+        quantities: &[Vec<f32>],
+    ) -> Vec<f32> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU supports AVX2, checked just above.
-                return unsafe { self.density_avx2(x, w) };
+                return unsafe { self.weighted_avx2(x, kernel, volumes, quantities) };
             }
         }
-        self.density_generic(x, w)
+        self.weighted_generic(x, kernel, volumes, quantities)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn density_avx2(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
-        self.density_generic(x, w)
+    unsafe fn weighted_avx2<K: Kernel>(
+        &self,
+        x: [f32; 3],
+        kernel: &K,
+        volumes: Option<&[f32]>,
+        quantities: &[Vec<f32>],
+    ) -> Vec<f32> {
+        self.weighted_generic(x, kernel, volumes, quantities)
     }
 
     #[inline(always)]
-    fn density_generic(&self, x: [f32; 3], w: impl Fn(f32) -> f32 + Copy) -> f32 {
+    fn weighted_generic<K: Kernel>(
+        &self,
+        x: [f32; 3],
+        kernel: &K,
+        volumes: Option<&[f32]>,
+        quantities: &[Vec<f32>],
+    ) -> Vec<f32> {
         let [xs, ys, zs] = self.xyz;
-        let mut acc = [0.0f32; LANES];
+        let mut acc = vec![[0.0f32; LANES]; 1 + quantities.len()];
         for &(s, e) in self.runs {
             let mut j = s;
             while j < e {
                 let left = e - j;
                 let (cx, cy, cz) = (&xs[j..j + LANES], &ys[j..j + LANES], &zs[j..j + LANES]);
+                let mut w = [0.0f32; LANES];
                 for l in 0..LANES {
                     let d = [x[0] - cx[l], x[1] - cy[l], x[2] - cz[l]];
                     let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let v = w(r2.sqrt());
-                    acc[l] += if r2 < self.r2max && l < left { v } else { 0.0 };
+                    let v = kernel.w_row(r2.sqrt());
+                    w[l] = if l < left { v } else { 0.0 };
+                }
+                if let Some(vol) = volumes {
+                    let vol = &vol[j..j + LANES];
+                    for l in 0..LANES {
+                        w[l] *= vol[l];
+                    }
+                }
+                for l in 0..LANES {
+                    acc[0][l] += w[l];
+                }
+                for (a, q) in acc[1..].iter_mut().zip(quantities) {
+                    let q = &q[j..j + LANES];
+                    for l in 0..LANES {
+                        a[l] += w[l] * q[l];
+                    }
                 }
                 j += LANES;
             }
         }
-        acc.iter().sum()
+        acc.iter().map(|a| a.iter().sum()).collect()
     }
 }
 
@@ -294,6 +324,8 @@ pub fn interpolate(
     }
 }
 
+/// The interpolation, points grouped by grid cell (so each group finds its 9 column runs
+/// once) and summed 8 particles at a time ([`Runs::weighted`]).
 fn interpolate_with<K: Kernel>(
     positions: &[[f32; 3]],
     volumes: &[f32],
@@ -301,31 +333,44 @@ fn interpolate_with<K: Kernel>(
     quantities: &[&[f32]],
     points: &[[f32; 3]],
 ) -> Vec<Vec<f32>> {
-    let grid = ParticleGrid::new(positions, kernel.support());
-    let k = quantities.len();
-    let mut out = vec![vec![0.0f32; points.len()]; k];
-    let rows: Vec<Vec<f32>> = points
+    let cells = CellOrdered::new(positions, kernel.support());
+    let vol = cells.sorted(volumes);
+    let qs: Vec<Vec<f32>> = quantities.iter().map(|q| cells.sorted(q)).collect();
+    let mut by_cell: Vec<((i32, i32, i32), u32)> = points
         .par_iter()
-        .with_min_len(1024)
-        .map(|&x| {
-            let mut acc = vec![0.0f64; k + 1];
-            grid.for_each_within(x, |j, r| {
-                let w = (volumes[j] * kernel.w(r)) as f64;
-                acc[k] += w;
-                for (a, q) in acc.iter_mut().zip(quantities) {
-                    *a += w * q[j] as f64;
-                }
-            });
-            let norm = acc[k];
-            acc[..k]
+        .enumerate()
+        .map(|(i, &x)| (cells.cell_of(x), i as u32))
+        .collect();
+    by_cell.par_sort_unstable();
+    let groups: Vec<&[((i32, i32, i32), u32)]> = by_cell.chunk_by(|a, b| a.0 == b.0).collect();
+    let k = quantities.len();
+    let rows: Vec<Vec<(u32, Vec<f32>)>> = groups
+        .par_iter()
+        .with_min_len(16)
+        .map(|group| {
+            let runs = cells.runs(group[0].0);
+            let sums = Runs {
+                runs: &runs,
+                xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
+            };
+            group
                 .iter()
-                .map(|&a| if norm > 0.0 { (a / norm) as f32 } else { 0.0 })
+                .map(|&(_, i)| {
+                    let acc = sums.weighted(points[i as usize], &kernel, Some(&vol), &qs);
+                    let norm = acc[0];
+                    let values = acc[1..]
+                        .iter()
+                        .map(|&a| if norm > 0.0 { a / norm } else { 0.0 })
+                        .collect();
+                    (i, values)
+                })
                 .collect()
         })
         .collect();
-    for (i, r) in rows.iter().enumerate() {
+    let mut out = vec![vec![0.0f32; points.len()]; k];
+    for (i, r) in rows.into_iter().flatten() {
         for q in 0..k {
-            out[q][i] = r[q];
+            out[q][i as usize] = r[q];
         }
     }
     out
