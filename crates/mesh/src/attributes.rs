@@ -132,6 +132,21 @@ pub fn summation_densities(
 /// Lanes of the sums below (AVX2 holds 8 f32).
 const LANES: usize = 8;
 
+/// `LIVE[n]`: 1 in the first n lanes, 0 in the others.
+const LIVE: [[f32; LANES]; LANES + 1] = {
+    let mut t = [[0.0; LANES]; LANES + 1];
+    let mut n = 0;
+    while n <= LANES {
+        let mut l = 0;
+        while l < n {
+            t[n][l] = 1.0;
+            l += 1;
+        }
+        n += 1;
+    }
+    t
+};
+
 /// The particles copied in the order of a [`ParticleGrid`] (cells of edge `support`) into
 /// coordinate arrays, so that the three cells `z - 1 ..= z + 1` of each of a cell's 9
 /// neighbour columns are one contiguous run, summed `LANES` at a time.
@@ -205,7 +220,7 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Ve
             (a as usize..b as usize)
                 .map(|k| {
                     let x = [cells.xyz[0][k], cells.xyz[1][k], cells.xyz[2][k]];
-                    let rho = sums.weighted(x, &kernel, None, &[])[0] * mass;
+                    let rho = sums.weighted(x, &kernel, None, []).0 * mass;
                     (cells.grid.order[k], rho)
                 })
                 .collect()
@@ -226,18 +241,18 @@ struct Runs<'a> {
 }
 
 impl Runs<'_> {
-    /// `[sum_j w_j, sum_j w_j q_j for each q in quantities]` with
+    /// `(sum_j w_j, [sum_j w_j q_j for each q in quantities])` with
     /// `w_j = V_j W(|x - x_j|)` (`V_j = 1` without volumes) over the runs' particles, `LANES`
     /// at a time in f32, with AVX2 where the CPU has it (the same arithmetic, nothing fused).
     /// `volumes` and `quantities` are in cell order, padded like the coordinates.
     #[inline]
-    fn weighted<K: Kernel>(
+    fn weighted<K: Kernel, const Q: usize>(
         &self,
         x: [f32; 3],
         kernel: &K,
         volumes: Option<&[f32]>,
-        quantities: &[Vec<f32>],
-    ) -> Vec<f32> {
+        quantities: [&[f32]; Q],
+    ) -> (f32, [f32; Q]) {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx2") {
@@ -250,49 +265,55 @@ impl Runs<'_> {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn weighted_avx2<K: Kernel>(
+    unsafe fn weighted_avx2<K: Kernel, const Q: usize>(
         &self,
         x: [f32; 3],
         kernel: &K,
         volumes: Option<&[f32]>,
-        quantities: &[Vec<f32>],
-    ) -> Vec<f32> {
+        quantities: [&[f32]; Q],
+    ) -> (f32, [f32; Q]) {
         self.weighted_generic(x, kernel, volumes, quantities)
     }
 
     #[inline(always)]
-    fn weighted_generic<K: Kernel>(
+    fn weighted_generic<K: Kernel, const Q: usize>(
         &self,
         x: [f32; 3],
         kernel: &K,
         volumes: Option<&[f32]>,
-        quantities: &[Vec<f32>],
-    ) -> Vec<f32> {
+        quantities: [&[f32]; Q],
+    ) -> (f32, [f32; Q]) {
+        let lanes = |v: &[f32], j: usize| -> [f32; LANES] {
+            v[j..j + LANES].try_into().expect("padded by LANES")
+        };
         let [xs, ys, zs] = self.xyz;
-        let mut acc = vec![[0.0f32; LANES]; 1 + quantities.len()];
+        let mut norm = [0.0f32; LANES];
+        let mut acc = [[0.0f32; LANES]; Q];
         for &(s, e) in self.runs {
             let mut j = s;
             while j < e {
                 let left = e - j;
-                let (cx, cy, cz) = (&xs[j..j + LANES], &ys[j..j + LANES], &zs[j..j + LANES]);
+                let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
+                // 1 for the run's particles, 0 for the lanes past its end (a multiply, not a
+                // select, so that the loop vectorises whole).
+                let live = &LIVE[left.min(LANES)];
                 let mut w = [0.0f32; LANES];
                 for l in 0..LANES {
                     let d = [x[0] - cx[l], x[1] - cy[l], x[2] - cz[l]];
                     let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let v = kernel.w_row(r2.sqrt());
-                    w[l] = if l < left { v } else { 0.0 };
+                    w[l] = kernel.w_row(r2.sqrt()) * live[l];
                 }
                 if let Some(vol) = volumes {
-                    let vol = &vol[j..j + LANES];
+                    let vol = lanes(vol, j);
                     for l in 0..LANES {
                         w[l] *= vol[l];
                     }
                 }
                 for l in 0..LANES {
-                    acc[0][l] += w[l];
+                    norm[l] += w[l];
                 }
-                for (a, q) in acc[1..].iter_mut().zip(quantities) {
-                    let q = &q[j..j + LANES];
+                for (a, q) in acc.iter_mut().zip(quantities) {
+                    let q = lanes(q, j);
                     for l in 0..LANES {
                         a[l] += w[l] * q[l];
                     }
@@ -300,7 +321,7 @@ impl Runs<'_> {
                 j += LANES;
             }
         }
-        acc.iter().map(|a| a.iter().sum()).collect()
+        (norm.iter().sum(), acc.map(|a| a.iter().sum()))
     }
 }
 
@@ -356,12 +377,31 @@ fn interpolate_with<K: Kernel>(
             group
                 .iter()
                 .map(|&(_, i)| {
-                    let acc = sums.weighted(points[i as usize], &kernel, Some(&vol), &qs);
-                    let norm = acc[0];
-                    let values = acc[1..]
-                        .iter()
-                        .map(|&a| if norm > 0.0 { a / norm } else { 0.0 })
-                        .collect();
+                    let x = points[i as usize];
+                    // Three quantities at a time (the surface's speed, strain and plastic
+                    // rate in one pass), each with its own normalisation sum.
+                    let mut values = Vec::with_capacity(k);
+                    for q in qs.chunks(3) {
+                        let (norm, sums) = match *q {
+                            [ref a] => {
+                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a]);
+                                (n, vec![s[0]])
+                            }
+                            [ref a, ref b] => {
+                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a, b]);
+                                (n, s.to_vec())
+                            }
+                            [ref a, ref b, ref c] => {
+                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a, b, c]);
+                                (n, s.to_vec())
+                            }
+                            _ => unreachable!("chunks of at most 3"),
+                        };
+                        values.extend(
+                            sums.iter()
+                                .map(|&a| if norm > 0.0 { a / norm } else { 0.0 }),
+                        );
+                    }
                     (i, values)
                 })
                 .collect()
