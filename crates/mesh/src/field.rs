@@ -562,26 +562,13 @@ fn sample_with<S: Splatter>(
         cell,
         reach: (support / bin_len).ceil() as i64,
     };
-    let deep = match deep_above {
-        Some(threshold) => deep_blocks(&grid, &active, &index, threshold),
-        None => vec![None; active.len()],
+    let blocks = match deep_above {
+        Some(threshold) => fill_or_deep(&grid, &active, &index, threshold),
+        None => active
+            .par_iter()
+            .map(|&key| grid.fill(unpack(key)))
+            .collect(),
     };
-    let blocks: Vec<Block> = active
-        .par_iter()
-        .zip(&deep)
-        .map(|(&key, deep)| {
-            let coord = unpack(key);
-            match *deep {
-                Some(v) => Block {
-                    coord,
-                    values: Box::new([]),
-                    min: v,
-                    max: v,
-                },
-                None => grid.fill(coord),
-            }
-        })
-        .collect();
     Ok(SparseField {
         cell,
         blocks,
@@ -662,99 +649,144 @@ impl<S: Splatter> Blocks<'_, S> {
     }
 }
 
-/// Which of the `active` blocks are deep (see [`sample_with_deep`]), each with the constant
-/// it reads: its smallest coarse value.
+/// The `active` blocks, each filled at every point or, when deep (see
+/// [`sample_with_deep`]), stored as one constant: its smallest coarse value.
 ///
-/// The field is sampled on the coarse sub-grid of every block (stride `S`, the largest power
-/// of two up to 16 with `S * cell <= h`; none when that is 1). A block is deep when its own
-/// coarse values and those of its neighbours' coarse points next to it (the layer at `-S`
-/// below, the two layers at `16` and `16 + S` above) all exceed `threshold`: every point
-/// from `-S` to `16 + S` is then inside, so a crossing edge ends at the nearest on a point
-/// `-S` or `16 + S` or beyond, and both its ends and their central-difference neighbours
-/// (marching cubes' normals) lie in sampled blocks. The mesh is the one of the exact field.
-fn deep_blocks<S: Splatter>(
+/// The field is sampled on the coarse sub-grid (stride `S`, [`coarse_stride`]) of the
+/// blocks that may be deep ([`deep_candidates`]); every other block is filled first. A
+/// candidate is deep when its own coarse values and its neighbours' points on the coarse
+/// sub-grid next to it (the layer at `-S` below, the two layers at `16` and `16 + S` above;
+/// a filled neighbour's exact values there, a candidate's coarse ones) all exceed
+/// `threshold`: every point from `-S` to `16 + S` is then inside, so a crossing edge ends
+/// at the nearest on a point `-S` or `16 + S` or beyond, and both its ends and their
+/// central-difference neighbours (marching cubes' normals) lie in sampled blocks. The mesh
+/// is the one of the exact field. The candidates that are not deep are filled last.
+fn fill_or_deep<S: Splatter>(
     grid: &Blocks<'_, S>,
     active: &[u64],
     index: &HashMap<u64, u32>,
     threshold: f32,
-) -> Vec<Option<f32>> {
-    let mut stride = BLOCK;
-    while stride > 1 && stride as f32 * grid.cell > grid.kernel.h() {
-        stride /= 2;
-    }
-    if stride < 2 {
-        return vec![None; active.len()];
-    }
-    let n = BLOCK / stride;
-    let candidate = deep_candidates(grid, active);
-    let neighbours = |key: u64| {
-        let c = unpack(key);
-        (0..27i64).filter(|&o| o != 13).map(move |o| {
-            let d = [o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1];
-            index
-                .get(&pack([c[0] + d[0], c[1] + d[1], c[2] + d[2]]))
-                .map(|&j| j as usize)
-        })
+) -> Vec<Block> {
+    let Some(stride) = coarse_stride(grid) else {
+        return active
+            .par_iter()
+            .map(|&key| grid.fill(unpack(key)))
+            .collect();
     };
-    let mut needed = candidate.clone();
-    for (i, &key) in active.iter().enumerate() {
-        if candidate[i] {
-            for j in neighbours(key).flatten() {
-                needed[j] = true;
-            }
-        }
-    }
-    let coarse: Vec<Option<Vec<f32>>> = active
+    let candidate = deep_candidates(grid, active);
+    let sampled: Vec<Sampled> = active
         .par_iter()
-        .zip(&needed)
-        .map(|(&key, &needed)| {
-            needed.then(|| {
-                let coord = unpack(key);
-                coarse_values(grid, coord, stride, &grid.sources(coord))
-            })
+        .zip(&candidate)
+        .map(|(&key, &candidate)| {
+            let coord = unpack(key);
+            if candidate {
+                Sampled::Coarse(coarse_values(grid, coord, stride, &grid.sources(coord)))
+            } else {
+                Sampled::Filled(grid.fill(coord))
+            }
         })
         .collect();
-    // The coarse index range of a neighbour at offset o (-1, 0, 1) that borders a block.
-    let span = |o: i64| match o {
-        -1 => (n - 1, n),
-        0 => (0, n),
-        _ => (0, 2.min(n)),
+    let around = Around {
+        sampled: &sampled,
+        index,
+        n: BLOCK / stride,
+        stride,
     };
-    active
-        .par_iter()
-        .enumerate()
-        .map(|(i, &key)| {
-            if !candidate[i] {
-                return None;
-            }
-            let own = coarse[i]
-                .as_ref()?
-                .iter()
-                .copied()
-                .fold(f32::INFINITY, f32::min);
-            if own <= threshold {
-                return None;
-            }
-            for (o, j) in (0..27i64).filter(|&o| o != 13).zip(neighbours(key)) {
-                let d = [o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1];
-                let values = coarse[j?].as_ref()?;
-                let (sx, sy, sz) = (span(d[0]), span(d[1]), span(d[2]));
-                for x in sx.0..sx.1 {
-                    for y in sy.0..sy.1 {
-                        for z in sz.0..sz.1 {
-                            if values[(x * n + y) * n + z] <= threshold {
-                                return None;
-                            }
-                        }
-                    }
-                }
-            }
-            Some(own)
+    let verdict: Vec<Option<f32>> = (0..active.len())
+        .into_par_iter()
+        .map(|i| around.deep_value(i, unpack(active[i]), threshold))
+        .collect();
+    sampled
+        .into_par_iter()
+        .zip(verdict)
+        .zip(active)
+        .map(|((sampled, verdict), &key)| match (sampled, verdict) {
+            (Sampled::Filled(block), _) => block,
+            (Sampled::Coarse(_), Some(v)) => Block {
+                coord: unpack(key),
+                values: Box::new([]),
+                min: v,
+                max: v,
+            },
+            (Sampled::Coarse(_), None) => grid.fill(unpack(key)),
         })
         .collect()
 }
 
-/// Which of the `active` blocks [`deep_blocks`] tries: those whose bins are all at least half
+/// The stride `S` of the deep pass's coarse sub-grid: the largest power of two up to
+/// [`BLOCK`] with `S * cell <= h`; none when that is 1 (no block can be deep).
+fn coarse_stride<S: Splatter>(grid: &Blocks<'_, S>) -> Option<usize> {
+    let mut stride = BLOCK;
+    while stride > 1 && stride as f32 * grid.cell > grid.kernel.h() {
+        stride /= 2;
+    }
+    (stride >= 2).then_some(stride)
+}
+
+/// An active block after the first step of [`fill_or_deep`].
+enum Sampled {
+    /// A candidate's values on the coarse sub-grid, `(i * n + j) * n + k`.
+    Coarse(Vec<f32>),
+    /// Every point.
+    Filled(Block),
+}
+
+/// The sampled blocks and their index, for the deep test of each candidate.
+struct Around<'a> {
+    sampled: &'a [Sampled],
+    index: &'a HashMap<u64, u32>,
+    /// Coarse points per block edge, and the stride between them.
+    n: usize,
+    stride: usize,
+}
+
+impl Around<'_> {
+    /// `Some(c)`, c the smallest coarse value of candidate `i` at `coord`, when it and the
+    /// coarse points of its 26 neighbours next to it all exceed `threshold`; else `None`
+    /// (also for a block that is no candidate, or one with a neighbour not stored).
+    fn deep_value(&self, i: usize, coord: [i64; 3], threshold: f32) -> Option<f32> {
+        let Sampled::Coarse(own) = &self.sampled[i] else {
+            return None;
+        };
+        let own = own.iter().copied().fold(f32::INFINITY, f32::min);
+        if own <= threshold {
+            return None;
+        }
+        let n = self.n;
+        // The coarse index range of a neighbour at offset o (-1, 0, 1) that borders a block.
+        let span = |o: i64| match o {
+            -1 => (n - 1, n),
+            0 => (0, n),
+            _ => (0, 2.min(n)),
+        };
+        for o in (0..27i64).filter(|&o| o != 13) {
+            let d = [o % 3 - 1, (o / 3) % 3 - 1, o / 9 - 1];
+            let j = *self
+                .index
+                .get(&pack([coord[0] + d[0], coord[1] + d[1], coord[2] + d[2]]))?;
+            let value = |x: usize, y: usize, z: usize| match &self.sampled[j as usize] {
+                Sampled::Coarse(v) => v[(x * n + y) * n + z],
+                Sampled::Filled(b) => {
+                    let s = self.stride;
+                    b.get(local(x * s, y * s, z * s))
+                }
+            };
+            let (sx, sy, sz) = (span(d[0]), span(d[1]), span(d[2]));
+            for x in sx.0..sx.1 {
+                for y in sy.0..sy.1 {
+                    for z in sz.0..sz.1 {
+                        if value(x, y, z) <= threshold {
+                            return None;
+                        }
+                    }
+                }
+            }
+        }
+        Some(own)
+    }
+}
+
+/// Which of the `active` blocks [`fill_or_deep`] tries: those whose bins are all at least half
 /// filled with particle volume. The others skip the coarse pass (unless a candidate borders
 /// them). This is a shortcut only; the coarse values decide.
 fn deep_candidates<S: Splatter>(grid: &Blocks<'_, S>, active: &[u64]) -> Vec<bool> {
