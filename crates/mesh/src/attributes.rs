@@ -47,7 +47,7 @@ impl std::hash::Hasher for CellHasher {
 pub struct ParticleGrid<'a> {
     positions: &'a [[f32; 3]],
     cell: f32,
-    /// Particle indices sorted by cell.
+    /// Particle indices sorted by cell, and by z within a cell.
     order: Vec<u32>,
     /// Cell key -> range in `order`.
     ranges: HashMap<(i32, i32, i32), (u32, u32), BuildCellHasher>,
@@ -63,10 +63,20 @@ impl<'a> ParticleGrid<'a> {
                 (p[2] / support).floor() as i32,
             )
         };
-        let mut keyed: Vec<((i32, i32, i32), u32)> = positions
+        // Within a cell by z (then index): the cells of a column then form one run sorted
+        // by z, which the sums below cut to the kernel's reach by bisection.
+        let z_order = |z: f32| {
+            let b = z.to_bits();
+            if b >> 31 == 1 {
+                !b
+            } else {
+                b | 1 << 31
+            }
+        };
+        let mut keyed: Vec<((i32, i32, i32), u32, u32)> = positions
             .par_iter()
             .enumerate()
-            .map(|(i, p)| (key(p), i as u32))
+            .map(|(i, p)| (key(p), z_order(p[2]), i as u32))
             .collect();
         keyed.par_sort_unstable();
         let mut ranges = HashMap::with_capacity_and_hasher(keyed.len() / 8, BuildCellHasher);
@@ -80,7 +90,7 @@ impl<'a> ParticleGrid<'a> {
         ParticleGrid {
             positions,
             cell: support,
-            order: keyed.into_iter().map(|(_, i)| i).collect(),
+            order: keyed.into_iter().map(|(_, _, i)| i).collect(),
             ranges,
         }
     }
@@ -216,6 +226,7 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Ve
             let sums = Runs {
                 runs: &runs,
                 xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
+                support: kernel.support(),
             };
             (a as usize..b as usize)
                 .map(|k| {
@@ -238,6 +249,8 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Ve
 struct Runs<'a> {
     runs: &'a [(usize, usize)],
     xyz: [&'a [f32]; 3],
+    /// The kernel's support (m).
+    support: f32,
 }
 
 impl Runs<'_> {
@@ -290,7 +303,11 @@ impl Runs<'_> {
         let mut norm = [0.0f32; LANES];
         let mut acc = [[0.0f32; LANES]; Q];
         for &(s, e) in self.runs {
-            let mut j = s;
+            // Each run is sorted by z: only its particles within the support along z.
+            let column = &zs[s..e];
+            let (zlo, zhi) = (x[2] - self.support, x[2] + self.support);
+            let e = s + column.partition_point(|&z| z <= zhi);
+            let mut j = s + column.partition_point(|&z| z < zlo);
             while j < e {
                 let left = e - j;
                 let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
@@ -365,7 +382,8 @@ fn interpolate_with<K: Kernel>(
     by_cell.par_sort_unstable();
     let groups: Vec<&[((i32, i32, i32), u32)]> = by_cell.chunk_by(|a, b| a.0 == b.0).collect();
     let k = quantities.len();
-    let rows: Vec<Vec<(u32, Vec<f32>)>> = groups
+    // Per group: its points' values, k per point in group order.
+    let rows: Vec<Vec<f32>> = groups
         .par_iter()
         .with_min_len(16)
         .map(|group| {
@@ -373,44 +391,44 @@ fn interpolate_with<K: Kernel>(
             let sums = Runs {
                 runs: &runs,
                 xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
+                support: kernel.support(),
             };
-            group
-                .iter()
-                .map(|&(_, i)| {
-                    let x = points[i as usize];
-                    // Three quantities at a time (the surface's speed, strain and plastic
-                    // rate in one pass), each with its own normalisation sum.
-                    let mut values = Vec::with_capacity(k);
-                    for q in qs.chunks(3) {
-                        let (norm, sums) = match *q {
-                            [ref a] => {
-                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a]);
-                                (n, vec![s[0]])
-                            }
-                            [ref a, ref b] => {
-                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a, b]);
-                                (n, s.to_vec())
-                            }
-                            [ref a, ref b, ref c] => {
-                                let (n, s) = sums.weighted(x, &kernel, Some(&vol), [a, b, c]);
-                                (n, s.to_vec())
-                            }
-                            _ => unreachable!("chunks of at most 3"),
-                        };
-                        values.extend(
-                            sums.iter()
-                                .map(|&a| if norm > 0.0 { a / norm } else { 0.0 }),
-                        );
+            let mut values = Vec::with_capacity(k * group.len());
+            for &(_, i) in group.iter() {
+                let x = points[i as usize];
+                // Three quantities at a time (the surface's speed, strain and plastic rate
+                // in one pass), each pass with its own normalisation sum.
+                for q in qs.chunks(3) {
+                    let vol = Some(&vol[..]);
+                    let mut put = |norm: f32, s: &[f32]| {
+                        values.extend(s.iter().map(|&a| if norm > 0.0 { a / norm } else { 0.0 }))
+                    };
+                    match q {
+                        [a] => {
+                            let (n, s) = sums.weighted(x, &kernel, vol, [a]);
+                            put(n, &s)
+                        }
+                        [a, b] => {
+                            let (n, s) = sums.weighted(x, &kernel, vol, [a, b]);
+                            put(n, &s)
+                        }
+                        [a, b, c] => {
+                            let (n, s) = sums.weighted(x, &kernel, vol, [a, b, c]);
+                            put(n, &s)
+                        }
+                        _ => unreachable!("chunks of at most 3"),
                     }
-                    (i, values)
-                })
-                .collect()
+                }
+            }
+            values
         })
         .collect();
     let mut out = vec![vec![0.0f32; points.len()]; k];
-    for (i, r) in rows.into_iter().flatten() {
-        for q in 0..k {
-            out[q][i as usize] = r[q];
+    for (group, values) in groups.iter().zip(&rows) {
+        for (&(_, i), v) in group.iter().zip(values.chunks_exact(k.max(1))) {
+            for q in 0..k {
+                out[q][i as usize] = v[q];
+            }
         }
     }
     out
