@@ -15,6 +15,9 @@ use std::collections::HashMap;
 /// A cell key and its range of particles.
 type CellRange<'a> = (&'a (i32, i32, i32), &'a (u32, u32));
 
+/// A point's cell and its index.
+type CellPoint = ((i32, i32, i32), u32);
+
 /// A multiplicative hash for cell keys (the default SipHash costs more than the lookup).
 #[derive(Clone, Copy, Default)]
 pub struct BuildCellHasher;
@@ -47,7 +50,7 @@ impl std::hash::Hasher for CellHasher {
 pub struct ParticleGrid<'a> {
     positions: &'a [[f32; 3]],
     cell: f32,
-    /// Particle indices sorted by cell, and by z within a cell.
+    /// Particle indices sorted by cell.
     order: Vec<u32>,
     /// Cell key -> range in `order`.
     ranges: HashMap<(i32, i32, i32), (u32, u32), BuildCellHasher>,
@@ -63,20 +66,10 @@ impl<'a> ParticleGrid<'a> {
                 (p[2] / support).floor() as i32,
             )
         };
-        // Within a cell by z (then index): the cells of a column then form one run sorted
-        // by z, which the sums below cut to the kernel's reach by bisection.
-        let z_order = |z: f32| {
-            let b = z.to_bits();
-            if b >> 31 == 1 {
-                !b
-            } else {
-                b | 1 << 31
-            }
-        };
-        let mut keyed: Vec<((i32, i32, i32), u32, u32)> = positions
+        let mut keyed: Vec<((i32, i32, i32), u32)> = positions
             .par_iter()
             .enumerate()
-            .map(|(i, p)| (key(p), z_order(p[2]), i as u32))
+            .map(|(i, p)| (key(p), i as u32))
             .collect();
         keyed.par_sort_unstable();
         let mut ranges = HashMap::with_capacity_and_hasher(keyed.len() / 8, BuildCellHasher);
@@ -90,7 +83,7 @@ impl<'a> ParticleGrid<'a> {
         ParticleGrid {
             positions,
             cell: support,
-            order: keyed.into_iter().map(|(_, _, i)| i).collect(),
+            order: keyed.into_iter().map(|(_, i)| i).collect(),
             ranges,
         }
     }
@@ -226,7 +219,6 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Ve
             let sums = Runs {
                 runs: &runs,
                 xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
-                support: kernel.support(),
             };
             (a as usize..b as usize)
                 .map(|k| {
@@ -249,8 +241,6 @@ fn summation_with<K: Kernel>(positions: &[[f32; 3]], mass: f32, kernel: K) -> Ve
 struct Runs<'a> {
     runs: &'a [(usize, usize)],
     xyz: [&'a [f32]; 3],
-    /// The kernel's support (m).
-    support: f32,
 }
 
 impl Runs<'_> {
@@ -303,11 +293,7 @@ impl Runs<'_> {
         let mut norm = [0.0f32; LANES];
         let mut acc = [[0.0f32; LANES]; Q];
         for &(s, e) in self.runs {
-            // Each run is sorted by z: only its particles within the support along z.
-            let column = &zs[s..e];
-            let (zlo, zhi) = (x[2] - self.support, x[2] + self.support);
-            let e = s + column.partition_point(|&z| z <= zhi);
-            let mut j = s + column.partition_point(|&z| z < zlo);
+            let mut j = s;
             while j < e {
                 let left = e - j;
                 let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
@@ -374,13 +360,13 @@ fn interpolate_with<K: Kernel>(
     let cells = CellOrdered::new(positions, kernel.support());
     let vol = cells.sorted(volumes);
     let qs: Vec<Vec<f32>> = quantities.iter().map(|q| cells.sorted(q)).collect();
-    let mut by_cell: Vec<((i32, i32, i32), u32)> = points
+    let mut by_cell: Vec<CellPoint> = points
         .par_iter()
         .enumerate()
         .map(|(i, &x)| (cells.cell_of(x), i as u32))
         .collect();
     by_cell.par_sort_unstable();
-    let groups: Vec<&[((i32, i32, i32), u32)]> = by_cell.chunk_by(|a, b| a.0 == b.0).collect();
+    let groups: Vec<&[CellPoint]> = by_cell.chunk_by(|a, b| a.0 == b.0).collect();
     let k = quantities.len();
     // Per group: its points' values, k per point in group order.
     let rows: Vec<Vec<f32>> = groups
@@ -391,7 +377,6 @@ fn interpolate_with<K: Kernel>(
             let sums = Runs {
                 runs: &runs,
                 xyz: [&cells.xyz[0], &cells.xyz[1], &cells.xyz[2]],
-                support: kernel.support(),
             };
             let mut values = Vec::with_capacity(k * group.len());
             for &(_, i) in group.iter() {

@@ -7,7 +7,9 @@
 //! lowest corner in a stored block) are stored, densely. Points outside stored blocks have
 //! c = 0. Blocks are filled in parallel, each by gathering the particles of the neighbouring
 //! blocks and splatting each one onto the block's points inside its support, so no two threads
-//! write the same memory and the result does not depend on the thread count.
+//! write the same memory and the result does not depend on the thread count. The kernels
+//! are the simulator's own ([`ooze_kernels`]), evaluated in their row form
+//! ([`Kernel::w_row`]: branch-free, so a row's points vectorise 8 at a time).
 
 use crate::anisotropy::Ellipsoid;
 use ooze_kernels::{CubicSpline, Kernel, KernelKind, WendlandC2};
@@ -189,13 +191,14 @@ impl SparseField {
 /// Samples the colour field of the particles onto the sparse grid.
 ///
 /// `deep_above`: when `Some(t)`, blocks lying deep inside the fluid are not sampled point by
-/// point. The field is first sampled on a coarse sub-grid (every `S`-th point, `S` the largest
-/// power of two with `S * cell <= h`; when that is below 4 the coarse pass would cost more
-/// than it saves, and no block is deep). A block whose coarse values, and those of its 26
-/// neighbours, all exceed `t` is stored as deep: one constant (its smallest coarse value)
-/// instead of its points. Marching cubes reads such a block only as "inside": no crossing
-/// cell touches it, since its neighbours are all sampled exactly. The sampling cost then
-/// scales with the surface instead of the volume.
+/// point. The blocks whose particle bins are at least half full are first sampled on a
+/// coarse sub-grid (every `S`-th point, `S` the largest power of two with `S * cell <= h`;
+/// none when that is 1); the others are filled. A candidate whose coarse values, and its
+/// neighbours' values on the coarse points next to it, all exceed `t` is stored as deep: one
+/// constant (its smallest coarse value) instead of its points (see [`fill_or_deep`]).
+/// Marching cubes reads such a block only as "inside": no crossing cell touches it, since
+/// its neighbours are all sampled exactly. The sampling cost then scales with the surface
+/// instead of the volume.
 ///
 /// A cavity would be missed only if c dipped below the iso level between coarse points at
 /// most `h` apart while staying above `t` at every one of them. With `t = iso + 0.25`
