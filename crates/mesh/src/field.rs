@@ -1061,9 +1061,14 @@ fn add_row<const N: usize>(
     pz: f32,
     value: impl Fn(f32) -> f32,
 ) {
+    // Each point's coordinate as the chunk's first grid index plus a lane offset, both
+    // exact in f32: one conversion per chunk, not one per lane (AVX2 has no vector i64 to
+    // f32 conversion).
+    let stride = (BLOCK / N) as f32;
     if N <= LANES {
+        let zbase = lat.origin[2] as f32;
         for (z, v) in values[row..row + N].iter_mut().enumerate() {
-            *v += value(lat.at(2, z as i64) - pz);
+            *v += value((zbase + z as f32 * stride) * lat.cell - pz);
         }
         return;
     }
@@ -1075,8 +1080,9 @@ fn add_row<const N: usize>(
         let chunk: &mut [f32; LANES] = (&mut values[row + s..row + s + LANES])
             .try_into()
             .expect("a chunk is LANES long");
+        let zbase = (lat.origin[2] + s as i64) as f32;
         for (l, v) in chunk.iter_mut().enumerate() {
-            *v += value(lat.at(2, (s + l) as i64) - pz);
+            *v += value((zbase + l as f32) * lat.cell - pz);
         }
     }
 }
