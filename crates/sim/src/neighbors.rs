@@ -413,9 +413,6 @@ impl Grid {
         [&self.soa[0], &self.soa[1], &self.soa[2]]
     }
 
-    /// Elements of padding of [`Grid::coordinates`].
-    pub(crate) const PADDING: usize = GROUP;
-
     /// [`Grid::for_each_neighbor`] with the kernel gradient: calls `f(j, grad_i W_ij)` for
     /// every particle `j` within `kernel`'s support of `xi` (`i` itself included, with a
     /// zero gradient). For sums over the whole neighbourhood, such as a pressure solver's
