@@ -5,6 +5,9 @@
 //! dx = 0.1167 m, h = 1.3 dx), the radial spread about the volume centroid and the volume
 //! against N dx^3; for the bunny (scenes/bunny_b.toml) the distances to the scaled input mesh
 //! and the volume difference; and the meshing time of each.
+//! `sampling=conforming` samples both bodies with the boundary-conforming sampler
+//! (`particles.sampling`); `STATS=1` also prints each sample's count, volume, nearest
+//! neighbour distance and SPH summation density error.
 //! With `DIRS=1` also the ball's mean radius along five lattice directions and the particles'
 //! own volume in cones about them; with `AXES=1` the largest ellipsoid axes.
 
@@ -36,6 +39,7 @@ struct Args {
     own: Option<(f32, f32)>,
     /// Mesh both frames `repeat` times and print nothing else.
     only: bool,
+    sampling: ooze_sim::Sampling,
 }
 
 fn parse_args() -> Args {
@@ -44,6 +48,7 @@ fn parse_args() -> Args {
     let (mut tl, mut tm) = (ooze_mesh::smoothing::LAMBDA, ooze_mesh::smoothing::MU);
     let mut own = false;
     let mut only = false;
+    let mut sampling = ooze_sim::Sampling::Lattice;
     for arg in std::env::args().skip(1) {
         let (k, v) = arg.split_once('=').expect("KEY=VALUE");
         match k {
@@ -63,6 +68,13 @@ fn parse_args() -> Args {
             "k_n" => s.anisotropy.k_n = v.parse().unwrap(),
             "n_eps" => s.anisotropy.n_eps = v.parse().unwrap(),
             "repeat" => repeat = v.parse().unwrap(),
+            "sampling" => {
+                sampling = match v {
+                    "lattice" => ooze_sim::Sampling::Lattice,
+                    "conforming" => ooze_sim::Sampling::Conforming,
+                    _ => panic!("sampling {v}"),
+                }
+            }
             // Mesh both frames `repeat` times and print nothing else (instruction counts:
             // the difference of repeat=1 and repeat=0 under callgrind is the meshing).
             "only" => only = v == "1",
@@ -82,6 +94,7 @@ fn parse_args() -> Args {
         repeat,
         own: own.then_some((tl, tm)),
         only,
+        sampling,
     }
 }
 
@@ -243,11 +256,75 @@ fn bunny_report(f: &ParticleFrame, reference: &Mesh, a: &Args) {
     );
 }
 
+/// Count, N dx^3 against the body's volume, the smallest nearest-neighbour distance, and the
+/// SPH summation density rho_i = sum_j m W(x_i - x_j, h) (cubic spline, h = 1.3 dx,
+/// m = rho0 dx^3) against rho0: over all particles, and over those deeper than 2h when
+/// `depth` is given (the rest miss neighbours outside the body).
+fn print_stats(
+    name: &str,
+    f: &ParticleFrame,
+    dx: f64,
+    volume: f64,
+    depth: Option<&dyn Fn([f64; 3]) -> f64>,
+) {
+    let x: Vec<[f64; 3]> = f.positions.iter().map(|p| p.map(f64::from)).collect();
+    let h = 1.3 * dx;
+    let sigma = 1.0 / (std::f64::consts::PI * h.powi(3));
+    let w = |r: f64| {
+        let q = r / h;
+        if q < 1.0 {
+            sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+        } else if q < 2.0 {
+            sigma * 0.25 * (2.0 - q).powi(3)
+        } else {
+            0.0
+        }
+    };
+    let mut nn = f64::INFINITY;
+    let (mut all, mut deep) = (Vec::new(), Vec::new());
+    for (i, p) in x.iter().enumerate() {
+        let mut rho = 0.0;
+        for (j, q) in x.iter().enumerate() {
+            let r = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            if i != j {
+                nn = nn.min(r);
+            }
+            rho += dx.powi(3) * w(r);
+        }
+        all.push((rho - 1.0).abs());
+        if depth.is_some_and(|d| d(*p) > 2.0 * h) {
+            deep.push((rho - 1.0).abs());
+        }
+    }
+    let stat = |v: &[f64]| {
+        (
+            100.0 * v.iter().sum::<f64>() / v.len().max(1) as f64,
+            100.0 * v.iter().copied().fold(0.0, f64::max),
+        )
+    };
+    let (am, ax) = stat(&all);
+    let (dm, dxm) = stat(&deep);
+    println!(
+        "{name} sample: N {} | N dx^3 / V - 1 {:+.3}% | nearest neighbour {:.3} dx | |rho/rho0 - 1| all mean {am:.2}% max {ax:.2}% | deeper than 2h ({}) mean {dm:.2}% max {dxm:.2}%",
+        f.len(),
+        100.0 * (f.len() as f64 * dx.powi(3) / volume - 1.0),
+        nn / dx,
+        deep.len()
+    );
+}
+
 fn main() {
     let a = parse_args();
     // Sphere drop and bunny, frame 0 (tests/common, shared with the quality test).
-    let sphere_frame = common::ball();
-    let (bunny_frame, reference) = common::bunny();
+    let sphere_frame = common::ball_with(a.sampling);
+    let (bunny_frame, reference) = common::bunny_with(a.sampling);
+    if std::env::var("STATS").is_ok() {
+        let ball_depth = |p: [f64; 3]| {
+            1.0 - (p[0] * p[0] + (p[1] - 2.0) * (p[1] - 2.0) + p[2] * p[2]).sqrt()
+        };
+        print_stats("sphere", &sphere_frame, common::BALL_DX, 4.0 / 3.0 * std::f64::consts::PI, Some(&ball_depth));
+        print_stats("bunny", &bunny_frame, common::BUNNY_DX, reference.signed_volume(), None);
+    }
     if std::env::var("AXES").is_ok() {
         print_axes(
             [("sphere", &sphere_frame), ("bunny", &bunny_frame)],

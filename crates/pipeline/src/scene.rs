@@ -211,8 +211,9 @@ impl Scene {
     pub fn initial_state(&self) -> InitialState {
         let dx = self.file.particles.effective_spacing();
         let mut s = InitialState::default();
+        let sampling = self.file.particles.sampling;
         for (body, surface) in self.file.bodies.iter().zip(&self.surfaces) {
-            let pts = shapes::sample(body, dx, surface.as_ref());
+            let pts = body.sample_with(dx, surface.as_ref(), sampling);
             let v = glam::DVec3::from(body.velocity());
             s.velocities.extend(std::iter::repeat_n(v, pts.len()));
             s.positions.extend(pts);

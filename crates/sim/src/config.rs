@@ -79,6 +79,10 @@ pub struct Discretisation {
     /// 100, 400 give about that many times the particles.
     #[serde(default = "one")]
     pub resolution: f64,
+    /// How bodies are sampled: `lattice` (the default) or `conforming`
+    /// ([`crate::sampling`]). Omitted from the serialised form when `lattice`.
+    #[serde(default, skip_serializing_if = "crate::Sampling::is_lattice")]
+    pub sampling: crate::Sampling,
 }
 
 fn default_h_ratio() -> f64 {

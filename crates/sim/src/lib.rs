@@ -20,6 +20,7 @@ pub mod particles;
 pub mod passes;
 pub mod presets;
 pub mod rheology;
+pub mod sampling;
 pub mod shapes;
 pub mod simulation;
 pub mod stats;
@@ -35,6 +36,7 @@ pub use config::{
 pub use error::SimError;
 pub use kernel::KernelKind;
 pub use mesh::{Mesh, Topology};
+pub use sampling::Sampling;
 pub use shapes::Body;
 pub use simulation::checkpoint::{RestoreError, State};
 pub use simulation::dfsph::{SolverFrame, SolverWarning};

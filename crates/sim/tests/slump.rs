@@ -189,6 +189,7 @@ impl Setup {
                 smoothing_ratio: 1.3,
                 kernel: KernelKind::CubicSpline,
                 resolution: 1.0,
+                sampling: Default::default(),
             },
             domain,
             time: TimeSettings {

@@ -5,8 +5,7 @@
 use glam::DVec3;
 use ooze_io::{FrameMeta, ParticleFrame};
 use ooze_mesh::Mesh;
-use ooze_sim::shapes::{sample, Body};
-use ooze_sim::KernelKind;
+use ooze_sim::{Body, KernelKind, Sampling};
 
 /// The sphere drop's spacing (scenes/sphere_drop_b.toml).
 pub const BALL_DX: f64 = 0.1167;
@@ -26,8 +25,9 @@ pub fn frame(positions: Vec<[f32; 3]>, dx: f32) -> ParticleFrame {
     ParticleFrame::at_rest(meta, positions, dx * dx * dx, 1.0)
 }
 
-fn sampled(body: &Body, dx: f64, surface: Option<&Mesh>) -> ParticleFrame {
-    let pts: Vec<[f32; 3]> = sample(body, dx, surface)
+fn sampled(body: &Body, dx: f64, surface: Option<&Mesh>, sampling: Sampling) -> ParticleFrame {
+    let pts: Vec<[f32; 3]> = body
+        .sample_with(dx, surface, sampling)
         .iter()
         .map(|p| p.as_vec3().to_array())
         .collect();
@@ -36,16 +36,26 @@ fn sampled(body: &Body, dx: f64, surface: Option<&Mesh>) -> ParticleFrame {
 
 /// The sphere drop's ball: R = 1 m at (0, 2, 0).
 pub fn ball() -> ParticleFrame {
+    ball_with(Sampling::Lattice)
+}
+
+/// The sphere drop's ball sampled by `sampling`.
+pub fn ball_with(sampling: Sampling) -> ParticleFrame {
     let body = Body::Sphere {
         center: [0.0, 2.0, 0.0],
         radius: 1.0,
         velocity: [0.0; 3],
     };
-    sampled(&body, BALL_DX, None)
+    sampled(&body, BALL_DX, None, sampling)
 }
 
 /// The bunny's frame 0, and the input mesh scaled and moved as in the scene (the reference).
 pub fn bunny() -> (ParticleFrame, Mesh) {
+    bunny_with(Sampling::Lattice)
+}
+
+/// The bunny's frame 0 sampled by `sampling`, and the reference.
+pub fn bunny_with(sampling: Sampling) -> (ParticleFrame, Mesh) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/meshes/bunny.ply");
     let input = ooze_mesh::read_mesh_file(std::path::Path::new(path)).unwrap();
     let (scale, tr) = (0.2f64, DVec3::new(0.0, 0.00063, 0.0));
@@ -55,7 +65,7 @@ pub fn bunny() -> (ParticleFrame, Mesh) {
         translate: tr.to_array(),
         velocity: [0.0; 3],
     };
-    let f = sampled(&body, BUNNY_DX, Some(&input));
+    let f = sampled(&body, BUNNY_DX, Some(&input), sampling);
     let to_d = |v: &[f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
     let reference = Mesh {
         vertices: input
