@@ -63,6 +63,8 @@ const SHIFT: f64 = 0.25;
 const MAX_MOVE: f64 = 0.05;
 /// Depth of the band that relaxes, in spacings.
 const BAND: f64 = 3.0;
+/// Depth of the shell below the surface, in spacings.
+pub const SHELL_DEPTH: f64 = 0.5;
 /// Least depth of an interior particle during relaxation, in spacings.
 const MIN_DEPTH: f64 = 1.2;
 
@@ -114,7 +116,7 @@ pub fn conforming(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
                 .filter(|p| (*p - c).length() <= radius - dx)
                 .collect();
             let n = target_count(body.volume(None), dx);
-            let shell = fibonacci(c, radius - 0.5 * dx, n.saturating_sub(interior.len()));
+            let shell = fibonacci(c, radius - SHELL_DEPTH * dx, n.saturating_sub(interior.len()));
             relax(&ball, interior, shell, dx)
         }
         Body::Mesh {
@@ -130,7 +132,7 @@ pub fn conforming(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
             let shell: Vec<DVec3> = tm
                 .area_points(n.saturating_sub(interior.len()))
                 .into_iter()
-                .map(|(q, nrm)| q - 0.5 * dx * nrm)
+                .map(|(q, nrm)| q - SHELL_DEPTH * dx * nrm)
                 .collect();
             relax(&tm, interior, shell, dx)
         }
@@ -274,13 +276,27 @@ fn relax(s: &impl Surface, interior: Vec<DVec3>, shell: Vec<DVec3>, dx: f64) -> 
         }
         for &i in &moving {
             let p = x[i] + step[i];
-            x[i] = match s.nearest(p) {
-                // Shell: back onto the offset surface.
-                Some((q, n)) if i >= n_int => q - 0.5 * dx * n,
-                // Interior: at least MIN_DEPTH below the surface.
-                Some((q, n)) if (q - p).dot(n) < MIN_DEPTH * dx => q - MIN_DEPTH * dx * n,
-                _ => p,
+            let Some((q, n)) = s.nearest(p) else {
+                x[i] = p;
+                continue;
             };
+            // Away from the nearest surface point q, inwards (along the normal if p
+            // went outside): points sharing a nearest vertex or edge stay apart.
+            let d = p - q;
+            let (dir, depth) = if d.dot(n) < 0.0 && d.length() > 1e-9 * dx {
+                (d / d.length(), d.length())
+            } else {
+                (-n, 0.0)
+            };
+            if i >= n_int {
+                // Shell: back onto the offset surface.
+                x[i] = q + SHELL_DEPTH * dx * dir;
+            } else if depth < MIN_DEPTH * dx {
+                // Interior: at least MIN_DEPTH below the surface.
+                x[i] = q + MIN_DEPTH * dx * dir;
+            } else {
+                x[i] = p;
+            }
         }
     }
     x
