@@ -451,3 +451,139 @@ fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, [f64; 
     let (v, w) = (vb * denom, vc * denom);
     (a + ab * v + ac * w, [1.0 - v - w, v, w])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sphere drop's ball (R = 1 m, dx = 0.1167 m) and its conforming sample.
+    fn ball() -> (DVec3, f64, f64, Vec<DVec3>) {
+        let (c, r, dx) = (DVec3::new(0.0, 2.0, 0.0), 1.0, 0.1167);
+        let body = Body::Sphere {
+            center: c.to_array(),
+            radius: r,
+            velocity: [0.0; 3],
+        };
+        (c, r, dx, body.sample_with(dx, None, Sampling::Conforming))
+    }
+
+    #[test]
+    fn conforming_ball_has_its_volume_and_a_spherical_shell() {
+        let (c, r, dx, x) = ball();
+        // The mass N rho0 dx^3 against rho0 4/3 pi R^3 (measured +0.016%; the lattice
+        // has -1.3%).
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        let dv = x.len() as f64 * dx.powi(3) / v - 1.0;
+        assert!(dv.abs() < 0.005, "N dx^3 / V - 1 = {dv}");
+        // Every particle is on the shell R - dx/2 (to 1e-6 m) or at least MIN_DEPTH deep.
+        let rs = r - SHELL_DEPTH * dx;
+        let on_shell = x
+            .iter()
+            .filter(|p| ((**p - c).length() - rs).abs() < 1e-6)
+            .count();
+        assert!(x.iter().all(|p| {
+            let l = (*p - c).length();
+            (l - rs).abs() < 1e-6 || l <= r - MIN_DEPTH * dx + 1e-9
+        }));
+        // The shell holds about its area over dx^2 (measured 797 against 818.7: the
+        // lattice clipped at R - dx holds a little more than its sphere's volume).
+        let area = 4.0 * std::f64::consts::PI * rs * rs / (dx * dx);
+        assert!(
+            (on_shell as f64 / area - 1.0).abs() < 0.04,
+            "{on_shell} on the shell, area / dx^2 = {area}"
+        );
+    }
+
+    #[test]
+    fn conforming_ball_keeps_particles_apart_and_its_density() {
+        let (c, r, dx, x) = ball();
+        let h = H_RATIO * dx;
+        let sigma = 1.0 / (std::f64::consts::PI * h.powi(3));
+        let w = |d: f64| {
+            let q = d / h;
+            sigma
+                * if q < 1.0 {
+                    1.0 - 1.5 * q * q + 0.75 * q.powi(3)
+                } else if q < 2.0 {
+                    0.25 * (2.0 - q).powi(3)
+                } else {
+                    0.0
+                }
+        };
+        let mut nn = f64::INFINITY;
+        let mut worst: f64 = 0.0;
+        for (i, p) in x.iter().enumerate() {
+            let mut rho = 0.0;
+            for (j, q) in x.iter().enumerate() {
+                let d = (*p - *q).length();
+                if i != j {
+                    nn = nn.min(d);
+                }
+                rho += dx.powi(3) * w(d);
+            }
+            // Particles with a full support: the SPH summation density against rho0 = 1
+            // (brute force; the lattice's own is 1.0027 with h = 1.3 dx).
+            if r - (*p - c).length() > 2.0 * h {
+                worst = worst.max((rho - 1.0).abs());
+            }
+        }
+        // Measured: nearest neighbour 0.700 dx, worst interior density error 1.67%.
+        assert!(nn >= 0.69 * dx, "nearest neighbour {} dx", nn / dx);
+        assert!(worst < 0.025, "interior density error {worst}");
+    }
+
+    #[test]
+    fn conforming_mesh_cube_keeps_its_volume() {
+        // A 1 m cube as a mesh at dx = 0.1: N dx^3 = 1 m^3 to half a particle, and every
+        // particle at least dx/2 inside (to 0.05 dx), as a lattice particle would be.
+        let v = |i: u32| {
+            [0, 1, 2].map(|a| if i >> a & 1 == 0 { 0.0f32 } else { 1.0 })
+        };
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        let cube = Mesh {
+            vertices: (0..8).map(v).collect(),
+            normals: vec![],
+            triangles,
+        };
+        let body = Body::Mesh {
+            path: String::new(),
+            scale: 1.0,
+            translate: [0.0; 3],
+            velocity: [0.0; 3],
+        };
+        let dx = 0.1;
+        let x = body.sample_with(dx, Some(&cube), Sampling::Conforming);
+        assert_eq!(x.len(), 1000);
+        // Near an edge the last projection onto one face's offset can leave a point nearer
+        // the other face (measured: 0.063 dx at most).
+        let eps = 0.1 * dx;
+        assert!(x
+            .iter()
+            .all(|p| p.cmpge(DVec3::splat(0.5 * dx - eps)).all()
+                && p.cmple(DVec3::splat(1.0 - 0.5 * dx + eps)).all()));
+    }
+
+    #[test]
+    fn lattice_sampling_is_the_lattice() {
+        let body = Body::Sphere {
+            center: [0.0; 3],
+            radius: 0.5,
+            velocity: [0.0; 3],
+        };
+        assert_eq!(
+            body.sample_with(0.1, None, Sampling::Lattice),
+            shapes::sample(&body, 0.1, None)
+        );
+    }
+}
