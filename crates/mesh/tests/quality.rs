@@ -77,3 +77,61 @@ fn bunny_frame_zero_follows_the_input_mesh() {
     );
     assert!(cmp.volume_relative_difference.abs() < 0.0105, "{cmp:?}");
 }
+
+/// Frame 0 sampled by the boundary-conforming sampler (`particles.sampling = "conforming"`,
+/// `ooze_sim::sampling`), meshed with the default settings. Measured (docs/mesh.md,
+/// "Conforming samples"): ball std 0.085%, worst 0.441%, volume -1.39% against N dx^3;
+/// bunny Hausdorff 0.059 m, mean distance 0.0086 / 0.0061 m, volume -1.56%. Bands 1.5x.
+#[test]
+fn conforming_samples_mesh_round_and_close_to_the_input() {
+    let dx = common::BALL_DX;
+    let f = common::ball_with(ooze_sim::Sampling::Conforming);
+    let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
+    let t = mesh.topology();
+    assert!(t.is_closed_manifold(), "{t:?}");
+    assert_eq!((t.euler, t.components), (2, 1));
+    let c = mesh.centroid().unwrap();
+    let vp = f.len() as f64 * dx.powi(3);
+    let r_eq = (3.0 * vp / (4.0 * std::f64::consts::PI)).cbrt();
+    let r: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            (0..3)
+                .map(|a| (v[a] as f64 - c[a]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let std = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt() / r_eq;
+    let worst = r.iter().map(|x| (x - mean).abs()).fold(0.0, f64::max) / r_eq;
+    let dv = (mesh.signed_volume() - vp) / vp;
+    eprintln!(
+        "conforming sphere: std {:.3}% worst {:.3}% volume {:+.3}%",
+        100.0 * std,
+        100.0 * worst,
+        100.0 * dv
+    );
+    assert!(std < 0.0013, "radial std {std}");
+    assert!(worst < 0.0066, "worst radial deviation {worst}");
+    assert!(dv.abs() < 0.021, "volume {dv} against N dx^3");
+
+    let (f, reference) = common::bunny_with(ooze_sim::Sampling::Conforming);
+    let mesh = mesh_frame(&f, &MeshSettings::default()).unwrap();
+    assert!(mesh.topology().is_closed_manifold());
+    let cmp = compare(&reference, &mesh).unwrap();
+    eprintln!(
+        "conforming bunny: hausdorff {:.3} mean {:.4} / {:.4} volume {:+.2}%",
+        cmp.hausdorff,
+        cmp.mean_a_to_b,
+        cmp.mean_b_to_a,
+        100.0 * cmp.volume_relative_difference
+    );
+    assert!(cmp.hausdorff < 0.09, "{cmp:?}");
+    assert!(
+        cmp.mean_a_to_b < 0.013 && cmp.mean_b_to_a < 0.0092,
+        "{cmp:?}"
+    );
+    assert!(cmp.volume_relative_difference.abs() < 0.0235, "{cmp:?}");
+}
