@@ -319,11 +319,22 @@ fn main() {
     let sphere_frame = common::ball_with(a.sampling);
     let (bunny_frame, reference) = common::bunny_with(a.sampling);
     if std::env::var("STATS").is_ok() {
-        let ball_depth = |p: [f64; 3]| {
-            1.0 - (p[0] * p[0] + (p[1] - 2.0) * (p[1] - 2.0) + p[2] * p[2]).sqrt()
-        };
-        print_stats("sphere", &sphere_frame, common::BALL_DX, 4.0 / 3.0 * std::f64::consts::PI, Some(&ball_depth));
-        print_stats("bunny", &bunny_frame, common::BUNNY_DX, reference.signed_volume(), None);
+        let ball_depth =
+            |p: [f64; 3]| 1.0 - (p[0] * p[0] + (p[1] - 2.0) * (p[1] - 2.0) + p[2] * p[2]).sqrt();
+        print_stats(
+            "sphere",
+            &sphere_frame,
+            common::BALL_DX,
+            4.0 / 3.0 * std::f64::consts::PI,
+            Some(&ball_depth),
+        );
+        print_stats(
+            "bunny",
+            &bunny_frame,
+            common::BUNNY_DX,
+            reference.signed_volume(),
+            None,
+        );
     }
     if std::env::var("AXES").is_ok() {
         print_axes(

@@ -116,7 +116,11 @@ pub fn conforming(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
                 .filter(|p| (*p - c).length() <= radius - dx)
                 .collect();
             let n = target_count(body.volume(None), dx);
-            let shell = fibonacci(c, radius - SHELL_DEPTH * dx, n.saturating_sub(interior.len()));
+            let shell = fibonacci(
+                c,
+                radius - SHELL_DEPTH * dx,
+                n.saturating_sub(interior.len()),
+            );
             relax(&ball, interior, shell, dx)
         }
         Body::Mesh {
@@ -243,7 +247,11 @@ fn relax(s: &impl Surface, interior: Vec<DVec3>, shell: Vec<DVec3>, dx: f64) -> 
     let vol = dx.powi(3);
     // The particles that move: the shell, and the interior within BAND spacings.
     let moving: Vec<usize> = (0..x.len())
-        .filter(|&i| i >= n_int || s.nearest(x[i]).is_some_and(|(q, _)| (x[i] - q).length() < BAND * dx))
+        .filter(|&i| {
+            i >= n_int
+                || s.nearest(x[i])
+                    .is_some_and(|(q, _)| (x[i] - q).length() < BAND * dx)
+        })
         .collect();
     let mut step = vec![DVec3::ZERO; x.len()];
     for _ in 0..RELAX_ITERATIONS {
@@ -272,7 +280,11 @@ fn relax(s: &impl Surface, interior: Vec<DVec3>, shell: Vec<DVec3>, dx: f64) -> 
             }
             let mv = -SHIFT * h * h * grad;
             let l = mv.length();
-            step[i] = if l > MAX_MOVE * dx { mv * (MAX_MOVE * dx / l) } else { mv };
+            step[i] = if l > MAX_MOVE * dx {
+                mv * (MAX_MOVE * dx / l)
+            } else {
+                mv
+            };
         }
         for &i in &moving {
             let p = x[i] + step[i];
@@ -382,7 +394,10 @@ impl TriMesh {
             }
             // R2 sequence (Roberts 2018) for the point inside the triangle, folded.
             let g = 1.324_717_957_244_746;
-            let (mut u, mut w) = ((0.5 + k as f64 / g).fract(), (0.5 + k as f64 / (g * g)).fract());
+            let (mut u, mut w) = (
+                (0.5 + k as f64 / g).fract(),
+                (0.5 + k as f64 / (g * g)).fract(),
+            );
             if u + w > 1.0 {
                 (u, w) = (1.0 - u, 1.0 - w);
             }
@@ -536,9 +551,7 @@ mod tests {
     fn conforming_mesh_cube_keeps_its_volume() {
         // A 1 m cube as a mesh at dx = 0.1: N dx^3 = 1 m^3 to half a particle, and every
         // particle at least dx/2 inside (to 0.05 dx), as a lattice particle would be.
-        let v = |i: u32| {
-            [0, 1, 2].map(|a| if i >> a & 1 == 0 { 0.0f32 } else { 1.0 })
-        };
+        let v = |i: u32| [0, 1, 2].map(|a| if i >> a & 1 == 0 { 0.0f32 } else { 1.0 });
         let quads = [
             [0, 2, 3, 1],
             [4, 5, 7, 6],
@@ -568,10 +581,8 @@ mod tests {
         // Near an edge the last projection onto one face's offset can leave a point nearer
         // the other face (measured: 0.063 dx at most).
         let eps = 0.1 * dx;
-        assert!(x
-            .iter()
-            .all(|p| p.cmpge(DVec3::splat(0.5 * dx - eps)).all()
-                && p.cmple(DVec3::splat(1.0 - 0.5 * dx + eps)).all()));
+        assert!(x.iter().all(|p| p.cmpge(DVec3::splat(0.5 * dx - eps)).all()
+            && p.cmple(DVec3::splat(1.0 - 0.5 * dx + eps)).all()));
     }
 
     #[test]
