@@ -29,6 +29,7 @@
 use std::collections::HashMap;
 
 use glam::DVec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::mesh::Mesh;
@@ -80,7 +81,7 @@ impl Body {
 }
 
 /// A body's surface as the sampler needs it.
-trait Surface {
+trait Surface: Sync {
     /// The nearest surface point to `p` and the outward unit normal there, if one lies
     /// within `BAND + 1` spacings (further points are deep inside).
     fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)>;
@@ -210,10 +211,11 @@ struct Bins {
 }
 
 impl Bins {
-    fn new(points: &[DVec3], cell: f64) -> Bins {
+    /// The points `points[i]`, `i` in `which`, binned by their index.
+    fn new(points: &[DVec3], which: &[usize], cell: f64) -> Bins {
         let mut map: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
-        for (i, p) in points.iter().enumerate() {
-            map.entry(key(*p, cell)).or_default().push(i as u32);
+        for &i in which {
+            map.entry(key(points[i], cell)).or_default().push(i as u32);
         }
         Bins { cell, map }
     }
@@ -253,38 +255,54 @@ fn relax(s: &impl Surface, interior: Vec<DVec3>, shell: Vec<DVec3>, dx: f64) -> 
                     .is_some_and(|(q, _)| (x[i] - q).length() < BAND * dx)
         })
         .collect();
+    // The particles a moving one can reach: those in the 5^3 cells of edge 2h about it
+    // (at least 4h away, where a moving particle drifts by well under 2h); only they are
+    // binned in each iteration.
+    let all: Vec<usize> = (0..x.len()).collect();
+    let wide = Bins::new(&x, &all, 4.0 * h);
+    let mut near = vec![false; x.len()];
+    for &i in &moving {
+        wide.around(x[i], |j| near[j as usize] = true);
+    }
+    let active: Vec<usize> = (0..x.len()).filter(|&i| near[i]).collect();
     let mut step = vec![DVec3::ZERO; x.len()];
     for _ in 0..RELAX_ITERATIONS {
-        let bins = Bins::new(&x, 2.0 * h);
-        for &i in &moving {
-            let mut grad = DVec3::ZERO;
-            bins.around(x[i], |j| {
-                // A shell particle is spread by the shell alone (the interior's unevenness
-                // would clump it); an interior one by every neighbour.
-                if i >= n_int && (j as usize) < n_int {
-                    return;
+        let bins = Bins::new(&x, &active, 2.0 * h);
+        let steps: Vec<DVec3> = moving
+            .par_iter()
+            .map(|&i| {
+                let mut grad = DVec3::ZERO;
+                bins.around(x[i], |j| {
+                    // A shell particle is spread by the shell alone (the interior's unevenness
+                    // would clump it); an interior one by every neighbour.
+                    if i >= n_int && (j as usize) < n_int {
+                        return;
+                    }
+                    let d = x[i] - x[j as usize];
+                    let r = d.length();
+                    if r > 0.0 && r < 2.0 * h {
+                        grad += vol * dw(r, h) * d / r;
+                    }
+                });
+                // Less the gradient a continuum filling the body would give (the half-space
+                // below the nearest surface point): what is left is the sample's unevenness,
+                // not the free surface, which would pull the band outwards.
+                if i < n_int {
+                    if let Some((q, n)) = s.nearest(x[i]) {
+                        grad += marginal((q - x[i]).dot(n), h) * n;
+                    }
                 }
-                let d = x[i] - x[j as usize];
-                let r = d.length();
-                if r > 0.0 && r < 2.0 * h {
-                    grad += vol * dw(r, h) * d / r;
+                let mv = -SHIFT * h * h * grad;
+                let l = mv.length();
+                if l > MAX_MOVE * dx {
+                    mv * (MAX_MOVE * dx / l)
+                } else {
+                    mv
                 }
-            });
-            // Less the gradient a continuum filling the body would give (the half-space
-            // below the nearest surface point): what is left is the sample's unevenness,
-            // not the free surface, which would pull the band outwards.
-            if i < n_int {
-                if let Some((q, n)) = s.nearest(x[i]) {
-                    grad += marginal((q - x[i]).dot(n), h) * n;
-                }
-            }
-            let mv = -SHIFT * h * h * grad;
-            let l = mv.length();
-            step[i] = if l > MAX_MOVE * dx {
-                mv * (MAX_MOVE * dx / l)
-            } else {
-                mv
-            };
+            })
+            .collect();
+        for (&i, st) in moving.iter().zip(&steps) {
+            step[i] = *st;
         }
         for &i in &moving {
             let p = x[i] + step[i];
