@@ -305,31 +305,33 @@ fn relax(s: &impl Surface, interior: Vec<DVec3>, shell: Vec<DVec3>, dx: f64) -> 
             step[i] = *st;
         }
         for &i in &moving {
-            let p = x[i] + step[i];
-            let Some((q, n)) = s.nearest(p) else {
-                x[i] = p;
-                continue;
-            };
-            // Away from the nearest surface point q, inwards (along the normal if p
-            // went outside): points sharing a nearest vertex or edge stay apart.
-            let d = p - q;
-            let (dir, depth) = if d.dot(n) < 0.0 && d.length() > 1e-9 * dx {
-                (d / d.length(), d.length())
-            } else {
-                (-n, 0.0)
-            };
-            if i >= n_int {
-                // Shell: back onto the offset surface.
-                x[i] = q + SHELL_DEPTH * dx * dir;
-            } else if depth < MIN_DEPTH * dx {
-                // Interior: at least MIN_DEPTH below the surface.
-                x[i] = q + MIN_DEPTH * dx * dir;
-            } else {
-                x[i] = p;
-            }
+            x[i] = constrain(s, x[i] + step[i], i >= n_int, dx);
         }
     }
     x
+}
+
+/// `p` put back where it may be: a shell particle (`shell`) onto the offset surface
+/// `SHELL_DEPTH` deep, an interior one at least `MIN_DEPTH` deep.
+fn constrain(s: &impl Surface, p: DVec3, shell: bool, dx: f64) -> DVec3 {
+    let Some((q, n)) = s.nearest(p) else {
+        return p;
+    };
+    // Away from the nearest surface point q, inwards (along the normal if p went
+    // outside): points sharing a nearest vertex or edge stay apart.
+    let d = p - q;
+    let (dir, depth) = if d.dot(n) < 0.0 && d.length() > 1e-9 * dx {
+        (d / d.length(), d.length())
+    } else {
+        (-n, 0.0)
+    };
+    if shell {
+        q + SHELL_DEPTH * dx * dir
+    } else if depth < MIN_DEPTH * dx {
+        q + MIN_DEPTH * dx * dir
+    } else {
+        p
+    }
 }
 
 /// A triangle mesh scaled and moved, binned for nearest-point queries within
