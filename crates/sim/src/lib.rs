@@ -21,6 +21,7 @@ mod particles;
 mod passes;
 mod presets;
 mod rheology;
+mod sampling;
 mod shapes;
 mod simulation;
 mod stats;
@@ -37,6 +38,7 @@ pub use config::{
 // Bodies and their particles; the triangle mesh of a `mesh` body (and of the mesher).
 pub use mesh::{Mesh, Topology};
 pub use presets::sphere_drop;
+pub use sampling::Sampling;
 pub use shapes::Body;
 // The simulation, its input, output, statistics and checkpoint state.
 pub use error::SimError;
