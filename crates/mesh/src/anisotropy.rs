@@ -26,7 +26,11 @@
 //! **Neighbours.** The neighbour search is the simulation's own uniform grid
 //! ([`ooze_sim::NeighborGrid`], cells of edge 2h, over the frame's bounding box), so the
 //! neighbours are exactly those the simulation's density sum sees. The count `N_i` excludes
-//! the particle itself.
+//! the particle itself. That grid is dense over the bounding box, so a frame whose box
+//! would hold more than [`DENSE_CELLS_PER_PARTICLE`] cells per particle (a few particles
+//! flung far away; fuzzing found 27 particles spread over 3.8 km asking for 2.3 GB) is
+//! searched with the mesher's hashed grid of the same cells instead: the same neighbours,
+//! visited in another order, so the moments differ by rounding only.
 //!
 //! **Departure:** the longest axis of an ellipsoid is capped at [`MAX_STRETCH`] times the
 //! isotropic support, so that a particle on a sparse, stretched filament cannot splat over an
@@ -35,11 +39,16 @@
 //! 1.05 and 1.40 support lengths with the defaults (1.05 and 1.35 with k_r = 4), so the cap
 //! is reached only by stray, stretched neighbourhoods.
 
+use crate::attributes::ParticleGrid;
 use crate::settings::SettingsError;
 use glam::Vec3A;
 use ooze_sim::NeighborGrid as Grid;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Cells of the dense neighbour grid per particle (plus 2^20) above which the hashed grid
+/// searches the frame instead.
+pub const DENSE_CELLS_PER_PARTICLE: f64 = 16.0;
 
 /// The longest ellipsoid axis, relative to the isotropic support 2h.
 pub const MAX_STRETCH: f32 = 2.0;
@@ -228,24 +237,20 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
         };
     }
     let r = 2.0 * h;
-    let (grid, perm, sorted) = neighbour_grid(positions, r);
     let k_s = 1.0 / lattice_variance(h, dx);
-    let per_sorted: Vec<([f32; 3], Ellipsoid, bool)> = sorted
-        .par_iter()
-        .map(|&xi| {
-            let m = Moments::around(&grid, &sorted, xi, r);
-            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * m.mean[a]) as f32);
-            if m.neighbours <= params.n_eps {
-                (centre, sparse_sphere(params.k_n as f64 * h as f64), true)
-            } else {
-                (
-                    centre,
-                    clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64),
-                    false,
-                )
-            }
-        })
-        .collect();
+    let (perm, per_sorted) = if dense_cells(positions, r) <= dense_limit(n) {
+        let (grid, perm, sorted) = neighbour_grid(positions, r);
+        (perm, per_particle(&grid, &sorted, r, h, k_s, params))
+    } else {
+        let grid = ParticleGrid::new(positions, r);
+        let sorted: Vec<Vec3A> = grid
+            .order()
+            .iter()
+            .map(|&i| Vec3A::from_array(positions[i as usize]))
+            .collect();
+        let per = per_particle(&grid, &sorted, r, h, k_s, params);
+        (grid.order().to_vec(), per)
+    };
     let mut centres = vec![[0.0f32; 3]; n];
     let mut ellipsoids = vec![Ellipsoid::isotropic(h); n];
     let mut sparse = 0;
@@ -260,6 +265,73 @@ pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParam
         ellipsoids,
         sparse,
     }
+}
+
+/// Each sorted particle's centre, ellipsoid and whether it is sparse.
+fn per_particle(
+    search: &(impl Neighbours + Sync),
+    sorted: &[Vec3A],
+    r: f32,
+    h: f32,
+    k_s: f64,
+    params: &AnisotropyParams,
+) -> Vec<([f32; 3], Ellipsoid, bool)> {
+    sorted
+        .par_iter()
+        .map(|&xi| {
+            let m = Moments::around(search, sorted, xi, r);
+            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * m.mean[a]) as f32);
+            if m.neighbours <= params.n_eps {
+                (centre, sparse_sphere(params.k_n as f64 * h as f64), true)
+            } else {
+                (
+                    centre,
+                    clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64),
+                    false,
+                )
+            }
+        })
+        .collect()
+}
+
+/// A neighbour search over positions in its own order (`sorted`).
+trait Neighbours {
+    /// Calls `f(x - x_j, |x - x_j|^2)` for every `j` within `r` of `x`.
+    fn each(&self, sorted: &[Vec3A], x: Vec3A, r: f32, f: impl FnMut(Vec3A, f32));
+}
+
+impl Neighbours for Grid {
+    #[inline]
+    fn each(&self, sorted: &[Vec3A], x: Vec3A, r: f32, mut f: impl FnMut(Vec3A, f32)) {
+        self.for_each_neighbor::<false>(sorted, x, r * r, |_, d, l2| f(d, l2));
+    }
+}
+
+impl Neighbours for ParticleGrid {
+    /// The grid's cells are of edge `r` already.
+    #[inline]
+    fn each(&self, sorted: &[Vec3A], x: Vec3A, _r: f32, f: impl FnMut(Vec3A, f32)) {
+        self.for_each_within_sorted(sorted, x, f);
+    }
+}
+
+/// Cells of edge `r` the dense grid would hold over the particles' padded bounding box.
+fn dense_cells(positions: &[[f32; 3]], r: f32) -> f64 {
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in positions {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    (0..3)
+        .map(|a| ((hi[a] - lo[a]) as f64 / r as f64).floor() + 3.0)
+        .product()
+}
+
+/// The most cells the dense grid may have for `n` particles.
+fn dense_limit(n: usize) -> f64 {
+    DENSE_CELLS_PER_PARTICLE * n as f64 + (1u64 << 20) as f64
 }
 
 /// The simulation's uniform grid of cells `r` over the particles' bounding box (padded by
@@ -295,10 +367,10 @@ struct Moments {
 
 impl Moments {
     /// Over the neighbours within `r` of `xi`, with weights `1 - (|d| / r)^3`.
-    fn around(grid: &Grid, sorted: &[Vec3A], xi: Vec3A, r: f32) -> Moments {
+    fn around(search: &impl Neighbours, sorted: &[Vec3A], xi: Vec3A, r: f32) -> Moments {
         let inv_r = 1.0 / r as f64;
         let (mut sw, mut sm, mut s2, mut count) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
-        grid.for_each_neighbor::<false>(sorted, xi, r * r, |_, d, l2| {
+        search.each(sorted, xi, r, |d, l2| {
             // d = x_i - x_j
             let l = (l2 as f64).sqrt() * inv_r;
             let w = 1.0 - l * l * l;
@@ -492,5 +564,45 @@ mod tests {
         let e = k.ellipsoids[0];
         assert!((e.extent[0] - 0.13).abs() < 1e-6, "{e:?}");
         assert!((e.det - 1.0 / (0.065f32).powi(3)).abs() < 1e-3 * e.det);
+    }
+
+    /// The hashed grid (for frames whose bounding box is mostly empty) finds the same
+    /// neighbours as the dense one: the same kernels to rounding, on a jittered blob with
+    /// a far outlier (which makes `kernels` itself take the hashed grid).
+    #[test]
+    fn hashed_and_dense_neighbour_searches_give_the_same_kernels() {
+        let (h, dx) = (0.13f32, 0.1f32);
+        let mut positions = Vec::new();
+        let mut seed = 7u32;
+        let mut jitter = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 * 0.3 * dx
+        };
+        for i in 0..8 {
+            for j in 0..8 {
+                for k in 0..8 {
+                    let base = [i as f32, j as f32, k as f32].map(|c| c * dx);
+                    positions.push([base[0] + jitter(), base[1] + jitter(), base[2] + jitter()]);
+                }
+            }
+        }
+        let params = AnisotropyParams::default();
+        let dense = kernels(&positions, h, dx, &params);
+        positions.push([5.0e3, 5.0e3, 0.0]);
+        assert!(dense_cells(&positions, 2.0 * h) > dense_limit(positions.len()));
+        let hashed = kernels(&positions, h, dx, &params);
+        assert_eq!(hashed.sparse, dense.sparse + 1);
+        let mut worst = 0.0f32;
+        for (a, b) in dense.ellipsoids.iter().zip(&hashed.ellipsoids) {
+            for (x, y) in a.q.iter().zip(&b.q) {
+                worst = worst.max((x - y).abs() / a.q[0].abs().max(a.q[1].abs()));
+            }
+        }
+        for (a, b) in dense.centres.iter().zip(&hashed.centres) {
+            for (x, y) in a.iter().zip(b) {
+                worst = worst.max((x - y).abs() / dx);
+            }
+        }
+        assert!(worst < 1e-5, "largest relative difference {worst}");
     }
 }

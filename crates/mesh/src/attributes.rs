@@ -8,6 +8,7 @@
 //! sum would fall to about half (the surface lies where the colour field is `iso`).
 //! A vertex with no particle within the support (possible only for iso levels near 0) gets 0.
 
+use glam::Vec3A;
 use ooze_kernels::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -83,6 +84,44 @@ impl ParticleGrid {
             cell: support,
             order: keyed.into_iter().map(|(_, i)| i).collect(),
             ranges,
+        }
+    }
+
+    /// Particle indices in cell order.
+    pub(crate) fn order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Calls `f(x - x_j, |x - x_j|^2)` for every particle `j` closer to `x` than the cell
+    /// edge, in cell order; `sorted[k]` is the position of particle `order[k]`.
+    #[inline]
+    pub(crate) fn for_each_within_sorted(
+        &self,
+        sorted: &[Vec3A],
+        x: Vec3A,
+        mut f: impl FnMut(Vec3A, f32),
+    ) {
+        let c = (
+            (x[0] / self.cell).floor() as i32,
+            (x[1] / self.cell).floor() as i32,
+            (x[2] / self.cell).floor() as i32,
+        );
+        let r2max = self.cell * self.cell;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let Some(&(a, b)) = self.ranges.get(&neighbour_cell(c, dx, dy, dz)) else {
+                        continue;
+                    };
+                    for &xj in &sorted[a as usize..b as usize] {
+                        let d = x - xj;
+                        let r2 = d.length_squared();
+                        if r2 < r2max {
+                            f(d, r2);
+                        }
+                    }
+                }
+            }
         }
     }
 }
