@@ -61,26 +61,7 @@ fn run() -> Result<(), String> {
     };
     let n: usize = n.parse().map_err(|_| format!("bad particle count {n}"))?;
     let out = PathBuf::from(out);
-    let radius = (3.0 * n as f64 / (4.0 * std::f64::consts::PI)).cbrt() as f32 * dx;
-    let m = (radius / dx).ceil() as i32 + 1;
-    let mut s = 0x9e3779b97f4a7c15u64;
-    let mut rnd = move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    };
-    let mut positions = Vec::with_capacity(n + n / 10);
-    for i in -m..=m {
-        for j in -m..=m {
-            for k in -m..=m {
-                let p = [i as f32 * dx, j as f32 * dx, k as f32 * dx];
-                if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= radius * radius {
-                    positions.push(p.map(|c| c + jitter * dx * rnd()));
-                }
-            }
-        }
-    }
+    let (positions, radius) = jittered_ball(n, dx, jitter);
     let h = ratio * dx;
     let mass = rho0 * dx * dx * dx;
     let densities = if summation {
@@ -111,6 +92,32 @@ fn run() -> Result<(), String> {
         path.display()
     );
     Ok(())
+}
+
+/// A lattice ball of about `n` particles of spacing `dx` about the origin, each moved by up
+/// to `jitter` spacings along each axis (a fixed pseudo-random sequence); and its radius.
+fn jittered_ball(n: usize, dx: f32, jitter: f32) -> (Vec<[f32; 3]>, f32) {
+    let radius = (3.0 * n as f64 / (4.0 * std::f64::consts::PI)).cbrt() as f32 * dx;
+    let m = (radius / dx).ceil() as i32 + 1;
+    let mut s = 0x9e3779b97f4a7c15u64;
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let mut positions = Vec::with_capacity(n + n / 10);
+    for i in -m..=m {
+        for j in -m..=m {
+            for k in -m..=m {
+                let p = [i as f32 * dx, j as f32 * dx, k as f32 * dx];
+                if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] <= radius * radius {
+                    positions.push(p.map(|c| c + jitter * dx * rnd()));
+                }
+            }
+        }
+    }
+    (positions, radius)
 }
 
 /// Copies the frame at `input` into `pos[0]/particles/` with summation densities.
