@@ -195,7 +195,7 @@ impl SparseField {
 /// coarse sub-grid (every `S`-th point, `S` the largest power of two with `S * cell <= h`;
 /// none when that is 1); the others are filled. A candidate whose coarse values, and its
 /// neighbours' values on the coarse points next to it, all exceed `t` is stored as deep: one
-/// constant (its smallest coarse value) instead of its points (see [`fill_or_deep`]).
+/// constant (its smallest coarse value) instead of its points (see `fill_or_deep`).
 /// Marching cubes reads such a block only as "inside": no crossing cell touches it, since
 /// its neighbours are all sampled exactly. The sampling cost then scales with the surface
 /// instead of the volume.

@@ -80,7 +80,7 @@ pub struct Discretisation {
     #[serde(default = "one")]
     pub resolution: f64,
     /// How bodies are sampled: `lattice` (the default) or `conforming`
-    /// ([`crate::sampling`]). Omitted from the serialised form when `lattice`.
+    /// ([`Sampling`](crate::Sampling)). Omitted from the serialised form when `lattice`.
     #[serde(default, skip_serializing_if = "crate::Sampling::is_lattice")]
     pub sampling: crate::Sampling,
 }

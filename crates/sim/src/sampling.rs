@@ -39,7 +39,7 @@ use crate::shapes::{self, Body};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Sampling {
-    /// A cubic lattice clipped to the body ([`crate::shapes::sample`]). The default.
+    /// A cubic lattice clipped to the body ([`Body::sample`](crate::Body::sample)). The default.
     #[default]
     Lattice,
     /// A shell on the surface (offset `dx/2` inwards) over the clipped lattice, relaxed; see
@@ -71,7 +71,7 @@ const MIN_DEPTH: f64 = 1.2;
 
 impl Body {
     /// The particle positions of the body at spacing `dx` (m) by `sampling`; `surface` as
-    /// for [`shapes::sample`].
+    /// for [`Body::sample`](crate::Body::sample).
     pub fn sample_with(&self, dx: f64, surface: Option<&Mesh>, sampling: Sampling) -> Vec<DVec3> {
         match sampling {
             Sampling::Lattice => shapes::sample(self, dx, surface),
