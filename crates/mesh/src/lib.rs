@@ -95,6 +95,32 @@ pub fn particle_volumes(frame: &ParticleFrame) -> Result<Vec<f32>, MeshError> {
         .collect()
 }
 
+/// Refuses volumes whose colour field could overflow f32: the field at any point is at most
+/// `sum_j V_j W(0)`, and an infinite value (or the NaN that inf - inf gives in the splat)
+/// breaks marching cubes' inside test (fuzzing: a density of 5.8e-39 gave a volume of
+/// 1.7e35 m^3 and a panic in the vertex lookup). The bound keeps a factor 1e3 for the
+/// anisotropic kernels, whose `det G` exceeds `1 / h^3` by up to the clamping ratios.
+fn check_field_range(
+    volumes: &[f32],
+    kernel: ooze_kernels::KernelKind,
+    h: f32,
+) -> Result<(), String> {
+    let w0 = kernel.w(0.0, h) as f64;
+    let total: f64 = volumes.iter().map(|&v| v as f64).sum();
+    if (total * w0 * 1e3).is_finite() && total * w0 * 1e3 < f32::MAX as f64 {
+        return Ok(());
+    }
+    let (i, v) = volumes
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or((0, 0.0), |(i, &v)| (i, v));
+    Err(format!(
+        "the particle volumes m / rho sum to {total:.3e} m^3 (largest {v:.3e} at particle {i}), so the colour field (up to {:.3e}) would overflow f32: check the densities and masses",
+        total * w0
+    ))
+}
+
 /// Meshes one particle frame: the level set `c = settings.iso` of its colour field, with
 /// the frame's own kernel, smoothing length (times `settings.support_scale`), masses and
 /// densities, on cells of `settings.cell_size` particle spacings. An empty frame gives an
@@ -119,6 +145,7 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         )));
     }
     let volumes = particle_volumes(frame)?;
+    check_field_range(&volumes, meta.kernel, meta.h * settings.support_scale).map_err(bad)?;
     let input = field::FieldInput {
         positions: &frame.positions,
         volumes: &volumes,
@@ -131,27 +158,8 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
         KernelShape::Isotropic => field::sample_with_deep(&input, deep)?,
         KernelShape::Anisotropic => {
             field::check_isotropic_size(&input)?;
-            // The kernels' neighbour search is a dense grid of cells 2h over the particles'
-            // bounding box: refused when it would not fit (a particle far from the rest).
-            let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-            for p in &frame.positions {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(p[a]);
-                    hi[a] = hi[a].max(p[a]);
-                }
-            }
-            let r = 2.0 * input.h as f64;
-            let cells: f64 = (0..3)
-                .map(|a| ((hi[a] as f64 - lo[a] as f64) / r).floor() + 3.0)
-                .product();
-            let avail = field::available_memory_bytes();
-            let fits = cells.is_finite() && cells * 8.0 <= avail;
-            if !frame.positions.is_empty() && !fits {
-                return Err(bad(format!(
-                    "the anisotropic kernels' neighbour grid (cells of 2h = {r:.3e} m over the particles' box {lo:?} to {hi:?} m) would need {cells:.3e} cells, more than the {:.1} GiB of memory available (a particle far from the rest? or use mesh.kernel = \"isotropic\")",
-                    avail / f64::from(1u32 << 30)
-                )));
-            }
+            // A box too sparse for the dense neighbour grid is searched with a hashed one
+            // (crates/mesh/src/anisotropy.rs).
             let k = anisotropy::kernels(
                 &frame.positions,
                 input.h,

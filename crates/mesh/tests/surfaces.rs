@@ -219,6 +219,24 @@ fn bad_frames_are_errors() {
     assert!(e.contains("mesh.cell_size = -1"), "{e}");
 }
 
+/// A subnormal density (fuzzing: 5.8e-39) makes a volume m / rho whose colour field
+/// overflows f32; it is refused by name for every kernel and smoothing, not meshed into a
+/// panic. The next particles' volumes are ordinary.
+#[test]
+fn a_volume_whose_field_overflows_f32_is_refused() {
+    let mut f = frame(ball([0.0; 3], 0.3, 0.0, 1), KernelKind::CubicSpline);
+    f.densities[3] = 5.8e-39;
+    for (name, settings) in combinations() {
+        let e = mesh_frame(&f, &settings).unwrap_err().to_string();
+        assert!(
+            e.contains("frame 7") && e.contains("particle 3") && e.contains("overflow f32"),
+            "{name}: {e}"
+        );
+    }
+    f.densities[3] = RHO0;
+    assert!(mesh_frame(&f, &MeshSettings::default()).is_ok());
+}
+
 #[test]
 fn result_does_not_depend_on_the_thread_count() {
     let f = frame(ball([0.0; 3], 0.6, 0.2, 9), KernelKind::WendlandC2);
