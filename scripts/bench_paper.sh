@@ -3,7 +3,8 @@
 # naive baseline (tests/examples/naive.rs: the same physics and time-step rule, no neighbour
 # lists, two plain cell scans per step) on the same scenes in the same run, so that the
 # ratio holds on a noisy machine. Prints per scene: simulated seconds per wall second, ms per
-# step, steps and the bound that set dt (from run.json), for ooze and for the naive code.
+# step, CPU ms per step, steps and the bound that set dt (from run.json), for ooze and for the
+# naive code.
 #
 # usage: scripts/bench_paper.sh [--until T] [--threads N] [--out DIR] [--no-naive] [SCENE...]
 #        scripts/bench_paper.sh --scaling "0.25 0.5 1 2 4" [--until T] [SCENE]
@@ -61,25 +62,34 @@ fi
 [ ${#scenes[@]} -gt 0 ] || scenes=(sphere_drop_a sphere_drop_b sphere_drop_c bunny_a bunny_b)
 [ "$naive" = 0 ] || cargo build --release -q -p ooze-tests --example naive
 mkdir -p "$out"
-printf '%-14s %-6s %9s %12s %10s %8s %s\n' scene code particles "sim_s/wall_s" ms/step steps "dt set by"
+# cpu_ms/step: CPU seconds (user + system, the whole process) per step; on a shared machine
+# the wall time measures the load, the CPU time the work.
+printf '%-14s %-6s %9s %12s %10s %11s %8s %s\n' scene code particles "sim_s/wall_s" ms/step cpu_ms/step steps "dt set by"
+cpu_of() { awk '{print $(NF-1) + $NF}' "$1"; }
 for s in "${scenes[@]}"; do
   scene=scenes/$s.toml
   [ -f "$scene" ] || { echo "bench_paper.sh: no scene $scene" >&2; exit 2; }
-  "$target/release/ooze" run "$scene" --no-mesh --no-render --quiet --force --threads "$threads" \
+  mkdir -p "$out/$s"
+  /usr/bin/time -f "%U %S" -o "$out/$s.cpu" \
+    "$target/release/ooze" run "$scene" --no-mesh --no-render --quiet --force --threads "$threads" \
     --out "$out/$s" "${until_arg[@]}" >/dev/null
-  python3 - "$out/$s/run.json" "$s" <<'PY'
+  python3 - "$out/$s/run.json" "$s" "$(cpu_of "$out/$s.cpu")" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 if r.get("error"):
     sys.exit(f"{sys.argv[2]}: the run stopped: {r['error']}")
 steps, wall, t = r["steps"], r["wall_time_s"], r["simulated_time"]
+cpu = float(sys.argv[3])
 by = ", ".join(f"{k} {v}" for k, v in sorted(r["dt"]["limited_by"].items(), key=lambda kv: -kv[1]))
-print(f"{sys.argv[2]:<14} {'ooze':<6} {r['particles']:>9} {t / wall:>12.3f} {1e3 * wall / steps:>10.3f} {steps:>8} {by}")
+print(f"{sys.argv[2]:<14} {'ooze':<6} {r['particles']:>9} {t / wall:>12.3f} {1e3 * wall / steps:>10.3f} "
+      f"{1e3 * cpu / steps:>11.3f} {steps:>8} {by}")
 PY
   if [ "$naive" = 1 ]; then
-    line=$(RAYON_NUM_THREADS=$threads "$target/release/examples/naive" "$scene" "${until_arg[@]}")
+    line=$(RAYON_NUM_THREADS=$threads /usr/bin/time -f "%U %S" -o "$out/$s.naive.cpu" \
+      "$target/release/examples/naive" "$scene" "${until_arg[@]}")
     # particles N steps S wall_s W ms_per_step M sim_s_per_wall_s R dominant D
     read -r -a f <<<"$line"
-    printf '%-14s %-6s %9s %12.3f %10.3f %8s %s\n' "$s" naive "${f[1]}" "${f[9]}" "${f[7]}" "${f[3]}" "${f[11]}"
+    cpu_ms=$(awk -v c="$(cpu_of "$out/$s.naive.cpu")" -v n="${f[3]}" 'BEGIN { printf "%.3f", 1e3 * c / n }')
+    printf '%-14s %-6s %9s %12.3f %10.3f %11s %8s %s\n' "$s" naive "${f[1]}" "${f[9]}" "${f[7]}" "$cpu_ms" "${f[3]}" "${f[11]}"
   fi
 done

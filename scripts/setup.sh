@@ -18,6 +18,8 @@ failed=()
 apt_packages=()
 have povray || apt_packages+=(povray)
 have admesh || apt_packages+=(admesh)
+# GNU time: scripts/bench_paper.sh records each run's CPU seconds with /usr/bin/time.
+[ -x /usr/bin/time ] || apt_packages+=(time)
 
 if [ ${#apt_packages[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && have apt-get; then

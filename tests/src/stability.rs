@@ -3,6 +3,8 @@
 //! a tenth of the paper's particles. Each run must complete with no NaN, no particle below
 //! the floor, and kinetic + gravitational energy never above 1.01 times its initial value.
 //! And the degenerate particle sets: one, two, two at the same place, one on the floor.
+//! Every row takes `scenes/sphere_drop_b.toml`'s `time.cfl` (1.0, the paper scenes' value;
+//! docs/tradeoff.md, "The Courant number") unless it sets its own.
 
 use crate::util::root;
 use glam::DVec3;
@@ -187,8 +189,10 @@ fn extreme_discretisation_and_corners_stay_stable() {
 
 /// docs/timestep.md's coupled condition b <= (2 - k dt)(2 - g): the rows where k dt = 1
 /// binds, and where the CFL, viscous and plastic bounds coincide (h = 0.327 m at a tenth of
-/// the particles: k = 2.4e3 and nu = 32 put cfl h / c_eff, 1 / k and 0.125 h^2 / nu all at
-/// 4.2e-4 s at rest; at cfl = 1 and c = 22 m/s, k = 146 and nu = 1.95 put them at 6.9e-3 s).
+/// the particles: at cfl = 0.25, k = 2.4e3 and nu = 32 put cfl h / c_eff, 1 / k and
+/// 0.125 h^2 / nu all at 4.2e-4 s at rest; at cfl = 1 and c = 22 m/s, k = 146 and nu = 1.95
+/// put them at 6.9e-3 s). The other rows take the scene's cfl (1.0 since the Courant number
+/// study, docs/tradeoff.md).
 #[test]
 fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
     let stats = run_cases(&[
@@ -201,6 +205,8 @@ fn the_plastic_bound_and_the_coupled_bounds_stay_stable() {
             c.material.power_index = 2.0;
         }),
         ("bounds coincide: k = 2.4e3, nu = 32, D = 0", |c| {
+            // At the library default, not the paper scene's cfl = 1 (where 1/k alone binds).
+            c.time.cfl = 0.25;
             c.material.k = 2.4e3;
             c.material.nu = 32.0;
             c.material.yield_strain = 0.0;

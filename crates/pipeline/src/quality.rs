@@ -33,14 +33,17 @@ impl Quality {
 
     /// `(particles.resolution, time.cfl, particles.kernel)`.
     pub fn knobs(self) -> (f64, f64, &'static str) {
+        // CFL 1.0, the paper scenes' value: the Courant number study (docs/tradeoff.md, "The
+        // Courant number") found its error against cfl 0.1 a tenth of the resolution's, for
+        // 3.9x fewer steps than the 0.25 these points were first measured at.
         match self {
             // Sphere drop to 0.6 s against a resolution-4 reference (docs/tradeoff.md):
             // run_03, 0.9 s, Hausdorff 0.068 m.
-            Quality::Draft => (0.25, 0.25, "wendland_c2"),
+            Quality::Draft => (0.25, 1.0, "wendland_c2"),
             // run_10, 9.6 s, Hausdorff 0.052 m.
-            Quality::Default => (1.0, 0.25, "cubic_spline"),
+            Quality::Default => (1.0, 1.0, "cubic_spline"),
             // run_15, 41 s, Hausdorff 0.042 m.
-            Quality::High => (2.0, 0.25, "wendland_c2"),
+            Quality::High => (2.0, 1.0, "wendland_c2"),
         }
     }
 }
