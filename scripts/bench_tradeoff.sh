@@ -14,10 +14,11 @@ ooze=target/release/ooze
   --vary particles.kernel=cubic_spline,wendland_c2 \
   --reference particles.resolution=4,time.cfl=0.1,particles.kernel=cubic_spline \
   --until 0.6 --threads "$threads" --out "$out/study_sphere_drop_b"
+# At cfl 0.25, the scene's value when docs/tradeoff.md's table was measured (now 1.0).
 "$ooze" study scenes/bunny_a.toml \
   --vary particles.resolution=0.25,0.5,1 --vary material.viscosity_form=morris,laplacian \
   --vary mesh.cell_size=0.5,1 \
   --reference particles.resolution=2,material.viscosity_form=morris,mesh.cell_size=0.5 \
-  --until 0.6 --threads "$threads" --out "$out/study_bunny_a"
+  --set time.cfl=0.25 --until 0.6 --threads "$threads" --out "$out/study_bunny_a"
 RAYON_NUM_THREADS=$threads target/release/examples/scaling 3 4 16 64 128 385 | tee "$out/scaling.txt"
 echo "tables: $out/study_sphere_drop_b/study.md $out/study_bunny_a/study.md $out/scaling.txt"
