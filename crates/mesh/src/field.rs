@@ -940,6 +940,8 @@ struct Chunks {
     /// Lattice index of the first chunk's first point.
     start: usize,
     count: usize,
+    /// dz at each point of the chunks (m).
+    dz: [f32; 2 * LANES],
     /// dz^2 at each point of the chunks (m^2).
     dz2: [f32; 2 * LANES],
     /// The smallest dz^2 of each chunk: a row at squared distance `dxy` from the particle
@@ -961,12 +963,14 @@ impl Chunks {
         let mut out = Chunks {
             start,
             count,
+            dz: [0.0; 2 * LANES],
             dz2: [0.0; 2 * LANES],
             min: [f32::INFINITY; 2],
         };
         for c in 0..count {
             for l in 0..width {
                 let dz = lat.at(2, (start + c * width + l) as i64) - pz;
+                out.dz[c * width + l] = dz;
                 out.dz2[c * width + l] = dz * dz;
                 out.min[c] = out.min[c].min(dz * dz);
             }
@@ -1014,6 +1018,39 @@ impl Chunks {
     }
 }
 
+impl Chunks {
+    /// Adds `value(q2)` to every point of the chunks of the row starting at `row`, with
+    /// `q2 = c0 + dz (c1 + c2 dz)` the ellipsoid's quadratic form along the row, skipping a
+    /// chunk whose smallest q2 (at the parabola's vertex `-c1 / 2 c2`, clamped to the
+    /// chunk's dz range) is outside the support `q2 < 4` (with a margin for rounding:
+    /// `value` is exactly 0 there anyway).
+    #[inline(always)]
+    fn add_quadratic<const N: usize>(
+        &self,
+        values: &mut [f32],
+        row: usize,
+        (c0, c1, c2): (f32, f32, f32),
+        vertex: f32,
+        value: impl Fn(f32) -> f32,
+    ) {
+        const REACH: f32 = 4.0 * (1.0 + 1e-4);
+        let width = if N <= LANES { N } else { LANES };
+        let count = if N <= LANES { 1 } else { self.count };
+        for c in 0..count {
+            let (lo, hi) = (self.dz[c * width], self.dz[c * width + width - 1]);
+            let t = vertex.max(lo).min(hi);
+            if c0 + t * (c1 + c2 * t) >= REACH {
+                continue;
+            }
+            let s = row + self.start + c * width;
+            let dz = &self.dz[c * width..c * width + width];
+            for (v, &d) in values[s..s + width].iter_mut().zip(dz) {
+                *v += value(c0 + d * (c1 + c2 * d));
+            }
+        }
+    }
+}
+
 /// Adds `vol * W(|x - p|)` to every point x of the lattice with |x - p| < 2h. The per-row
 /// work is two products and a sum: the x range is set once per particle, the y range once
 /// per x, and the z chunks with their dz^2 once per particle ([`Chunks`]).
@@ -1049,48 +1086,13 @@ fn splat_sphere<K: Kernel, const N: usize>(
     }
 }
 
-/// Adds `value(dz)` to the lattice points `z0..=z1` (non-empty) of the row starting at
-/// `row`, `dz` being the point's z offset from `pz` (m), in chunks as [`Chunks`] does
-/// (`value` must be exactly 0 at the chunks' points outside `z0..=z1`).
-#[inline(always)]
-fn add_row<const N: usize>(
-    values: &mut [f32],
-    row: usize,
-    lat: &Lattice,
-    (z0, z1): (i64, i64),
-    pz: f32,
-    value: impl Fn(f32) -> f32,
-) {
-    // Each point's coordinate as the chunk's first grid index plus a lane offset, both
-    // exact in f32: one conversion per chunk, not one per lane (AVX2 has no vector i64 to
-    // f32 conversion).
-    let stride = (BLOCK / N) as f32;
-    if N <= LANES {
-        let zbase = lat.origin[2] as f32;
-        for (z, v) in values[row..row + N].iter_mut().enumerate() {
-            *v += value((zbase + z as f32 * stride) * lat.cell - pz);
-        }
-        return;
-    }
-    let (lo, len) = (z0 as usize, (z1 - z0 + 1) as usize);
-    let chunks = len.div_ceil(LANES);
-    let start = lo.min(N - chunks * LANES);
-    for c in 0..chunks {
-        let s = start + c * LANES;
-        let chunk: &mut [f32; LANES] = (&mut values[row + s..row + s + LANES])
-            .try_into()
-            .expect("a chunk is LANES long");
-        let zbase = (lat.origin[2] + s as i64) as f32;
-        for (l, v) in chunk.iter_mut().enumerate() {
-            *v += value((zbase + l as f32) * lat.cell - pz);
-        }
-    }
-}
-
 /// Adds `vol det(G) P(|G (x - p)|)` to every lattice point x inside the ellipsoid
-/// `|G (x - p)| < 2`. Rows along z are cut to the exact root interval of the quadratic
-/// `q2(dz) = c0 + c1 dz + c2 dz^2 = 4`, then added by [`add_row`] (points of a chunk
-/// outside the ellipsoid get P = 0 exactly).
+/// `|G (x - p)| < 2`. The x range is the ellipsoid's bounding box; for each x the y range
+/// is the exact chord of the ellipsoid's shadow on the (x, y) plane (the Schur complement
+/// of `Q`'s zz entry); the z chunks and their dz are set once per particle ([`Chunks`]), and
+/// a row costs its quadratic's two coefficients and a test per chunk
+/// ([`Chunks::add_quadratic`]) before its lanes are evaluated (points outside the ellipsoid
+/// get P = 0 exactly).
 #[inline(always)]
 fn splat_ellipsoid<K: Kernel, const N: usize>(
     profile: &K,
@@ -1100,40 +1102,70 @@ fn splat_ellipsoid<K: Kernel, const N: usize>(
     vol: f32,
     e: &Ellipsoid,
 ) {
-    let inv = lat.inv;
+    let z = lat.range::<N>(p[2], e.extent[2], 2);
+    if z.0 > z.1 {
+        return;
+    }
+    let chunks = Chunks::new::<N>(lat, z, p[2]);
     let amp = vol * e.det;
     let [qxx, qyy, qzz, qxy, qxz, qyz] = e.q;
-    let (x0, x1) = lat.range::<N>(p[0], e.extent[0], 0);
-    let (y0, y1) = lat.range::<N>(p[1], e.extent[1], 1);
+    let shadow = Shadow::new(e);
     let c2 = qzz;
     let inv2c2 = 0.5 / c2;
+    let (x0, x1) = lat.range::<N>(p[0], e.extent[0], 0);
     for x in x0..=x1 {
         let dx = lat.at(0, x) - p[0];
+        let Some((centre, half)) = shadow.chord(dx) else {
+            continue;
+        };
+        let (y0, y1) = lat.range::<N>(p[1] + centre, half, 1);
         for y in y0..=y1 {
             let dy = lat.at(1, y) - p[1];
             let c1 = 2.0 * (qxz * dx + qyz * dy);
             let c0 = qxx * dx * dx + qyy * dy * dy + 2.0 * qxy * dx * dy;
-            let disc = c1 * c1 - 4.0 * c2 * (c0 - 4.0);
-            if disc <= 0.0 {
-                continue;
-            }
-            let root = disc.sqrt();
-            let (zlo, zhi) = ((-c1 - root) * inv2c2, (-c1 + root) * inv2c2);
-            let z = lat.clip::<N>(
-                (
-                    ((p[2] + zlo) * inv).ceil() as i64,
-                    ((p[2] + zhi) * inv).floor() as i64,
-                ),
-                2,
-            );
-            if z.0 > z.1 {
-                continue;
-            }
             let row = (x as usize * N + y as usize) * N;
-            add_row::<N>(values, row, lat, z, p[2], |dz| {
-                amp * profile.w_row((c0 + dz * (c1 + c2 * dz)).max(0.0).sqrt())
+            chunks.add_quadratic::<N>(values, row, (c0, c1, c2), -c1 * inv2c2, |q2| {
+                amp * profile.w_row(q2.max(0.0).sqrt())
             });
         }
+    }
+}
+
+/// The shadow of an ellipsoid `d^T Q d < 4` on the (x, y) plane: the ellipse
+/// `[dx dy] S [dx dy]^T < 4`, S the Schur complement of `Q_zz` (the smallest q2 over dz
+/// for a given dx, dy).
+struct Shadow {
+    /// `S_xy / S_yy`: the chord's centre is at `dy = -ratio dx`.
+    ratio: f32,
+    /// `S_xx - S_xy^2 / S_yy`: the smallest q2 over dy and dz at a given dx is `a dx^2`.
+    a: f32,
+    inv_syy: f32,
+    /// Added to every half chord (m), for rounding: rows outside get P = 0 exactly.
+    pad: f32,
+}
+
+impl Shadow {
+    #[inline(always)]
+    fn new(e: &Ellipsoid) -> Self {
+        let [qxx, qyy, qzz, qxy, qxz, qyz] = e.q.map(f64::from);
+        let sxx = qxx - qxz * qxz / qzz;
+        let sxy = qxy - qxz * qyz / qzz;
+        let syy = qyy - qyz * qyz / qzz;
+        Shadow {
+            ratio: (sxy / syy) as f32,
+            a: (sxx - sxy * sxy / syy) as f32,
+            inv_syy: (1.0 / syy) as f32,
+            pad: 1e-3 * e.extent[1],
+        }
+    }
+
+    /// The centre offset and half length (m) of the chord at `dx`, or none when the plane
+    /// x = dx misses the ellipsoid (by more than the padding).
+    #[inline(always)]
+    fn chord(&self, dx: f32) -> Option<(f32, f32)> {
+        let rest = 4.0 - self.a * dx * dx;
+        let half = (rest.max(0.0) * self.inv_syy).sqrt() + self.pad;
+        (rest > -1e-3 * 4.0).then_some((-self.ratio * dx, half))
     }
 }
 
