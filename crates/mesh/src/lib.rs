@@ -54,6 +54,15 @@ use ooze_io::ParticleFrame;
 /// sampled point by point (see [`sample_field_deep`]); the mesh is the same.
 pub const DEEP_MARGIN: f32 = 0.25;
 
+/// [`DEEP_MARGIN`] for the anisotropic field. A disordered interior ripples more under
+/// anisotropic kernels (the 176k jittered dam-break of `scripts/bench_mesh.py`: smallest
+/// value of an interior block 0.852, against 0.940 with the isotropic kernel), so at
+/// `iso + 0.25` almost no block there was deep (5 of 672; 112 at 0.2, the mesh identical
+/// to the exact field's: `deep_stats` example). Next to a cavity the kernels flatten along
+/// its wall, so c falls into it faster than with the isotropic kernel the 0.25 was argued
+/// for.
+pub const DEEP_MARGIN_ANISOTROPIC: f32 = 0.2;
+
 /// Why a frame could not be meshed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -170,6 +179,7 @@ pub fn mesh_frame(frame: &ParticleFrame, settings: &MeshSettings) -> Result<Mesh
                 positions: &k.centres,
                 ..input
             };
+            let deep = Some(settings.iso + DEEP_MARGIN_ANISOTROPIC);
             field::sample_anisotropic(&centred, &k.ellipsoids, deep)?
         }
     };

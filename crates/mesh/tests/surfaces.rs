@@ -293,7 +293,7 @@ fn skipping_deep_blocks_leaves_the_mesh_unchanged() {
         ..input
     };
     let exact = ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, None).unwrap();
-    let deep_threshold = Some(settings.iso + ooze_mesh::DEEP_MARGIN);
+    let deep_threshold = Some(settings.iso + ooze_mesh::DEEP_MARGIN_ANISOTROPIC);
     let skipping =
         ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, deep_threshold).unwrap();
     assert!(skipping.blocks.iter().any(|b| b.is_deep()));
