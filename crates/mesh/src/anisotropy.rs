@@ -366,30 +366,30 @@ struct Moments {
 }
 
 impl Moments {
-    /// Over the neighbours within `r` of `xi`, with weights `1 - (|d| / r)^3`.
+    /// Over the neighbours within `r` of `xi`, with weights `1 - (|d| / r)^3`. The sums run
+    /// in f32 over SIMD triples (weighted d, the diagonal and the off-diagonal products),
+    /// the divisions in f64: |d| < 2h and about 60 terms, so each moment is exact to a few
+    /// f32 ulps (before: every term in f64, 2.6x the instructions per neighbour).
     fn around(search: &impl Neighbours, sorted: &[Vec3A], xi: Vec3A, r: f32) -> Moments {
-        let inv_r = 1.0 / r as f64;
-        let (mut sw, mut sm, mut s2, mut count) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
+        let inv_r = 1.0 / r;
+        let (mut sw, mut count) = (0.0f32, 0u32);
+        let (mut sm, mut sd, mut so) = (Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO);
         search.each(sorted, xi, r, |d, l2| {
-            // d = x_i - x_j
-            let l = (l2 as f64).sqrt() * inv_r;
+            // d = x_i - x_j: the offset x_j - x_i is -d, whose products of two are d's.
+            let l = l2.sqrt() * inv_r;
             let w = 1.0 - l * l * l;
-            let e = [-(d[0] as f64), -(d[1] as f64), -(d[2] as f64)];
+            let wd = d * w;
             sw += w;
-            for a in 0..3 {
-                sm[a] += w * e[a];
-            }
-            s2[0] += w * e[0] * e[0];
-            s2[1] += w * e[1] * e[1];
-            s2[2] += w * e[2] * e[2];
-            s2[3] += w * e[0] * e[1];
-            s2[4] += w * e[0] * e[2];
-            s2[5] += w * e[1] * e[2];
+            sm -= wd;
+            sd += wd * d;
+            so += Vec3A::new(wd.x, wd.x, wd.y) * Vec3A::new(d.y, d.z, d.z);
             count += 1;
         });
+        let sw = sw as f64;
+        let (m, dd, od) = (sm.to_array(), sd.to_array(), so.to_array());
         Moments {
-            mean: sm.map(|v| v / sw),
-            second: s2.map(|v| v / sw),
+            mean: m.map(|v| v as f64 / sw),
+            second: [dd[0], dd[1], dd[2], od[0], od[1], od[2]].map(|v| v as f64 / sw),
             neighbours: count.saturating_sub(1),
         }
     }
@@ -427,6 +427,11 @@ fn sparse_sphere(kn_h: f64) -> Ellipsoid {
 /// The ellipsoid of covariance `c`: eigenvalues scaled by `k_s`, the small ones raised to
 /// `s1 / k_r`, axes capped at [`MAX_STRETCH`]; `h` in m.
 fn clamped_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Ellipsoid {
+    unclamped_ellipsoid(c, k_s, k_r, h).unwrap_or_else(|| eigen_ellipsoid(c, k_s, k_r, h))
+}
+
+/// [`clamped_ellipsoid`] through the eigen-decomposition (any covariance).
+fn eigen_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Ellipsoid {
     let (s, rot) = symmetric_eigen(c);
     let s1 = s[0].max(s[1]).max(s[2]).max(0.0);
     // Sigma's eigenvalues (dimensionless): axis k of the support is 2 h sigma_k.
@@ -449,6 +454,43 @@ fn clamped_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Ellipsoid 
         det: det as f32,
         extent: [0, 1, 2].map(|a| (2.0 * qi[a][a].sqrt()) as f32 * (1.0 + 1e-5)),
     }
+}
+
+/// [`clamped_ellipsoid`] without the eigen-decomposition, where Gershgorin's discs prove
+/// that no eigenvalue is clamped (every one in [lo, hi] with `lo >= hi / k_r`, and `k_s` times
+/// each inside (1e-6, [`MAX_STRETCH`])): then `Sigma = k_s C`, so `Q = C^-2 / (k_s h)^2`,
+/// `Q^-1 = (k_s h)^2 C^2` and `det G = 1 / ((k_s h)^3 det C)`. This is the case of a
+/// particle inside a fairly even neighbourhood (most of a frame); the results agree with
+/// the Jacobi path's to rounding (test `the_unclamped_shortcut_matches_the_jacobi_path`).
+fn unclamped_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Option<Ellipsoid> {
+    let radius = |a: usize| (0..3).filter(|&b| b != a).map(|b| c[a][b].abs()).sum::<f64>();
+    let lo = (0..3).map(|a| c[a][a] - radius(a)).fold(f64::INFINITY, f64::min);
+    let hi = (0..3).map(|a| c[a][a] + radius(a)).fold(0.0, f64::max);
+    let ok = lo > 0.0 && lo >= hi / k_r && k_s * hi < MAX_STRETCH as f64 && k_s * lo > 1e-6;
+    if !ok {
+        return None;
+    }
+    let det_c = c[0][0] * (c[1][1] * c[2][2] - c[1][2] * c[2][1])
+        - c[0][1] * (c[1][0] * c[2][2] - c[1][2] * c[2][0])
+        + c[0][2] * (c[1][0] * c[2][1] - c[1][1] * c[2][0]);
+    // The inverse from the adjugate (C is symmetric, condition number below k_r).
+    let inv = [0, 1, 2].map(|a| {
+        [0, 1, 2].map(|b| {
+            let (a1, a2) = ((b + 1) % 3, (b + 2) % 3);
+            let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+            (c[a1][b1] * c[a2][b2] - c[a1][b2] * c[a2][b1]) / det_c
+        })
+    });
+    let square = |m: [[f64; 3]; 3]| {
+        [0, 1, 2].map(|a| [0, 1, 2].map(|b| (0..3).map(|k| m[a][k] * m[k][b]).sum::<f64>()))
+    };
+    let (q, qi) = (square(inv), square(c));
+    let ksh2 = (k_s * h) * (k_s * h);
+    Some(Ellipsoid {
+        q: [q[0][0], q[1][1], q[2][2], q[0][1], q[0][2], q[1][2]].map(|v| (v / ksh2) as f32),
+        det: (1.0 / (ksh2 * k_s * h * det_c)) as f32,
+        extent: [0, 1, 2].map(|a| (2.0 * (qi[a][a] * ksh2).sqrt()) as f32 * (1.0 + 1e-5)),
+    })
 }
 
 #[cfg(test)]
@@ -480,6 +522,38 @@ mod tests {
                 assert!((mv - ev[k] * v[a][k]).abs() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn the_unclamped_shortcut_matches_the_jacobi_path() {
+        let (k_s, h) = (1.0 / 1.07e-4, 0.013);
+        let mut taken = 0;
+        for i in 0..200 {
+            // Covariances about 1.07e-4 m^2 (the lattice's for dx = 0.01 m), with off-diagonal
+            // and diagonal spreads up to 20%.
+            let t = i as f64 * 0.7;
+            let e = [t.sin(), (1.3 * t).cos(), (2.1 * t).sin(), (0.7 * t).cos(), (1.9 * t).sin()];
+            let s = 1.07e-4;
+            let c = [
+                [s * (1.0 + 0.2 * e[0]), s * 0.1 * e[1], s * 0.1 * e[2]],
+                [s * 0.1 * e[1], s * (1.0 - 0.1 * e[3]), s * 0.1 * e[4]],
+                [s * 0.1 * e[2], s * 0.1 * e[4], s * (1.0 + 0.05 * e[1])],
+            ];
+            let slow = eigen_ellipsoid(c, k_s, 2.0, h);
+            let Some(fast) = unclamped_ellipsoid(c, k_s, 2.0, h) else {
+                continue;
+            };
+            taken += 1;
+            let close = |a: f32, b: f32, scale: f32| (a - b).abs() <= 1e-5 * scale;
+            let qs = slow.q[0].max(slow.q[1]).max(slow.q[2]);
+            assert!(fast.q.iter().zip(&slow.q).all(|(&a, &b)| close(a, b, qs)), "{fast:?} {slow:?}");
+            assert!(close(fast.det, slow.det, slow.det));
+            assert!(fast.extent.iter().zip(&slow.extent).all(|(&a, &b)| close(a, b, b)));
+        }
+        assert!(taken > 100, "the shortcut was taken {taken} times of 200");
+        // A flattened neighbourhood (one eigenvalue under s1 / k_r) takes the Jacobi path.
+        let flat = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 2e-5]];
+        assert!(unclamped_ellipsoid(flat, k_s, 2.0, h).is_none());
     }
 
     #[test]
