@@ -55,28 +55,48 @@ struct Adjacency {
     adj: Vec<u32>,
 }
 
+/// Each vertex's neighbours in increasing order: the two other corners of each triangle
+/// it is in, counted into rows and then sorted and deduplicated per row (a few entries
+/// each), so no global sort of the directed edges (before: a parallel sort of 6 per
+/// triangle, the same rows in the same order).
 fn adjacency(mesh: &Mesh) -> Adjacency {
-    let mut edges: Vec<u64> = mesh
-        .triangles
-        .par_iter()
-        .flat_map_iter(|t| {
-            (0..3).flat_map(move |k| {
-                let (u, v) = (t[k] as u64, t[(k + 1) % 3] as u64);
-                [u << 32 | v, v << 32 | u]
-            })
-        })
-        .collect();
-    edges.par_sort_unstable();
-    edges.dedup();
     let n = mesh.vertices.len();
-    let mut start = vec![0u32; n + 1];
-    for &e in &edges {
-        start[(e >> 32) as usize + 1] += 1;
+    let mut fill = vec![0u32; n + 1];
+    for t in &mesh.triangles {
+        for &v in t {
+            fill[v as usize + 1] += 2;
+        }
     }
     for i in 0..n {
-        start[i + 1] += start[i];
+        fill[i + 1] += fill[i];
     }
-    let adj = edges.iter().map(|&e| (e & 0xffff_ffff) as u32).collect();
+    let mut raw = vec![0u32; fill[n] as usize];
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let u = t[k] as usize;
+            let f = fill[u] as usize;
+            raw[f] = t[(k + 1) % 3];
+            raw[f + 1] = t[(k + 2) % 3];
+            fill[u] += 2;
+        }
+    }
+    // `fill[i]` is now the end of row i (the start of row i + 1 before filling).
+    let mut start = vec![0u32; n + 1];
+    let mut adj = Vec::with_capacity(raw.len() / 2);
+    let mut begin = 0usize;
+    for i in 0..n {
+        let row = &mut raw[begin..fill[i] as usize];
+        begin = fill[i] as usize;
+        row.sort_unstable();
+        let mut last = None;
+        for &v in row.iter() {
+            if last != Some(v) {
+                adj.push(v);
+                last = Some(v);
+            }
+        }
+        start[i + 1] = adj.len() as u32;
+    }
     Adjacency { start, adj }
 }
 
