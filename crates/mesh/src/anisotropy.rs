@@ -23,14 +23,10 @@
 //! `k_s = 1 / s_lat`. For h = 1.3 dx, `s_lat = 1.0709 dx^2` (summed shell by shell in the
 //! test).
 //!
-//! **Neighbours.** The neighbour search is the simulation's own uniform grid
-//! ([`ooze_sim::NeighborGrid`], cells of edge 2h, over the frame's bounding box), so the
-//! neighbours are exactly those the simulation's density sum sees. The count `N_i` excludes
-//! the particle itself. That grid is dense over the bounding box, so a frame whose box
-//! would hold more than [`DENSE_CELLS_PER_PARTICLE`] cells per particle (a few particles
-//! flung far away; fuzzing found 27 particles spread over 3.8 km asking for 2.3 GB) is
-//! searched with the mesher's hashed grid of the same cells instead: the same neighbours,
-//! visited in another order, so the moments differ by rounding only.
+//! **Neighbours.** The neighbours within 2h are found in a hashed grid of cells of edge 2h
+//! and summed eight candidates at a time ([`crate::moments`]); the count `N_i` excludes the
+//! particle itself. (Before: the simulation's dense uniform grid, with the hashed one for
+//! boxes too sparse for it; the same neighbours, the sums in another order.)
 //!
 //! **Departure:** the longest axis of an ellipsoid is capped at [`MAX_STRETCH`] times the
 //! isotropic support, so that a particle on a sparse, stretched filament cannot splat over an
@@ -39,16 +35,9 @@
 //! 1.05 and 1.40 support lengths with the defaults (1.05 and 1.35 with k_r = 4), so the cap
 //! is reached only by stray, stretched neighbourhoods.
 
-use crate::attributes::ParticleGrid;
+use crate::moments;
 use crate::settings::SettingsError;
-use glam::Vec3A;
-use ooze_sim::NeighborGrid as Grid;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-
-/// Cells of the dense neighbour grid per particle (plus 2^20) above which the hashed grid
-/// searches the frame instead.
-pub const DENSE_CELLS_PER_PARTICLE: f64 = 16.0;
 
 /// The longest ellipsoid axis, relative to the isotropic support 2h.
 pub const MAX_STRETCH: f32 = 2.0;
@@ -228,181 +217,23 @@ pub fn symmetric_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 /// and lattice spacing `dx` (m). Parallel over particles; the result does not depend on the
 /// thread count.
 pub fn kernels(positions: &[[f32; 3]], h: f32, dx: f32, params: &AnisotropyParams) -> Kernels {
-    let n = positions.len();
-    if n == 0 {
-        return Kernels {
-            centres: vec![],
-            ellipsoids: vec![],
-            sparse: 0,
-        };
-    }
     let r = 2.0 * h;
     let k_s = 1.0 / lattice_variance(h, dx);
-    let (perm, per_sorted) = if dense_cells(positions, r) <= dense_limit(n) {
-        let (grid, perm, sorted) = neighbour_grid(positions, r);
-        (perm, per_particle(&grid, &sorted, r, h, k_s, params))
-    } else {
-        let grid = ParticleGrid::new(positions, r);
-        let sorted: Vec<Vec3A> = grid
-            .order()
-            .iter()
-            .map(|&i| Vec3A::from_array(positions[i as usize]))
-            .collect();
-        let per = per_particle(&grid, &sorted, r, h, k_s, params);
-        (grid.order().to_vec(), per)
-    };
-    let mut centres = vec![[0.0f32; 3]; n];
-    let mut ellipsoids = vec![Ellipsoid::isotropic(h); n];
-    let mut sparse = 0;
-    for (k, (c, e, s)) in per_sorted.into_iter().enumerate() {
-        let i = perm[k] as usize;
-        centres[i] = c;
-        ellipsoids[i] = e;
-        sparse += s as usize;
-    }
+    let per = moments::each_particle(positions, r, |xi, m| {
+        let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * m.mean[a]) as f32);
+        if m.neighbours <= params.n_eps {
+            (centre, sparse_sphere(params.k_n as f64 * h as f64), true)
+        } else {
+            let e = clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64);
+            (centre, e, false)
+        }
+    });
+    let sparse = per.iter().filter(|p| p.2).count();
+    let (centres, ellipsoids) = per.into_iter().map(|(c, e, _)| (c, e)).unzip();
     Kernels {
         centres,
         ellipsoids,
         sparse,
-    }
-}
-
-/// Each sorted particle's centre, ellipsoid and whether it is sparse.
-fn per_particle(
-    search: &(impl Neighbours + Sync),
-    sorted: &[Vec3A],
-    r: f32,
-    h: f32,
-    k_s: f64,
-    params: &AnisotropyParams,
-) -> Vec<([f32; 3], Ellipsoid, bool)> {
-    sorted
-        .par_iter()
-        .map(|&xi| {
-            let m = Moments::around(search, sorted, xi, r);
-            let centre = [0, 1, 2].map(|a| xi[a] + (params.lambda as f64 * m.mean[a]) as f32);
-            if m.neighbours <= params.n_eps {
-                (centre, sparse_sphere(params.k_n as f64 * h as f64), true)
-            } else {
-                (
-                    centre,
-                    clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64),
-                    false,
-                )
-            }
-        })
-        .collect()
-}
-
-/// A neighbour search over positions in its own order (`sorted`).
-trait Neighbours {
-    /// Calls `f(x - x_j, |x - x_j|^2)` for every `j` within `r` of `x`.
-    fn each(&self, sorted: &[Vec3A], x: Vec3A, r: f32, f: impl FnMut(Vec3A, f32));
-}
-
-impl Neighbours for Grid {
-    #[inline]
-    fn each(&self, sorted: &[Vec3A], x: Vec3A, r: f32, mut f: impl FnMut(Vec3A, f32)) {
-        self.for_each_neighbor::<false>(sorted, x, r * r, |_, d, l2| f(d, l2));
-    }
-}
-
-impl Neighbours for ParticleGrid {
-    /// The grid's cells are of edge `r` already.
-    #[inline]
-    fn each(&self, sorted: &[Vec3A], x: Vec3A, _r: f32, f: impl FnMut(Vec3A, f32)) {
-        self.for_each_within_sorted(sorted, x, f);
-    }
-}
-
-/// Cells of edge `r` the dense grid would hold over the particles' padded bounding box.
-fn dense_cells(positions: &[[f32; 3]], r: f32) -> f64 {
-    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-    for p in positions {
-        for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
-        }
-    }
-    (0..3)
-        .map(|a| ((hi[a] - lo[a]) as f64 / r as f64).floor() + 3.0)
-        .product()
-}
-
-/// The most cells the dense grid may have for `n` particles.
-fn dense_limit(n: usize) -> f64 {
-    DENSE_CELLS_PER_PARTICLE * n as f64 + (1u64 << 20) as f64
-}
-
-/// The simulation's uniform grid of cells `r` over the particles' bounding box (padded by
-/// `r`), sorted: the grid with the positions stored, the permutation (sorted index -> input
-/// index) and the sorted positions.
-fn neighbour_grid(positions: &[[f32; 3]], r: f32) -> (Grid, Vec<u32>, Vec<Vec3A>) {
-    let n = positions.len();
-    let pts: Vec<Vec3A> = positions.iter().map(|p| Vec3A::from_array(*p)).collect();
-    let (mut lo, mut hi) = (pts[0], pts[0]);
-    for &p in &pts {
-        lo = lo.min(p);
-        hi = hi.max(p);
-    }
-    let mut grid = Grid::new(lo - Vec3A::splat(r), hi + Vec3A::splat(r), r, n);
-    grid.sort(&pts)
-        .expect("every particle lies inside its own bounding box");
-    let perm = grid.permutation(n).to_vec();
-    let sorted: Vec<Vec3A> = perm.iter().map(|&i| pts[i as usize]).collect();
-    grid.store_positions(&sorted);
-    (grid, perm, sorted)
-}
-
-/// Weighted first and second moments of a particle's neighbourhood, relative to the
-/// particle (f64, so no cancellation worth the name: |d| < 2h).
-struct Moments {
-    /// `xw_i - x_i`.
-    mean: [f64; 3],
-    /// `E[d d^T]` as xx, yy, zz, xy, xz, yz.
-    second: [f64; 6],
-    /// Neighbours, the particle itself not counted.
-    neighbours: u32,
-}
-
-impl Moments {
-    /// Over the neighbours within `r` of `xi`, with weights `1 - (|d| / r)^3`. The sums run
-    /// in f32 over SIMD triples (weighted d, the diagonal and the off-diagonal products),
-    /// the divisions in f64: |d| < 2h and about 60 terms, so each moment is exact to a few
-    /// f32 ulps (before: every term in f64, 2.6x the instructions per neighbour).
-    fn around(search: &impl Neighbours, sorted: &[Vec3A], xi: Vec3A, r: f32) -> Moments {
-        let inv_r = 1.0 / r;
-        let (mut sw, mut count) = (0.0f32, 0u32);
-        let (mut sm, mut sd, mut so) = (Vec3A::ZERO, Vec3A::ZERO, Vec3A::ZERO);
-        search.each(sorted, xi, r, |d, l2| {
-            // d = x_i - x_j: the offset x_j - x_i is -d, whose products of two are d's.
-            let l = l2.sqrt() * inv_r;
-            let w = 1.0 - l * l * l;
-            let wd = d * w;
-            sw += w;
-            sm -= wd;
-            sd += wd * d;
-            so += Vec3A::new(wd.x, wd.x, wd.y) * Vec3A::new(d.y, d.z, d.z);
-            count += 1;
-        });
-        let sw = sw as f64;
-        let (m, dd, od) = (sm.to_array(), sd.to_array(), so.to_array());
-        Moments {
-            mean: m.map(|v| v as f64 / sw),
-            second: [dd[0], dd[1], dd[2], od[0], od[1], od[2]].map(|v| v as f64 / sw),
-            neighbours: count.saturating_sub(1),
-        }
-    }
-
-    /// The weighted covariance `C = E[d d^T] - E[d] E[d]^T`.
-    fn covariance(&self) -> [[f64; 3]; 3] {
-        let (m, s) = (&self.mean, &self.second);
-        let c = |k: usize, a: usize, b: usize| s[k] - m[a] * m[b];
-        [
-            [c(0, 0, 0), c(3, 0, 1), c(4, 0, 2)],
-            [c(3, 0, 1), c(1, 1, 1), c(5, 1, 2)],
-            [c(4, 0, 2), c(5, 1, 2), c(2, 2, 2)],
-        ]
     }
 }
 
@@ -644,7 +475,7 @@ mod tests {
     /// neighbours as the dense one: the same kernels to rounding, on a jittered blob with
     /// a far outlier (which makes `kernels` itself take the hashed grid).
     #[test]
-    fn hashed_and_dense_neighbour_searches_give_the_same_kernels() {
+    fn kernels_match_a_brute_force_f64_reference() {
         let (h, dx) = (0.13f32, 0.1f32);
         let mut positions = Vec::new();
         let mut seed = 7u32;
@@ -660,23 +491,52 @@ mod tests {
                 }
             }
         }
-        let params = AnisotropyParams::default();
-        let dense = kernels(&positions, h, dx, &params);
+        // A particle far away: alone, so the small sphere (and a hashed grid's sparse box).
         positions.push([5.0e3, 5.0e3, 0.0]);
-        assert!(dense_cells(&positions, 2.0 * h) > dense_limit(positions.len()));
-        let hashed = kernels(&positions, h, dx, &params);
-        assert_eq!(hashed.sparse, dense.sparse + 1);
-        let mut worst = 0.0f32;
-        for (a, b) in dense.ellipsoids.iter().zip(&hashed.ellipsoids) {
-            for (x, y) in a.q.iter().zip(&b.q) {
-                worst = worst.max((x - y).abs() / a.q[0].abs().max(a.q[1].abs()));
+        let params = AnisotropyParams::default();
+        let got = kernels(&positions, h, dx, &params);
+        let (r, k_s) = (2.0 * h as f64, 1.0 / lattice_variance(h, dx));
+        let mut worst = 0.0f64;
+        let mut sparse = 0;
+        for (i, xi) in positions.iter().enumerate() {
+            let (mut sw, mut sm, mut s2, mut n) = (0.0f64, [0.0f64; 3], [0.0f64; 6], 0u32);
+            for xj in &positions {
+                let e = [0, 1, 2].map(|a| xj[a] as f64 - xi[a] as f64);
+                let l = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                if l < r {
+                    let w = 1.0 - (l / r).powi(3);
+                    sw += w;
+                    (0..3).for_each(|a| sm[a] += w * e[a]);
+                    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+                    for (k, (a, b)) in pairs.into_iter().enumerate() {
+                        s2[k] += w * e[a] * e[b];
+                    }
+                    n += 1;
+                }
+            }
+            let m = moments::Moments {
+                mean: sm.map(|v| v / sw),
+                second: s2.map(|v| v / sw),
+                neighbours: n - 1,
+            };
+            let want = if m.neighbours <= params.n_eps {
+                sparse += 1;
+                sparse_sphere(params.k_n as f64 * h as f64)
+            } else {
+                clamped_ellipsoid(m.covariance(), k_s, params.k_r as f64, h as f64)
+            };
+            let e = &got.ellipsoids[i];
+            let scale = want.q[0].abs().max(want.q[1].abs()) as f64;
+            for (x, y) in e.q.iter().zip(&want.q) {
+                worst = worst.max((*x as f64 - *y as f64).abs() / scale);
+            }
+            for a in 0..3 {
+                let c = xi[a] as f64 + params.lambda as f64 * m.mean[a];
+                worst = worst.max((got.centres[i][a] as f64 - c).abs() / dx as f64);
             }
         }
-        for (a, b) in dense.centres.iter().zip(&hashed.centres) {
-            for (x, y) in a.iter().zip(b) {
-                worst = worst.max((x - y).abs() / dx);
-            }
-        }
+        assert_eq!(got.sparse, sparse);
+        assert!(sparse >= 1);
         assert!(worst < 1e-5, "largest relative difference {worst}");
     }
 }

@@ -8,13 +8,12 @@
 //! sum would fall to about half (the surface lies where the colour field is `iso`).
 //! A vertex with no particle within the support (possible only for iso levels near 0) gets 0.
 
-use glam::Vec3A;
 use ooze_kernels::{CubicSpline, Kernel, KernelKind, WendlandC2};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// A cell key and its range of particles.
-type CellRange<'a> = (&'a (i32, i32, i32), &'a (u32, u32));
+pub(crate) type CellRange<'a> = (&'a (i32, i32, i32), &'a (u32, u32));
 
 /// A point's cell and its index.
 type CellPoint = ((i32, i32, i32), u32);
@@ -51,9 +50,9 @@ impl std::hash::Hasher for CellHasher {
 pub(crate) struct ParticleGrid {
     cell: f32,
     /// Particle indices sorted by cell.
-    order: Vec<u32>,
+    pub(crate) order: Vec<u32>,
     /// Cell key -> range in `order`.
-    ranges: HashMap<(i32, i32, i32), (u32, u32), BuildCellHasher>,
+    pub(crate) ranges: HashMap<(i32, i32, i32), (u32, u32), BuildCellHasher>,
 }
 
 impl ParticleGrid {
@@ -86,44 +85,6 @@ impl ParticleGrid {
             ranges,
         }
     }
-
-    /// Particle indices in cell order.
-    pub(crate) fn order(&self) -> &[u32] {
-        &self.order
-    }
-
-    /// Calls `f(x - x_j, |x - x_j|^2)` for every particle `j` closer to `x` than the cell
-    /// edge, in cell order; `sorted[k]` is the position of particle `order[k]`.
-    #[inline]
-    pub(crate) fn for_each_within_sorted(
-        &self,
-        sorted: &[Vec3A],
-        x: Vec3A,
-        mut f: impl FnMut(Vec3A, f32),
-    ) {
-        let c = (
-            (x[0] / self.cell).floor() as i32,
-            (x[1] / self.cell).floor() as i32,
-            (x[2] / self.cell).floor() as i32,
-        );
-        let r2max = self.cell * self.cell;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    let Some(&(a, b)) = self.ranges.get(&neighbour_cell(c, dx, dy, dz)) else {
-                        continue;
-                    };
-                    for &xj in &sorted[a as usize..b as usize] {
-                        let d = x - xj;
-                        let r2 = d.length_squared();
-                        if r2 < r2max {
-                            f(d, r2);
-                        }
-                    }
-                }
-            }
-        }
-    }
 }
 
 /// SPH-summation densities `rho_i = sum_j m W(x_i - x_j, h)` (the particle itself
@@ -154,10 +115,10 @@ fn neighbour_cell(c: (i32, i32, i32), dx: i32, dy: i32, dz: i32) -> (i32, i32, i
 }
 
 /// Lanes of the sums below (AVX2 holds 8 f32).
-const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 
 /// `LIVE[n]`: 1 in the first n lanes, 0 in the others.
-const LIVE: [[f32; LANES]; LANES + 1] = {
+pub(crate) const LIVE: [[f32; LANES]; LANES + 1] = {
     let mut t = [[0.0; LANES]; LANES + 1];
     let mut n = 0;
     while n <= LANES {
@@ -174,14 +135,14 @@ const LIVE: [[f32; LANES]; LANES + 1] = {
 /// The particles copied in the order of a [`ParticleGrid`] (cells of edge `support`) into
 /// coordinate arrays, so that the three cells `z - 1 ..= z + 1` of each of a cell's 9
 /// neighbour columns are one contiguous run, summed `LANES` at a time.
-struct CellOrdered {
-    grid: ParticleGrid,
+pub(crate) struct CellOrdered {
+    pub(crate) grid: ParticleGrid,
     /// x, y, z of the particles in cell order, with `LANES` entries of padding.
-    xyz: [Vec<f32>; 3],
+    pub(crate) xyz: [Vec<f32>; 3],
 }
 
 impl CellOrdered {
-    fn new(positions: &[[f32; 3]], support: f32) -> Self {
+    pub(crate) fn new(positions: &[[f32; 3]], support: f32) -> Self {
         let grid = ParticleGrid::new(positions, support);
         let xyz = [0, 1, 2].map(|a| {
             let mut v: Vec<f32> = grid
@@ -209,7 +170,7 @@ impl CellOrdered {
     }
 
     /// The runs (ranges in cell order) of the 27 cells around cell `c`, one per column.
-    fn runs(&self, c: (i32, i32, i32)) -> Vec<(usize, usize)> {
+    pub(crate) fn runs(&self, c: (i32, i32, i32)) -> Vec<(usize, usize)> {
         let mut runs = Vec::with_capacity(9);
         for dx in -1..=1 {
             for dy in -1..=1 {

@@ -17,6 +17,7 @@ mod compare;
 mod field;
 mod io;
 mod marching;
+mod moments;
 mod settings;
 mod smoothing;
 mod table;
