@@ -530,8 +530,8 @@ mod tests {
             for (x, y) in e.q.iter().zip(&want.q) {
                 worst = worst.max((*x as f64 - *y as f64).abs() / scale);
             }
-            for a in 0..3 {
-                let c = xi[a] as f64 + params.lambda as f64 * m.mean[a];
+            for (a, &x) in xi.iter().enumerate() {
+                let c = x as f64 + params.lambda as f64 * m.mean[a];
                 worst = worst.max((got.centres[i][a] as f64 - c).abs() / dx as f64);
             }
         }
