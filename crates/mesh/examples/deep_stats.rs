@@ -33,23 +33,29 @@ fn main() {
             .ellipsoids
             .iter()
             .zip(&pos)
-            .filter(|(_, q)| q[0] > 0.1 && q[0] < 0.7 && q[1] > 0.1 && q[1] < 0.45 && q[2] > 0.1 && q[2] < 0.3)
+            .filter(|(_, q)| {
+                q[0] > 0.1 && q[0] < 0.7 && q[1] > 0.1 && q[1] < 0.45 && q[2] > 0.1 && q[2] < 0.3
+            })
             .map(|(e, _)| (e.det * h * h * h, e.extent[0] / (2.0 * h)))
             .collect();
         rel.sort_by(|a, b| a.0.total_cmp(&b.0));
         let n = rel.len();
         println!(
             "interior: {n} particles, det G h^3 deciles {:?}, x extent / 2h {:?}",
-            (0..=10).map(|i| rel[i * (n - 1) / 10].0).collect::<Vec<_>>(),
-            (0..=10).map(|i| rel[i * (n - 1) / 10].1).collect::<Vec<_>>()
+            (0..=10)
+                .map(|i| rel[i * (n - 1) / 10].0)
+                .collect::<Vec<_>>(),
+            (0..=10)
+                .map(|i| rel[i * (n - 1) / 10].1)
+                .collect::<Vec<_>>()
         );
         let centred = FieldInput {
             positions: &k.centres,
             ..input
         };
         let margin: f32 = std::env::var("MARGIN").map_or(0.25, |m| m.parse().unwrap());
-        let deep = ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, Some(t + margin))
-            .unwrap();
+        let deep =
+            ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, Some(t + margin)).unwrap();
         let exact = ooze_mesh::sample_field_anisotropic(&centred, &k.ellipsoids, None).unwrap();
         let same = ooze_mesh::marching_cubes(&exact, t) == ooze_mesh::marching_cubes(&deep, t);
         println!(
@@ -75,11 +81,15 @@ fn main() {
             }
         }
     }
-    println!("interior block: min {lo} at {at:?} (isotropic min {lo_iso}); histogram by 0.1: {hist:?}");
+    println!(
+        "interior block: min {lo} at {at:?} (isotropic min {lo_iso}); histogram by 0.1: {hist:?}"
+    );
     let mut mins: Vec<f32> = exact.blocks.iter().map(|b| b.min).collect();
     mins.sort_by(f32::total_cmp);
     let above = mins.iter().filter(|&&m| m > t + 0.25).count();
     println!("{} blocks, {} with min > {}", mins.len(), above, t + 0.25);
-    let hist: Vec<f32> = (0..=10).map(|i| mins[(i * (mins.len() - 1)) / 10]).collect();
+    let hist: Vec<f32> = (0..=10)
+        .map(|i| mins[(i * (mins.len() - 1)) / 10])
+        .collect();
     println!("block minima deciles {hist:?}");
 }

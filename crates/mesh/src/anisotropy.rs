@@ -294,8 +294,15 @@ fn eigen_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Ellipsoid {
 /// particle inside a fairly even neighbourhood (most of a frame); the results agree with
 /// the Jacobi path's to rounding (test `the_unclamped_shortcut_matches_the_jacobi_path`).
 fn unclamped_ellipsoid(c: [[f64; 3]; 3], k_s: f64, k_r: f64, h: f64) -> Option<Ellipsoid> {
-    let radius = |a: usize| (0..3).filter(|&b| b != a).map(|b| c[a][b].abs()).sum::<f64>();
-    let lo = (0..3).map(|a| c[a][a] - radius(a)).fold(f64::INFINITY, f64::min);
+    let radius = |a: usize| {
+        (0..3)
+            .filter(|&b| b != a)
+            .map(|b| c[a][b].abs())
+            .sum::<f64>()
+    };
+    let lo = (0..3)
+        .map(|a| c[a][a] - radius(a))
+        .fold(f64::INFINITY, f64::min);
     let hi = (0..3).map(|a| c[a][a] + radius(a)).fold(0.0, f64::max);
     let ok = lo > 0.0 && lo >= hi / k_r && k_s * hi < MAX_STRETCH as f64 && k_s * lo > 1e-6;
     if !ok {
@@ -363,7 +370,13 @@ mod tests {
             // Covariances about 1.07e-4 m^2 (the lattice's for dx = 0.01 m), with off-diagonal
             // and diagonal spreads up to 20%.
             let t = i as f64 * 0.7;
-            let e = [t.sin(), (1.3 * t).cos(), (2.1 * t).sin(), (0.7 * t).cos(), (1.9 * t).sin()];
+            let e = [
+                t.sin(),
+                (1.3 * t).cos(),
+                (2.1 * t).sin(),
+                (0.7 * t).cos(),
+                (1.9 * t).sin(),
+            ];
             let s = 1.07e-4;
             let c = [
                 [s * (1.0 + 0.2 * e[0]), s * 0.1 * e[1], s * 0.1 * e[2]],
@@ -377,9 +390,16 @@ mod tests {
             taken += 1;
             let close = |a: f32, b: f32, scale: f32| (a - b).abs() <= 1e-5 * scale;
             let qs = slow.q[0].max(slow.q[1]).max(slow.q[2]);
-            assert!(fast.q.iter().zip(&slow.q).all(|(&a, &b)| close(a, b, qs)), "{fast:?} {slow:?}");
+            assert!(
+                fast.q.iter().zip(&slow.q).all(|(&a, &b)| close(a, b, qs)),
+                "{fast:?} {slow:?}"
+            );
             assert!(close(fast.det, slow.det, slow.det));
-            assert!(fast.extent.iter().zip(&slow.extent).all(|(&a, &b)| close(a, b, b)));
+            assert!(fast
+                .extent
+                .iter()
+                .zip(&slow.extent)
+                .all(|(&a, &b)| close(a, b, b)));
         }
         assert!(taken > 100, "the shortcut was taken {taken} times of 200");
         // A flattened neighbourhood (one eigenvalue under s1 / k_r) takes the Jacobi path.

@@ -85,7 +85,12 @@ fn around(cells: &CellOrdered, runs: &[(usize, usize)], x: [f32; 3], r: f32) -> 
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn around_avx2(cells: &CellOrdered, runs: &[(usize, usize)], x: [f32; 3], r: f32) -> Moments {
+unsafe fn around_avx2(
+    cells: &CellOrdered,
+    runs: &[(usize, usize)],
+    x: [f32; 3],
+    r: f32,
+) -> Moments {
     around_generic(cells, runs, x, r)
 }
 
