@@ -7,8 +7,8 @@
 //! candidate of a run gets its weight `w = max(0, 1 - (|d| / r)^3)` (0 beyond `r` and in the
 //! lanes past the run's end) and is added to the ten sums branch-free, in f32 lanes; the
 //! lanes are summed in a fixed order, so the result does not depend on the thread count.
-//! (Before: the simulation's neighbour grid with one call per neighbour and f64 sums, 2.4x
-//! the instructions on the 176k dam-break.)
+//! (Before: the simulation's neighbour grid with one call per neighbour, 1.8x the instructions
+//! on the 176k dam-break with f64 sums, 1.4x with f32 ones: 1.01G and 0.80G against 0.57G.)
 
 use crate::attributes::{CellOrdered, CellRange, LANES, LIVE};
 use rayon::prelude::*;
