@@ -1,14 +1,17 @@
 //! Checkpoint files: the whole simulation state ([`ooze_sim::State`]) with the scene it
 //! belongs to, binary little-endian, written atomically (issue 15).
 //!
-//! Layout: the magic `OOZECKP2`; a u32 length and that many bytes of UTF-8 JSON, the scene
+//! Layout: the magic `OOZECKP3`; a u32 length and that many bytes of UTF-8 JSON, the scene
 //! as parsed (for naming changed keys on resume); a u32 length and the scene's hash (hex);
 //! u32 frame (the last frame written before the checkpoint); the state's scalars as raw
 //! f64/u64 bits (time, step, max speed, max acceleration, eta present); the dt statistics
 //! (steps, min, max, sum, then a u32 count of (u8 bound, u64 steps)); then every particle
 //! array as a u64 element count and its raw f32/u32 values; a u32 length and DFSPH's
-//! statistics ([`SolverState::to_bytes`]; length 0 without DFSPH). Files with the magic
-//! `OOZECKP1` end after the arrays and read as a state without solver statistics. Floats are stored as bits, so
+//! statistics ([`SolverState::to_bytes`]; length 0 without DFSPH); the positions of the
+//! last sort (the Verlet skin's reference, [`State::reference`]) as one array (count 0
+//! where every step sorts). Files with the magic `OOZECKP2` end before the reference and
+//! read as a state without one; files with `OOZECKP1` end after the particle arrays and
+//! read as a state without solver statistics either. Floats are stored as bits, so
 //! a state read back is the state written, exactly.
 
 use glam::Vec3A;
@@ -18,7 +21,9 @@ use ooze_sim::{Sym3, Sym3A};
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 
-const MAGIC: &[u8; 8] = b"OOZECKP2";
+const MAGIC: &[u8; 8] = b"OOZECKP3";
+/// The layout before the reference positions (read as a state without them).
+const MAGIC_2: &[u8; 8] = b"OOZECKP2";
 /// The layout before the solver's section (read as a state without one).
 const MAGIC_1: &[u8; 8] = b"OOZECKP1";
 /// The most elements one array may claim (2^32: more particles than any run holds), so a
@@ -134,6 +139,7 @@ pub fn write_checkpoint<W: Write>(w: &mut W, c: &Checkpoint) -> io::Result<()> {
     let solver = s.solver.as_ref().map_or(Vec::new(), |s| s.to_bytes());
     w.write_all(&(solver.len() as u32).to_le_bytes())?;
     w.write_all(&solver)?;
+    put_f32s(w, vec3s(&s.reference).into_iter())?;
     Ok(())
 }
 
@@ -283,7 +289,8 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
     let mut i = In { r, path };
     let magic = i.bytes::<8>()?;
     let version_1 = &magic == MAGIC_1;
-    if &magic != MAGIC && !version_1 {
+    let version_2 = &magic == MAGIC_2;
+    if &magic != MAGIC && !version_1 && !version_2 {
         return Err(CheckpointError::Magic {
             path: path.to_path_buf(),
         });
@@ -300,6 +307,11 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
         None
     } else {
         read_solver(&mut i)?
+    };
+    let reference = if version_1 || version_2 {
+        Vec::new()
+    } else {
+        i.f32s(3)?.chunks_exact(3).map(Vec3A::from_slice).collect()
     };
     let mut rest = [0u8; 1];
     if i.r.read(&mut rest).unwrap_or(0) != 0 {
@@ -318,6 +330,7 @@ pub fn read_checkpoint<R: Read>(r: &mut R, path: &Path) -> Result<Checkpoint, Ch
             dt_stats,
             particles,
             solver,
+            reference,
         },
     })
 }
@@ -438,6 +451,7 @@ mod tests {
                         tolerance: 1e-3,
                     }],
                 }),
+                reference: (0..5).map(|i| Vec3A::new(i as f32, -0.0, 1e-30)).collect(),
             },
         }
     }

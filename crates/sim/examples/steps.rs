@@ -37,9 +37,10 @@ fn main2() {
     }
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "{} particles, {steps} steps, {:.3} ms/step",
+        "{} particles, {steps} steps, {:.3} ms/step, {} sorts",
         sim.len(),
-        1e3 * wall / steps as f64
+        1e3 * wall / steps as f64,
+        sim.sorts()
     );
     if let Ok(path) = std::env::var("OOZE_DUMP") {
         let snap = sim.snapshot();

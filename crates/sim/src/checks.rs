@@ -126,11 +126,12 @@ impl SimConfig {
     /// The memory a simulation of `particles` particles (fluid and walls) will need.
     pub fn memory_estimate(&self, particles: f64) -> MemoryEstimate {
         let terms = Terms::of(&self.material);
-        let lists = NeighborList::bytes_per_particle(self.particles.smoothing_ratio);
+        let skin = crate::simulation::verlet_skin(self);
+        let lists = NeighborList::bytes_per_particle(self.particles.smoothing_ratio, skin);
         // State, the neighbour lists, the f64 initial positions and one output snapshot.
         let per = (Particles::bytes_per_particle(terms) + lists) as f64 + 48.0 + 36.0;
         let d = &self.domain;
-        let cell = 2.0 * self.particles.h() as f32;
+        let cell = (2.0 * self.particles.h() * (1.0 + skin)) as f32;
         let grid = Grid::bytes_for(
             glam::DVec3::from(d.min).as_vec3().into(),
             glam::DVec3::from(d.max).as_vec3().into(),

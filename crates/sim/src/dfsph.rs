@@ -1029,9 +1029,9 @@ fn nonpressure_with<K: Kernel, const P: bool>(
     dt: Real,
 ) -> Real {
     if terms.elastic {
-        passes::rates::<K, true, P>(p, grid, list, k);
+        passes::rates::<K, true, P>(p, grid, list, k, (true, k.support()));
     } else {
-        passes::rates::<K, false, P>(p, grid, list, k);
+        passes::rates::<K, false, P>(p, grid, list, k, (true, k.support()));
     }
     p.drho.fill(0.0);
     if terms.elastic {

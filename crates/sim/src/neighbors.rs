@@ -38,8 +38,12 @@ pub struct Grid {
     /// `perm[k]`: which old particle index goes to sorted position `k`.
     perm: Vec<u32>,
     /// Sorted positions as three coordinate arrays, for the vectorised range filter
-    /// (`GROUP` elements of padding at the end).
+    /// (`GROUP` elements of padding at the end): the positions of the last
+    /// [`Grid::store_positions`], the *reference* positions of a Verlet skin.
     soa: [Vec<Real>; 3],
+    /// The Verlet skin (m): the particles may have moved up to `skin / 2` each since the
+    /// reference positions were stored ([`Grid::set_skin`]).
+    skin: Real,
 }
 
 /// Candidates the range filter tests at once.
@@ -102,7 +106,29 @@ impl Grid {
                 vec![0.0; capacity + GROUP],
                 vec![0.0; capacity + GROUP],
             ],
+            skin: 0.0,
         }
+    }
+
+    /// Lets the particles move up to `skin / 2` (m) each from the positions of the last
+    /// [`Grid::store_positions`] before the next [`Grid::sort`]: the cell edge must be at
+    /// least the largest search radius plus `skin`. [`Grid::for_each_neighbor`] then tests
+    /// the stored positions against the radius plus the skin, and the current positions
+    /// against the radius, so it finds exactly the pairs it finds right after a sort.
+    pub(crate) fn set_skin(&mut self, skin: Real) {
+        self.skin = skin;
+    }
+
+    /// Whether `x` lies in the grid's domain (a sort would place it).
+    #[inline]
+    pub(crate) fn contains(&self, x: Vec3A) -> bool {
+        self.coords(x).is_some()
+    }
+
+    /// The position of particle `i` at the last [`Grid::store_positions`].
+    #[inline(always)]
+    pub(crate) fn reference(&self, i: usize) -> Vec3A {
+        Vec3A::new(self.soa[0][i], self.soa[1][i], self.soa[2][i])
     }
 
     /// Number of cells along x, y, z.
@@ -318,10 +344,22 @@ impl Grid {
         mut f: impl FnMut(usize, Vec3A, Real),
     ) {
         // Particle j of a range is seen at x_j + shift: test x_i - shift against x_j.
+        // With a skin the stored positions are tested against the radius plus the skin
+        // (a pair within the radius now was within it plus the skin then), the current
+        // ones against the radius.
+        let skin = self.skin;
+        let stored2 = if skin > 0.0 {
+            (radius2.sqrt() + skin) * (radius2.sqrt() + skin)
+        } else {
+            radius2
+        };
         let mut scan = |range: Range<usize>, xs_i: Vec3A| {
-            self.filter(range, xs_i, radius2, |j| {
+            self.filter(range, xs_i, stored2, |j| {
                 let d = xs_i - positions[j];
-                f(j, d, d.length_squared());
+                let r2 = d.length_squared();
+                if skin == 0.0 || r2 < radius2 {
+                    f(j, d, r2);
+                }
             });
         };
         // `PERIODIC` is a const so that only one of these is compiled per caller and
@@ -634,6 +672,16 @@ pub(crate) struct ListBlock<'a> {
 }
 
 impl ListBlock<'_> {
+    /// The list of particle `i` of the layer as stored (by the last pass that built the
+    /// lists), or None if it did not fit.
+    #[inline]
+    pub(crate) fn get(&self, i: usize) -> Option<&[u16]> {
+        let local = i - self.first_particle;
+        let n = self.count[local];
+        let s = (self.start[local] - self.base) as usize;
+        (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
+    }
+
     /// Marks the list of particle `i` (the next particle of the layer) [`OVERFLOW`].
     #[inline]
     pub(crate) fn overflow(&mut self, i: usize) {
@@ -680,16 +728,18 @@ impl NeighborList {
         }
     }
 
-    /// Average index slots per particle for smoothing ratio `h / dx`: 1.5 times half the
-    /// neighbour count of a regular lattice (a particle owns about half its neighbours).
-    pub(crate) fn slots_for(h_ratio: f64) -> usize {
-        let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio).powi(3);
+    /// Average index slots per particle for smoothing ratio `h / dx` and a Verlet skin of
+    /// `skin` times the support: 1.5 times half the count of a regular lattice within the
+    /// support plus the skin (a particle owns about half its neighbours).
+    pub(crate) fn slots_for(h_ratio: f64, skin: f64) -> usize {
+        let lattice = 4.0 / 3.0 * std::f64::consts::PI * (2.0 * h_ratio * (1.0 + skin)).powi(3);
         (0.75 * lattice).ceil().max(16.0) as usize
     }
 
-    /// Bytes per particle of a list for smoothing ratio `h / dx`, with pass 1's sums.
-    pub(crate) fn bytes_per_particle(h_ratio: f64) -> usize {
-        2 * Self::slots_for(h_ratio) + 8 + std::mem::size_of::<RateSums>()
+    /// Bytes per particle of a list for smoothing ratio `h / dx` and skin `skin` (times
+    /// the support), with pass 1's sums.
+    pub(crate) fn bytes_per_particle(h_ratio: f64, skin: f64) -> usize {
+        2 * Self::slots_for(h_ratio, skin) + 8 + std::mem::size_of::<RateSums>()
     }
 
     /// Bytes held.

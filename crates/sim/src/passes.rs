@@ -20,7 +20,7 @@
 mod lanes;
 
 use crate::kernel::Kernel;
-use crate::neighbors::{neighbor, Grid, LayerLists, NeighborList, RateSums};
+use crate::neighbors::{neighbor, Grid, LayerLists, ListBlock, NeighborList, RateSums};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -75,11 +75,20 @@ const CHUNK: usize = 64;
 /// sign together), so the owner computes `Q` once, adds `m_j Q` to itself and `m_i Q` to
 /// `j`, the layers running one colour at a time. Only the owned half of the candidates is
 /// tested.
+///
+/// The lists are Verlet lists: when `build`, every owned pair whose positions stored in
+/// the grid ([`Grid::reference`]) are closer than `list_radius` (the support plus the
+/// grid's skin) is listed; otherwise the pass reads the lists of the last build. A pair
+/// of the list beyond the support adds zero (the kernel gradient vanishes there), and
+/// every pair within the support is listed while no particle has moved more than half
+/// the skin since the build (the caller's contract), so the sums are those of the pairs
+/// within the support.
 pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
     list: &mut NeighborList,
     kernel: K,
+    (build, list_radius): (bool, Real),
 ) {
     let n = p.len();
     let (lists, sums) = list.layers_mut(ELASTIC);
@@ -96,7 +105,8 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
         grid,
         lists,
         kernel,
-        support2: kernel.support() * kernel.support(),
+        build,
+        list_radius2: list_radius * list_radius,
         drho: SharedSlice(p.drho.as_mut_ptr(), n),
         acc: SharedSlice(sums.as_mut_ptr(), sums.len()),
     };
@@ -140,7 +150,10 @@ struct RatesPass<'a, K, const ELASTIC: bool, const PERIODIC: bool> {
     grid: &'a Grid,
     lists: LayerLists<'a>,
     kernel: K,
-    support2: Real,
+    /// Whether the lists are built (else read).
+    build: bool,
+    /// The squared radius of the lists (support plus skin).
+    list_radius2: Real,
     /// d rho/dt, written directly when not elastic.
     drho: SharedSlice<Real>,
     /// The [`RateSums`] when elastic.
@@ -159,22 +172,20 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
         // The owned neighbours of one particle, in chunks of BUF (one, but for very
         // large smoothing ratios).
         let mut js = [0u32; BUF];
+        let n = self.x.len();
         for i in grid.layer_range(z) {
-            let xi = self.x[i];
             let mut own = [L::zero(); 16];
-            // The range filter first, then the sums: the filter loop holds no sums.
-            let count = self.owned_window::<L>(i, xi, bounds, 0, &mut js);
-            if count <= BUF {
-                self.add_pairs(i, &js[..count], &mut own);
-                block.set(i, &js[..count]);
-            } else {
-                // More than BUF: the sums take them BUF at a time, one scan each (pass 2
-                // scans the grid for this particle too).
-                block.overflow(i);
-                for first in (0..count).step_by(BUF) {
-                    self.owned_window::<L>(i, xi, bounds, first, &mut js);
-                    self.add_pairs(i, &js[..(count - first).min(BUF)], &mut own);
+            match if self.build { None } else { block.get(i) } {
+                Some(offsets) => {
+                    // The list of the last build, BUF at a time (the build's lane groups).
+                    for chunk in offsets.chunks(BUF) {
+                        for (j, &d) in js.iter_mut().zip(chunk) {
+                            *j = neighbor(i, d, n) as u32;
+                        }
+                        self.add_pairs(i, &js[..chunk.len()], &mut own);
+                    }
                 }
+                None => self.build_or_scan::<L>(i, bounds, &mut block, &mut js, &mut own),
             }
             // SAFETY: i is in layer z, written by this task only.
             unsafe { self.store_own(i, &own) };
@@ -183,9 +194,42 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
 }
 
 impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELASTIC, PERIODIC> {
-    /// Writes the owned neighbours of `i` from the `first`-th on (as many as fit) to
-    /// `js`; returns how many `i` owns. The range filter runs on `L`'s lanes over the
-    /// grid's coordinate arrays.
+    /// The pairs of `i` from the range filter over the stored positions, into `own` and
+    /// the neighbours; and, when building, its list (or its overflow mark).
+    #[inline(always)]
+    fn build_or_scan<L: Lanes>(
+        &self,
+        i: usize,
+        bounds: (usize, usize),
+        block: &mut ListBlock<'_>,
+        js: &mut [u32; BUF],
+        own: &mut [L; 16],
+    ) {
+        // The range filter first, then the sums: the filter loop holds no sums.
+        let xr = self.grid.reference(i);
+        let count = self.owned_window::<L>(i, xr, bounds, 0, js);
+        if count <= BUF {
+            self.add_pairs(i, &js[..count], own);
+            if self.build {
+                block.set(i, &js[..count]);
+            }
+        } else {
+            // More than BUF: the sums take them BUF at a time, one scan each (pass 2
+            // scans the grid for this particle too).
+            if self.build {
+                block.overflow(i);
+            }
+            for first in (0..count).step_by(BUF) {
+                self.owned_window::<L>(i, xr, bounds, first, js);
+                self.add_pairs(i, &js[..(count - first).min(BUF)], own);
+            }
+        }
+    }
+
+    /// Writes the owned neighbours of `i` (stored at `xi`) from the `first`-th on (as many
+    /// as fit) to `js`: those within the list radius at the stored positions; returns how
+    /// many `i` owns. The range filter runs on `L`'s lanes over the grid's coordinate
+    /// arrays.
     #[inline(always)]
     fn owned_window<L: Lanes>(
         &self,
@@ -196,7 +240,7 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
         js: &mut [u32; BUF],
     ) -> usize {
         let [xs, ys, zs] = self.grid.coordinates();
-        let radius2 = L::splat(self.support2);
+        let radius2 = L::splat(self.list_radius2);
         let mut k = 0usize;
         self.grid.for_each_owned_range::<PERIODIC>(
             i,
@@ -768,10 +812,16 @@ mod tests {
     use super::*;
     use crate::kernel::CubicSpline;
     use crate::particles::{Scratch, Terms};
+    use glam::DVec3;
 
     /// A jittered 9 x 9 x 9 lattice with varied velocities, densities and stresses, sorted
     /// by the grid.
     fn cloud() -> (Particles, Grid, CubicSpline, Coefficients) {
+        cloud_with_skin(0.0)
+    }
+
+    /// [`cloud`] on a grid for a Verlet skin of `skin` (m).
+    fn cloud_with_skin(skin: f32) -> (Particles, Grid, CubicSpline, Coefficients) {
         let (side, dx, h) = (9usize, 0.1f32, 0.13f32);
         let n = side * side * side;
         let terms = Terms {
@@ -796,7 +846,8 @@ mod tests {
             p.mass[i] = 1e-3 * (1.0 + 0.2 * rnd());
             p.rho[i] = 1.0 + 0.1 * rnd();
         }
-        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(1.4), 2.0 * h, n);
+        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(1.4), 2.0 * h + skin, n);
+        grid.set_skin(skin);
         grid.sort(&p.x).unwrap();
         let perm = grid.permutation(n).to_vec();
         p.permute(&perm, &mut Scratch::default());
@@ -828,6 +879,94 @@ mod tests {
         (p, grid, CubicSpline::new(h), c)
     }
 
+    /// d rho/dt (eq. 3) and eq. 14's acceleration of every particle, summed over every
+    /// other particle directly in f64 (the independent reference of the tests below).
+    fn direct_sums(p: &Particles, k: CubicSpline, c: &Coefficients) -> (Vec<f64>, Vec<DVec3>) {
+        let eps_h2 = 0.01 * (k.h() as f64).powi(2);
+        let mut drho = vec![0.0; p.len()];
+        let mut acc = vec![c.gravity.as_dvec3(); p.len()];
+        for i in 0..p.len() {
+            for j in 0..p.len() {
+                let d = (p.x[i] - p.x[j]).as_dvec3();
+                let r = d.length();
+                if j == i || r >= k.support() as f64 {
+                    continue;
+                }
+                let g = d * k.grad_over_r(r as f32) as f64;
+                let (si, sj) = (p.stress_over_rho2[i], p.stress_over_rho2[j]);
+                let s = |t: Sym3A| {
+                    let (dg, o) = (t.diag.as_dvec3(), t.off.as_dvec3());
+                    glam::DMat3::from_cols_array(&[dg.x, o.x, o.y, o.x, dg.y, o.z, o.y, o.z, dg.z])
+                };
+                let mj = p.mass[j] as f64;
+                let du = (p.u[i] - p.u[j]).as_dvec3();
+                drho[i] += mj * du.dot(g);
+                acc[i] += (s(si) + s(sj)) * g * mj;
+                let rr = p.rho[i] as f64 * p.rho[j] as f64;
+                acc[i] += du * (2.0 * c.nu as f64 * mj * d.dot(g) / (rr * (r * r + eps_h2)));
+            }
+        }
+        (drho, acc)
+    }
+
+    /// The largest error of `got` against `want`, and the largest `want`.
+    fn worst<T: Copy>(
+        got: &[T],
+        want: &[T],
+        norm: impl Fn(T) -> f64,
+        sub: impl Fn(T, T) -> T,
+    ) -> (f64, f64) {
+        got.iter().zip(want).fold((0.0, 0.0), |(w, s), (&g, &t)| {
+            (w.max(norm(sub(g, t))), s.max(norm(t)))
+        })
+    }
+
+    /// Verlet lists: built with the skin at the stored positions, then read after every
+    /// particle has moved by up to (nearly) half the skin, without a sort: both passes
+    /// against the direct sums at the moved positions. And the same lists built without
+    /// the skin, which miss the pairs that came within the support (so the check can fail).
+    #[test]
+    fn verlet_lists_hold_every_pair_after_moves_within_half_the_skin() {
+        let k0 = CubicSpline::new(0.13);
+        let skin = 0.1 * k0.support();
+        let errors = |list_radius: f32, amplitude: f32| {
+            let (mut p, grid, k, c) = cloud_with_skin(skin);
+            let mut list = NeighborList::new(p.len(), NeighborList::slots_for(1.3, 0.1));
+            let stress = p.stress_over_rho2.clone();
+            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, list_radius));
+            // Moves of up to 0.476 skin (each component below 0.275 skin).
+            let mut s = 99u64;
+            for x in p.x.iter_mut() {
+                let mut rnd = || {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+                };
+                *x += Vec3A::new(rnd(), rnd(), rnd()) * (amplitude * skin);
+            }
+            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, list_radius));
+            p.stress_over_rho2 = stress;
+            p.a.fill(Vec3A::ZERO);
+            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &list, k, &c);
+            assert!((0..p.len()).all(|i| list.get(i).is_some()));
+            let (drho, acc) = direct_sums(&p, k, &c);
+            let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
+            let got_acc: Vec<DVec3> = p.a.iter().map(|v| v.as_dvec3()).collect();
+            let d = worst(&got_drho, &drho, f64::abs, |a, b| a - b);
+            let a = worst(&got_acc, &acc, |v: DVec3| v.length(), |a, b| a - b);
+            (d.0 / d.1, a.0 / a.1)
+        };
+        let (drho, acc) = errors(k0.support() + skin, 0.55);
+        eprintln!("with the skin: d rho/dt {drho:.2e}, acceleration {acc:.2e} (relative)");
+        // Measured: 2.54e-7 (d rho/dt) and 1.56e-7 (acceleration) of the largest value,
+        // f32 round-off (fresh lists on the unmoved cloud: 2.48e-7 and 1.31e-7); 1.5x that.
+        assert!(drho < 3.8e-7 && acc < 2.4e-7, "{drho:e} {acc:e}");
+        let (drho, acc) = errors(k0.support(), 0.55);
+        eprintln!("without the skin: d rho/dt {drho:.2e}, acceleration {acc:.2e} (relative)");
+        assert!(drho > 1e-4 && acc > 1e-4, "{drho:e} {acc:e}");
+    }
+
     /// Pass 2's accelerations with `slots` list slots per particle, on 4 lanes or on the
     /// widest the CPU has; and whether a list overflowed (so the grid fallback ran).
     fn accelerations(slots: usize, four_lanes: bool) -> (Vec<Vec3A>, bool) {
@@ -835,7 +974,7 @@ mod tests {
         let (mut p, grid, k, c) = cloud();
         let mut list = NeighborList::new(p.len(), slots);
         let stress = p.stress_over_rho2.clone();
-        rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k);
+        rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, k.support()));
         p.stress_over_rho2 = stress;
         momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &list, k, &c);
         let overflowed = (0..p.len()).any(|i| list.get(i).is_none());
@@ -855,7 +994,7 @@ mod tests {
 
     fn momentum_pass_matches_the_direct_double_sum_on(four_lanes: bool) {
         let (p, _, k, c) = cloud();
-        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3), four_lanes);
+        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3, 0.0), four_lanes);
         assert!(!overflowed);
         let eps_h2 = 0.01 * (k.h() as f64).powi(2);
         let mut worst = 0.0f64;

@@ -6,7 +6,9 @@
 //!
 //! 1. kick:  u += dt/2 a; a particle on a boundary takes its contact impulse
 //! 2. drift: x += dt u, then boundaries
-//! 3. sort particles by grid cell
+//! 3. sort particles by grid cell, when some particle has moved more than half the
+//!    Verlet skin since the last sort (else the neighbour lists of that sort still hold
+//!    every pair within the support: see [`verlet_skin`])
 //! 4. pass 1 at (x, u): d rho/dt and sym(grad u); then rho += dt d rho/dt,
 //!    epsE += dt (sym(grad u) - R), R = plastic rate of epsE, stress tensor
 //! 5. pass 2: a = du/dt of eq. 14
@@ -93,6 +95,30 @@ impl DtStats {
 /// where a join waits for the other thread to be scheduled) exceeds the loop's own.
 const CHEAP_MIN_LEN: usize = 4096;
 
+/// The Verlet skin, as a fraction of the kernel support 2h: the neighbour lists hold the
+/// pairs within `2h (1 + VERLET_SKIN)` at the last sort, and the particles are sorted and
+/// the lists rebuilt only when some particle has moved more than half the skin since:
+/// until then every pair within 2h is in the lists, and the pairs beyond it add zero
+/// (the kernel vanishes there), so the sums are exact. Larger skins rebuild less often
+/// and evaluate more pairs; measured in docs/tradeoff.md ("Fourth round").
+const VERLET_SKIN: f64 = 0.1;
+
+/// The Verlet skin of `config` as a fraction of the support: [`VERLET_SKIN`], or 0 (sort
+/// and rebuild every step) with DFSPH, whose solves read the grid every step, or a
+/// periodic axis, whose cell count the larger cells could take below 3.
+pub(crate) fn verlet_skin(config: &SimConfig) -> f64 {
+    let periodic = config.domain.periodic.iter().any(|&p| p);
+    let dfsph = config.solver.pressure == PressureSolver::DivergenceFree;
+    if periodic || dfsph {
+        0.0
+    } else {
+        std::env::var("OOZE_SKIN")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(VERLET_SKIN)
+    }
+}
+
 /// A simulation of one scene.
 pub struct Simulation {
     config: SimConfig,
@@ -117,6 +143,16 @@ pub struct Simulation {
     dt_stats: DtStats,
     /// The divergence-free solver's state, with `solver.pressure = "divergence_free"`.
     dfsph: Option<dfsph::Dfsph>,
+    /// The Verlet skin (m; 0: sort every step), [`verlet_skin`] times the support.
+    skin: Real,
+    /// The next step sorts whatever the particles' motion (a restored state without the
+    /// positions of its last sort).
+    sort_due: bool,
+    /// The next pass 1 builds the lists (a restored state: the grid holds the positions
+    /// of the last sort, but not its lists).
+    lists_due: bool,
+    /// Sorts (neighbour-list builds) since the simulation was built or restored.
+    sorts: u64,
 }
 
 /// The time-step bounds of model.md for `config` (DFSPH: every bound but the sound
@@ -266,13 +302,16 @@ impl Simulation {
         let boundaries = boundaries(&config.domain);
         let n_wall = initial.wall_positions.len();
         let p = place_particles(&config, &initial, terms, spacing)?;
-        let grid = Grid::with_periodic(
+        let skin_ratio = verlet_skin(&config);
+        let skin = (skin_ratio * 2.0 * h) as Real;
+        let mut grid = Grid::with_periodic(
             boundaries.min,
             boundaries.max,
-            2.0 * h as Real,
+            2.0 * h as Real + skin,
             n + n_wall,
             config.domain.periodic,
         );
+        grid.set_skin(skin);
         let walls = (n_wall > 0).then(|| Walls::new(n as u32, p.u[n..].to_vec()));
         let config_h_ratio = config.particles.smoothing_ratio;
         let dfsph = divergence_free.then(|| dfsph::Dfsph::new(&config, n, n + n_wall));
@@ -287,7 +326,10 @@ impl Simulation {
             p,
             scratch: Scratch::default(),
             grid,
-            neighbors: NeighborList::new(n + n_wall, NeighborList::slots_for(config_h_ratio)),
+            neighbors: NeighborList::new(
+                n + n_wall,
+                NeighborList::slots_for(config_h_ratio, skin_ratio),
+            ),
             walls,
             time: 0.0,
             step: 0,
@@ -296,12 +338,16 @@ impl Simulation {
             eta_present: 0.0,
             dt_stats: DtStats::default(),
             dfsph,
+            skin,
+            sort_due: false,
+            lists_due: false,
+            sorts: 0,
         };
         sim.sort()?;
         if sim.dfsph.is_some() {
             sim.dfsph_init();
         } else {
-            sim.evaluate(0.0);
+            sim.evaluate(0.0, true);
         }
         sim.finish_step(0.0)?;
         if let Some(dt) = sim.config.time.dt {
@@ -318,6 +364,12 @@ impl Simulation {
     }
     pub fn time(&self) -> f64 {
         self.time
+    }
+    /// Sorts and neighbour-list builds since the simulation was built (or restored): every
+    /// step's without a Verlet skin, else those of the steps where some particle had moved
+    /// more than half the skin.
+    pub fn sorts(&self) -> u64 {
+        self.sorts
     }
     pub fn steps(&self) -> u64 {
         self.step
@@ -452,36 +504,50 @@ impl Simulation {
         let dtr = dt as Real;
         let half = 0.5 * dtr;
         let b = self.boundaries;
-        // 1-2. kick and drift.
-        let walls = self.walls.as_ref();
-        self.p
+        // 1-2. kick and drift; and whether some particle is now further than half the
+        // skin from where the last sort saw it (or outside the grid, or not finite).
+        let (walls, grid) = (self.walls.as_ref(), &self.grid);
+        let reach2 = 0.25 * self.skin * self.skin;
+        let moved = self
+            .p
             .x
             .par_iter_mut()
             .zip(self.p.u.par_iter_mut())
             .zip(self.p.a.par_iter())
             .zip(self.p.id.par_iter())
+            .enumerate()
             .with_min_len(CHEAP_MIN_LEN)
-            .for_each(|(((x, u), &a), &id)| match walls {
-                Some(w) if w.is_wall(id) => {
-                    *u = w.velocity_of(id);
-                    *x += *u * dtr;
-                    b.wrap(x);
+            .map(|(k, (((x, u), &a), &id))| {
+                match walls {
+                    Some(w) if w.is_wall(id) => {
+                        *u = w.velocity_of(id);
+                        *x += *u * dtr;
+                        b.wrap(x);
+                    }
+                    _ => {
+                        *u += a * half;
+                        // A particle in contact takes the boundary's impulse (no velocity
+                        // into it, Coulomb friction) before it drifts: otherwise a particle
+                        // that friction holds would still creep a_t dt^2 / 2 per step.
+                        b.apply(x, u);
+                        *x += *u * dtr;
+                        b.apply(x, u);
+                    }
                 }
-                _ => {
-                    *u += a * half;
-                    // A particle in contact takes the boundary's impulse (no velocity into
-                    // it, Coulomb friction) before it drifts: otherwise a particle that
-                    // friction holds would still creep a_t dt^2 / 2 per step.
-                    b.apply(x, u);
-                    *x += *u * dtr;
-                    b.apply(x, u);
-                }
-            });
+                reach2 > 0.0
+                    && !((*x - grid.reference(k)).length_squared() <= reach2 && grid.contains(*x))
+            })
+            .reduce(|| false, |a, b| a || b);
         self.step += 1;
-        // 3. sort.
-        self.sort()?;
+        // 3. sort, when the lists of the last one may miss a pair.
+        let sort = moved || self.skin == 0.0 || self.sort_due;
+        if sort {
+            self.sort()?;
+            self.sort_due = false;
+        }
         // 4-5. passes.
-        self.evaluate(dtr);
+        self.evaluate(dtr, sort || self.lists_due);
+        self.lists_due = false;
         // 6. kick.
         let walls = self.walls.as_ref();
         self.p
@@ -502,6 +568,7 @@ impl Simulation {
     }
 
     fn sort(&mut self) -> Result<(), SimError> {
+        self.sorts += 1;
         if let Err(out) = self.grid.sort(&self.p.x) {
             let particle = self.p.id[out.index];
             let position = out.position.to_array();
@@ -534,13 +601,14 @@ impl Simulation {
         Ok(())
     }
 
-    /// Pass 1, the constitutive update with step `dt`, pass 2.
-    fn evaluate(&mut self, dt: Real) {
-        self.eta_present = self.evaluate_passes(dt) as f64;
+    /// Pass 1, the constitutive update with step `dt`, pass 2; pass 1 builds the
+    /// neighbour lists when `build` (else reads those of the last build).
+    fn evaluate(&mut self, dt: Real, build: bool) {
+        self.eta_present = self.evaluate_passes(dt, build) as f64;
     }
 
     /// Runs the passes; returns the largest eta1 eta(T) of the update (0 without plasticity).
-    fn evaluate_passes(&mut self, dt: Real) -> Real {
+    fn evaluate_passes(&mut self, dt: Real, build: bool) -> Real {
         let (p, grid, list, c, terms, walls) = (
             &mut self.p,
             &self.grid,
@@ -555,11 +623,12 @@ impl Simulation {
             (true, ViscosityForm::Laplacian) => VISC_LAPLACIAN,
         };
         let periodic = grid.is_periodic();
+        let lists = (build, 2.0 * self.h + self.skin);
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, walls, dt)
+                evaluate_with::<K, true>(p, grid, list, k, c, terms, visc, walls, dt, lists)
             } else {
-                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, walls, dt)
+                evaluate_with::<K, false>(p, grid, list, k, c, terms, visc, walls, dt, lists)
             }
         })
     }
@@ -728,10 +797,11 @@ fn evaluate_with<K: Kernel, const P: bool>(
     visc: u8,
     walls: Option<&Walls>,
     dt: Real,
+    lists: (bool, Real),
 ) -> Real {
     let mut eta = 0.0;
     if terms.elastic {
-        passes::rates::<K, true, P>(p, grid, list, k);
+        passes::rates::<K, true, P>(p, grid, list, k, lists);
         if let Some(w) = walls {
             w.clear_rates(p);
         }
@@ -749,7 +819,7 @@ fn evaluate_with<K: Kernel, const P: bool>(
             _ => passes::momentum::<K, true, VISC_NONE, P>(p, grid, list, k, c),
         }
     } else {
-        passes::rates::<K, false, P>(p, grid, list, k);
+        passes::rates::<K, false, P>(p, grid, list, k, lists);
         if let Some(w) = walls {
             w.clear_rates(p);
         }

@@ -33,6 +33,11 @@ pub struct State {
     /// DFSPH's statistics (iterations, errors, warnings) so far; None with the weakly
     /// compressible solver, or from a checkpoint written before they were kept.
     pub solver: Option<SolverState>,
+    /// The positions at the last sort, in the same order (the reference of the Verlet
+    /// skin: the next sort, and the neighbour lists until then, depend on them); empty
+    /// where every step sorts, or from a checkpoint written before they were kept (the
+    /// restored run then sorts at its first step).
+    pub reference: Vec<glam::Vec3A>,
 }
 
 /// Why a state does not fit a simulation.
@@ -52,6 +57,11 @@ impl Simulation {
             dt_stats: self.dt_stats.clone(),
             particles: self.p.clone(),
             solver: self.solver_state(),
+            reference: if self.skin > 0.0 {
+                (0..self.p.len()).map(|i| self.grid.reference(i)).collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -109,6 +119,7 @@ impl Simulation {
         if let Some(w) = &mut sim.walls {
             w.refresh(&sim.p.id);
         }
+        sim.restore_reference(&state.reference);
         if sim.dfsph.is_some() {
             // DFSPH's step starts from the grid, alpha and neighbours of the current
             // positions (the state is sorted, so the sort keeps its order).
@@ -118,6 +129,33 @@ impl Simulation {
             }
         }
         Ok(sim)
+    }
+}
+
+impl Simulation {
+    /// After [`Simulation::restore`]: the grid of the positions of the state's last sort,
+    /// whose lists the next pass 1 rebuilds, so that the run sorts and reads lists as the
+    /// run that wrote the state would; without them (or if they are not in sorted order)
+    /// the next step sorts.
+    fn restore_reference(&mut self, reference: &[glam::Vec3A]) {
+        if self.skin == 0.0 {
+            return;
+        }
+        let n = self.p.len();
+        let identity = reference.len() == n
+            && self.grid.sort(reference).is_ok()
+            && self
+                .grid
+                .permutation(n)
+                .iter()
+                .enumerate()
+                .all(|(k, &p)| p as usize == k);
+        if identity {
+            self.grid.store_positions(reference);
+            self.lists_due = true;
+        } else {
+            self.sort_due = true;
+        }
     }
 }
 
