@@ -101,7 +101,7 @@ const CHEAP_MIN_LEN: usize = 4096;
 /// until then every pair within 2h is in the lists, and the pairs beyond it add zero
 /// (the kernel vanishes there), so the sums are exact. Larger skins rebuild less often
 /// and evaluate more pairs; measured in docs/tradeoff.md ("Fourth round").
-const VERLET_SKIN: f64 = 0.1;
+const VERLET_SKIN: f64 = 0.05;
 
 /// The Verlet skin of `config` as a fraction of the support: [`VERLET_SKIN`], or 0 (sort
 /// and rebuild every step) with DFSPH, whose solves read the grid every step, or a
@@ -112,10 +112,7 @@ pub(crate) fn verlet_skin(config: &SimConfig) -> f64 {
     if periodic || dfsph {
         0.0
     } else {
-        std::env::var("OOZE_SKIN")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(VERLET_SKIN)
+        VERLET_SKIN
     }
 }
 
