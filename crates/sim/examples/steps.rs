@@ -37,10 +37,11 @@ fn main2() {
     }
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "{} particles, {steps} steps, {:.3} ms/step, {} sorts",
+        "{} particles, {steps} steps, {:.3} ms/step, {} sorts, {:.0} B/particle held",
         sim.len(),
         1e3 * wall / steps as f64,
-        sim.sorts()
+        sim.sorts(),
+        sim.memory_bytes() as f64 / sim.len() as f64
     );
     if let Ok(path) = std::env::var("OOZE_DUMP") {
         let snap = sim.snapshot();
