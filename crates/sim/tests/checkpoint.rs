@@ -122,7 +122,11 @@ fn a_restored_simulation_continues_bit_for_bit() {
     assert!(odd.step > 0 && odd.particles.eps_e.len() == odd.particles.len());
     // The Verlet skin is on: the run sorted at some steps and not at others, and the
     // state carries the positions of its last sort.
-    assert!(whole.sorts() > 2 && whole.sorts() < whole.steps(), "{} sorts", whole.sorts());
+    assert!(
+        whole.sorts() > 2 && whole.sorts() < whole.steps(),
+        "{} sorts",
+        whole.sorts()
+    );
     assert_eq!(odd.reference.len(), odd.particles.len());
 }
 
