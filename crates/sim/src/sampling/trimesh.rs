@@ -1,0 +1,162 @@
+//! A body's triangle mesh for the conforming sampler: scaled and moved, binned for
+//! nearest-point queries, with its volume and points spread over it by area.
+
+use std::collections::HashMap;
+
+use glam::DVec3;
+
+use super::{key, Surface, BAND};
+use crate::mesh::Mesh;
+
+/// A triangle mesh scaled and moved, binned for nearest-point queries within
+/// `BAND + 1` spacings.
+pub(super) struct TriMesh {
+    v: Vec<DVec3>,
+    /// Area-weighted vertex normals (unit).
+    vn: Vec<DVec3>,
+    t: Vec<[u32; 3]>,
+    pub(super) volume: f64,
+    cell: f64,
+    bins: HashMap<[i64; 3], Vec<u32>>,
+}
+
+impl TriMesh {
+    pub(super) fn new(m: &Mesh, scale: f64, translate: DVec3, dx: f64) -> TriMesh {
+        let v: Vec<DVec3> = m
+            .vertices
+            .iter()
+            .map(|p| DVec3::from(p.map(f64::from)) * scale + translate)
+            .collect();
+        let mut vn = vec![DVec3::ZERO; v.len()];
+        let mut volume = 0.0;
+        for t in &m.triangles {
+            let [a, b, c] = t.map(|i| v[i as usize]);
+            let n = (b - a).cross(c - a);
+            for &i in t {
+                vn[i as usize] += n;
+            }
+            volume += a.dot(b.cross(c)) / 6.0;
+        }
+        for n in &mut vn {
+            *n = n.normalize_or_zero();
+        }
+        let cell = dx;
+        let reach = (BAND + 1.0) * dx;
+        let mut bins: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        for (ti, t) in m.triangles.iter().enumerate() {
+            let [a, b, c] = t.map(|i| v[i as usize]);
+            let lo = key(a.min(b).min(c) - DVec3::splat(reach), cell);
+            let hi = key(a.max(b).max(c) + DVec3::splat(reach), cell);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        bins.entry([x, y, z]).or_default().push(ti as u32);
+                    }
+                }
+            }
+        }
+        TriMesh {
+            v,
+            vn,
+            t: m.triangles.clone(),
+            volume,
+            cell,
+            bins,
+        }
+    }
+
+    /// `n` points spread over the triangles by area (a stratified walk along the
+    /// cumulative area with a fixed low-discrepancy offset inside each triangle), with the
+    /// interpolated vertex normal at each.
+    pub(super) fn area_points(&self, n: usize) -> Vec<(DVec3, DVec3)> {
+        let areas: Vec<f64> = self
+            .t
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.v[i as usize]);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .collect();
+        let total: f64 = areas.iter().sum();
+        let mut out = Vec::with_capacity(n);
+        let (mut acc, mut ti) = (0.0, 0);
+        for k in 0..n {
+            let target = (k as f64 + 0.5) / n as f64 * total;
+            while ti + 1 < areas.len() && acc + areas[ti] < target {
+                acc += areas[ti];
+                ti += 1;
+            }
+            // R2 sequence (Roberts 2018) for the point inside the triangle, folded.
+            let g = 1.324_717_957_244_746;
+            let (mut u, mut w) = (
+                (0.5 + k as f64 / g).fract(),
+                (0.5 + k as f64 / (g * g)).fract(),
+            );
+            if u + w > 1.0 {
+                (u, w) = (1.0 - u, 1.0 - w);
+            }
+            let t = self.t[ti].map(|i| i as usize);
+            let p = self.v[t[0]] * (1.0 - u - w) + self.v[t[1]] * u + self.v[t[2]] * w;
+            let nrm = (self.vn[t[0]] * (1.0 - u - w) + self.vn[t[1]] * u + self.vn[t[2]] * w)
+                .normalize_or_zero();
+            out.push((p, nrm));
+        }
+        out
+    }
+}
+
+impl Surface for TriMesh {
+    fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)> {
+        let list = self.bins.get(&key(p, self.cell))?;
+        let mut best: Option<(f64, DVec3, DVec3)> = None;
+        for &ti in list {
+            let t = self.t[ti as usize].map(|i| i as usize);
+            let (q, bary) = closest_on_triangle(p, self.v[t[0]], self.v[t[1]], self.v[t[2]]);
+            let d2 = (p - q).length_squared();
+            if best.is_none_or(|b| d2 < b.0) {
+                let n = self.vn[t[0]] * bary[0] + self.vn[t[1]] * bary[1] + self.vn[t[2]] * bary[2];
+                best = Some((d2, q, n.normalize_or_zero()));
+            }
+        }
+        let (d2, q, n) = best?;
+        (d2.sqrt() <= (BAND + 1.0) * self.cell).then_some((q, n))
+    }
+}
+
+/// The point of triangle abc nearest to `p`, and its barycentric coordinates (Ericson,
+/// Real-Time Collision Detection, 5.1.5).
+fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, [f64; 3]) {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (a, [1.0, 0.0, 0.0]);
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return (b, [0.0, 1.0, 0.0]);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (a + v * ab, [1.0 - v, v, 0.0]);
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return (c, [0.0, 0.0, 1.0]);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (a + w * ac, [1.0 - w, 0.0, w]);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (b + w * (c - b), [0.0, 1.0 - w, w]);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    (a + ab * v + ac * w, [1.0 - v - w, v, w])
+}
