@@ -147,10 +147,10 @@ pub fn conforming(body: &Body, dx: f64, surface: Option<&Mesh>) -> Vec<DVec3> {
                 .collect();
             let n = target_count(tm.volume, dx);
             let m = n.saturating_sub(interior.len());
-            let candidates: Vec<DVec3> = tm
+            let candidates: Vec<(DVec3, DVec3)> = tm
                 .area_points(CANDIDATES * m)
                 .into_par_iter()
-                .map(|(q, nrm)| constrain(&tm, q - SHELL_DEPTH * dx * nrm, true, dx))
+                .map(|(q, nrm)| (constrain(&tm, q - SHELL_DEPTH * dx * nrm, true, dx), nrm))
                 .collect();
             let shell = spread::spread(&candidates, &interior, m, MIN_GAP * dx, dx);
             relax(&tm, interior, shell, dx)

@@ -1,22 +1,28 @@
 //! The initial shell of a mesh body: points picked from a dense candidate set on the
 //! shell's offset surface, as far apart as `n` of them can be (a Poisson-disk selection),
 //! and never nearer than the sample's least spacing to each other or to the interior.
+//! The disk radius holds between points on the same side of the body (normals within
+//! 120 degrees); points on opposite sides of a thin part (a bunny's ear) need only the
+//! least spacing, so a part between 1.5 and 2 dx thick keeps a shell on each side (its
+//! volume) instead of one shared one.
 
 use glam::DVec3;
 use rayon::prelude::*;
 
 use super::cells::{key, CellMap, Cells};
 
+/// Normals whose dot product exceeds this are on the same side (within 120 degrees).
+const SAME_SIDE: f64 = -0.5;
 /// Bisection steps on the disk radius (between the least spacing and 1.5 dx: to 0.004 dx).
 const BISECTIONS: usize = 8;
 
-/// `n` of `candidates`, each at least `gap` from every point of `fixed` and from each
+/// `n` of `candidates` (points and outward normals), each at least `gap` from every point of `fixed` and from each
 /// other, with the largest common disk radius `r` (>= `gap`, found by bisection) for which
 /// a greedy pass over the candidates in a fixed pseudo-random order still finds `n`. Fewer
 /// than `n` come back only if even `r = gap` finds fewer (the surface is too crowded); the
 /// caller's particle count then falls short.
 pub(super) fn spread(
-    candidates: &[DVec3],
+    candidates: &[(DVec3, DVec3)],
     fixed: &[DVec3],
     n: usize,
     gap: f64,
@@ -28,26 +34,26 @@ pub(super) fn spread(
     // The candidates clear of the interior (this does not depend on r), shuffled.
     let all: Vec<usize> = (0..fixed.len()).collect();
     let cells = Cells::new(fixed, &all, gap);
-    let mut free: Vec<(u64, DVec3)> = candidates
+    let mut free: Vec<(u64, (DVec3, DVec3))> = candidates
         .par_iter()
         .enumerate()
         .filter(|(_, c)| {
             let mut clear = true;
-            cells.around(**c, |j| clear &= (**c - fixed[j as usize]).length() >= gap);
+            cells.around(c.0, |j| clear &= (c.0 - fixed[j as usize]).length() >= gap);
             clear
         })
         .map(|(k, c)| (mix(k as u64), *c))
         .collect();
     free.par_sort_unstable_by_key(|e| e.0);
-    let free: Vec<DVec3> = free.into_iter().map(|e| e.1).collect();
-    let mut best = greedy(&free, gap, n);
+    let free: Vec<(DVec3, DVec3)> = free.into_iter().map(|e| e.1).collect();
+    let mut best = greedy(&free, gap, gap, n);
     if best.len() < n {
         return best;
     }
     let (mut lo, mut hi) = (gap, 1.5 * dx);
     for _ in 0..BISECTIONS {
         let r = 0.5 * (lo + hi);
-        let got = greedy(&free, r, n);
+        let got = greedy(&free, r, gap, n);
         if got.len() == n {
             (lo, best) = (r, got);
         } else {
@@ -58,11 +64,12 @@ pub(super) fn spread(
 }
 
 /// The first `n` points of `free` (in order) that are at least `r` from every point taken
-/// before them.
-fn greedy(free: &[DVec3], r: f64, n: usize) -> Vec<DVec3> {
+/// before them on the same side, and at least `gap` from every other.
+fn greedy(free: &[(DVec3, DVec3)], r: f64, gap: f64, n: usize) -> Vec<DVec3> {
     let mut taken: Vec<DVec3> = Vec::with_capacity(n);
+    let mut normals: Vec<DVec3> = Vec::with_capacity(n);
     let mut cells: CellMap<Vec<u32>> = CellMap::default();
-    for &p in free {
+    for &(p, nrm) in free {
         if taken.len() == n {
             break;
         }
@@ -72,7 +79,10 @@ fn greedy(free: &[DVec3], r: f64, n: usize) -> Vec<DVec3> {
             for dy in -1..=1 {
                 for dx in -1..=1 {
                     if let Some(v) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        if v.iter().any(|&j| (p - taken[j as usize]).length() < r) {
+                        if v.iter().any(|&j| {
+                            let (j, d) = (j as usize, (p - taken[j as usize]).length());
+                            d < gap || (d < r && nrm.dot(normals[j]) > SAME_SIDE)
+                        }) {
                             clear = false;
                             break 'search;
                         }
@@ -83,6 +93,7 @@ fn greedy(free: &[DVec3], r: f64, n: usize) -> Vec<DVec3> {
         if clear {
             cells.entry(k).or_default().push(taken.len() as u32);
             taken.push(p);
+            normals.push(nrm);
         }
     }
     taken
