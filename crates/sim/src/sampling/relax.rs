@@ -61,15 +61,15 @@ pub(super) fn relax(
         for (&i, p) in moving.iter().zip(&next) {
             cand[i] = *p;
         }
-        let gap = MIN_GAP * dx;
+        let gap2 = (MIN_GAP * dx).powi(2);
         let ok: Vec<bool> = moving
             .par_iter()
             .enumerate()
             .map(|(k, &i)| {
                 lists.of(k).iter().all(|&j| {
                     let j = j as usize;
-                    let lim = gap.min((x[i] - x[j]).length());
-                    (cand[i] - x[j]).length() >= lim && (cand[i] - cand[j]).length() >= lim
+                    let lim = gap2.min(x[i].distance_squared(x[j]));
+                    cand[i].distance_squared(x[j]) >= lim && cand[i].distance_squared(cand[j]) >= lim
                 })
             })
             .collect();
