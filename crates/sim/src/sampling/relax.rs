@@ -69,7 +69,8 @@ pub(super) fn relax(
                 lists.of(k).iter().all(|&j| {
                     let j = j as usize;
                     let lim = gap2.min(x[i].distance_squared(x[j]));
-                    cand[i].distance_squared(x[j]) >= lim && cand[i].distance_squared(cand[j]) >= lim
+                    cand[i].distance_squared(x[j]) >= lim
+                        && cand[i].distance_squared(cand[j]) >= lim
                 })
             })
             .collect();
