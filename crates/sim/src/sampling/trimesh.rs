@@ -5,6 +5,7 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+use super::cells::CellMap;
 use super::{key, Surface, BAND};
 use crate::mesh::Mesh;
 
@@ -18,6 +19,18 @@ pub(super) struct TriMesh {
     pub(super) volume: f64,
     cell: f64,
     bins: HashMap<[i64; 3], Vec<u32>>,
+    /// For a mesh finer than dx (`fine`): its vertices in cells of edge `dx / 2`, each
+    /// vertex's triangles (compressed rows) and the longest edge; `bins` is then empty.
+    fine: Option<Fine>,
+}
+
+/// A fine mesh's vertex index (see [`TriMesh::nearest`]).
+struct Fine {
+    cell: f64,
+    vbins: CellMap<Vec<u32>>,
+    start: Vec<usize>,
+    tris: Vec<u32>,
+    lmax: f64,
 }
 
 impl TriMesh {
@@ -43,7 +56,11 @@ impl TriMesh {
         let cell = dx;
         let reach = (BAND + 1.0) * dx;
         let mut bins: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let fine = Fine::new(&v, &m.triangles, dx);
         for (ti, t) in m.triangles.iter().enumerate() {
+            if fine.is_some() {
+                break;
+            }
             let [a, b, c] = t.map(|i| v[i as usize]);
             let lo = key(a.min(b).min(c) - DVec3::splat(reach), cell);
             let hi = key(a.max(b).max(c) + DVec3::splat(reach), cell);
@@ -62,6 +79,7 @@ impl TriMesh {
             volume,
             cell,
             bins,
+            fine,
         }
     }
 
@@ -105,9 +123,104 @@ impl TriMesh {
     }
 }
 
+impl Fine {
+    /// The index of a mesh whose edges are all shorter than `dx` (else None: a coarse
+    /// mesh's triangles are binned whole, which is cheap for few triangles).
+    fn new(v: &[DVec3], t: &[[u32; 3]], dx: f64) -> Option<Fine> {
+        let lmax = t
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .map(|(a, b)| (v[a as usize] - v[b as usize]).length())
+            .fold(0.0, f64::max);
+        if lmax >= dx {
+            return None;
+        }
+        let cell = 0.5 * dx;
+        let mut vbins: CellMap<Vec<u32>> = CellMap::default();
+        for (i, p) in v.iter().enumerate() {
+            vbins.entry(key(*p, cell)).or_default().push(i as u32);
+        }
+        let mut count = vec![0usize; v.len() + 1];
+        for t in t {
+            for &i in t {
+                count[i as usize + 1] += 1;
+            }
+        }
+        for i in 0..v.len() {
+            count[i + 1] += count[i];
+        }
+        let start = count.clone();
+        let mut tris = vec![0u32; count[v.len()]];
+        for (ti, t) in t.iter().enumerate() {
+            for &i in t {
+                tris[count[i as usize]] = ti as u32;
+                count[i as usize] += 1;
+            }
+        }
+        Some(Fine {
+            cell,
+            vbins,
+            start,
+            tris,
+            lmax,
+        })
+    }
+
+    /// Calls `f` with each vertex within `r` of `p`.
+    fn vertices_within(&self, v: &[DVec3], p: DVec3, r: f64, mut f: impl FnMut(u32, f64)) {
+        let (lo, hi) = (
+            key(p - DVec3::splat(r), self.cell),
+            key(p + DVec3::splat(r), self.cell),
+        );
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    for &i in self.vbins.get(&[x, y, z]).into_iter().flatten() {
+                        let d = (v[i as usize] - p).length();
+                        if d <= r {
+                            f(i, d);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The triangles that may hold the surface point nearest to `p`, within `reach`: those
+    /// of the vertices within `d_v + lmax`, `d_v` the nearest vertex's distance (the
+    /// nearest point's triangle has its vertices within that distance plus an edge).
+    fn candidates(&self, v: &[DVec3], p: DVec3, reach: f64) -> Vec<u32> {
+        // The nearest vertex, in growing cubes of cells.
+        let mut dv = f64::INFINITY;
+        let mut r = self.cell;
+        while dv.is_infinite() && r <= reach + 2.0 * self.lmax + self.cell {
+            self.vertices_within(v, p, r, |_, d| dv = dv.min(d));
+            r *= 2.0;
+        }
+        if dv.is_infinite() {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        self.vertices_within(v, p, dv + self.lmax, |i, _| {
+            out.extend_from_slice(&self.tris[self.start[i as usize]..self.start[i as usize + 1]]);
+        });
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+}
+
 impl Surface for TriMesh {
     fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)> {
-        let list = self.bins.get(&key(p, self.cell))?;
+        let reach = (BAND + 1.0) * self.cell;
+        let found;
+        let list: &[u32] = match &self.fine {
+            Some(f) => {
+                found = f.candidates(&self.v, p, reach);
+                &found
+            }
+            None => self.bins.get(&key(p, self.cell))?,
+        };
         let mut best: Option<(f64, DVec3, DVec3)> = None;
         for &ti in list {
             let t = self.t[ti as usize].map(|i| i as usize);
