@@ -148,7 +148,7 @@ pub(crate) struct MeshArgs {
     /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
     #[arg(long)]
     pub cell_size: Option<f32>,
-    /// Iso level of the colour field (default 0.44, or the run's scene).
+    /// Iso level of the colour field (default 0.47, or the run's scene).
     #[arg(long)]
     pub iso: Option<f32>,
     /// Smoothing length for the field, in units of the simulation's h (default 1).
