@@ -81,7 +81,10 @@ fn bunny_frame_zero_follows_the_input_mesh() {
 /// Frame 0 sampled by the boundary-conforming sampler (`particles.sampling = "conforming"`,
 /// `ooze_sim::sampling`), meshed with the default settings. Measured (docs/mesh.md,
 /// "Conforming samples"): ball std 0.085%, worst 0.441%, volume -1.39% against N dx^3;
-/// bunny Hausdorff 0.059 m, mean distance 0.0086 / 0.0061 m, volume -1.56%. Bands 1.5x.
+/// bunny Hausdorff 0.089 m, mean distance 0.0093 / 0.0061 m, volume -1.61% (with the least
+/// spacing of 0.5 dx, which shortens the ears: 0.059 m, 0.0086 / 0.0061 m, -1.56% without
+/// it). Bands 1.5x. At iso 0.44, the conforming sample's level, every frame-0 target of
+/// issue 14 but the bunny's mesh -> input distance is met (docs/mesh.md).
 #[test]
 fn conforming_samples_mesh_round_and_close_to_the_input() {
     let dx = common::BALL_DX;
@@ -128,10 +131,10 @@ fn conforming_samples_mesh_round_and_close_to_the_input() {
         cmp.mean_b_to_a,
         100.0 * cmp.volume_relative_difference
     );
-    assert!(cmp.hausdorff < 0.09, "{cmp:?}");
+    assert!(cmp.hausdorff < 0.134, "{cmp:?}");
     assert!(
-        cmp.mean_a_to_b < 0.013 && cmp.mean_b_to_a < 0.0092,
+        cmp.mean_a_to_b < 0.014 && cmp.mean_b_to_a < 0.0092,
         "{cmp:?}"
     );
-    assert!(cmp.volume_relative_difference.abs() < 0.0235, "{cmp:?}");
+    assert!(cmp.volume_relative_difference.abs() < 0.0242, "{cmp:?}");
 }
