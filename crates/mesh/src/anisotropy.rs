@@ -149,12 +149,24 @@ pub struct Kernels {
     pub sparse: usize,
 }
 
+/// Lattice points per support radius up to which [`lattice_variance`] sums the lattice.
+const LATTICE_SUM_LIMIT: i64 = 64;
+
 /// The lattice variance `s_lat` (m^2) of the weights `1 - (r / 2h)^3` on a cubic lattice of
 /// spacing `dx`: `k_s = 1 / s_lat` gives a lattice interior particle `Sigma = I`.
+///
+/// Beyond [`LATTICE_SUM_LIMIT`] lattice points per support radius the sum is replaced by its
+/// continuum limit `3 r^2 / 20` (r = 2h): the sum costs (2n + 1)^3 terms, and a frame whose h
+/// is 10^4 spacings (fuzzing found one) took minutes; at n = 64 the two differ by well under
+/// the kernels' own clamping.
 pub fn lattice_variance(h: f32, dx: f32) -> f64 {
     let r = 2.0 * h as f64;
     let dx = dx as f64;
-    let n = (r / dx).ceil() as i64;
+    let n = (r / dx).ceil();
+    if !(n <= LATTICE_SUM_LIMIT as f64) {
+        return 0.15 * r * r;
+    }
+    let n = n as i64;
     let (mut sw, mut sxx) = (0.0, 0.0);
     for i in -n..=n {
         for j in -n..=n {
@@ -405,6 +417,23 @@ mod tests {
         // A flattened neighbourhood (one eigenvalue under s1 / k_r) takes the Jacobi path.
         let flat = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 2e-5]];
         assert!(unclamped_ellipsoid(flat, k_s, 2.0, h).is_none());
+    }
+
+    /// The continuum limit that replaces the lattice sum beyond 64 points per radius,
+    /// 3 r^2 / 20 (r = 2h: the integral of w l^2 / 3 over the ball against that of w), is
+    /// checked against the lattice sum itself just below the limit.
+    #[test]
+    fn the_lattice_variance_tends_to_its_continuum_limit() {
+        let dx = 0.01f32;
+        let h = 31.5 * dx; // n = 63: still summed
+        let r = 2.0 * h as f64;
+        let summed = lattice_variance(h, dx);
+        let rel = summed / (0.15 * r * r) - 1.0;
+        eprintln!("lattice sum at n = 63 against 3 r^2 / 20: {rel:e}");
+        assert!(rel.abs() < 3e-6, "{rel}"); // measured -1.8e-6
+        let h = 1e4 * dx; // fuzzing: minutes of summing before the limit
+        let r = 2.0 * h as f64;
+        assert_eq!(lattice_variance(h, dx), 0.15 * r * r);
     }
 
     #[test]
