@@ -996,32 +996,9 @@ mod tests {
         let (p, _, k, c) = cloud();
         let (a, overflowed) = accelerations(NeighborList::slots_for(1.3, 0.0), four_lanes);
         assert!(!overflowed);
-        let eps_h2 = 0.01 * (k.h() as f64).powi(2);
-        let mut worst = 0.0f64;
-        let mut scale = 0.0f64;
-        for (i, ai) in a.iter().enumerate() {
-            let mut want = c.gravity.as_dvec3();
-            for j in 0..p.len() {
-                let d = (p.x[i] - p.x[j]).as_dvec3();
-                let r = d.length();
-                if j == i || r >= k.support() as f64 {
-                    continue;
-                }
-                let g = d * k.grad_over_r(r as f32) as f64;
-                let (si, sj) = (p.stress_over_rho2[i], p.stress_over_rho2[j]);
-                let s = |t: Sym3A| {
-                    let (dg, o) = (t.diag.as_dvec3(), t.off.as_dvec3());
-                    glam::DMat3::from_cols_array(&[dg.x, o.x, o.y, o.x, dg.y, o.z, o.y, o.z, dg.z])
-                };
-                let mj = p.mass[j] as f64;
-                want += (s(si) + s(sj)) * g * mj;
-                let du = (p.u[i] - p.u[j]).as_dvec3();
-                let rr = p.rho[i] as f64 * p.rho[j] as f64;
-                want += du * (2.0 * c.nu as f64 * mj * d.dot(g) / (rr * (r * r + eps_h2)));
-            }
-            worst = worst.max((ai.as_dvec3() - want).length());
-            scale = scale.max(want.length());
-        }
+        let (_, want) = direct_sums(&p, k, &c);
+        let got: Vec<DVec3> = a.iter().map(|v| v.as_dvec3()).collect();
+        let (worst, scale) = worst(&got, &want, |v: DVec3| v.length(), |a, b| a - b);
         // Measured: 2.92e-5 (4 lanes), 2.87e-5 (8 lanes with FMA) of 185.8 (1.6e-7, f32
         // round-off); 1.5x that.
         assert!(
