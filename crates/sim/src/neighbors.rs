@@ -635,7 +635,7 @@ pub(crate) type RateSums = [wide::f32x4; 4];
 /// The count of a particle whose list did not fit.
 pub(crate) const OVERFLOW: u32 = u32::MAX;
 
-/// The list of particle `i` holds `j` as `offset(i, j, n)`; [`neighbor`] inverts it.
+/// The list of particle `i` holds `j` as `offset(i, j, n)`; [`decode_into`] inverts it.
 #[inline(always)]
 fn offset(i: u32, j: u32, n: u32) -> u32 {
     let d = j.wrapping_sub(i);
@@ -646,14 +646,16 @@ fn offset(i: u32, j: u32, n: u32) -> u32 {
     }
 }
 
-/// The neighbour of particle `i` at offset `d` among `n` particles.
+/// The neighbours of particle `i` at `offsets` among `n` particles, `(i + d) mod n` for
+/// each offset `d`, into `js` (at least as long); in 32 bits, so that the loop vectorises.
 #[inline(always)]
-pub(crate) fn neighbor(i: usize, d: u16, n: usize) -> usize {
-    let j = i + d as usize;
-    if j >= n {
-        j - n
-    } else {
-        j
+pub(crate) fn decode_into(i: usize, offsets: &[u16], n: usize, js: &mut [u32]) {
+    debug_assert!(i < n && n <= (u32::MAX - u16::MAX as u32) as usize);
+    let (i, n) = (i as u32, n as u32);
+    for (j, &d) in js.iter_mut().zip(offsets) {
+        let k = i + d as u32;
+        // k - n where k >= n, else k (then k - n wraps above k).
+        *j = k.min(k.wrapping_sub(n));
     }
 }
 
@@ -749,7 +751,7 @@ impl NeighborList {
             + std::mem::size_of::<RateSums>() * self.sums.len()
     }
 
-    /// The owned neighbours of `i` as offsets (see [`neighbor`]), or None if they did
+    /// The owned neighbours of `i` as offsets (see [`decode_into`]), or None if they did
     /// not fit.
     #[inline]
     pub(crate) fn get(&self, i: usize) -> Option<&[u16]> {

@@ -20,7 +20,7 @@
 mod lanes;
 
 use crate::kernel::Kernel;
-use crate::neighbors::{neighbor, Grid, LayerLists, ListBlock, NeighborList, RateSums};
+use crate::neighbors::{decode_into, Grid, LayerLists, ListBlock, NeighborList, RateSums};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -171,7 +171,7 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
         let mut block = unsafe { self.lists.layer(grid.layer_range(z)) };
         // The owned neighbours of one particle, in chunks of BUF (one, but for very
         // large smoothing ratios).
-        let mut js = [0u32; BUF];
+        let mut js = [0u32; BUF + MAX_LANES];
         let n = self.x.len();
         for i in grid.layer_range(z) {
             let mut own = [L::zero(); 16];
@@ -179,10 +179,8 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
                 Some(offsets) => {
                     // The list of the last build, BUF at a time (the build's lane groups).
                     for chunk in offsets.chunks(BUF) {
-                        for (j, &d) in js.iter_mut().zip(chunk) {
-                            *j = neighbor(i, d, n) as u32;
-                        }
-                        self.add_pairs(i, &js[..chunk.len()], &mut own);
+                        decode(i, chunk, n, &mut js);
+                        self.add_pairs(i, &js, chunk.len(), &mut own);
                     }
                 }
                 None => self.build_or_scan::<L>(i, bounds, &mut block, &mut js, &mut own),
@@ -202,14 +200,19 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
         i: usize,
         bounds: (usize, usize),
         block: &mut ListBlock<'_>,
-        js: &mut [u32; BUF],
+        js: &mut [u32; BUF + MAX_LANES],
         own: &mut [L; 16],
     ) {
         // The range filter first, then the sums: the filter loop holds no sums.
         let xr = self.grid.reference(i);
-        let count = self.owned_window::<L>(i, xr, bounds, 0, js);
+        let window = |js: &mut [u32; BUF + MAX_LANES], first| {
+            let count = self.owned_window::<L>(i, xr, bounds, first, scan_slots(js));
+            pad(i, js, (count - first).min(BUF));
+            count
+        };
+        let count = window(js, 0);
         if count <= BUF {
-            self.add_pairs(i, &js[..count], own);
+            self.add_pairs(i, js, count, own);
             if self.build {
                 block.set(i, &js[..count]);
             }
@@ -220,8 +223,8 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
                 block.overflow(i);
             }
             for first in (0..count).step_by(BUF) {
-                self.owned_window::<L>(i, xr, bounds, first, js);
-                self.add_pairs(i, &js[..(count - first).min(BUF)], own);
+                window(js, first);
+                self.add_pairs(i, js, (count - first).min(BUF), own);
             }
         }
     }
@@ -284,18 +287,19 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
         k
     }
 
-    /// Adds the pair terms of `i` and its owned neighbours `js`, `L::N` at a time, to
-    /// `own` (per lane, in the order of [`RateSums`]: d rho/dt, grad u, moment; only the
-    /// first when not elastic) and their other halves to the neighbours. A short last
-    /// group is padded with the particle itself (zero separation: zero terms), whose lanes
-    /// are not scattered.
+    /// Adds the pair terms of `i` and its owned neighbours `js[..count]`, `L::N` at a
+    /// time, to `own` (per lane, in the order of [`RateSums`]: d rho/dt, grad u, moment;
+    /// only the first when not elastic) and their other halves to the neighbours. A short
+    /// last group is padded with the particle itself ([`pad`]: zero separation, zero
+    /// terms), whose lanes are not scattered.
     #[inline(always)]
-    fn add_pairs<L: Lanes>(&self, i: usize, js: &[u32], own: &mut [L; 16]) {
+    fn add_pairs<L: Lanes>(&self, i: usize, js: &[u32], count: usize, own: &mut [L; 16]) {
         let (u, mass) = (self.u, self.mass);
         let (ui, mi) = (u[i], mass[i]);
-        for group in js.chunks(L::N) {
-            let idx = lane_indices(i, group);
-            let idx = |l: usize| idx[l];
+        for first in (0..count).step_by(L::N) {
+            let group = &js[first..first + L::N];
+            let len = (count - first).min(L::N);
+            let idx = |l: usize| lane(group, l);
             let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
             // SAFETY: the indices come from the grid's sorted range of particles (or are
             // the particle itself), all below the length of each array read here.
@@ -333,18 +337,18 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
                 unsafe {
                     L::scatter_add16(
                         &other,
-                        group.len(),
+                        len,
                         #[inline(always)]
-                        |l| self.acc.ptr16(group[l] as usize),
+                        |l| self.acc.ptr16(idx(l)),
                     )
                 };
             } else {
                 (L::splat(mi) * q).for_each_lane(
-                    group.len(),
+                    len,
                     #[inline(always)]
                     |l, v| {
                         // SAFETY: as above.
-                        unsafe { self.drho.add(group[l] as usize, v) }
+                        unsafe { self.drho.add(idx(l), v) }
                     },
                 );
             }
@@ -357,7 +361,8 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
     unsafe fn store_own<L: Lanes>(&self, i: usize, own: &[L; 16]) {
         if ELASTIC {
             let s = L::sum16(own);
-            let p = self.acc.ptr16(i);
+            // SAFETY: i is a particle of the pass.
+            let p = unsafe { self.acc.ptr16(i) };
             for (k, v) in s.iter().enumerate() {
                 // SAFETY: 16 floats at p, accessed by this task only (the contract).
                 unsafe { *p.add(k) += v };
@@ -368,14 +373,34 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
     }
 }
 
-/// The neighbour of each lane: `group`, padded with the particle `i` itself.
+/// The neighbours of `i` listed at `offsets`, into `js` (see [`decode_into`]), padded with
+/// `i` itself ([`pad`]).
 #[inline(always)]
-fn lane_indices(i: usize, group: &[u32]) -> [usize; MAX_LANES] {
-    let mut idx = [i; MAX_LANES];
-    for (slot, &j) in idx.iter_mut().zip(group) {
-        *slot = j as usize;
-    }
-    idx
+fn decode(i: usize, offsets: &[u16], n: usize, js: &mut [u32]) {
+    decode_into(i, offsets, n, js);
+    pad(i, js, offsets.len());
+}
+
+/// Writes `i` to the [`MAX_LANES`] slots of `js` from `count` on: the lanes of a short
+/// last group ([`LayerPass`]es pad with the particle itself, whose terms are zero).
+#[inline(always)]
+fn pad(i: usize, js: &mut [u32], count: usize) {
+    js[count..count + MAX_LANES].fill(i as u32);
+}
+
+/// The first [`BUF`] slots of pass 1's buffer, where the grid's scan writes (the rest
+/// is padding).
+#[inline(always)]
+fn scan_slots(js: &mut [u32; BUF + MAX_LANES]) -> &mut [u32; BUF] {
+    js.first_chunk_mut::<BUF>().expect("BUF <= BUF + MAX_LANES")
+}
+
+/// The neighbour of lane `l` of a padded group of [`Lanes::N`] (`l` below it).
+#[inline(always)]
+fn lane(group: &[u32], l: usize) -> usize {
+    debug_assert!(l < group.len());
+    // SAFETY: the callers' groups are L::N long and l < L::N.
+    (unsafe { *group.get_unchecked(l) }) as usize
 }
 
 /// `x_i - x_j` for the pair of each lane (`idx(l)` is `j`), the minimum image when
@@ -408,6 +433,16 @@ fn differences<L: Lanes>(a: Vec3A, b: [L; 3]) -> [L; 3] {
         L::splat(a.x) - b[0],
         L::splat(a.y) - b[1],
         L::splat(a.z) - b[2],
+    ]
+}
+
+/// `a + b` per lane, with `a` the same in every lane.
+#[inline(always)]
+fn sums<L: Lanes>(a: Vec3A, b: [L; 3]) -> [L; 3] {
+    [
+        L::splat(a.x) + b[0],
+        L::splat(a.y) + b[1],
+        L::splat(a.z) + b[2],
     ]
 }
 
@@ -588,7 +623,7 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> Layer
                 i,
                 bounds,
                 #[inline(always)]
-                |js| self.add_forces(i, js, &mut own),
+                |js, count| self.add_forces(i, js, count, &mut own),
             );
             let own = Vec3A::new(own[0].lane_sum(), own[1].lane_sum(), own[2].lane_sum());
             // SAFETY: i is in layer z, written by this task only.
@@ -600,28 +635,34 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> Layer
 impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
     MomentumPass<'_, K, ELASTIC, VISC, PERIODIC>
 {
-    /// Calls `f` with the owned neighbours of `i`, [`CHUNK`] at a time, in list order:
-    /// from its list, or from the grid where the list had no room (one scan per chunk,
-    /// so that `f` is never called from the scan's closures, which may be compiled out
-    /// of line).
+    /// Calls `f(js, count)` with the owned neighbours of `i`, `js[..count]`, [`CHUNK`] at
+    /// a time, in list order, padded ([`pad`]): from its list, or from the grid where the
+    /// list had no room (one scan per chunk, so that `f` is never called from the scan's
+    /// closures, which may be compiled out of line).
     #[inline(always)]
-    fn for_each_owned_chunk(&self, i: usize, bounds: (usize, usize), mut f: impl FnMut(&[u32])) {
+    fn for_each_owned_chunk(
+        &self,
+        i: usize,
+        bounds: (usize, usize),
+        mut f: impl FnMut(&[u32], usize),
+    ) {
         let n = self.x.len();
-        let mut buf = [0u32; CHUNK];
+        let mut buf = [0u32; CHUNK + MAX_LANES];
         match self.list.get(i) {
             Some(offsets) => {
                 for chunk in offsets.chunks(CHUNK) {
-                    for (j, &d) in buf.iter_mut().zip(chunk) {
-                        *j = neighbor(i, d, n) as u32;
-                    }
-                    f(&buf[..chunk.len()]);
+                    decode(i, chunk, n, &mut buf);
+                    f(&buf, chunk.len());
                 }
             }
             None => {
                 let mut first = 0;
                 loop {
-                    let count = self.owned_window(i, bounds, first, &mut buf);
-                    f(&buf[..count.saturating_sub(first).min(CHUNK)]);
+                    let slots = buf.first_chunk_mut::<CHUNK>().expect("CHUNK <= its room");
+                    let count = self.owned_window(i, bounds, first, slots);
+                    let len = count.saturating_sub(first).min(CHUNK);
+                    pad(i, &mut buf, len);
+                    f(&buf, len);
                     first += CHUNK;
                     if first >= count {
                         break;
@@ -655,16 +696,17 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
     }
 
     /// Adds `m_j F_ij` to `own` (per lane) and subtracts `m_i F_ij` from each owned
-    /// neighbour `j` of `js`, `L::N` at a time; a short group is padded with the particle
-    /// itself (zero separation: zero terms), whose lanes are not written.
+    /// neighbour `j` of `js[..count]`, `L::N` at a time; a short group is padded with the
+    /// particle itself ([`pad`]: zero separation, zero terms), whose lanes are not written.
     #[inline(always)]
-    fn add_forces<L: Lanes>(&self, i: usize, js: &[u32], own: &mut [L; 3]) {
+    fn add_forces<L: Lanes>(&self, i: usize, js: &[u32], count: usize, own: &mut [L; 3]) {
         let (u, mass, rho) = (self.u, self.mass, self.rho);
         let mi = L::splat(mass[i]);
         let rho_i = L::splat(rho[i]);
-        for group in js.chunks(L::N) {
-            let idx = lane_indices(i, group);
-            let idx = |l: usize| idx[l];
+        for first in (0..count).step_by(L::N) {
+            let group = &js[first..first + L::N];
+            let len = (count - first).min(L::N);
+            let idx = |l: usize| lane(group, l);
             debug_assert!((0..L::N).all(|l| idx(l) < self.x.len()));
             let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
             // SAFETY: every index is below the particle count, the length of each
@@ -695,12 +737,12 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
             }
             L::scatter3(
                 [f[0] * mi, f[1] * mi, f[2] * mi],
-                group.len(),
+                len,
                 #[inline(always)]
                 |l, v| {
                     // SAFETY: j is owned by i, so it lies in layer z or the next one (see
                     // `Grid::owned_bounds`); no task running meanwhile writes there.
-                    unsafe { self.acc.sub(group[l] as usize, v) }
+                    unsafe { self.acc.sub(idx(l), v) }
                 },
             );
         }
@@ -715,14 +757,21 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
             let si = st[i];
             // SAFETY: as in `add_forces`; `stress` has one entry per particle when elastic.
             let get = |l: usize| unsafe { *st.get_unchecked(idx(l)) };
-            // (S_i + S_j) . g, with S = (xx, yy, zz, xy, xz, yz).
-            let [xx, yy, zz] = L::gather3(
-                #[inline(always)]
-                |l| si.diag + get(l).diag,
+            // (S_i + S_j) . g, with S = (xx, yy, zz, xy, xz, yz); S_i added on the lanes
+            // (the same sums as per neighbour).
+            let [xx, yy, zz] = sums(
+                si.diag,
+                L::gather3(
+                    #[inline(always)]
+                    |l| get(l).diag,
+                ),
             );
-            let [xy, xz, yz] = L::gather3(
-                #[inline(always)]
-                |l| si.off + get(l).off,
+            let [xy, xz, yz] = sums(
+                si.off,
+                L::gather3(
+                    #[inline(always)]
+                    |l| get(l).off,
+                ),
             );
             [
                 xz.mul_add(g[2], xy.mul_add(g[1], xx * g[0])),
@@ -733,10 +782,11 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
             let pr = self.p_over_rho2;
             let pri = pr[i];
             // SAFETY: as in `add_forces`.
-            let q = -L::gather(
-                #[inline(always)]
-                |l| pri + unsafe { *pr.get_unchecked(idx(l)) },
-            );
+            let q = -(L::splat(pri)
+                + L::gather(
+                    #[inline(always)]
+                    |l| unsafe { *pr.get_unchecked(idx(l)) },
+                ));
             [g[0] * q, g[1] * q, g[2] * q]
         }
     }
@@ -782,27 +832,30 @@ unsafe impl<T: Send> Send for SharedSlice<T> {}
 unsafe impl<T: Send> Sync for SharedSlice<T> {}
 
 impl<T: Copy + std::ops::AddAssign + std::ops::SubAssign> SharedSlice<T> {
-    /// `a[k] += v`. Safety: no other thread accesses element `k` meanwhile.
+    /// `a[k] += v`. Safety: `k` is below the length (checked in debug builds only: the
+    /// pair loops' indices are particles), and no other thread accesses element `k`
+    /// meanwhile.
     #[inline(always)]
     unsafe fn add(self, k: usize, v: T) {
-        assert!(k < self.1);
+        debug_assert!(k < self.1);
         unsafe { *self.0.add(k) += v };
     }
     /// `a[k] -= v`. Safety: as [`SharedSlice::add`].
     #[inline(always)]
     unsafe fn sub(self, k: usize, v: T) {
-        assert!(k < self.1);
+        debug_assert!(k < self.1);
         unsafe { *self.0.add(k) -= v };
     }
 }
 
 impl SharedSlice<RateSums> {
     /// The 16 floats of element `k`, for [`Lanes::scatter_add16`]; they may be accessed
-    /// only while no other thread accesses element `k`.
+    /// only while no other thread accesses element `k`. Safety: `k` is below the length.
     #[inline(always)]
-    fn ptr16(self, k: usize) -> *mut Real {
-        assert!(k < self.1);
-        // SAFETY: in bounds (asserted); a RateSums is 16 contiguous floats.
+    unsafe fn ptr16(self, k: usize) -> *mut Real {
+        debug_assert!(k < self.1);
+        // SAFETY: in bounds (the callers' indices are particles, below the length); a
+        // RateSums is 16 contiguous floats.
         unsafe { self.0.add(k) as *mut Real }
     }
 }
