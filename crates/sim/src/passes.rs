@@ -205,12 +205,7 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
     ) {
         // The range filter first, then the sums: the filter loop holds no sums.
         let xr = self.grid.reference(i);
-        let window = |js: &mut [u32; BUF + MAX_LANES], first| {
-            let count = self.owned_window::<L>(i, xr, bounds, first, scan_slots(js));
-            pad(i, js, (count - first).min(BUF));
-            count
-        };
-        let count = window(js, 0);
+        let count = self.padded_window::<L>(i, xr, bounds, 0, js);
         if count <= BUF {
             self.add_pairs(i, js, count, own);
             if self.build {
@@ -223,10 +218,25 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
                 block.overflow(i);
             }
             for first in (0..count).step_by(BUF) {
-                window(js, first);
+                self.padded_window::<L>(i, xr, bounds, first, js);
                 self.add_pairs(i, js, (count - first).min(BUF), own);
             }
         }
+    }
+
+    /// [`RatesPass::owned_window`] into the first [`BUF`] slots of `js`, padded ([`pad`]).
+    #[inline(always)]
+    fn padded_window<L: Lanes>(
+        &self,
+        i: usize,
+        xi: Vec3A,
+        bounds: (usize, usize),
+        first: usize,
+        js: &mut [u32; BUF + MAX_LANES],
+    ) -> usize {
+        let count = self.owned_window::<L>(i, xi, bounds, first, scan_slots(js));
+        pad(i, js, (count - first).min(BUF));
+        count
     }
 
     /// Writes the owned neighbours of `i` (stored at `xi`) from the `first`-th on (as many
