@@ -626,6 +626,22 @@ pub(crate) struct NeighborList {
     index: Vec<u16>,
     /// Pass 1's sums per particle (elastic scenes only; empty until pass 1 needs them).
     sums: Vec<RateSums>,
+    /// The particles as the pair loops gather them (see [`PairRecord`]), packed by each
+    /// pass before it runs.
+    records: Vec<PairRecord>,
+}
+
+/// What the pair loops read of a neighbour, in one 32-byte record (one load of each
+/// half per neighbour, and one cache line per two neighbours, where four arrays took four
+/// loads and four lines): the position with the mass as its fourth component, and the
+/// velocity with the density.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(32))]
+pub(crate) struct PairRecord {
+    /// `(x, y, z, m)`.
+    pub(crate) xm: glam::Vec4,
+    /// `(u_x, u_y, u_z, rho)`.
+    pub(crate) ur: glam::Vec4,
 }
 
 /// Pass 1's sums of one particle, four SIMD vectors: `[d rho/dt, grad u (9, entry (a, b)
@@ -727,6 +743,7 @@ impl NeighborList {
             count: vec![0; n],
             index: vec![0; n * slots.max(1)],
             sums: Vec::new(),
+            records: Vec::new(),
         }
     }
 
@@ -739,9 +756,12 @@ impl NeighborList {
     }
 
     /// Bytes per particle of a list for smoothing ratio `h / dx` and skin `skin` (times
-    /// the support), with pass 1's sums.
+    /// the support), with pass 1's sums and the pair records.
     pub(crate) fn bytes_per_particle(h_ratio: f64, skin: f64) -> usize {
-        2 * Self::slots_for(h_ratio, skin) + 8 + std::mem::size_of::<RateSums>()
+        2 * Self::slots_for(h_ratio, skin)
+            + 8
+            + std::mem::size_of::<RateSums>()
+            + std::mem::size_of::<PairRecord>()
     }
 
     /// Bytes held.
@@ -749,6 +769,17 @@ impl NeighborList {
         4 * (self.start.len() + self.count.len())
             + 2 * self.index.len()
             + std::mem::size_of::<RateSums>() * self.sums.len()
+            + std::mem::size_of::<PairRecord>() * self.records.len()
+    }
+
+    /// The pair records' storage, one per particle (allocated on the first call).
+    pub(crate) fn records_mut(&mut self) -> &mut Vec<PairRecord> {
+        &mut self.records
+    }
+
+    /// The pair records as the last pass packed them.
+    pub(crate) fn records(&self) -> &[PairRecord] {
+        &self.records
     }
 
     /// The owned neighbours of `i` as offsets (see [`decode_into`]), or None if they did
@@ -763,7 +794,10 @@ impl NeighborList {
     /// The lists of every z layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
     /// sums, one per particle, zeroed when `sums` (else empty). Allocates nothing after the
     /// first call.
-    pub(crate) fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
+    pub(crate) fn layers_mut(
+        &mut self,
+        sums: bool,
+    ) -> (LayerLists<'_>, &mut [RateSums], &[PairRecord]) {
         let n = self.start.len();
         self.sums.clear();
         if sums {
@@ -777,7 +811,7 @@ impl NeighborList {
             n,
             _list: std::marker::PhantomData,
         };
-        (lists, &mut self.sums[..])
+        (lists, &mut self.sums[..], &self.records[..])
     }
 }
 

@@ -20,7 +20,9 @@
 mod lanes;
 
 use crate::kernel::Kernel;
-use crate::neighbors::{decode_into, Grid, LayerLists, ListBlock, NeighborList, RateSums};
+use crate::neighbors::{
+    decode_into, Grid, LayerLists, ListBlock, NeighborList, PairRecord, RateSums,
+};
 use crate::particles::Particles;
 use crate::rheology::{plastic_rate, viscoplastic_viscosity};
 use crate::tensor::{Sym3, Sym3A};
@@ -91,7 +93,8 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     (build, list_radius): (bool, Real),
 ) {
     let n = p.len();
-    let (lists, sums) = list.layers_mut(ELASTIC);
+    pack(p, list.records_mut());
+    let (lists, sums, records) = list.layers_mut(ELASTIC);
     if !ELASTIC {
         p.drho
             .par_iter_mut()
@@ -99,9 +102,7 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
             .for_each(|d| *d = 0.0);
     }
     let pass = RatesPass::<K, ELASTIC, PERIODIC> {
-        x: &p.x,
-        u: &p.u,
-        mass: &p.mass,
+        records,
         grid,
         lists,
         kernel,
@@ -144,9 +145,8 @@ fn velocity_gradients(p: &mut Particles, sums: &[RateSums]) {
 
 /// What pass 1 reads and writes, one z layer at a time ([`LayerPass`]).
 struct RatesPass<'a, K, const ELASTIC: bool, const PERIODIC: bool> {
-    x: &'a [Vec3A],
-    u: &'a [Vec3A],
-    mass: &'a [Real],
+    /// The particles' positions, masses, velocities ([`pack`]).
+    records: &'a [PairRecord],
     grid: &'a Grid,
     lists: LayerLists<'a>,
     kernel: K,
@@ -172,7 +172,7 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
         // The owned neighbours of one particle, in chunks of BUF (one, but for very
         // large smoothing ratios).
         let mut js = [0u32; BUF + MAX_LANES];
-        let n = self.x.len();
+        let n = self.records.len();
         for i in grid.layer_range(z) {
             let mut own = [L::zero(); 16];
             match if self.build { None } else { block.get(i) } {
@@ -304,26 +304,16 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
     /// terms), whose lanes are not scattered.
     #[inline(always)]
     fn add_pairs<L: Lanes>(&self, i: usize, js: &[u32], count: usize, own: &mut [L; 16]) {
-        let (u, mass) = (self.u, self.mass);
-        let (ui, mi) = (u[i], mass[i]);
+        let records = self.records;
+        let mi = records[i].xm.w;
         for first in (0..count).step_by(L::N) {
             let group = &js[first..first + L::N];
             let len = (count - first).min(L::N);
             let idx = |l: usize| lane(group, l);
-            let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
-            // SAFETY: the indices come from the grid's sorted range of particles (or are
-            // the particle itself), all below the length of each array read here.
-            let du = differences(
-                ui,
-                L::gather3(
-                    #[inline(always)]
-                    |l| unsafe { *u.get_unchecked(idx(l)) },
-                ),
-            );
-            let m = L::gather(
-                #[inline(always)]
-                |l| unsafe { *mass.get_unchecked(idx(l)) },
-            );
+            // The indices come from the grid's sorted range of particles (or are the
+            // particle itself), all below the particle count.
+            let (d, m) = separations::<L, PERIODIC>(records, self.grid, i, idx);
+            let (du, _) = velocities::<L>(records, i, idx);
             let (_, g) = kernel_gradients(self.kernel, d);
             // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
             let q = dot(du, g);
@@ -414,26 +404,60 @@ fn lane(group: &[u32], l: usize) -> usize {
 }
 
 /// `x_i - x_j` for the pair of each lane (`idx(l)` is `j`), the minimum image when
-/// `PERIODIC`.
+/// `PERIODIC`; and `m_j`.
 #[inline(always)]
 fn separations<L: Lanes, const PERIODIC: bool>(
-    x: &[Vec3A],
+    records: &[PairRecord],
     grid: &Grid,
     i: usize,
     idx: impl Fn(usize) -> usize,
-) -> [L; 3] {
-    let xi = x[i];
-    // SAFETY: every index is below x.len() (the callers' lists hold sorted indices of
-    // this step's particles).
-    let get = |l: usize| unsafe { *x.get_unchecked(idx(l)) };
+) -> ([L; 3], L) {
+    let xi = Vec3A::from_vec4(records[i].xm);
+    // SAFETY: every index is below records.len() (the callers' lists hold sorted indices
+    // of this step's particles).
+    let get = |l: usize| unsafe { records.get_unchecked(idx(l)) }.xm;
     if PERIODIC {
-        L::gather3(
+        let d = L::gather3(
             #[inline(always)]
-            |l| grid.min_image(xi - get(l)),
-        )
+            |l| grid.min_image(xi - Vec3A::from_vec4(get(l))),
+        );
+        (d, L::gather(|l| get(l).w))
     } else {
-        differences(xi, L::gather3(get))
+        let [x, y, z, m] = L::gather4(get);
+        (differences(xi, [x, y, z]), m)
     }
+}
+
+/// `u_i - u_j` for the pair of each lane (`idx(l)` is `j`), and `rho_j`.
+#[inline(always)]
+fn velocities<L: Lanes>(
+    records: &[PairRecord],
+    i: usize,
+    idx: impl Fn(usize) -> usize,
+) -> ([L; 3], L) {
+    // SAFETY: as in `separations`.
+    let [x, y, z, rho] = L::gather4(
+        #[inline(always)]
+        |l| unsafe { records.get_unchecked(idx(l)) }.ur,
+    );
+    (differences(Vec3A::from_vec4(records[i].ur), [x, y, z]), rho)
+}
+
+/// Packs the particles' positions, masses, velocities and densities into `records`, one
+/// [`PairRecord`] each, for a pass's gathers (allocated on the first call).
+fn pack(p: &Particles, records: &mut Vec<PairRecord>) {
+    records.resize(p.len(), PairRecord::default());
+    records
+        .par_iter_mut()
+        .zip(p.x.par_iter().zip(p.u.par_iter()))
+        .zip(p.mass.par_iter().zip(p.rho.par_iter()))
+        .with_min_len(FILL_MIN_LEN)
+        .for_each(|((r, (x, u)), (&m, &rho))| {
+            *r = PairRecord {
+                xm: x.extend(m),
+                ur: u.extend(rho),
+            }
+        });
 }
 
 /// `a - b` per lane, with `a` the same in every lane.
@@ -578,18 +602,17 @@ pub const VISC_LAPLACIAN: u8 = 2;
 pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>(
     p: &mut Particles,
     grid: &Grid,
-    list: &NeighborList,
+    list: &mut NeighborList,
     kernel: K,
     c: &Coefficients,
 ) {
     p.a.par_iter_mut()
         .with_min_len(FILL_MIN_LEN)
         .for_each(|a| *a = c.gravity);
+    pack(p, list.records_mut());
     let pass = MomentumPass::<K, ELASTIC, VISC, PERIODIC> {
         x: &p.x,
-        u: &p.u,
-        mass: &p.mass,
-        rho: &p.rho,
+        records: list.records(),
         p_over_rho2: &p.p_over_rho2,
         stress: &p.stress_over_rho2,
         grid,
@@ -605,10 +628,10 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
 
 /// What pass 2 reads and writes, one z layer at a time ([`LayerPass`]).
 struct MomentumPass<'a, K, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> {
+    /// The positions (for the grid scan of a particle without a list).
     x: &'a [Vec3A],
-    u: &'a [Vec3A],
-    mass: &'a [Real],
-    rho: &'a [Real],
+    /// The particles' positions, masses, velocities and densities ([`pack`]).
+    records: &'a [PairRecord],
     p_over_rho2: &'a [Real],
     stress: &'a [Sym3A],
     grid: &'a Grid,
@@ -656,7 +679,7 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
         bounds: (usize, usize),
         mut f: impl FnMut(&[u32], usize),
     ) {
-        let n = self.x.len();
+        let n = self.records.len();
         let mut buf = [0u32; CHUNK + MAX_LANES];
         match self.list.get(i) {
             Some(offsets) => {
@@ -710,35 +733,19 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
     /// particle itself ([`pad`]: zero separation, zero terms), whose lanes are not written.
     #[inline(always)]
     fn add_forces<L: Lanes>(&self, i: usize, js: &[u32], count: usize, own: &mut [L; 3]) {
-        let (u, mass, rho) = (self.u, self.mass, self.rho);
-        let mi = L::splat(mass[i]);
-        let rho_i = L::splat(rho[i]);
+        let records = self.records;
+        let mi = L::splat(records[i].xm.w);
+        let rho_i = L::splat(records[i].ur.w);
         for first in (0..count).step_by(L::N) {
             let group = &js[first..first + L::N];
             let len = (count - first).min(L::N);
             let idx = |l: usize| lane(group, l);
-            debug_assert!((0..L::N).all(|l| idx(l) < self.x.len()));
-            let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
-            // SAFETY: every index is below the particle count, the length of each
-            // particle array read here (the list holds sorted indices of this step's
-            // particles).
-            let gets = |v: &[Real], l: usize| unsafe { *v.get_unchecked(idx(l)) };
-            let du = differences(
-                u[i],
-                L::gather3(
-                    #[inline(always)]
-                    |l| unsafe { *u.get_unchecked(idx(l)) },
-                ),
-            );
-            let m = L::gather(
-                #[inline(always)]
-                |l| gets(mass, l),
-            );
-            let rr = rho_i
-                * L::gather(
-                    #[inline(always)]
-                    |l| gets(rho, l),
-                );
+            // Every index is below the particle count (the list holds sorted indices of
+            // this step's particles).
+            debug_assert!((0..L::N).all(|l| idx(l) < records.len()));
+            let (d, m) = separations::<L, PERIODIC>(records, self.grid, i, idx);
+            let (du, rho) = velocities::<L>(records, i, idx);
+            let rr = rho_i * rho;
             let (r2, g) = kernel_gradients(self.kernel, d);
             let mut f = self.stress_force(i, &idx, g);
             self.add_viscous_force(&mut f, d, du, g, r2, rr);
@@ -1011,7 +1018,7 @@ mod tests {
             rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, list_radius));
             p.stress_over_rho2 = stress;
             p.a.fill(Vec3A::ZERO);
-            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &list, k, &c);
+            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
             assert!((0..p.len()).all(|i| list.get(i).is_some()));
             let (drho, acc) = direct_sums(&p, k, &c);
             let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
@@ -1039,7 +1046,7 @@ mod tests {
         let stress = p.stress_over_rho2.clone();
         rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, k.support()));
         p.stress_over_rho2 = stress;
-        momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &list, k, &c);
+        momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
         let overflowed = (0..p.len()).any(|i| list.get(i).is_none());
         (p.a, overflowed)
     }

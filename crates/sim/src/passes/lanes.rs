@@ -13,7 +13,7 @@
 use crate::kernel::Kernel;
 use crate::neighbors::Grid;
 use crate::Real;
-use glam::Vec3A;
+use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 use wide::f32x4;
@@ -48,6 +48,8 @@ pub(super) trait Lanes:
     fn gather(f: impl Fn(usize) -> Real) -> Self;
     /// Lane `l` of `(x, y, z)` holds the components of `f(l)`.
     fn gather3(f: impl Fn(usize) -> Vec3A) -> [Self; 3];
+    /// Lane `l` of `(x, y, z, w)` holds the components of `f(l)`.
+    fn gather4(f: impl Fn(usize) -> Vec4) -> [Self; 4];
     /// Calls `f(l, lane l of (x, y, z))` for each `l < count`, in order.
     fn scatter3(v: [Self; 3], count: usize, f: impl FnMut(usize, Vec3A));
     /// Calls `f(l, lane l)` for each `l < count`, in order.
@@ -105,6 +107,10 @@ impl Lanes for f32x4 {
         let v: [f32x4; 4] = std::array::from_fn(|l| f32x4::new(f(l).extend(0.0).to_array()));
         let [a, b, c, _] = f32x4::transpose(v);
         [a, b, c]
+    }
+    #[inline(always)]
+    fn gather4(f: impl Fn(usize) -> Vec4) -> [Self; 4] {
+        f32x4::transpose(std::array::from_fn(|l| f32x4::new(f(l).to_array())))
     }
     #[inline(always)]
     fn scatter3(v: [Self; 3], count: usize, mut f: impl FnMut(usize, Vec3A)) {
@@ -167,7 +173,7 @@ impl Lanes for f32x4 {
 /// checking that the CPU has both, and every method is inlined into it.
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{Kernel, Lanes, Real, Vec3A};
+    use super::{Kernel, Lanes, Real, Vec3A, Vec4};
     use std::arch::x86_64::*;
     use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
     use wide::f32x4;
@@ -339,6 +345,19 @@ mod avx {
                 pair(f(3), f(7)),
             ]);
             [F8(x), F8(y), F8(z)]
+        }
+        #[inline(always)]
+        fn gather4(f: impl Fn(usize) -> Vec4) -> [Self; 4] {
+            let pair = |lo: Vec4, hi: Vec4| unsafe {
+                _mm256_set_m128(__m128::from(hi), __m128::from(lo))
+            };
+            let [x, y, z, w] = transpose4([
+                pair(f(0), f(4)),
+                pair(f(1), f(5)),
+                pair(f(2), f(6)),
+                pair(f(3), f(7)),
+            ]);
+            [F8(x), F8(y), F8(z), F8(w)]
         }
         #[inline(always)]
         fn scatter3(v: [Self; 3], count: usize, mut f: impl FnMut(usize, Vec3A)) {
