@@ -624,17 +624,21 @@ pub(crate) struct NeighborList {
     count: Vec<u32>,
     /// The offsets `(j - i) mod n`.
     index: Vec<u16>,
-    /// Pass 1's sums per particle (elastic scenes only; empty until pass 1 needs them).
-    sums: Vec<RateSums>,
-    /// The particles as the pair loops gather them (see [`PairRecord`]), packed by each
-    /// pass before it runs.
-    records: Vec<PairRecord>,
+    /// Pass 1's sums per particle (elastic scenes only; empty until pass 1 needs them),
+    /// and in the same memory pass 2's [`PairRecord`]s (the sums are spent by then: the
+    /// step has turned them into strain rates).
+    scratch: Vec<Scratch>,
 }
 
-/// What the pair loops read of a neighbour, in one 32-byte record (one load of each
-/// half per neighbour, and one cache line per two neighbours, where four arrays took four
-/// loads and four lines): the position with the mass as its fourth component, and the
-/// velocity with the density.
+/// One slot of [`NeighborList::scratch`]: a [`RateSums`] or two [`PairRecord`]s.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Scratch(RateSums);
+
+/// What pass 2 reads of a neighbour, in one 32-byte record (one load of each half per
+/// neighbour, and one cache line per two neighbours, where four arrays took four loads
+/// and four lines): the position with the mass as its fourth component, and the velocity
+/// with the density.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(32))]
 pub(crate) struct PairRecord {
@@ -742,8 +746,7 @@ impl NeighborList {
             start: vec![0; n],
             count: vec![0; n],
             index: vec![0; n * slots.max(1)],
-            sums: Vec::new(),
-            records: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
@@ -756,30 +759,36 @@ impl NeighborList {
     }
 
     /// Bytes per particle of a list for smoothing ratio `h / dx` and skin `skin` (times
-    /// the support), with pass 1's sums and the pair records.
+    /// the support), with pass 1's sums (pass 2's records share their memory).
     pub(crate) fn bytes_per_particle(h_ratio: f64, skin: f64) -> usize {
-        2 * Self::slots_for(h_ratio, skin)
-            + 8
-            + std::mem::size_of::<RateSums>()
-            + std::mem::size_of::<PairRecord>()
+        2 * Self::slots_for(h_ratio, skin) + 8 + std::mem::size_of::<Scratch>()
     }
 
     /// Bytes held.
     pub(crate) fn bytes(&self) -> usize {
         4 * (self.start.len() + self.count.len())
             + 2 * self.index.len()
-            + std::mem::size_of::<RateSums>() * self.sums.len()
-            + std::mem::size_of::<PairRecord>() * self.records.len()
+            + std::mem::size_of::<Scratch>() * self.scratch.len()
     }
 
-    /// The pair records' storage, one per particle (allocated on the first call).
-    pub(crate) fn records_mut(&mut self) -> &mut Vec<PairRecord> {
-        &mut self.records
+    /// Room for `n` pair records, in the memory of pass 1's sums (which it overwrites;
+    /// allocated only where pass 1 keeps no sums, on the first call).
+    pub(crate) fn records_mut(&mut self, n: usize) -> &mut [PairRecord] {
+        let slots = n.div_ceil(2);
+        if self.scratch.len() < slots {
+            self.scratch.resize(slots, Scratch([wide::f32x4::ZERO; 4]));
+        }
+        // SAFETY: a Scratch is 64 bytes aligned to 32, two PairRecords of 32 bytes aligned
+        // to 32, all f32s (any bit pattern valid); 2 * slots >= n records fit; the
+        // returned slice borrows the list mutably.
+        unsafe { std::slice::from_raw_parts_mut(self.scratch.as_mut_ptr().cast(), n) }
     }
 
-    /// The pair records as the last pass packed them.
-    pub(crate) fn records(&self) -> &[PairRecord] {
-        &self.records
+    /// The pair records as [`NeighborList::records_mut`] left them, `n` of them.
+    pub(crate) fn records(&self, n: usize) -> &[PairRecord] {
+        assert!(2 * self.scratch.len() >= n);
+        // SAFETY: as in `records_mut`.
+        unsafe { std::slice::from_raw_parts(self.scratch.as_ptr().cast(), n) }
     }
 
     /// The owned neighbours of `i` as offsets (see [`decode_into`]), or None if they did
@@ -794,14 +803,11 @@ impl NeighborList {
     /// The lists of every z layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
     /// sums, one per particle, zeroed when `sums` (else empty). Allocates nothing after the
     /// first call.
-    pub(crate) fn layers_mut(
-        &mut self,
-        sums: bool,
-    ) -> (LayerLists<'_>, &mut [RateSums], &[PairRecord]) {
+    pub(crate) fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
         let n = self.start.len();
-        self.sums.clear();
         if sums {
-            self.sums.resize(n, [wide::f32x4::ZERO; 4]);
+            self.scratch.clear();
+            self.scratch.resize(n, Scratch([wide::f32x4::ZERO; 4]));
         }
         let lists = LayerLists {
             start: self.start.as_mut_ptr(),
@@ -811,7 +817,13 @@ impl NeighborList {
             n,
             _list: std::marker::PhantomData,
         };
-        (lists, &mut self.sums[..], &self.records[..])
+        let sums: &mut [RateSums] = if sums {
+            // SAFETY: a Scratch is a RateSums (repr(C), one field, stricter alignment).
+            unsafe { std::slice::from_raw_parts_mut(self.scratch.as_mut_ptr().cast(), n) }
+        } else {
+            &mut []
+        };
+        (lists, sums)
     }
 }
 

@@ -93,8 +93,7 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     (build, list_radius): (bool, Real),
 ) {
     let n = p.len();
-    pack(p, list.records_mut());
-    let (lists, sums, records) = list.layers_mut(ELASTIC);
+    let (lists, sums) = list.layers_mut(ELASTIC);
     if !ELASTIC {
         p.drho
             .par_iter_mut()
@@ -102,7 +101,9 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
             .for_each(|d| *d = 0.0);
     }
     let pass = RatesPass::<K, ELASTIC, PERIODIC> {
-        records,
+        x: &p.x,
+        u: &p.u,
+        mass: &p.mass,
         grid,
         lists,
         kernel,
@@ -145,8 +146,11 @@ fn velocity_gradients(p: &mut Particles, sums: &[RateSums]) {
 
 /// What pass 1 reads and writes, one z layer at a time ([`LayerPass`]).
 struct RatesPass<'a, K, const ELASTIC: bool, const PERIODIC: bool> {
-    /// The particles' positions, masses, velocities ([`pack`]).
-    records: &'a [PairRecord],
+    // The arrays, not pass 2's `PairRecord`s: those share the memory of the sums this pass
+    // writes (and gathering them measured no fewer instructions here).
+    x: &'a [Vec3A],
+    u: &'a [Vec3A],
+    mass: &'a [Real],
     grid: &'a Grid,
     lists: LayerLists<'a>,
     kernel: K,
@@ -172,7 +176,7 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
         // The owned neighbours of one particle, in chunks of BUF (one, but for very
         // large smoothing ratios).
         let mut js = [0u32; BUF + MAX_LANES];
-        let n = self.records.len();
+        let n = self.x.len();
         for i in grid.layer_range(z) {
             let mut own = [L::zero(); 16];
             match if self.build { None } else { block.get(i) } {
@@ -304,16 +308,26 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> RatesPass<'_, K, ELAS
     /// terms), whose lanes are not scattered.
     #[inline(always)]
     fn add_pairs<L: Lanes>(&self, i: usize, js: &[u32], count: usize, own: &mut [L; 16]) {
-        let records = self.records;
-        let mi = records[i].xm.w;
+        let (u, mass) = (self.u, self.mass);
+        let (ui, mi) = (u[i], mass[i]);
         for first in (0..count).step_by(L::N) {
             let group = &js[first..first + L::N];
             let len = (count - first).min(L::N);
             let idx = |l: usize| lane(group, l);
-            // The indices come from the grid's sorted range of particles (or are the
-            // particle itself), all below the particle count.
-            let (d, m) = separations::<L, PERIODIC>(records, self.grid, i, idx);
-            let (du, _) = velocities::<L>(records, i, idx);
+            let d = separations::<L, PERIODIC>(self.x, self.grid, i, idx);
+            // SAFETY: the indices come from the grid's sorted range of particles (or are
+            // the particle itself), all below the length of each array read here.
+            let du = differences(
+                ui,
+                L::gather3(
+                    #[inline(always)]
+                    |l| unsafe { *u.get_unchecked(idx(l)) },
+                ),
+            );
+            let m = L::gather(
+                #[inline(always)]
+                |l| unsafe { *mass.get_unchecked(idx(l)) },
+            );
             let (_, g) = kernel_gradients(self.kernel, d);
             // Eq. 3: d rho_i/dt = sum_j m_j (u_i - u_j) . grad_i W_ij.
             let q = dot(du, g);
@@ -404,9 +418,31 @@ fn lane(group: &[u32], l: usize) -> usize {
 }
 
 /// `x_i - x_j` for the pair of each lane (`idx(l)` is `j`), the minimum image when
-/// `PERIODIC`; and `m_j`.
+/// `PERIODIC`.
 #[inline(always)]
 fn separations<L: Lanes, const PERIODIC: bool>(
+    x: &[Vec3A],
+    grid: &Grid,
+    i: usize,
+    idx: impl Fn(usize) -> usize,
+) -> [L; 3] {
+    let xi = x[i];
+    // SAFETY: every index is below x.len() (the callers' lists hold sorted indices of
+    // this step's particles).
+    let get = |l: usize| unsafe { *x.get_unchecked(idx(l)) };
+    if PERIODIC {
+        L::gather3(
+            #[inline(always)]
+            |l| grid.min_image(xi - get(l)),
+        )
+    } else {
+        differences(xi, L::gather3(get))
+    }
+}
+
+/// [`separations`] from the records, and `m_j`.
+#[inline(always)]
+fn record_separations<L: Lanes, const PERIODIC: bool>(
     records: &[PairRecord],
     grid: &Grid,
     i: usize,
@@ -435,7 +471,7 @@ fn velocities<L: Lanes>(
     i: usize,
     idx: impl Fn(usize) -> usize,
 ) -> ([L; 3], L) {
-    // SAFETY: as in `separations`.
+    // SAFETY: as in `record_separations`.
     let [x, y, z, rho] = L::gather4(
         #[inline(always)]
         |l| unsafe { records.get_unchecked(idx(l)) }.ur,
@@ -444,9 +480,8 @@ fn velocities<L: Lanes>(
 }
 
 /// Packs the particles' positions, masses, velocities and densities into `records`, one
-/// [`PairRecord`] each, for a pass's gathers (allocated on the first call).
-fn pack(p: &Particles, records: &mut Vec<PairRecord>) {
-    records.resize(p.len(), PairRecord::default());
+/// [`PairRecord`] each, for pass 2's gathers.
+fn pack(p: &Particles, records: &mut [PairRecord]) {
     records
         .par_iter_mut()
         .zip(p.x.par_iter().zip(p.u.par_iter()))
@@ -609,10 +644,10 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     p.a.par_iter_mut()
         .with_min_len(FILL_MIN_LEN)
         .for_each(|a| *a = c.gravity);
-    pack(p, list.records_mut());
+    pack(p, list.records_mut(p.len()));
     let pass = MomentumPass::<K, ELASTIC, VISC, PERIODIC> {
         x: &p.x,
-        records: list.records(),
+        records: list.records(p.len()),
         p_over_rho2: &p.p_over_rho2,
         stress: &p.stress_over_rho2,
         grid,
@@ -743,7 +778,7 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool>
             // Every index is below the particle count (the list holds sorted indices of
             // this step's particles).
             debug_assert!((0..L::N).all(|l| idx(l) < records.len()));
-            let (d, m) = separations::<L, PERIODIC>(records, self.grid, i, idx);
+            let (d, m) = record_separations::<L, PERIODIC>(records, self.grid, i, idx);
             let (du, rho) = velocities::<L>(records, i, idx);
             let rr = rho_i * rho;
             let (r2, g) = kernel_gradients(self.kernel, d);
