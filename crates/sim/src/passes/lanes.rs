@@ -244,6 +244,12 @@ mod avx {
         unsafe { _mm256_set_m128(__m128::from(hi), __m128::from(lo)) }
     }
 
+    /// [`pair`] of two `Vec4`s.
+    #[inline(always)]
+    fn pair4(lo: Vec4, hi: Vec4) -> __m256 {
+        unsafe { _mm256_set_m128(__m128::from(hi), __m128::from(lo)) }
+    }
+
     /// Rows `(a, b, c, d)` of four lanes each, in both 128-bit halves, to columns.
     #[inline(always)]
     fn transpose4(r: [__m256; 4]) -> [__m256; 4] {
@@ -348,14 +354,11 @@ mod avx {
         }
         #[inline(always)]
         fn gather4(f: impl Fn(usize) -> Vec4) -> [Self; 4] {
-            let pair = |lo: Vec4, hi: Vec4| unsafe {
-                _mm256_set_m128(__m128::from(hi), __m128::from(lo))
-            };
             let [x, y, z, w] = transpose4([
-                pair(f(0), f(4)),
-                pair(f(1), f(5)),
-                pair(f(2), f(6)),
-                pair(f(3), f(7)),
+                pair4(f(0), f(4)),
+                pair4(f(1), f(5)),
+                pair4(f(2), f(6)),
+                pair4(f(3), f(7)),
             ]);
             [F8(x), F8(y), F8(z), F8(w)]
         }
