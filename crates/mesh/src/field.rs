@@ -789,9 +789,14 @@ impl Around<'_> {
     }
 }
 
-/// Which of the `active` blocks [`fill_or_deep`] tries: those whose bins are all at least half
-/// filled with particle volume. The others skip the coarse pass (unless a candidate borders
-/// them). This is a shortcut only; the coarse values decide.
+/// Which of the `active` blocks [`fill_or_deep`] tries: those whose bins, and the ring of bins
+/// around them (half a block on each side), are all at least half filled with particle
+/// volume. The others skip the coarse pass. This is a shortcut only; the coarse values
+/// decide. (With the block's own bins only, the blocks along the surface were tried too and
+/// nearly all failed: on the 176k dam-break 350 candidates, 112 deep, and the other 238 paid
+/// a coarse pass, 0.45G instructions, before being filled. A deep block needs c above the
+/// margin a coarse step beyond its faces, which a surface crossing the next bin's nearer half
+/// rules out.)
 fn deep_candidates<S: Splatter>(grid: &Blocks<'_, S>, active: &[u64]) -> Vec<bool> {
     const PER: i64 = (BLOCK / BIN) as i64;
     let half_full = 0.5 * (BIN as f32 * grid.cell).powi(3);
@@ -806,9 +811,9 @@ fn deep_candidates<S: Splatter>(grid: &Blocks<'_, S>, active: &[u64]) -> Vec<boo
         .par_iter()
         .map(|&key| {
             let c = unpack(key).map(|v| v * PER);
-            (0..PER).all(|x| {
-                (0..PER).all(|y| {
-                    (0..PER).all(|z| full_bins.contains(&pack([c[0] + x, c[1] + y, c[2] + z])))
+            (-1..=PER).all(|x| {
+                (-1..=PER).all(|y| {
+                    (-1..=PER).all(|z| full_bins.contains(&pack([c[0] + x, c[1] + y, c[2] + z])))
                 })
             })
         })
@@ -842,24 +847,35 @@ fn coarse_values<S: Splatter>(
 struct Lattice {
     origin: [i64; 3],
     stride: i64,
-    cell: f32,
     inv: f32,
+    /// `coord[a][i]`: the coordinate (m) of lattice point `i` along axis `a`, tabled once per
+    /// lattice (a row's y and a particle's x and z then cost a load, not an integer product
+    /// and a conversion; the values are the same).
+    coord: [[f32; BLOCK]; 3],
 }
 
 impl Lattice {
     fn new(block: [i64; 3], stride: i64, cell: f32) -> Self {
+        let origin = block.map(|v| v * B);
+        let coord = [0, 1, 2].map(|a| {
+            let mut c = [0.0f32; BLOCK];
+            for (i, v) in c.iter_mut().enumerate() {
+                *v = (origin[a] + i as i64 * stride) as f32 * cell;
+            }
+            c
+        });
         Lattice {
-            origin: block.map(|v| v * B),
+            origin,
             stride,
-            cell,
             inv: 1.0 / cell,
+            coord,
         }
     }
 
-    /// Coordinate (m) of lattice point `i` along axis `a`.
+    /// Coordinate (m) of lattice point `i` (`0..N`) along axis `a`.
     #[inline(always)]
     fn at(&self, a: usize, i: i64) -> f32 {
-        (self.origin[a] + i * self.stride) as f32 * self.cell
+        self.coord[a][i as usize]
     }
 
     /// The lattice points along axis `a` between grid indices `lo` and `hi` (inclusive):
@@ -1038,7 +1054,15 @@ impl Chunks {
         let count = if N <= LANES { 1 } else { self.count };
         for c in 0..count {
             let (lo, hi) = (self.dz[c * width], self.dz[c * width + width - 1]);
-            let t = vertex.max(lo).min(hi);
+            // The vertex clamped to [lo, hi] by comparisons (f32::max and min also handle
+            // NaN, which costs four more instructions per chunk; the ellipsoids are finite).
+            let t = if vertex < lo {
+                lo
+            } else if vertex > hi {
+                hi
+            } else {
+                vertex
+            };
             if c0 + t * (c1 + c2 * t) >= REACH {
                 continue;
             }
