@@ -272,6 +272,11 @@ impl Runs<'_> {
             v[j..j + LANES].try_into().expect("padded by LANES")
         };
         let [xs, ys, zs] = self.xyz;
+        // Beyond this squared distance w_row is exactly 0 (q > 2 with room for rounding).
+        let beyond = {
+            let s = kernel.support() * 1.001;
+            s * s
+        };
         let mut norm = [0.0f32; LANES];
         let mut acc = [[0.0f32; LANES]; Q];
         for &(s, e) in self.runs {
@@ -279,14 +284,24 @@ impl Runs<'_> {
             while j < e {
                 let left = e - j;
                 let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
+                let mut r2 = [0.0f32; LANES];
+                for l in 0..LANES {
+                    let d = [x[0] - cx[l], x[1] - cy[l], x[2] - cz[l]];
+                    r2[l] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                }
+                // A chunk whose candidates all lie beyond the support adds only zeros: it
+                // is skipped (the sums are the same bit for bit; most of the 27 cells'
+                // candidates are that far).
+                if r2.iter().fold(0u32, |m, &v| m | u32::from(v < beyond)) == 0 {
+                    j += LANES;
+                    continue;
+                }
                 // 1 for the run's particles, 0 for the lanes past its end (a multiply, not a
                 // select, so that the loop vectorises whole).
                 let live = &LIVE[left.min(LANES)];
                 let mut w = [0.0f32; LANES];
                 for l in 0..LANES {
-                    let d = [x[0] - cx[l], x[1] - cy[l], x[2] - cz[l]];
-                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    w[l] = kernel.w_row(r2.sqrt()) * live[l];
+                    w[l] = kernel.w_row(r2[l].sqrt()) * live[l];
                 }
                 if let Some(vol) = volumes {
                     let vol = lanes(vol, j);

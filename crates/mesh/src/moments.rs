@@ -108,9 +108,21 @@ fn around_generic(cells: &CellOrdered, runs: &[(usize, usize)], x: [f32; 3], r: 
         while j < e {
             let live = &LIVE[(e - j).min(LANES)];
             let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
+            let mut r2 = [0.0f32; LANES];
             for l in 0..LANES {
                 let d = [cx[l] - x[0], cy[l] - x[1], cz[l] - x[2]];
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                r2[l] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            }
+            // Most candidates of the 27 cells lie beyond r (about 9 in 10 on a lattice): a
+            // chunk with none inside would add only zeros, so it is skipped (the sums are
+            // the same bit for bit).
+            if r2.iter().fold(0u32, |m, &v| m | u32::from(v < r2max)) == 0 {
+                j += LANES;
+                continue;
+            }
+            for l in 0..LANES {
+                let d = [cx[l] - x[0], cy[l] - x[1], cz[l] - x[2]];
+                let r2 = r2[l];
                 let inside = if r2 < r2max { live[l] } else { 0.0 };
                 let q = r2.sqrt() * inv_r;
                 let w = (1.0 - q * q * q) * inside;
