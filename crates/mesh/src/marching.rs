@@ -44,11 +44,20 @@ impl<'a> Neighbourhood<'a> {
         let o = |v: i64| (v >= 0) as i64 + (v >= B) as i64;
         let (ox, oy, oz) = (o(x), o(y), o(z));
         match self.blocks[(ox * 9 + oy * 3 + oz) as usize] {
-            Some(b) => b.get(local(
-                (x - (ox - 1) * B) as usize,
-                (y - (oy - 1) * B) as usize,
-                (z - (oz - 1) * B) as usize,
-            )),
+            Some(b) => {
+                let v = b.get(local(
+                    (x - (ox - 1) * B) as usize,
+                    (y - (oy - 1) * B) as usize,
+                    (z - (oz - 1) * B) as usize,
+                ));
+                // A NaN point is outside (`v > iso` is false), so it reads as 0; infinities
+                // as the largest finite values, so that interpolation stays finite.
+                if v.is_nan() {
+                    0.0
+                } else {
+                    v.clamp(-f32::MAX, f32::MAX)
+                }
+            }
             None => 0.0,
         }
     }
@@ -141,17 +150,18 @@ pub fn extract(field: &SparseField, iso: f32) -> Mesh {
 /// The blocks whose cells (lowest corner in the block) can cross the level: their own range
 /// together with that of the seven blocks above (absent blocks hold zeros) straddles `iso`.
 fn crossing_blocks(field: &SparseField, iso: f32) -> Vec<usize> {
+    let range: Vec<(f32, f32)> = field.blocks.par_iter().map(extremes).collect();
     (0..field.blocks.len())
         .into_par_iter()
         .filter(|&bi| {
             let c = field.blocks[bi].coord;
-            let (mut lo, mut hi) = (field.blocks[bi].min, field.blocks[bi].max);
+            let (mut lo, mut hi) = range[bi];
             for o in 1..8 {
                 let n = [c[0] + (o & 1), c[1] + ((o >> 1) & 1), c[2] + ((o >> 2) & 1)];
-                match field.block(n) {
-                    Some(b) => {
-                        lo = lo.min(b.min);
-                        hi = hi.max(b.max);
+                match field.index.get(&crate::field::pack(n)) {
+                    Some(&j) => {
+                        lo = lo.min(range[j as usize].0);
+                        hi = hi.max(range[j as usize].1);
                     }
                     None => lo = lo.min(0.0),
                 }
@@ -159,6 +169,20 @@ fn crossing_blocks(field: &SparseField, iso: f32) -> Vec<usize> {
             lo <= iso && hi > iso
         })
         .collect()
+}
+
+/// A block's smallest and largest value as the row masks see them. A block with a NaN
+/// (point, or `min` / `max`) spans everything: the masks count a NaN point as outside, which
+/// `f32::min` would skip, and then a crossing cell of a neighbour could need a vertex from
+/// this block that pass 1 never made (a panic before this test).
+fn extremes(b: &Block) -> (f32, f32) {
+    let nan =
+        b.min.is_nan() || b.max.is_nan() || b.values.iter().fold(false, |any, v| any | v.is_nan());
+    if nan {
+        (f32::NEG_INFINITY, f32::INFINITY)
+    } else {
+        (b.min, b.max)
+    }
 }
 
 /// Pass 1 on block `coord`: which points are inside, as one bit mask per row along z
@@ -238,7 +262,13 @@ impl Owned {
             z + (a == 2) as i64,
         ];
         let (v0, v1) = (value(x, y, z), value(q[0], q[1], q[2]));
-        let t = ((iso - v0) / (v1 - v0)).clamp(T_MIN, 1.0 - T_MIN);
+        let t = (iso - v0) / (v1 - v0);
+        // Never NaN for the finite values `value` reads; kept finite whatever happens.
+        let t = if t.is_nan() {
+            0.5
+        } else {
+            t.clamp(T_MIN, 1.0 - T_MIN)
+        };
         let mut pos = [
             (coord[0] * B + x) as f32,
             (coord[1] * B + y) as f32,
@@ -412,6 +442,44 @@ mod tests {
                 "case {case}: {report:?}"
             );
         }
+    }
+
+    #[test]
+    fn non_finite_values_neither_panic_nor_open_the_mesh() {
+        // A slab x in 8..48 (y, z in 0..32) at 1, with a NaN next to the face of block
+        // (1, 0, 0), whose recorded min and max (f32::min skips NaN) say "all inside": the
+        // crossing cells of block (0, 0, 0) around the NaN needed that block's vertices,
+        // which pass 1 skipped ("a crossing edge has no vertex"). Infinities inside too
+        // (-inf away from that block's range, which it would otherwise open).
+        let slab = |special: bool| {
+            let mut points = Vec::new();
+            for x in 8..48 {
+                for y in 0..32 {
+                    for z in 0..32 {
+                        let v = match [x, y, z] {
+                            [16, 5, 5] | [30, 20, 20] if special => f32::NAN,
+                            [24, 10, 10] if special => f32::INFINITY,
+                            [12, 24, 24] if special => f32::NEG_INFINITY,
+                            _ => 1.0,
+                        };
+                        points.push(([x, y, z], v));
+                    }
+                }
+            }
+            extract(&field_from(&points), 0.5)
+        };
+        let (mesh, clean) = (slab(true), slab(false));
+        assert!(mesh.vertices.iter().flatten().all(|v| v.is_finite()));
+        assert!(mesh.normals.iter().flatten().all(|v| v.is_finite()));
+        let report = mesh.topology();
+        assert!(report.is_closed_manifold(), "{report:?}");
+        // The slab and a closed bubble around each NaN and the -inf point (outside); +inf
+        // is inside. A NaN reads as 0: its bubble is the octahedron of radius 0.5 (volume
+        // 1/6); -inf puts the vertices at T_MIN from the inside neighbours (radius 0.999).
+        assert_eq!(report.components, 4, "{report:?}");
+        let bubbles = 2.0 / 6.0 + 4.0 / 3.0 * (1.0 - T_MIN as f64).powi(3);
+        let lost = clean.signed_volume() - mesh.signed_volume();
+        assert!((lost - bubbles).abs() < 1e-3, "{lost} against {bubbles}");
     }
 
     #[test]
