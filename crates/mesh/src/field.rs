@@ -191,9 +191,9 @@ impl SparseField {
 /// Samples the colour field of the particles onto the sparse grid.
 ///
 /// `deep_above`: when `Some(t)`, blocks lying deep inside the fluid are not sampled point by
-/// point. The blocks whose particle bins are at least half full are first sampled on a
-/// coarse sub-grid (every `S`-th point, `S` the largest power of two with `S * cell <= h`;
-/// none when that is 1); the others are filled. A candidate whose coarse values, and its
+/// point. The blocks whose particle bins, and the ring of bins around them, are at least
+/// half full are first sampled on a coarse sub-grid (every `S`-th point, `S` the largest
+/// power of two with `S * cell <= h`; none when that is 1); the others are filled. A candidate whose coarse values, and its
 /// neighbours' values on the coarse points next to it, all exceed `t` is stored as deep: one
 /// constant (its smallest coarse value) instead of its points (see `fill_or_deep`).
 /// Marching cubes reads such a block only as "inside": no crossing cell touches it, since

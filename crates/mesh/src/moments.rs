@@ -5,7 +5,8 @@
 //! ([`CellOrdered`], the summation densities' layout), so the three cells `z - 1 ..= z + 1`
 //! of each of a cell's 9 neighbour columns are one contiguous run of coordinates. Every
 //! candidate of a run gets its weight `w = max(0, 1 - (|d| / r)^3)` (0 beyond `r` and in the
-//! lanes past the run's end) and is added to the ten sums branch-free, in f32 lanes; the
+//! lanes past the run's end) and is added to the ten sums branch-free, in f32 lanes (a group
+//! of `LANES` with none inside `r`, about 9 in 10 of them, is skipped: it adds only zeros); the
 //! lanes are summed in a fixed order, so the result does not depend on the thread count.
 //! (Before: the simulation's neighbour grid with one call per neighbour, 1.8x the instructions
 //! on the 176k dam-break with f64 sums, 1.4x with f32 ones: 1.01G and 0.80G against 0.57G.)
