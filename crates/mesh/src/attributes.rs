@@ -65,23 +65,34 @@ impl ParticleGrid {
                 (p[2] / support).floor() as i32,
             )
         };
-        let mut keyed: Vec<((i32, i32, i32), u32)> = positions
+        // Cell and index packed into one u128 (each i32 offset to a u32, so the integers
+        // sort like the tuples (x, y, z, i) did): one comparison per step of the sort
+        // instead of four (the 1M ball: two of these sorts took 9% of its instructions).
+        let flip = |v: i32| u128::from(v as u32 ^ 0x8000_0000);
+        let mut keyed: Vec<u128> = positions
             .par_iter()
             .enumerate()
-            .map(|(i, p)| (key(p), i as u32))
+            .map(|(i, p)| {
+                let (x, y, z) = key(p);
+                flip(x) << 96 | flip(y) << 64 | flip(z) << 32 | i as u128
+            })
             .collect();
         keyed.par_sort_unstable();
+        let cell_of = |k: u128| {
+            let unflip = |v: u128| (v as u32 ^ 0x8000_0000) as i32;
+            (unflip(k >> 96), unflip(k >> 64), unflip(k >> 32))
+        };
         let mut ranges = HashMap::with_capacity_and_hasher(keyed.len() / 8, BuildCellHasher);
         let mut start = 0;
         for i in 1..=keyed.len() {
-            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
-                ranges.insert(keyed[start].0, (start as u32, i as u32));
+            if i == keyed.len() || keyed[i] >> 32 != keyed[start] >> 32 {
+                ranges.insert(cell_of(keyed[start]), (start as u32, i as u32));
                 start = i;
             }
         }
         ParticleGrid {
             cell: support,
-            order: keyed.into_iter().map(|(_, i)| i).collect(),
+            order: keyed.into_iter().map(|k| k as u32).collect(),
             ranges,
         }
     }
