@@ -163,7 +163,8 @@ pub fn lattice_variance(h: f32, dx: f32) -> f64 {
     let r = 2.0 * h as f64;
     let dx = dx as f64;
     let n = (r / dx).ceil();
-    if !(n <= LATTICE_SUM_LIMIT as f64) {
+    // Also for a NaN n (an infinite or NaN ratio), which no sum could take.
+    if n.is_nan() || n > LATTICE_SUM_LIMIT as f64 {
         return 0.15 * r * r;
     }
     let n = n as i64;
