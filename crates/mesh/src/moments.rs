@@ -5,7 +5,8 @@
 //! ([`CellOrdered`], the summation densities' layout), so the three cells `z - 1 ..= z + 1`
 //! of each of a cell's 9 neighbour columns are one contiguous run of coordinates. Every
 //! candidate of a run gets its weight `w = max(0, 1 - (|d| / r)^3)` (0 beyond `r` and in the
-//! lanes past the run's end) and is added to the ten sums branch-free, in f32 lanes; the
+//! lanes past the run's end) and is added to the ten sums branch-free, in f32 lanes (a group
+//! of `LANES` with none inside `r`, about 9 in 10 of them, is skipped: it adds only zeros); the
 //! lanes are summed in a fixed order, so the result does not depend on the thread count.
 //! (Before: the simulation's neighbour grid with one call per neighbour, 1.8x the instructions
 //! on the 176k dam-break with f64 sums, 1.4x with f32 ones: 1.01G and 0.80G against 0.57G.)
@@ -108,9 +109,21 @@ fn around_generic(cells: &CellOrdered, runs: &[(usize, usize)], x: [f32; 3], r: 
         while j < e {
             let live = &LIVE[(e - j).min(LANES)];
             let (cx, cy, cz) = (lanes(xs, j), lanes(ys, j), lanes(zs, j));
+            let mut r2 = [0.0f32; LANES];
             for l in 0..LANES {
                 let d = [cx[l] - x[0], cy[l] - x[1], cz[l] - x[2]];
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                r2[l] = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            }
+            // Most candidates of the 27 cells lie beyond r (about 9 in 10 on a lattice): a
+            // chunk with none inside would add only zeros, so it is skipped (the sums are
+            // the same bit for bit).
+            if r2.iter().fold(0u32, |m, &v| m | u32::from(v < r2max)) == 0 {
+                j += LANES;
+                continue;
+            }
+            for l in 0..LANES {
+                let d = [cx[l] - x[0], cy[l] - x[1], cz[l] - x[2]];
+                let r2 = r2[l];
                 let inside = if r2 < r2max { live[l] } else { 0.0 };
                 let q = r2.sqrt() * inv_r;
                 let w = (1.0 - q * q * q) * inside;
