@@ -111,6 +111,10 @@ const OMEGA: Real = 0.35;
 fn omega(smoothing_ratio: f64) -> Real {
     OMEGA * (1.3 / smoothing_ratio).powi(3).min(1.0) as Real
 }
+/// A fluid particle is at a free surface (its density solve only pushes) where its
+/// fluid-only colour gradient |sum_j m_j grad W_ij| exceeds this fraction of a flat
+/// surface's (see [`Dfsph::surface_grad`]).
+const SURFACE: Real = 0.1;
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -372,6 +376,33 @@ pub(crate) struct Dfsph {
     nbr: Neighbours,
     /// The iterations' relaxation, [`omega`] of the scene's h / dx.
     omega: Real,
+    /// Each wall sample's fluid neighbours, for its extrapolated pressure.
+    walls: WallRows,
+    /// The rest summation density the density solve holds: the median initial summation
+    /// density of the interior fluid particles (a cubic lattice at h = 1.3 dx sums to
+    /// 0.9973 rho0), rho0 if there are none.
+    rest: Real,
+    /// 1 where a fluid particle's support is cut by a free surface (its fluid-only
+    /// colour gradient exceeds [`SURFACE`] of a flat surface's), else 0.
+    surface: Vec<u8>,
+    /// The colour gradient |sum_j m_j grad W_ij| of a particle half a spacing inside a flat
+    /// free surface of rest density, rho0 A(dx / 2): the scale of the surface test.
+    surface_grad: Real,
+}
+
+/// The wall samples' fluid neighbours, rebuilt every step: wall sample `b[r]` takes the
+/// pressure extrapolated from fluid particles `j[start[r]..start[r + 1]]` with weights
+/// `w` (rho_f W_bf / sum_f W_bf) and the hydrostatic term `hydro[r]` (Adami et al. 2012,
+/// "A generalized wall boundary condition for smoothed particle hydrodynamics", eq. 27:
+/// p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf), both divided
+/// by the wall's density, so that they give the wall's kappa = p_b / rho_b.
+#[derive(Default)]
+struct WallRows {
+    b: Vec<u32>,
+    start: Vec<u32>,
+    j: Vec<u32>,
+    w: Vec<Real>,
+    hydro: Vec<Real>,
 }
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
@@ -422,6 +453,8 @@ impl Dfsph {
                 });
             }
         }
+        let surface_grad = config.material.rho0 as Real
+            * table.at((0.5 * config.particles.effective_spacing()) as Real).1;
         Dfsph {
             settings: config.solver.clone(),
             fluid: fluid as u32,
@@ -440,6 +473,10 @@ impl Dfsph {
             warnings: Vec::new(),
             nbr: Neighbours::default(),
             omega: omega(config.particles.smoothing_ratio),
+            walls: WallRows::default(),
+            rest: config.material.rho0 as Real,
+            surface: vec![0; total],
+            surface_grad,
         }
     }
 
@@ -462,6 +499,10 @@ impl Dfsph {
     }
 }
 
+fn env_f(name: &str, default: f64) -> f64 {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
 /// Sums `v` over `n` values in a thread-count-independent order.
 fn ordered_sum(v: &[Real]) -> f64 {
     let parts: Vec<f64> = v
@@ -476,6 +517,15 @@ impl Simulation {
     /// initial non-pressure accelerations.
     pub(super) fn dfsph_init(&mut self) {
         self.dfsph_density();
+        let s = self.dfsph.as_mut().expect("DFSPH state");
+        let mut inner: Vec<Real> = (0..self.p.len())
+            .filter(|&i| self.p.id[i] < s.fluid && s.surface[i] == 0)
+            .map(|i| self.p.rho[i])
+            .collect();
+        if !inner.is_empty() {
+            inner.sort_by(|a, b| a.total_cmp(b));
+            s.rest = inner[inner.len() / 2];
+        }
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
 
@@ -495,11 +545,19 @@ impl Simulation {
         let rho0 = self.coef.rho0;
         let grid = &self.grid;
         let periodic = grid.is_periodic();
+        let g = self.coef.gravity;
+        let has_walls = self.walls.is_some();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                density_with::<K, true>(p, grid, k, s, rho0)
+                density_with::<K, true>(p, grid, k, s, rho0);
+                if has_walls {
+                    wall_rows_with::<K, true>(p, grid, k, s, g);
+                }
             } else {
-                density_with::<K, false>(p, grid, k, s, rho0)
+                density_with::<K, false>(p, grid, k, s, rho0);
+                if has_walls {
+                    wall_rows_with::<K, false>(p, grid, k, s, g);
+                }
             }
         });
     }
@@ -650,11 +708,31 @@ impl Simulation {
             inv_dt2: 1.0 / (dt * dt),
             dt,
             density,
+            signed: env_f("OOZE_SIGNED", 1.0) > 0.0,
         };
-        if density {
-            s.kappa.fill(0.0);
+        let warm = if density {
+            env_f("OOZE_WARM", 0.0)
         } else {
-            s.kappa_v.fill(0.0);
+            env_f("OOZE_WARMV", 0.0)
+        } as Real;
+        {
+            let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
+            let (surface, signed) = (&s.surface, sweep.signed);
+            for (i, k) in kappa.iter_mut().enumerate() {
+                *k *= warm;
+                if density && (!signed || surface[i] != 0) {
+                    *k = k.max(0.0);
+                }
+            }
+            s.delta.copy_from_slice(kappa);
+        }
+        let adami = env_f("OOZE_ADAMI", 1.0) > 0.0;
+        if adami {
+            s.walls.extrapolate(&mut s.delta, density);
+        }
+        if warm != 0.0 || (adami && density && !s.walls.b.is_empty()) {
+            let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
+            correct(&mut p.u, rho, id, fluid, ms, &s.plane_grad, &s.nbr, &s.delta, dt);
         }
         let mut start = 0.0;
         let mut error;
@@ -670,6 +748,9 @@ impl Simulation {
             }
             if l >= min_iter && error > DIVERGED * start.max(tol) {
                 return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
+            }
+            if adami {
+                s.walls.extrapolate(&mut s.delta, false);
             }
             let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
             correct(
@@ -788,6 +869,8 @@ struct Sweep {
     dt: Real,
     /// The constant-density solve (offset rho - rho0, kappa >= 0), or the divergence-free.
     density: bool,
+    /// The density solve's kappa takes either sign away from free surfaces.
+    signed: bool,
 }
 
 impl Sweep {
@@ -796,6 +879,7 @@ impl Sweep {
     fn run(&self, p: &Particles, s: &mut Dfsph) {
         let (rho, id, u, ms) = (&p.rho, &p.id, &p.u, &p.mass);
         let (alpha, pg, nbr, fluid) = (&s.alpha, &s.plane_grad, &s.nbr, s.fluid);
+        let (surface, rest, signed) = (&s.surface, s.rest, self.signed);
         let kappa = if self.density {
             &mut s.kappa
         } else {
@@ -807,8 +891,8 @@ impl Sweep {
             inv_dt2,
             dt,
             density,
+            ..
         } = *self;
-        let project = density;
         kappa
             .par_iter_mut()
             .zip(s.delta.par_iter_mut())
@@ -825,9 +909,10 @@ impl Sweep {
                 for (j, g) in nbr.of(i) {
                     div += ms[j] * (ui - u[j]).dot(g);
                 }
-                let offset = if density { rho[i] - rho0 } else { 0.0 };
+                let offset = if density { rho[i] - rest } else { 0.0 };
                 let resid = offset + dt * div;
                 let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
+                let project = density && (!signed || surface[i] != 0);
                 if project {
                     new = new.max(0.0);
                 }
@@ -902,25 +987,28 @@ fn density_with<K: Kernel, const P: bool>(
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
+    let surface_at = SURFACE * s.surface_grad;
     let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
         .rho
         .par_chunks_mut(CHUNK)
         .zip(s.alpha.par_chunks_mut(CHUNK))
         .zip(s.plane_grad.par_chunks_mut(CHUNK))
+        .zip(s.surface.par_chunks_mut(CHUNK))
         .enumerate()
-        .map(|(c, ((rho, alpha), pg))| {
+        .map(|(c, (((rho, alpha), pg), surf))| {
             let mut count = Vec::with_capacity(rho.len());
             let (mut js, mut gs) = (Vec::new(), Vec::new());
-            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
+            let each = rho.iter_mut().zip(alpha).zip(pg).zip(surf);
+            for (l, (((rho, alpha), pg), surf)) in each.enumerate() {
                 let i = c * CHUNK + l;
                 let xi = x[i];
                 if id[i] >= fluid {
-                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
+                    (*rho, *alpha, *pg, *surf) = (rho0, 0.0, Vec3A::ZERO, 0);
                     count.push(0);
                     continue;
                 }
                 let before = js.len();
-                let (r, sum, sq) =
+                let (r, sum, sq, colour) =
                     neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, &mut js, &mut gs);
                 count.push((js.len() - before) as u32);
                 let (r, grad) = planes_share(planes, table, half_dx, rho0, xi, r);
@@ -928,6 +1016,7 @@ fn density_with<K: Kernel, const P: bool>(
                 *rho = r;
                 *alpha = if denom > tiny { r / denom } else { 0.0 };
                 *pg = grad;
+                *surf = u8::from(colour.length() > surface_at);
             }
             (count, js, gs)
         })
@@ -936,7 +1025,7 @@ fn density_with<K: Kernel, const P: bool>(
 }
 
 /// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
-/// included) and sum_j |m_j grad W_ij|^2 (fluid only); appends each neighbour j != i and
+/// included), sum_j |m_j grad W_ij|^2 and sum_j m_j grad W_ij (both fluid only); appends each neighbour j != i and
 /// grad W_ij to `js`, `gs`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -950,9 +1039,9 @@ fn neighbour_sums<K: Kernel, const P: bool>(
     i: usize,
     js: &mut Vec<u32>,
     gs: &mut Vec<Vec3A>,
-) -> (Real, Vec3A, Real) {
+) -> (Real, Vec3A, Real, Vec3A) {
     let s2 = k.support() * k.support();
-    let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+    let (mut r, mut sum, mut sq, mut colour) = (0.0, Vec3A::ZERO, 0.0, Vec3A::ZERO);
     grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
         let dist = r2.sqrt();
         r += ms[j] * k.w(dist);
@@ -966,9 +1055,10 @@ fn neighbour_sums<K: Kernel, const P: bool>(
         sum += mg;
         if id[j] < fluid {
             sq += mg.length_squared();
+            colour += mg;
         }
     });
-    (r, sum, sq)
+    (r, sum, sq, colour)
 }
 
 /// The planes' share of the density at `xi` added to `r`, and its gradient
@@ -992,6 +1082,69 @@ fn planes_share(
         }
     }
     (r, grad)
+}
+
+/// [`WallRows`] of the current positions: each wall sample's fluid neighbours, weights
+/// and hydrostatic term (walls are static or move at a constant velocity: no
+/// acceleration term).
+fn wall_rows_with<K: Kernel, const P: bool>(
+    p: &Particles,
+    grid: &Grid,
+    k: K,
+    s: &mut Dfsph,
+    gravity: Vec3A,
+) {
+    let (x, id, rho, fluid) = (&p.x, &p.id, &p.rho, s.fluid);
+    let s2 = k.support() * k.support();
+    let rows: Vec<(u32, Vec<u32>, Vec<Real>, Real)> = (0..p.len())
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .filter(|&b| id[b] >= fluid)
+        .filter_map(|b| {
+            let (mut js, mut ws) = (Vec::new(), Vec::new());
+            let (mut sum, mut moment) = (0.0, Vec3A::ZERO);
+            grid.for_each_neighbor::<P>(x, x[b], s2, |j, d, r2| {
+                if id[j] < fluid {
+                    let w = k.w(r2.sqrt());
+                    js.push(j as u32);
+                    ws.push(rho[j] * w);
+                    sum += w;
+                    moment += d * (rho[j] * w);
+                }
+            });
+            if js.is_empty() {
+                return None;
+            }
+            let norm = 1.0 / (sum * rho[b]);
+            ws.iter_mut().for_each(|w| *w *= norm);
+            Some((b as u32, js, ws, gravity.dot(moment) * norm))
+        })
+        .collect();
+    let w = &mut s.walls;
+    (w.b.clear(), w.start.clear(), w.j.clear(), w.w.clear(), w.hydro.clear());
+    w.start.push(0);
+    for (b, js, ws, hydro) in rows {
+        w.b.push(b);
+        w.j.extend_from_slice(&js);
+        w.w.extend_from_slice(&ws);
+        w.start.push(w.j.len() as u32);
+        w.hydro.push(hydro);
+    }
+}
+
+impl WallRows {
+    /// Sets each wall sample's entry of `dk` from its fluid neighbours' (plus the
+    /// hydrostatic term if `hydro`): the wall's share of a kappa increment.
+    fn extrapolate(&self, dk: &mut [Real], hydro: bool) {
+        for r in 0..self.b.len() {
+            let range = self.start[r] as usize..self.start[r + 1] as usize;
+            let mut v = if hydro { self.hydro[r] } else { 0.0 };
+            for (&j, &w) in self.j[range.clone()].iter().zip(&self.w[range]) {
+                v += w * dk[j as usize];
+            }
+            dk[self.b[r] as usize] = v;
+        }
+    }
 }
 
 impl Neighbours {

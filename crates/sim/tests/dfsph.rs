@@ -159,6 +159,11 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
     let wc = weakly_compressible_dt();
     let (mut cfg, initial) = column(0.1, 20.0, false);
     divergence_free(&mut cfg);
+    if let Ok(t) = std::env::var("OOZE_TOL") {
+        cfg.solver.density_tolerance = t.parse().unwrap();
+        cfg.solver.divergence_tolerance = t.parse().unwrap();
+        cfg.solver.max_iterations = 1000;
+    }
     let sim = Simulation::new(cfg, initial).unwrap();
     let (ke, profile, dt) = settle_and_profile(sim, "dfsph walls");
     eprintln!(
