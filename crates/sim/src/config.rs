@@ -207,8 +207,9 @@ impl PressureSolver {
 pub struct Solver {
     #[serde(default)]
     pub pressure: PressureSolver,
-    /// DFSPH: the constant-density solve stops when the mean compression
-    /// max(rho* - rho0, 0) / rho0 is below this (dimensionless).
+    /// DFSPH: the constant-density solve stops when the mean |rho*_i - rho_i(0)| / rho0 (the
+    /// predicted density against each particle's initial summation density) is below this
+    /// (dimensionless).
     #[serde(default = "default_tolerance")]
     pub density_tolerance: f64,
     /// DFSPH: the divergence-free solve stops when the mean dt |D rho/Dt| / rho0

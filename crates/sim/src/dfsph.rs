@@ -13,9 +13,9 @@
 //!    with c = 0 (the strain update from grad u of the current velocity is the same code).
 //! 2. v* = u + dt a.
 //! 3. Constant-density solve at x: relaxed Jacobi iterations on the pressure-like kappa
-//!    >= 0 (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of
-//!    the predicted density rho* = rho + dt D rho/Dt(v*) is below
-//!    `solver.density_tolerance`.
+//!    (m^2/s^2, p = kappa rho) until the mean |rho*_i - rho_i(0)| / rho0 of the predicted
+//!    density rho* = rho + dt D rho/Dt(v*) against each particle's initial summation
+//!    density is below `solver.density_tolerance`.
 //! 4. x += dt v* (the floor and box faces clamp as in the other path); new neighbours,
 //!    rho and the stiffness factor alpha.
 //! 5. Divergence-free solve: the same iteration on D rho/Dt(v*), kappa of either sign,
@@ -44,38 +44,52 @@
 //!   1 s to 2.4 at 2.2 s, its isotropic tension was held against the solves' pressure,
 //!   and the sphere gained energy until a particle left the domain at 1.86-2.23 s.
 //! - **Signed, relaxed Jacobi iterations**, kappa += omega (residual) alpha / dt^2 with
-//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). The
-//!   divergence solve's kappa takes either sign, so an expanding region is held together
-//!   as a compressing one is pushed apart; with the papers' clamp only compression was
+//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). Both
+//!   solves' kappa take either sign, so an expanding region is held together as a
+//!   compressing one is pushed apart; with the papers' clamp only compression was
 //!   corrected, and the sphere (whose elastic strain no longer resists a volume change)
 //!   dilated by ratchet, its interior summation density down to 0.63 rho0 at 2 s, and
-//!   spread over the floor. The density solve's kappa is projected on kappa >= 0 (a free
-//!   surface is not pulled together) but an iteration may lower it: the hydrostatic
-//!   column's kinetic energy after 4 s fell from 0.025 to 9e-4 of its peak. omega must
-//!   stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//!   spread over the floor. omega must stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//! - **Each particle's rest density is its own initial summation density** (the density
+//!   solve's residual is rho*_i - rho_i(t = 0), not rho*_i - rho0), and the density solve
+//!   is signed everywhere, free surfaces included. This is the summation-density form of
+//!   what the paper's continuity density does (each particle keeps the volume it starts
+//!   with; the EOS pressure is signed): the kernel's truncation at a free surface and the
+//!   lattice's own deficit (a cubic lattice at h = 1.3 dx sums to 0.9973 rho0) are not
+//!   read as an expansion. Measured: against rho0 with kappa >= 0 at the surface the
+//!   sphere_drop_b body dilated (mean summation-density deficit 0.10 at 0 s, 0.19 at 4 s)
+//!   and stood 1.542 m high at 4 s (+6.2% over the weakly compressible 1.452 m); with the
+//!   own rest density the deficit stays 0.100 and the final height is 1.472 m (+1.4%). A
+//!   lattice-wide rest density (the interior median) with kappa >= 0 only at particles
+//!   whose support a free surface cuts gave 1.528 m. In the hydrostatic column (tolerance
+//!   1e-3) the layer-mean pressure errors went from 2-26% to 2-4.5%.
 //! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
-//!   column: with last step's full kappa the column swung (kinetic energy 0.84 of its
-//!   peak after 4 s), with half of it the layer-mean pressures were 2-11% off, no better
-//!   than from zero; with the papers' clamped iteration a warm start could never be taken
-//!   back (a Newtonian drop went from 3.9 to 12.7 m/s).
+//!   column (own rest density, Adami walls): with last step's full kappa the column swung
+//!   (kinetic energy 0.78 of its peak after 4 s at tolerance 1e-3, 0.28 at 1e-4), with half
+//!   of it the layer means were those of a cold start (within 0.02 points) at 1e-4.
 //! - The planes (floor, box faces) add the density of a half-space of rest density behind
 //!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
 //!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
-//!   the material of a lattice resting on the plane ends.
+//!   the material of a lattice resting on the plane ends. In the solves a plane mirrors
+//!   the particle's kappa (Akinci's single term).
 //! - Wall particles are boundary samples of the fluid's mass rho0 dx^3, moving at their set
 //!   velocity in D rho/Dt; they take part in alpha's first sum (they do not move, so not in
-//!   the second) and mirror each fluid particle's kappa (Akinci et al. 2012, "Versatile
-//!   rigid-fluid coupling for incompressible SPH", eq. 9). Akinci's volume
-//!   Psi_b = rho0 / sum_k W_bk is meant for a single layer; this project's walls are at
-//!   least 2h thick on the fluid's lattice, where it gives the surface layer about 1.7 times
-//!   the mass (measured: 1.5% mean compression in the hydrostatic column at rest, and the
-//!   column was pushed out of its box), while rho0 dx^3 makes a wall the fluid's own lattice.
-//!   The viscous term sees the no-slip mirror velocity of [`crate::walls`], as in the other
-//!   path.
-//! - The pressure the step applied is the sum of both solves' kappa: at rest the
-//!   divergence solve carries the hydrostatic pressure wherever the lattice is below rho0
-//!   (a cubic lattice at h = 1.3 dx sums to 0.9973 rho0), so [`Simulation::pressures`]
-//!   reports p = (kappa + kappa_v) rho.
+//!   the second). Akinci's volume Psi_b = rho0 / sum_k W_bk is meant for a single layer;
+//!   this project's walls are at least 2h thick on the fluid's lattice, where it gives the
+//!   surface layer about 1.7 times the mass, while rho0 dx^3 makes a wall the fluid's own
+//!   lattice. **A wall sample's kappa is the fluid's pressure extrapolated to it** (Adami,
+//!   Hu & Adams 2012, eq. 27: p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) /
+//!   sum_f W_bf, the [`WallRows`] of each step), and it enters the correction as a fluid
+//!   neighbour's does, (kappa_i / rho_i + kappa_b / rho_b). Akinci's mirror (kappa_b =
+//!   kappa_i, one term) holds the column with a pressure that has no hydrostatic gradient
+//!   at the wall: the layer means in the column were 8-17% too high (converged solves at
+//!   t = 0.2 s); with the extrapolation that bias went, leaving a pressure mode that
+//!   alternates between lattice planes (it exerts no force inside the fluid, so the solves
+//!   do not see it; +-28% at depth 2.5 dx, +-0.7% at 20 dx against the lattice rest density
+//!   with the surface projected; much smaller with the own rest density). The viscous
+//!   term sees the no-slip mirror velocity of [`crate::walls`], as in the other path.
+//! - The pressure the step applied is the sum of both solves' kappa, so
+//!   [`Simulation::pressures`] reports p = (kappa + kappa_v) rho.
 //!
 //! Every solve's iterations and the error it reached are recorded per frame
 //! ([`SolverFrame`]); a solve that stops at `solver.max_iterations` is a
@@ -111,10 +125,6 @@ const OMEGA: Real = 0.35;
 fn omega(smoothing_ratio: f64) -> Real {
     OMEGA * (1.3 / smoothing_ratio).powi(3).min(1.0) as Real
 }
-/// A fluid particle is at a free surface (its density solve only pushes) where its
-/// fluid-only colour gradient |sum_j m_j grad W_ij| exceeds this fraction of a flat
-/// surface's (see [`Dfsph::surface_grad`]).
-const SURFACE: Real = 0.1;
 /// Entries of the half-space table.
 const TABLE: usize = 256;
 
@@ -128,7 +138,8 @@ pub struct SolverFrame {
     /// The same for the divergence-free solves.
     pub divergence_iterations: u64,
     pub divergence_iterations_max: u32,
-    /// The largest mean compression max(rho* - rho0, 0)/rho0 a density solve stopped at.
+    /// The largest mean |rho*_i - rho_i(0)| / rho0 a density solve stopped at (rho_i(0) the
+    /// particle's rest density, its initial summation density).
     pub density_error: f64,
     /// The largest mean dt |D rho/Dt|/rho0 a divergence solve stopped at.
     pub divergence_error: f64,
@@ -378,16 +389,9 @@ pub(crate) struct Dfsph {
     omega: Real,
     /// Each wall sample's fluid neighbours, for its extrapolated pressure.
     walls: WallRows,
-    /// The rest summation density the density solve holds: the median initial summation
-    /// density of the interior fluid particles (a cubic lattice at h = 1.3 dx sums to
-    /// 0.9973 rho0), rho0 if there are none.
-    rest: Real,
-    /// 1 where a fluid particle's support is cut by a free surface (its fluid-only
-    /// colour gradient exceeds [`SURFACE`] of a flat surface's), else 0.
-    surface: Vec<u8>,
-    /// The colour gradient |sum_j m_j grad W_ij| of a particle half a spacing inside a flat
-    /// free surface of rest density, rho0 A(dx / 2): the scale of the surface test.
-    surface_grad: Real,
+    /// Each fluid particle's rest density, by id: its own summation density in the
+    /// initial state (see the module documentation).
+    rest: Vec<Real>,
 }
 
 /// The wall samples' fluid neighbours, rebuilt every step: wall sample `b[r]` takes the
@@ -453,8 +457,6 @@ impl Dfsph {
                 });
             }
         }
-        let surface_grad = config.material.rho0 as Real
-            * table.at((0.5 * config.particles.effective_spacing()) as Real).1;
         Dfsph {
             settings: config.solver.clone(),
             fluid: fluid as u32,
@@ -474,9 +476,7 @@ impl Dfsph {
             nbr: Neighbours::default(),
             omega: omega(config.particles.smoothing_ratio),
             walls: WallRows::default(),
-            rest: config.material.rho0 as Real,
-            surface: vec![0; total],
-            surface_grad,
+            rest: Vec::new(),
         }
     }
 
@@ -499,10 +499,6 @@ impl Dfsph {
     }
 }
 
-fn env_f(name: &str, default: f64) -> f64 {
-    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
-
 /// Sums `v` over `n` values in a thread-count-independent order.
 fn ordered_sum(v: &[Real]) -> f64 {
     let parts: Vec<f64> = v
@@ -518,13 +514,11 @@ impl Simulation {
     pub(super) fn dfsph_init(&mut self) {
         self.dfsph_density();
         let s = self.dfsph.as_mut().expect("DFSPH state");
-        let mut inner: Vec<Real> = (0..self.p.len())
-            .filter(|&i| self.p.id[i] < s.fluid && s.surface[i] == 0)
-            .map(|i| self.p.rho[i])
-            .collect();
-        if !inner.is_empty() {
-            inner.sort_by(|a, b| a.total_cmp(b));
-            s.rest = inner[inner.len() / 2];
+        s.rest = vec![self.coef.rho0; s.fluid as usize];
+        for (&id, &rho) in self.p.id.iter().zip(&self.p.rho) {
+            if id < s.fluid {
+                s.rest[id as usize] = rho;
+            }
         }
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
@@ -699,40 +693,28 @@ impl Simulation {
         let p = &mut self.p;
         let fluid = s.fluid;
         // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
-        // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
-        // pushes compressed particles apart but never pulls a free surface together
-        // (departures: see the module documentation).
+        // pressure, against each particle's own rest density (departures: see the module
+        // documentation).
         let sweep = Sweep {
             rho0,
             relax: s.omega,
             inv_dt2: 1.0 / (dt * dt),
             dt,
             density,
-            signed: env_f("OOZE_SIGNED", 1.0) > 0.0,
         };
-        let warm = if density {
-            env_f("OOZE_WARM", 0.0)
-        } else {
-            env_f("OOZE_WARMV", 0.0)
-        } as Real;
-        {
-            let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
-            let (surface, signed) = (&s.surface, sweep.signed);
-            for (i, k) in kappa.iter_mut().enumerate() {
-                *k *= warm;
-                if density && (!signed || surface[i] != 0) {
-                    *k = k.max(0.0);
-                }
-            }
-            s.delta.copy_from_slice(kappa);
-        }
-        let adami = env_f("OOZE_ADAMI", 1.0) > 0.0;
-        if adami {
+        let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
+        kappa.fill(0.0);
+        if !s.walls.b.is_empty() {
+            // The walls' pressure starts from the hydrostatic term (density solve).
+            s.delta.fill(0.0);
             s.walls.extrapolate(&mut s.delta, density);
-        }
-        if warm != 0.0 || (adami && density && !s.walls.b.is_empty()) {
-            let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
-            correct(&mut p.u, rho, id, fluid, ms, &s.plane_grad, &s.nbr, &s.delta, dt);
+            for &b in &s.walls.b {
+                kappa[b as usize] = s.delta[b as usize];
+            }
+            if density {
+                let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
+                correct(&mut p.u, rho, id, fluid, ms, &s.plane_grad, &s.nbr, &s.delta, dt);
+            }
         }
         let mut start = 0.0;
         let mut error;
@@ -749,8 +731,12 @@ impl Simulation {
             if l >= min_iter && error > DIVERGED * start.max(tol) {
                 return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
             }
-            if adami {
+            if !s.walls.b.is_empty() {
                 s.walls.extrapolate(&mut s.delta, false);
+                let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
+                for &b in &s.walls.b {
+                    kappa[b as usize] += s.delta[b as usize];
+                }
             }
             let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
             correct(
@@ -869,8 +855,6 @@ struct Sweep {
     dt: Real,
     /// The constant-density solve (offset rho - rho0, kappa >= 0), or the divergence-free.
     density: bool,
-    /// The density solve's kappa takes either sign away from free surfaces.
-    signed: bool,
 }
 
 impl Sweep {
@@ -879,49 +863,47 @@ impl Sweep {
     fn run(&self, p: &Particles, s: &mut Dfsph) {
         let (rho, id, u, ms) = (&p.rho, &p.id, &p.u, &p.mass);
         let (alpha, pg, nbr, fluid) = (&s.alpha, &s.plane_grad, &s.nbr, s.fluid);
-        let (surface, rest, signed) = (&s.surface, s.rest, self.signed);
-        let kappa = if self.density {
-            &mut s.kappa
-        } else {
-            &mut s.kappa_v
-        };
+        let rest = &s.rest;
+        let kappa: &[Real] = if self.density { &s.kappa } else { &s.kappa_v };
         let Sweep {
             rho0,
             relax,
             inv_dt2,
             dt,
             density,
-            ..
         } = *self;
-        kappa
+        s.delta
             .par_iter_mut()
-            .zip(s.delta.par_iter_mut())
             .zip(s.err.par_iter_mut())
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, ((kap, del), err))| {
+            .for_each(|(i, (del, err))| {
                 if id[i] >= fluid {
                     (*del, *err) = (0.0, 0.0);
                     return;
                 }
-                let ui = u[i];
+                let (ui, ki) = (u[i], kappa[i]);
                 let mut div = ui.dot(pg[i]);
                 for (j, g) in nbr.of(i) {
                     div += ms[j] * (ui - u[j]).dot(g);
                 }
-                let offset = if density { rho[i] - rest } else { 0.0 };
+                let offset = if density { rho[i] - rest[id[i] as usize] } else { 0.0 };
                 let resid = offset + dt * div;
-                let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
-                let project = density && (!signed || surface[i] != 0);
-                if project {
-                    new = new.max(0.0);
-                }
-                *del = new - *kap;
-                *kap = new;
-                // The density solve's error is the compression left, the divergence
-                // solve's the rate of either sign.
-                *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
+                let new = ki + relax * resid * inv_dt2 * alpha[i];
+                *del = new - ki;
+                // Either solve's error is its residual of either sign.
+                *err = resid.abs() / rho0;
             });
+        let kappa = if self.density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
+        kappa
+            .par_iter_mut()
+            .zip(s.delta.par_iter())
+            .with_min_len(MIN_LEN)
+            .for_each(|(k, d)| *k += d);
     }
 }
 
@@ -987,28 +969,25 @@ fn density_with<K: Kernel, const P: bool>(
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    let surface_at = SURFACE * s.surface_grad;
     let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
         .rho
         .par_chunks_mut(CHUNK)
         .zip(s.alpha.par_chunks_mut(CHUNK))
         .zip(s.plane_grad.par_chunks_mut(CHUNK))
-        .zip(s.surface.par_chunks_mut(CHUNK))
         .enumerate()
-        .map(|(c, (((rho, alpha), pg), surf))| {
+        .map(|(c, ((rho, alpha), pg))| {
             let mut count = Vec::with_capacity(rho.len());
             let (mut js, mut gs) = (Vec::new(), Vec::new());
-            let each = rho.iter_mut().zip(alpha).zip(pg).zip(surf);
-            for (l, (((rho, alpha), pg), surf)) in each.enumerate() {
+            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
                 let i = c * CHUNK + l;
                 let xi = x[i];
                 if id[i] >= fluid {
-                    (*rho, *alpha, *pg, *surf) = (rho0, 0.0, Vec3A::ZERO, 0);
+                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
                     count.push(0);
                     continue;
                 }
                 let before = js.len();
-                let (r, sum, sq, colour) =
+                let (r, sum, sq) =
                     neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, &mut js, &mut gs);
                 count.push((js.len() - before) as u32);
                 let (r, grad) = planes_share(planes, table, half_dx, rho0, xi, r);
@@ -1016,7 +995,6 @@ fn density_with<K: Kernel, const P: bool>(
                 *rho = r;
                 *alpha = if denom > tiny { r / denom } else { 0.0 };
                 *pg = grad;
-                *surf = u8::from(colour.length() > surface_at);
             }
             (count, js, gs)
         })
@@ -1025,7 +1003,7 @@ fn density_with<K: Kernel, const P: bool>(
 }
 
 /// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
-/// included), sum_j |m_j grad W_ij|^2 and sum_j m_j grad W_ij (both fluid only); appends each neighbour j != i and
+/// included) and sum_j |m_j grad W_ij|^2 (fluid only); appends each neighbour j != i and
 /// grad W_ij to `js`, `gs`.
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -1039,9 +1017,9 @@ fn neighbour_sums<K: Kernel, const P: bool>(
     i: usize,
     js: &mut Vec<u32>,
     gs: &mut Vec<Vec3A>,
-) -> (Real, Vec3A, Real, Vec3A) {
+) -> (Real, Vec3A, Real) {
     let s2 = k.support() * k.support();
-    let (mut r, mut sum, mut sq, mut colour) = (0.0, Vec3A::ZERO, 0.0, Vec3A::ZERO);
+    let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
     grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
         let dist = r2.sqrt();
         r += ms[j] * k.w(dist);
@@ -1055,10 +1033,9 @@ fn neighbour_sums<K: Kernel, const P: bool>(
         sum += mg;
         if id[j] < fluid {
             sq += mg.length_squared();
-            colour += mg;
         }
     });
-    (r, sum, sq, colour)
+    (r, sum, sq)
 }
 
 /// The planes' share of the density at `xi` added to `r`, and its gradient

@@ -130,29 +130,21 @@ fn weakly_compressible_dt() -> f64 {
 /// Issue 11: with DFSPH the column stands: layer-mean pressure (kappa + kappa_v) rho within
 /// 1% of rho0 g depth below the top two layers, at a dt at least 5x the weakly
 /// compressible run's. nu = 0.1 (no acoustic modes to damp) puts the viscous bound at
-/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms) and the column now settles
-/// (kinetic energy 9.0e-4 of its peak after 4 s, with the signed, projected solves), but
-/// the per-step pressure (kappa + kappa_v) rho is not the hydrostatic one: layer means
-/// 3% to 24% off inside. Each solve stops at its tolerance after 1-2 Jacobi iterations
-/// from zero, which does not propagate a pressure through 20 layers; a warm start (full
-/// or half of last step's kappa) made the column swing (kinetic energy 0.84 of its peak
-/// with the full one) or left the layer means 2-11% off (half).
+/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms); with each particle's own
+/// initial summation density as its rest density and the wall samples' pressure
+/// extrapolated from the fluid (Adami et al. 2012) the lattice stays and the layer means
+/// below the top two are -1.9% to -4.5% off at the default tolerance 1e-3 (kinetic energy
+/// 2.2e-3 of its peak after 4 s), and -1.2% to +1.1% at tolerance 1e-4 (kinetic energy
+/// 3.9e-4 to 5.8e-4 of its peak), against 3-24% before. What is left is a pressure mode
+/// alternating between lattice planes (largest near the surface) and, at 1e-3, a bias from
+/// the unconverged solves (1-2 iterations from zero pressure do not carry a pressure
+/// through 20 layers; a warm start with last step's full kappa made the column swing,
+/// kinetic energy 0.78 of its peak, and half of it changed nothing).
 ///
-/// Tried since (commit 887a9bd, reverted in the next): a preconditioned conjugate
-/// gradient on A = dt^2 D G (symmetric in the mass-weighted product, its diagonal 1/alpha)
-/// with an active set for kappa >= 0, warm-started from last step's p / rho^2. Three
-/// findings: (1) the cubic lattice sums to 0.9973 rho0, so the interior read "not
-/// compressed" and was left at zero pressure: the column fell and lost its lattice
-/// (holding the lattice's own summation density fixes it); (2) with the wall samples
-/// entering once (Akinci), a uniform pressure pushes the fluid into the wall, and the
-/// layers next to the floor read +110%, every layer's mean +15-20% (the side walls);
-/// entering twice (a mirror with the reflected velocity, which keeps A symmetric) brought
-/// the layer means inside to +-2% at first, but the predicted density then over-counts the
-/// wall and the column did not settle; (3) even converged (tolerance 1e-5, cold start)
-/// the per-particle pressure scatters by +-100% once the lattice is lost (D G's
-/// near-null, particle-scale modes), and the layer means stayed 2-12% off. Next: keep the
-/// lattice (a per-particle rest density from the start) and report a Shepard-averaged
-/// pressure, or a consistent pressure boundary (Band et al. 2018).
+/// Earlier findings (commit 887a9bd, reverted in the next): a preconditioned conjugate
+/// gradient with an active set for kappa >= 0 left the layer means 2-12% off, with the
+/// per-particle pressure scattering +-100% once the lattice was lost (the pressure modes
+/// that exert no force). `OOZE_TOL=1e-4` runs this test at that tolerance.
 #[test]
 #[ignore = "issue 11 target not met: the DFSPH column's pressure is not hydrostatic (see the doc comment)"]
 fn dfsph_hydrostatic_column_between_wall_particles() {
@@ -160,8 +152,8 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
     let (mut cfg, initial) = column(0.1, 20.0, false);
     divergence_free(&mut cfg);
     if let Ok(t) = std::env::var("OOZE_TOL") {
-        cfg.solver.density_tolerance = t.parse().unwrap();
-        cfg.solver.divergence_tolerance = t.parse().unwrap();
+        let t: f64 = t.parse().expect("OOZE_TOL: a number");
+        (cfg.solver.density_tolerance, cfg.solver.divergence_tolerance) = (t, t);
         cfg.solver.max_iterations = 1000;
     }
     let sim = Simulation::new(cfg, initial).unwrap();

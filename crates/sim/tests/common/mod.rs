@@ -58,15 +58,11 @@ pub fn start(cfg: SimConfig, positions: Vec<DVec3>, velocities: Vec<DVec3>) -> S
 pub fn settle(sim: &mut Simulation) -> (f64, f64) {
     let (mut peak, mut kinetic) = (0.0f64, 0.0);
     let mut t = 0.0;
-    let end: f64 = std::env::var("OOZE_TEND").ok().map_or(4.0, |v| v.parse().unwrap());
-    while t < end - 1e-9 {
+    while t < 4.0 {
         t += 0.02;
         sim.advance_to(t, |_| {}).unwrap();
         kinetic = sim.stats().kinetic;
         peak = peak.max(kinetic);
-        if std::env::var("OOZE_TRACE").is_ok() && (t * 50.0).round() as i64 % 10 == 0 {
-            eprintln!("t {t:.2} ke {kinetic:.3e} steps {} {:?}", sim.steps(), sim.take_solver_frame());
-        }
         if t > 1.0 && kinetic < 1e-5 * peak {
             break;
         }
