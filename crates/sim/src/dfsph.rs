@@ -62,7 +62,12 @@
 //!   own rest density the deficit stays 0.100 and the final height is 1.472 m (+1.4%). A
 //!   lattice-wide rest density (the interior median) with kappa >= 0 only at particles
 //!   whose support a free surface cuts gave 1.528 m. In the hydrostatic column (tolerance
-//!   1e-3) the layer-mean pressure errors went from 2-26% to 2-4.5%.
+//!   1e-3, with the wall extrapolation below) the layer-mean pressure errors went from
+//!   2-26% to 2-4.5%.
+//!   Not yet right: sphere_drop_a (the most fluid) stops at 3.07 s, the divergence solve
+//!   diverging at one particle (it completed with the clamped density solve); making
+//!   particles with fewer than 20 neighbours push-only (SPlisHSPlasH's rule for the
+//!   divergence solve) made it worse (a particle left the domain at 1.09 s).
 //! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
 //!   column (own rest density, Adami walls): with last step's full kappa the column swung
 //!   (kinetic energy 0.78 of its peak after 4 s at tolerance 1e-3, 0.28 at 1e-4), with half
@@ -77,7 +82,9 @@
 //!   the second). Akinci's volume Psi_b = rho0 / sum_k W_bk is meant for a single layer;
 //!   this project's walls are at least 2h thick on the fluid's lattice, where it gives the
 //!   surface layer about 1.7 times the mass, while rho0 dx^3 makes a wall the fluid's own
-//!   lattice. **A wall sample's kappa is the fluid's pressure extrapolated to it** (Adami,
+//!   lattice. They mirror each fluid particle's kappa (Akinci et al. 2012, one term).
+//!   Implemented but off ([`WALL_EXTRAPOLATION`]): a wall sample's kappa as the fluid's
+//!   pressure extrapolated to it (Adami,
 //!   Hu & Adams 2012, eq. 27: p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) /
 //!   sum_f W_bf, the [`WallRows`] of each step), and it enters the correction as a fluid
 //!   neighbour's does, (kappa_i / rho_i + kappa_b / rho_b). Akinci's mirror (kappa_b =
@@ -86,7 +93,7 @@
 //!   t = 0.2 s); with the extrapolation that bias went, leaving a pressure mode that
 //!   alternates between lattice planes (it exerts no force inside the fluid, so the solves
 //!   do not see it; +-28% at depth 2.5 dx, +-0.7% at 20 dx against the lattice rest density
-//!   with the surface projected; much smaller with the own rest density). The viscous
+//!   with the surface projected; +-1% with the own rest density). The viscous
 //!   term sees the no-slip mirror velocity of [`crate::walls`], as in the other path.
 //! - The pressure the step applied is the sum of both solves' kappa, so
 //!   [`Simulation::pressures`] reports p = (kappa + kappa_v) rho.
@@ -120,6 +127,13 @@ const DIVERGED: f64 = 10.0;
 /// so [`omega`] scales this as (1.3 dx / h)^3 above 1.3 dx (omega x ratio 1.7 at 1.6 and
 /// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop).
 const OMEGA: Real = 0.35;
+
+/// Whether wall samples take the fluid's pressure extrapolated to them ([`WallRows`], Adami
+/// et al. 2012) instead of Akinci's mirror (kappa_b = kappa_i, one term). Off: with it the
+/// hydrostatic column's layer means improved from 3-24% to 2-4.5% off, but the channel
+/// start-up tests failed (at 0.3 s Poiseuille 9.6% and Couette 50% L2, against 1.25% and
+/// 0.37% with the mirror; the same with it in the density solve only). Not understood yet.
+const WALL_EXTRAPOLATION: bool = false;
 
 /// The relaxation for the smoothing ratio h / dx (see [`OMEGA`]).
 fn omega(smoothing_ratio: f64) -> Real {
@@ -702,9 +716,14 @@ impl Simulation {
             dt,
             density,
         };
-        let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
+        let kappa = if density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
         kappa.fill(0.0);
-        if !s.walls.b.is_empty() {
+        let adami = WALL_EXTRAPOLATION;
+        if adami && !s.walls.b.is_empty() {
             // The walls' pressure starts from the hydrostatic term (density solve).
             s.delta.fill(0.0);
             s.walls.extrapolate(&mut s.delta, density);
@@ -713,7 +732,17 @@ impl Simulation {
             }
             if density {
                 let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
-                correct(&mut p.u, rho, id, fluid, ms, &s.plane_grad, &s.nbr, &s.delta, dt);
+                correct(
+                    &mut p.u,
+                    rho,
+                    id,
+                    fluid,
+                    ms,
+                    &s.plane_grad,
+                    &s.nbr,
+                    &s.delta,
+                    dt,
+                );
             }
         }
         let mut start = 0.0;
@@ -731,9 +760,13 @@ impl Simulation {
             if l >= min_iter && error > DIVERGED * start.max(tol) {
                 return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
             }
-            if !s.walls.b.is_empty() {
+            if adami && !s.walls.b.is_empty() {
                 s.walls.extrapolate(&mut s.delta, false);
-                let kappa = if density { &mut s.kappa } else { &mut s.kappa_v };
+                let kappa = if density {
+                    &mut s.kappa
+                } else {
+                    &mut s.kappa_v
+                };
                 for &b in &s.walls.b {
                     kappa[b as usize] += s.delta[b as usize];
                 }
@@ -887,7 +920,11 @@ impl Sweep {
                 for (j, g) in nbr.of(i) {
                     div += ms[j] * (ui - u[j]).dot(g);
                 }
-                let offset = if density { rho[i] - rest[id[i] as usize] } else { 0.0 };
+                let offset = if density {
+                    rho[i] - rest[id[i] as usize]
+                } else {
+                    0.0
+                };
                 let resid = offset + dt * div;
                 let new = ki + relax * resid * inv_dt2 * alpha[i];
                 *del = new - ki;
@@ -1098,7 +1135,13 @@ fn wall_rows_with<K: Kernel, const P: bool>(
         })
         .collect();
     let w = &mut s.walls;
-    (w.b.clear(), w.start.clear(), w.j.clear(), w.w.clear(), w.hydro.clear());
+    (
+        w.b.clear(),
+        w.start.clear(),
+        w.j.clear(),
+        w.w.clear(),
+        w.hydro.clear(),
+    );
     w.start.push(0);
     for (b, js, ws, hydro) in rows {
         w.b.push(b);

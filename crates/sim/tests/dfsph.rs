@@ -130,12 +130,14 @@ fn weakly_compressible_dt() -> f64 {
 /// Issue 11: with DFSPH the column stands: layer-mean pressure (kappa + kappa_v) rho within
 /// 1% of rho0 g depth below the top two layers, at a dt at least 5x the weakly
 /// compressible run's. nu = 0.1 (no acoustic modes to damp) puts the viscous bound at
-/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms); with each particle's own
-/// initial summation density as its rest density and the wall samples' pressure
-/// extrapolated from the fluid (Adami et al. 2012) the lattice stays and the layer means
-/// below the top two are -1.9% to -4.5% off at the default tolerance 1e-3 (kinetic energy
-/// 2.2e-3 of its peak after 4 s), and -1.2% to +1.1% at tolerance 1e-4 (kinetic energy
-/// 3.9e-4 to 5.8e-4 of its peak), against 3-24% before. What is left is a pressure mode
+/// 5.3 ms. NOT MET yet: dt is 6.3x (5.0 ms against 0.80 ms). With each particle's own
+/// initial summation density as its rest density and the walls as Akinci's mirror (the
+/// default) the layer means are 2-107% off (the bottom layer worst). With the wall samples'
+/// pressure extrapolated from the fluid (Adami et al. 2012; `WALL_EXTRAPOLATION` in
+/// dfsph.rs, off because the channel tests below fail with it) the lattice stays and the
+/// layer means below the top two are -1.9% to -4.5% off at the default tolerance 1e-3
+/// (kinetic energy 2.2e-3 of its peak after 4 s), and -1.2% to +1.1% at tolerance 1e-4
+/// (kinetic energy 3.9e-4 to 5.8e-4 of its peak). What is left there is a pressure mode
 /// alternating between lattice planes (largest near the surface) and, at 1e-3, a bias from
 /// the unconverged solves (1-2 iterations from zero pressure do not carry a pressure
 /// through 20 layers; a warm start with last step's full kappa made the column swing,
@@ -153,7 +155,10 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
     divergence_free(&mut cfg);
     if let Ok(t) = std::env::var("OOZE_TOL") {
         let t: f64 = t.parse().expect("OOZE_TOL: a number");
-        (cfg.solver.density_tolerance, cfg.solver.divergence_tolerance) = (t, t);
+        (
+            cfg.solver.density_tolerance,
+            cfg.solver.divergence_tolerance,
+        ) = (t, t);
         cfg.solver.max_iterations = 1000;
     }
     let sim = Simulation::new(cfg, initial).unwrap();
