@@ -554,7 +554,8 @@ impl Simulation {
         let grid = &self.grid;
         let periodic = grid.is_periodic();
         let g = self.coef.gravity;
-        let has_walls = self.walls.is_some();
+        // The wall rows are only read with the extrapolation on.
+        let has_walls = self.walls.is_some() && WALL_EXTRAPOLATION;
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
                 density_with::<K, true>(p, grid, k, s, rho0);
@@ -1135,13 +1136,11 @@ fn wall_rows_with<K: Kernel, const P: bool>(
         })
         .collect();
     let w = &mut s.walls;
-    (
-        w.b.clear(),
-        w.start.clear(),
-        w.j.clear(),
-        w.w.clear(),
-        w.hydro.clear(),
-    );
+    w.b.clear();
+    w.start.clear();
+    w.j.clear();
+    w.w.clear();
+    w.hydro.clear();
     w.start.push(0);
     for (b, js, ws, hydro) in rows {
         w.b.push(b);
