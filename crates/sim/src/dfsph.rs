@@ -61,17 +61,20 @@
 //!   and stood 1.542 m high at 4 s (+6.2% over the weakly compressible 1.452 m); with the
 //!   own rest density the deficit stays 0.100 and the final height is 1.472 m (+1.4%). A
 //!   lattice-wide rest density (the interior median) with kappa >= 0 only at particles
-//!   whose support a free surface cuts gave 1.528 m. In the hydrostatic column (tolerance
-//!   1e-3, with the wall extrapolation below) the layer-mean pressure errors went from
-//!   2-26% to 2-4.5%.
-//!   Not yet right: sphere_drop_a (the most fluid) stops at 3.07 s, the divergence solve
-//!   diverging at one particle (it completed with the clamped density solve); making
-//!   particles with fewer than 20 neighbours push-only (SPlisHSPlasH's rule for the
-//!   divergence solve) made it worse (a particle left the domain at 1.09 s).
+//!   whose support a free surface cuts gave 1.528 m. On the previous main sphere_drop_a
+//!   stopped at 3.07 s with this rule (the divergence solve diverging at one particle);
+//!   on this one all five paper scenes run to their end (docs/model.md, "Status").
+//! - **A fluid that fills its container** (no particle starts below 0.9 rho0, i.e. no
+//!   free surface) has the mean of its density residual dropped ([`Sweep::closed`]): with
+//!   walls that mirror a pressure, a uniform kappa exerts no force, and a sheared lattice's
+//!   summation density drifts at a fixed volume (Couette channel: 0.57% / 0.06% L2 at
+//!   0.1 / 0.3 s with it; without it the uniform pressure grew until the channel was 50%
+//!   off at 0.3 s).
 //! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
-//!   column (own rest density, Adami walls): with last step's full kappa the column swung
-//!   (kinetic energy 0.78 of its peak after 4 s at tolerance 1e-3, 0.28 at 1e-4), with half
-//!   of it the layer means were those of a cold start (within 0.02 points) at 1e-4.
+//!   column (own rest density, wall extrapolation): with last step's kappa + kappa_v as
+//!   the density solve's start the column swung (kinetic energy 0.66 of its peak after
+//!   4 s at tolerance 1e-3); on the previous branch, with last step's kappa, 0.78 at 1e-3
+//!   and 0.28 at 1e-4.
 //! - The planes (floor, box faces) add the density of a half-space of rest density behind
 //!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
 //!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
@@ -82,19 +85,24 @@
 //!   the second). Akinci's volume Psi_b = rho0 / sum_k W_bk is meant for a single layer;
 //!   this project's walls are at least 2h thick on the fluid's lattice, where it gives the
 //!   surface layer about 1.7 times the mass, while rho0 dx^3 makes a wall the fluid's own
-//!   lattice. They mirror each fluid particle's kappa (Akinci et al. 2012, one term).
-//!   Implemented but off ([`WALL_EXTRAPOLATION`]): a wall sample's kappa as the fluid's
-//!   pressure extrapolated to it (Adami,
-//!   Hu & Adams 2012, eq. 27: p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) /
-//!   sum_f W_bf, the [`WallRows`] of each step), and it enters the correction as a fluid
-//!   neighbour's does, (kappa_i / rho_i + kappa_b / rho_b). Akinci's mirror (kappa_b =
-//!   kappa_i, one term) holds the column with a pressure that has no hydrostatic gradient
-//!   at the wall: the layer means in the column were 8-17% too high (converged solves at
-//!   t = 0.2 s); with the extrapolation that bias went, leaving a pressure mode that
-//!   alternates between lattice planes (it exerts no force inside the fluid, so the solves
-//!   do not see it; +-28% at depth 2.5 dx, +-0.7% at 20 dx against the lattice rest density
-//!   with the surface projected; +-1% with the own rest density). The viscous
-//!   term sees the no-slip mirror velocity of [`crate::walls`], as in the other path.
+//!   lattice. A wall sample's kappa is the fluid's pressure extrapolated to it (Adami,
+//!   Hu & Adams 2012, eq. 27, the [`WallRows`] of each step), and it enters the
+//!   correction as a fluid neighbour's does, (kappa_i / rho_i + kappa_b / rho_b):
+//!   p_b = (sum_f p_f W_bf + rho_f (g . n_b)(n_b . sum_f (x_b - x_f) W_bf)) / sum_f W_bf,
+//!   with **only the wall-normal part of the hydrostatic term** (n_b the sample's unit
+//!   normal into the fluid from the initial state, [`wall_normals`]; the full vector
+//!   where a sample had no fluid neighbour then). The normal momentum balance at a wall
+//!   sets dp/dn = rho g . n; along a wall the pressure is the fluid's own (in a channel
+//!   driven along its walls the body force is held by viscosity, not pressure). Measured:
+//!   the channels come out the same with the full term and with the normal part (the
+//!   lattice's tangential moment averages out); the column's layer means are -0.70% to
+//!   +0.85% with the normal part at tolerance 1e-4 (-1.2% to +1.1% with the full term on
+//!   the previous branch). Akinci's mirror instead (kappa_b = kappa_i, one term) holds
+//!   the column with a pressure that has no hydrostatic gradient at the wall: layer means
+//!   2-107% off and the lattice lost; half the extrapolated kappa: 1-29%. What is left is
+//!   a pressure mode that alternates between lattice planes (it exerts no force inside the
+//!   fluid, so the solves do not see it). The viscous term sees the no-slip mirror
+//!   velocity of [`crate::walls`], as in the other path.
 //! - The pressure the step applied is the sum of both solves' kappa, so
 //!   [`Simulation::pressures`] reports p = (kappa + kappa_v) rho.
 //!
@@ -127,13 +135,6 @@ const DIVERGED: f64 = 10.0;
 /// so [`omega`] scales this as (1.3 dx / h)^3 above 1.3 dx (omega x ratio 1.7 at 1.6 and
 /// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop).
 const OMEGA: Real = 0.35;
-
-/// Whether wall samples take the fluid's pressure extrapolated to them ([`WallRows`], Adami
-/// et al. 2012) instead of Akinci's mirror (kappa_b = kappa_i, one term). Off: with it the
-/// hydrostatic column's layer means improved from 3-24% to 2-4.5% off, but the channel
-/// start-up tests failed (at 0.3 s Poiseuille 9.6% and Couette 50% L2, against 1.25% and
-/// 0.37% with the mirror; the same with it in the density solve only). Not understood yet.
-const WALL_EXTRAPOLATION: bool = false;
 
 /// The relaxation for the smoothing ratio h / dx (see [`OMEGA`]).
 fn omega(smoothing_ratio: f64) -> Real {
@@ -406,6 +407,9 @@ pub(crate) struct Dfsph {
     /// Each fluid particle's rest density, by id: its own summation density in the
     /// initial state (see the module documentation).
     rest: Vec<Real>,
+    /// Whether the fluid fills its container (no free surface in the initial state): the
+    /// density solve then drops the mean of its residual (see [`Sweep::closed`]).
+    closed: bool,
 }
 
 /// The wall samples' fluid neighbours, rebuilt every step: wall sample `b[r]` takes the
@@ -421,6 +425,9 @@ struct WallRows {
     j: Vec<u32>,
     w: Vec<Real>,
     hydro: Vec<Real>,
+    /// Each wall sample's unit normal into the fluid, by `id - fluid`, from its fluid
+    /// neighbours in the initial state (zero where it had none).
+    normal: Vec<Vec3A>,
 }
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
@@ -491,6 +498,7 @@ impl Dfsph {
             omega: omega(config.particles.smoothing_ratio),
             walls: WallRows::default(),
             rest: Vec::new(),
+            closed: false,
         }
     }
 
@@ -534,6 +542,21 @@ impl Simulation {
                 s.rest[id as usize] = rho;
             }
         }
+        // No free surface: every fluid particle starts with at least 0.9 rho0 (a particle
+        // whose support a free surface cuts has 0.5-0.75 rho0).
+        s.closed = s.rest.iter().all(|&r| r > 0.9 * self.coef.rho0);
+        if self.walls.is_some() {
+            let (p, grid) = (&self.p, &self.grid);
+            let periodic = grid.is_periodic();
+            s.walls.normal = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+                if periodic {
+                    wall_normals::<K, true>(p, grid, k, s.fluid)
+                } else {
+                    wall_normals::<K, false>(p, grid, k, s.fluid)
+                }
+            });
+            self.dfsph_density();
+        }
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
 
@@ -554,8 +577,7 @@ impl Simulation {
         let grid = &self.grid;
         let periodic = grid.is_periodic();
         let g = self.coef.gravity;
-        // The wall rows are only read with the extrapolation on.
-        let has_walls = self.walls.is_some() && WALL_EXTRAPOLATION;
+        let has_walls = self.walls.is_some();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
                 density_with::<K, true>(p, grid, k, s, rho0);
@@ -716,6 +738,8 @@ impl Simulation {
             inv_dt2: 1.0 / (dt * dt),
             dt,
             density,
+            closed: density && s.closed,
+            n_fluid,
         };
         let kappa = if density {
             &mut s.kappa
@@ -723,8 +747,8 @@ impl Simulation {
             &mut s.kappa_v
         };
         kappa.fill(0.0);
-        let adami = WALL_EXTRAPOLATION;
-        if adami && !s.walls.b.is_empty() {
+        let walls = !s.walls.b.is_empty();
+        if walls {
             // The walls' pressure starts from the hydrostatic term (density solve).
             s.delta.fill(0.0);
             s.walls.extrapolate(&mut s.delta, density);
@@ -761,7 +785,7 @@ impl Simulation {
             if l >= min_iter && error > DIVERGED * start.max(tol) {
                 return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
             }
-            if adami && !s.walls.b.is_empty() {
+            if walls {
                 s.walls.extrapolate(&mut s.delta, false);
                 let kappa = if density {
                     &mut s.kappa
@@ -887,8 +911,19 @@ struct Sweep {
     relax: Real,
     inv_dt2: Real,
     dt: Real,
-    /// The constant-density solve (offset rho - rho0, kappa >= 0), or the divergence-free.
+    /// The constant-density solve (offset rho - rest density), or the divergence-free.
     density: bool,
+    /// The fluid fills a closed container: the residual's mean over the fluid is dropped.
+    /// A uniform kappa then exerts no force (the walls mirror it), so no pressure can
+    /// change the mean density, and the summation density of a sheared lattice drifts from
+    /// its initial value at a fixed volume. Measured in the Couette channel: the mean
+    /// residual grew to 7e-4 of rho0 by t = 0.2 s, the uniform pressure with it (to 48
+    /// m^2/s^2 of kappa), and past the tolerance the solve iterated it up to 2,500 at
+    /// 0.28 s, where the forces of its imperfect cancellation took the velocity 50% (L2)
+    /// off the start-up solution.
+    closed: bool,
+    /// The number of fluid particles.
+    n_fluid: f64,
 }
 
 impl Sweep {
@@ -905,6 +940,8 @@ impl Sweep {
             inv_dt2,
             dt,
             density,
+            closed,
+            n_fluid,
         } = *self;
         s.delta
             .par_iter_mut()
@@ -927,11 +964,31 @@ impl Sweep {
                     0.0
                 };
                 let resid = offset + dt * div;
+                if closed {
+                    // The residual, its mean removed below.
+                    *err = resid;
+                    return;
+                }
                 let new = ki + relax * resid * inv_dt2 * alpha[i];
                 *del = new - ki;
                 // Either solve's error is its residual of either sign.
                 *err = resid.abs() / rho0;
             });
+        if closed {
+            let mean = (ordered_sum(&s.err) / n_fluid) as Real;
+            s.delta
+                .par_iter_mut()
+                .zip(s.err.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, (del, err))| {
+                    if id[i] < fluid {
+                        let resid = *err - mean;
+                        *del = relax * resid * inv_dt2 * alpha[i];
+                        *err = resid.abs() / rho0;
+                    }
+                });
+        }
         let kappa = if self.density {
             &mut s.kappa
         } else {
@@ -1110,6 +1167,7 @@ fn wall_rows_with<K: Kernel, const P: bool>(
     gravity: Vec3A,
 ) {
     let (x, id, rho, fluid) = (&p.x, &p.id, &p.rho, s.fluid);
+    let normals = &s.walls.normal;
     let s2 = k.support() * k.support();
     let rows: Vec<(u32, Vec<u32>, Vec<Real>, Real)> = (0..p.len())
         .into_par_iter()
@@ -1132,7 +1190,16 @@ fn wall_rows_with<K: Kernel, const P: bool>(
             }
             let norm = 1.0 / (sum * rho[b]);
             ws.iter_mut().for_each(|w| *w *= norm);
-            Some((b as u32, js, ws, gravity.dot(moment) * norm))
+            let n = normals
+                .get((id[b] - fluid) as usize)
+                .copied()
+                .unwrap_or(Vec3A::ZERO);
+            let hydro = if n == Vec3A::ZERO {
+                gravity.dot(moment)
+            } else {
+                gravity.dot(n) * moment.dot(n)
+            };
+            Some((b as u32, js, ws, hydro * norm))
         })
         .collect();
     let w = &mut s.walls;
@@ -1149,6 +1216,32 @@ fn wall_rows_with<K: Kernel, const P: bool>(
         w.start.push(w.j.len() as u32);
         w.hydro.push(hydro);
     }
+}
+
+/// Each wall sample's unit normal into the fluid, sum_f (x_f - x_b) W_bf normalised, by
+/// `id - fluid` (zero without fluid neighbours).
+fn wall_normals<K: Kernel, const P: bool>(
+    p: &Particles,
+    grid: &Grid,
+    k: K,
+    fluid: u32,
+) -> Vec<Vec3A> {
+    let (x, id) = (&p.x, &p.id);
+    let s2 = k.support() * k.support();
+    let mut out = vec![Vec3A::ZERO; p.len() - fluid as usize];
+    for b in 0..p.len() {
+        if id[b] < fluid {
+            continue;
+        }
+        let mut m = Vec3A::ZERO;
+        grid.for_each_neighbor::<P>(x, x[b], s2, |j, d, r2| {
+            if id[j] < fluid {
+                m -= d * k.w(r2.sqrt());
+            }
+        });
+        out[(id[b] - fluid) as usize] = m.normalize_or_zero();
+    }
+    out
 }
 
 impl WallRows {
