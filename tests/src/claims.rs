@@ -167,8 +167,10 @@ const DFSPH: &str = "solver.pressure=divergence_free";
 
 /// Issue 11: with DFSPH every frame's mean compression, mean over the particles of
 /// max(rho - rho0, 0) / rho0 from the frame file's densities, is under the solver's
-/// density tolerance (1e-3), no solve stopped at `max_iterations`, and run.json holds the
-/// solver's statistics for every frame.
+/// density tolerance (1e-3); the solver's own error, the mean |rho*_i - rho_i(0)| / rho0
+/// against each particle's rest density (its initial summation density), is at most the
+/// tolerance in every frame's statistics; no solve stopped at `max_iterations`, and
+/// run.json holds the solver's statistics for every frame.
 fn check_density(name: &str, out: &std::path::Path, report: &RunReport) {
     assert_eq!(report.solver_frames.len(), report.frames.len(), "{name}");
     assert!(
@@ -178,6 +180,15 @@ fn check_density(name: &str, out: &std::path::Path, report: &RunReport) {
     );
     let rho0 = report.scene.material.rho0;
     let tol = report.scene.solver.density_tolerance;
+    let own = report
+        .solver_frames
+        .iter()
+        .map(|f| f.density_error)
+        .fold(0.0, f64::max);
+    assert!(
+        own <= tol,
+        "{name}: density solve's error {own:e} over {tol:e}"
+    );
     let mut worst = 0.0f64;
     for f in 0..report.frames.len() as u32 {
         let frame = read_frame_file(&RunDir::new(out).particle_frame(f)).unwrap();
@@ -190,7 +201,10 @@ fn check_density(name: &str, out: &std::path::Path, report: &RunReport) {
             / n;
         worst = worst.max(err);
     }
-    eprintln!("{name} (DFSPH): worst frame's mean compression {worst:.2e}, tolerance {tol:e}");
+    eprintln!(
+        "{name} (DFSPH): worst frame's mean compression {worst:.2e}, solver error against the \
+         rest density {own:.2e}, tolerance {tol:e}"
+    );
     assert!(
         worst < tol,
         "{name}: mean compression {worst:e} over {tol:e}"
@@ -229,11 +243,9 @@ fn sphere_drops_rank_as_the_paper_says_with_dfsph() {
     );
 }
 
-/// NOT MET yet: both bunnies run to their end with DFSPH and b ends higher than a
-/// (final/initial 0.77 against 0.44), but bunny_b has not come to rest at its end (a thin
-/// part slumps: kinetic energy 0.07 of its peak, `check_run` asks for 1%).
+/// The paper's ranking of the bunnies, with DFSPH (measured: final/initial a 0.441 < b
+/// 0.771; bunny_b's final kinetic energy 7.3e-4 of its peak, `check_run` asks 1%).
 #[test]
-#[ignore = "issue 11 target not met: bunny_b does not come to rest with DFSPH"]
 fn bunnies_rank_as_the_paper_says_with_dfsph() {
     let mut shapes = Vec::new();
     for name in ["bunny_a", "bunny_b"] {
