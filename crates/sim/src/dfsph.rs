@@ -416,8 +416,10 @@ pub(crate) struct Dfsph {
 /// pressure extrapolated from fluid particles `j[start[r]..start[r + 1]]` with weights
 /// `w` (rho_f W_bf / sum_f W_bf) and the hydrostatic term `hydro[r]` (Adami et al. 2012,
 /// "A generalized wall boundary condition for smoothed particle hydrodynamics", eq. 27:
-/// p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf), both divided
-/// by the wall's density, so that they give the wall's kappa = p_b / rho_b.
+/// p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf, here with only
+/// the wall-normal part of the hydrostatic term, (g . n_b)(n_b . sum_f rho_f (x_b - x_f)
+/// W_bf), n_b from [`WallRows::normal`]), both divided by the wall's density, so that they
+/// give the wall's kappa = p_b / rho_b.
 #[derive(Default)]
 struct WallRows {
     b: Vec<u32>,
@@ -1157,8 +1159,9 @@ fn planes_share(
 }
 
 /// [`WallRows`] of the current positions: each wall sample's fluid neighbours, weights
-/// and hydrostatic term (walls are static or move at a constant velocity: no
-/// acceleration term).
+/// and hydrostatic term, its wall-normal part where the sample has a normal (walls are
+/// static or move at a constant velocity: no acceleration term, and a normal of the initial
+/// state stays one).
 fn wall_rows_with<K: Kernel, const P: bool>(
     p: &Particles,
     grid: &Grid,
