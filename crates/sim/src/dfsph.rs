@@ -13,9 +13,9 @@
 //!    with c = 0 (the strain update from grad u of the current velocity is the same code).
 //! 2. v* = u + dt a.
 //! 3. Constant-density solve at x: relaxed Jacobi iterations on the pressure-like kappa
-//!    >= 0 (m^2/s^2, p = kappa rho) until the mean compression max(rho* - rho0, 0)/rho0 of
-//!    the predicted density rho* = rho + dt D rho/Dt(v*) is below
-//!    `solver.density_tolerance`.
+//!    (m^2/s^2, p = kappa rho) until the mean |rho*_i - rho_i(0)| / rho0 of the predicted
+//!    density rho* = rho + dt D rho/Dt(v*) against each particle's initial summation
+//!    density is below `solver.density_tolerance`.
 //! 4. x += dt v* (the floor and box faces clamp as in the other path); new neighbours,
 //!    rho and the stiffness factor alpha.
 //! 5. Divergence-free solve: the same iteration on D rho/Dt(v*), kappa of either sign,
@@ -44,38 +44,67 @@
 //!   1 s to 2.4 at 2.2 s, its isotropic tension was held against the solves' pressure,
 //!   and the sphere gained energy until a particle left the domain at 1.86-2.23 s.
 //! - **Signed, relaxed Jacobi iterations**, kappa += omega (residual) alpha / dt^2 with
-//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). The
-//!   divergence solve's kappa takes either sign, so an expanding region is held together
-//!   as a compressing one is pushed apart; with the papers' clamp only compression was
+//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). Both
+//!   solves' kappa take either sign, so an expanding region is held together as a
+//!   compressing one is pushed apart; with the papers' clamp only compression was
 //!   corrected, and the sphere (whose elastic strain no longer resists a volume change)
 //!   dilated by ratchet, its interior summation density down to 0.63 rho0 at 2 s, and
-//!   spread over the floor. The density solve's kappa is projected on kappa >= 0 (a free
-//!   surface is not pulled together) but an iteration may lower it: the hydrostatic
-//!   column's kinetic energy after 4 s fell from 0.025 to 9e-4 of its peak. omega must
-//!   stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//!   spread over the floor. omega must stay below 0.41 (see [`OMEGA`]); 0.5 diverged.
+//! - **Each particle's rest density is its own initial summation density** (the density
+//!   solve's residual is rho*_i - rho_i(t = 0), not rho*_i - rho0), and the density solve
+//!   is signed everywhere, free surfaces included. This is the summation-density form of
+//!   what the paper's continuity density does (each particle keeps the volume it starts
+//!   with; the EOS pressure is signed): the kernel's truncation at a free surface and the
+//!   lattice's own deficit (a cubic lattice at h = 1.3 dx sums to 0.9973 rho0) are not
+//!   read as an expansion. Measured: against rho0 with kappa >= 0 at the surface the
+//!   sphere_drop_b body dilated (mean summation-density deficit 0.10 at 0 s, 0.19 at 4 s)
+//!   and stood 1.542 m high at 4 s (+6.2% over the weakly compressible 1.452 m); with the
+//!   own rest density the deficit stays 0.100 and the final height is 1.472 m (+1.4%). A
+//!   lattice-wide rest density (the interior median) with kappa >= 0 only at particles
+//!   whose support a free surface cuts gave 1.528 m. On the previous main sphere_drop_a
+//!   stopped at 3.07 s with this rule (the divergence solve diverging at one particle);
+//!   on this one all five paper scenes run to their end (docs/model.md, "Status").
+//! - **A fluid that fills its container** (no particle starts below 0.9 rho0, i.e. no
+//!   free surface) has the mean of its density residual dropped ([`Sweep::closed`]): with
+//!   walls that mirror a pressure, a uniform kappa exerts no force, and a sheared lattice's
+//!   summation density drifts at a fixed volume (Couette channel: 0.57% / 0.06% L2 at
+//!   0.1 / 0.3 s with it; without it the uniform pressure grew until the channel was 50%
+//!   off at 0.3 s).
 //! - No warm start: each solve starts from zero pressure. Measured on the hydrostatic
-//!   column: with last step's full kappa the column swung (kinetic energy 0.84 of its
-//!   peak after 4 s), with half of it the layer-mean pressures were 2-11% off, no better
-//!   than from zero; with the papers' clamped iteration a warm start could never be taken
-//!   back (a Newtonian drop went from 3.9 to 12.7 m/s).
+//!   column (own rest density, wall extrapolation): with last step's kappa + kappa_v as
+//!   the density solve's start the column swung (kinetic energy 0.66 of its peak after
+//!   4 s at tolerance 1e-3); on the previous branch, with last step's kappa, 0.78 at 1e-3
+//!   and 0.28 at 1e-4.
 //! - The planes (floor, box faces) add the density of a half-space of rest density behind
 //!   them, rho0 V(d), V(d) = the integral of W over the half-space at distance d,
 //!   tabulated once per kernel; d is measured from half a spacing behind the plane, where
-//!   the material of a lattice resting on the plane ends.
+//!   the material of a lattice resting on the plane ends. In the solves a plane mirrors
+//!   the particle's kappa (Akinci's single term).
 //! - Wall particles are boundary samples of the fluid's mass rho0 dx^3, moving at their set
 //!   velocity in D rho/Dt; they take part in alpha's first sum (they do not move, so not in
-//!   the second) and mirror each fluid particle's kappa (Akinci et al. 2012, "Versatile
-//!   rigid-fluid coupling for incompressible SPH", eq. 9). Akinci's volume
-//!   Psi_b = rho0 / sum_k W_bk is meant for a single layer; this project's walls are at
-//!   least 2h thick on the fluid's lattice, where it gives the surface layer about 1.7 times
-//!   the mass (measured: 1.5% mean compression in the hydrostatic column at rest, and the
-//!   column was pushed out of its box), while rho0 dx^3 makes a wall the fluid's own lattice.
-//!   The viscous term sees the no-slip mirror velocity of [`crate::walls`], as in the other
-//!   path.
-//! - The pressure the step applied is the sum of both solves' kappa: at rest the
-//!   divergence solve carries the hydrostatic pressure wherever the lattice is below rho0
-//!   (a cubic lattice at h = 1.3 dx sums to 0.9973 rho0), so [`Simulation::pressures`]
-//!   reports p = (kappa + kappa_v) rho.
+//!   the second). Akinci's volume Psi_b = rho0 / sum_k W_bk is meant for a single layer;
+//!   this project's walls are at least 2h thick on the fluid's lattice, where it gives the
+//!   surface layer about 1.7 times the mass, while rho0 dx^3 makes a wall the fluid's own
+//!   lattice. A wall sample's kappa is the fluid's pressure extrapolated to it (Adami,
+//!   Hu & Adams 2012, eq. 27, the [`WallRows`] of each step), and it enters the
+//!   correction as a fluid neighbour's does, (kappa_i / rho_i + kappa_b / rho_b):
+//!   p_b = (sum_f p_f W_bf + rho_f (g . n_b)(n_b . sum_f (x_b - x_f) W_bf)) / sum_f W_bf,
+//!   with **only the wall-normal part of the hydrostatic term** (n_b the sample's unit
+//!   normal into the fluid from the initial state, [`wall_normals`]; the full vector
+//!   where a sample had no fluid neighbour then). The normal momentum balance at a wall
+//!   sets dp/dn = rho g . n; along a wall the pressure is the fluid's own (in a channel
+//!   driven along its walls the body force is held by viscosity, not pressure). Measured:
+//!   the channels come out the same with the full term and with the normal part (the
+//!   lattice's tangential moment averages out); the column's layer means are -0.70% to
+//!   +0.85% with the normal part at tolerance 1e-4 (-1.2% to +1.1% with the full term on
+//!   the previous branch). Akinci's mirror instead (kappa_b = kappa_i, one term) holds
+//!   the column with a pressure that has no hydrostatic gradient at the wall: layer means
+//!   2-107% off and the lattice lost; half the extrapolated kappa: 1-29%. What is left is
+//!   a pressure mode that alternates between lattice planes (it exerts no force inside the
+//!   fluid, so the solves do not see it). The viscous term sees the no-slip mirror
+//!   velocity of [`crate::walls`], as in the other path.
+//! - The pressure the step applied is the sum of both solves' kappa, so
+//!   [`Simulation::pressures`] reports p = (kappa + kappa_v) rho.
 //!
 //! Every solve's iterations and the error it reached are recorded per frame
 //! ([`SolverFrame`]); a solve that stops at `solver.max_iterations` is a
@@ -124,7 +153,8 @@ pub struct SolverFrame {
     /// The same for the divergence-free solves.
     pub divergence_iterations: u64,
     pub divergence_iterations_max: u32,
-    /// The largest mean compression max(rho* - rho0, 0)/rho0 a density solve stopped at.
+    /// The largest mean |rho*_i - rho_i(0)| / rho0 a density solve stopped at (rho_i(0) the
+    /// particle's rest density, its initial summation density).
     pub density_error: f64,
     /// The largest mean dt |D rho/Dt|/rho0 a divergence solve stopped at.
     pub divergence_error: f64,
@@ -372,6 +402,34 @@ pub(crate) struct Dfsph {
     nbr: Neighbours,
     /// The iterations' relaxation, [`omega`] of the scene's h / dx.
     omega: Real,
+    /// Each wall sample's fluid neighbours, for its extrapolated pressure.
+    walls: WallRows,
+    /// Each fluid particle's rest density, by id: its own summation density in the
+    /// initial state (see the module documentation).
+    rest: Vec<Real>,
+    /// Whether the fluid fills its container (no free surface in the initial state): the
+    /// density solve then drops the mean of its residual (see [`Sweep::closed`]).
+    closed: bool,
+}
+
+/// The wall samples' fluid neighbours, rebuilt every step: wall sample `b[r]` takes the
+/// pressure extrapolated from fluid particles `j[start[r]..start[r + 1]]` with weights
+/// `w` (rho_f W_bf / sum_f W_bf) and the hydrostatic term `hydro[r]` (Adami et al. 2012,
+/// "A generalized wall boundary condition for smoothed particle hydrodynamics", eq. 27:
+/// p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf, here with only
+/// the wall-normal part of the hydrostatic term, (g . n_b)(n_b . sum_f rho_f (x_b - x_f)
+/// W_bf), n_b from [`WallRows::normal`]), both divided by the wall's density, so that they
+/// give the wall's kappa = p_b / rho_b.
+#[derive(Default)]
+struct WallRows {
+    b: Vec<u32>,
+    start: Vec<u32>,
+    j: Vec<u32>,
+    w: Vec<Real>,
+    hydro: Vec<Real>,
+    /// Each wall sample's unit normal into the fluid, by `id - fluid`, from its fluid
+    /// neighbours in the initial state (zero where it had none).
+    normal: Vec<Vec3A>,
 }
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
@@ -440,6 +498,9 @@ impl Dfsph {
             warnings: Vec::new(),
             nbr: Neighbours::default(),
             omega: omega(config.particles.smoothing_ratio),
+            walls: WallRows::default(),
+            rest: Vec::new(),
+            closed: false,
         }
     }
 
@@ -476,6 +537,28 @@ impl Simulation {
     /// initial non-pressure accelerations.
     pub(super) fn dfsph_init(&mut self) {
         self.dfsph_density();
+        let s = self.dfsph.as_mut().expect("DFSPH state");
+        s.rest = vec![self.coef.rho0; s.fluid as usize];
+        for (&id, &rho) in self.p.id.iter().zip(&self.p.rho) {
+            if id < s.fluid {
+                s.rest[id as usize] = rho;
+            }
+        }
+        // No free surface: every fluid particle starts with at least 0.9 rho0 (a particle
+        // whose support a free surface cuts has 0.5-0.75 rho0).
+        s.closed = s.rest.iter().all(|&r| r > 0.9 * self.coef.rho0);
+        if self.walls.is_some() {
+            let (p, grid) = (&self.p, &self.grid);
+            let periodic = grid.is_periodic();
+            s.walls.normal = with_kernel!(self.config.particles.kernel, self.h, |k: K| {
+                if periodic {
+                    wall_normals::<K, true>(p, grid, k, s.fluid)
+                } else {
+                    wall_normals::<K, false>(p, grid, k, s.fluid)
+                }
+            });
+            self.dfsph_density();
+        }
         self.eta_present = self.dfsph_nonpressure(0.0) as f64;
     }
 
@@ -495,11 +578,19 @@ impl Simulation {
         let rho0 = self.coef.rho0;
         let grid = &self.grid;
         let periodic = grid.is_periodic();
+        let g = self.coef.gravity;
+        let has_walls = self.walls.is_some();
         with_kernel!(self.config.particles.kernel, self.h, |k: K| {
             if periodic {
-                density_with::<K, true>(p, grid, k, s, rho0)
+                density_with::<K, true>(p, grid, k, s, rho0);
+                if has_walls {
+                    wall_rows_with::<K, true>(p, grid, k, s, g);
+                }
             } else {
-                density_with::<K, false>(p, grid, k, s, rho0)
+                density_with::<K, false>(p, grid, k, s, rho0);
+                if has_walls {
+                    wall_rows_with::<K, false>(p, grid, k, s, g);
+                }
             }
         });
     }
@@ -641,20 +732,45 @@ impl Simulation {
         let p = &mut self.p;
         let fluid = s.fluid;
         // Both solves iterate on the signed residual, relaxed (see [`OMEGA`]), from zero
-        // pressure; the density solve's pressure is projected onto kappa >= 0, so that it
-        // pushes compressed particles apart but never pulls a free surface together
-        // (departures: see the module documentation).
+        // pressure, against each particle's own rest density (departures: see the module
+        // documentation).
         let sweep = Sweep {
             rho0,
             relax: s.omega,
             inv_dt2: 1.0 / (dt * dt),
             dt,
             density,
+            closed: density && s.closed,
+            n_fluid,
         };
-        if density {
-            s.kappa.fill(0.0);
+        let kappa = if density {
+            &mut s.kappa
         } else {
-            s.kappa_v.fill(0.0);
+            &mut s.kappa_v
+        };
+        kappa.fill(0.0);
+        let walls = !s.walls.b.is_empty();
+        if walls {
+            // The walls' pressure starts from the hydrostatic term (density solve).
+            s.delta.fill(0.0);
+            s.walls.extrapolate(&mut s.delta, density);
+            for &b in &s.walls.b {
+                kappa[b as usize] = s.delta[b as usize];
+            }
+            if density {
+                let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
+                correct(
+                    &mut p.u,
+                    rho,
+                    id,
+                    fluid,
+                    ms,
+                    &s.plane_grad,
+                    &s.nbr,
+                    &s.delta,
+                    dt,
+                );
+            }
         }
         let mut start = 0.0;
         let mut error;
@@ -670,6 +786,17 @@ impl Simulation {
             }
             if l >= min_iter && error > DIVERGED * start.max(tol) {
                 return Err(diverged(self.step, self.time, &p.id, s, name, start, error));
+            }
+            if walls {
+                s.walls.extrapolate(&mut s.delta, false);
+                let kappa = if density {
+                    &mut s.kappa
+                } else {
+                    &mut s.kappa_v
+                };
+                for &b in &s.walls.b {
+                    kappa[b as usize] += s.delta[b as usize];
+                }
             }
             let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
             correct(
@@ -786,8 +913,19 @@ struct Sweep {
     relax: Real,
     inv_dt2: Real,
     dt: Real,
-    /// The constant-density solve (offset rho - rho0, kappa >= 0), or the divergence-free.
+    /// The constant-density solve (offset rho - rest density), or the divergence-free.
     density: bool,
+    /// The fluid fills a closed container: the residual's mean over the fluid is dropped.
+    /// A uniform kappa then exerts no force (the walls mirror it), so no pressure can
+    /// change the mean density, and the summation density of a sheared lattice drifts from
+    /// its initial value at a fixed volume. Measured in the Couette channel: the mean
+    /// residual grew to 7e-4 of rho0 by t = 0.2 s, the uniform pressure with it (to 48
+    /// m^2/s^2 of kappa), and past the tolerance the solve iterated it up to 2,500 at
+    /// 0.28 s, where the forces of its imperfect cancellation took the velocity 50% (L2)
+    /// off the start-up solution.
+    closed: bool,
+    /// The number of fluid particles.
+    n_fluid: f64,
 }
 
 impl Sweep {
@@ -796,47 +934,73 @@ impl Sweep {
     fn run(&self, p: &Particles, s: &mut Dfsph) {
         let (rho, id, u, ms) = (&p.rho, &p.id, &p.u, &p.mass);
         let (alpha, pg, nbr, fluid) = (&s.alpha, &s.plane_grad, &s.nbr, s.fluid);
-        let kappa = if self.density {
-            &mut s.kappa
-        } else {
-            &mut s.kappa_v
-        };
+        let rest = &s.rest;
+        let kappa: &[Real] = if self.density { &s.kappa } else { &s.kappa_v };
         let Sweep {
             rho0,
             relax,
             inv_dt2,
             dt,
             density,
+            closed,
+            n_fluid,
         } = *self;
-        let project = density;
-        kappa
+        s.delta
             .par_iter_mut()
-            .zip(s.delta.par_iter_mut())
             .zip(s.err.par_iter_mut())
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, ((kap, del), err))| {
+            .for_each(|(i, (del, err))| {
                 if id[i] >= fluid {
                     (*del, *err) = (0.0, 0.0);
                     return;
                 }
-                let ui = u[i];
+                let (ui, ki) = (u[i], kappa[i]);
                 let mut div = ui.dot(pg[i]);
                 for (j, g) in nbr.of(i) {
                     div += ms[j] * (ui - u[j]).dot(g);
                 }
-                let offset = if density { rho[i] - rho0 } else { 0.0 };
+                let offset = if density {
+                    rho[i] - rest[id[i] as usize]
+                } else {
+                    0.0
+                };
                 let resid = offset + dt * div;
-                let mut new = *kap + relax * resid * inv_dt2 * alpha[i];
-                if project {
-                    new = new.max(0.0);
+                if closed {
+                    // The residual, its mean removed below.
+                    *err = resid;
+                    return;
                 }
-                *del = new - *kap;
-                *kap = new;
-                // The density solve's error is the compression left, the divergence
-                // solve's the rate of either sign.
-                *err = if project { resid.max(0.0) } else { resid.abs() } / rho0;
+                let new = ki + relax * resid * inv_dt2 * alpha[i];
+                *del = new - ki;
+                // Either solve's error is its residual of either sign.
+                *err = resid.abs() / rho0;
             });
+        if closed {
+            let mean = (ordered_sum(&s.err) / n_fluid) as Real;
+            s.delta
+                .par_iter_mut()
+                .zip(s.err.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, (del, err))| {
+                    if id[i] < fluid {
+                        let resid = *err - mean;
+                        *del = relax * resid * inv_dt2 * alpha[i];
+                        *err = resid.abs() / rho0;
+                    }
+                });
+        }
+        let kappa = if self.density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
+        kappa
+            .par_iter_mut()
+            .zip(s.delta.par_iter())
+            .with_min_len(MIN_LEN)
+            .for_each(|(k, d)| *k += d);
     }
 }
 
@@ -992,6 +1156,110 @@ fn planes_share(
         }
     }
     (r, grad)
+}
+
+/// [`WallRows`] of the current positions: each wall sample's fluid neighbours, weights
+/// and hydrostatic term, its wall-normal part where the sample has a normal (walls are
+/// static or move at a constant velocity: no acceleration term, and a normal of the initial
+/// state stays one).
+fn wall_rows_with<K: Kernel, const P: bool>(
+    p: &Particles,
+    grid: &Grid,
+    k: K,
+    s: &mut Dfsph,
+    gravity: Vec3A,
+) {
+    let (x, id, rho, fluid) = (&p.x, &p.id, &p.rho, s.fluid);
+    let normals = &s.walls.normal;
+    let s2 = k.support() * k.support();
+    let rows: Vec<(u32, Vec<u32>, Vec<Real>, Real)> = (0..p.len())
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .filter(|&b| id[b] >= fluid)
+        .filter_map(|b| {
+            let (mut js, mut ws) = (Vec::new(), Vec::new());
+            let (mut sum, mut moment) = (0.0, Vec3A::ZERO);
+            grid.for_each_neighbor::<P>(x, x[b], s2, |j, d, r2| {
+                if id[j] < fluid {
+                    let w = k.w(r2.sqrt());
+                    js.push(j as u32);
+                    ws.push(rho[j] * w);
+                    sum += w;
+                    moment += d * (rho[j] * w);
+                }
+            });
+            if js.is_empty() {
+                return None;
+            }
+            let norm = 1.0 / (sum * rho[b]);
+            ws.iter_mut().for_each(|w| *w *= norm);
+            let n = normals
+                .get((id[b] - fluid) as usize)
+                .copied()
+                .unwrap_or(Vec3A::ZERO);
+            let hydro = if n == Vec3A::ZERO {
+                gravity.dot(moment)
+            } else {
+                gravity.dot(n) * moment.dot(n)
+            };
+            Some((b as u32, js, ws, hydro * norm))
+        })
+        .collect();
+    let w = &mut s.walls;
+    w.b.clear();
+    w.start.clear();
+    w.j.clear();
+    w.w.clear();
+    w.hydro.clear();
+    w.start.push(0);
+    for (b, js, ws, hydro) in rows {
+        w.b.push(b);
+        w.j.extend_from_slice(&js);
+        w.w.extend_from_slice(&ws);
+        w.start.push(w.j.len() as u32);
+        w.hydro.push(hydro);
+    }
+}
+
+/// Each wall sample's unit normal into the fluid, sum_f (x_f - x_b) W_bf normalised, by
+/// `id - fluid` (zero without fluid neighbours).
+fn wall_normals<K: Kernel, const P: bool>(
+    p: &Particles,
+    grid: &Grid,
+    k: K,
+    fluid: u32,
+) -> Vec<Vec3A> {
+    let (x, id) = (&p.x, &p.id);
+    let s2 = k.support() * k.support();
+    let mut out = vec![Vec3A::ZERO; p.len() - fluid as usize];
+    for b in 0..p.len() {
+        if id[b] < fluid {
+            continue;
+        }
+        let mut m = Vec3A::ZERO;
+        grid.for_each_neighbor::<P>(x, x[b], s2, |j, d, r2| {
+            if id[j] < fluid {
+                m -= d * k.w(r2.sqrt());
+            }
+        });
+        out[(id[b] - fluid) as usize] = m.normalize_or_zero();
+    }
+    out
+}
+
+impl WallRows {
+    /// Sets each wall sample's entry of `dk` from its fluid neighbours' (plus the
+    /// hydrostatic term if `hydro`): the wall's share of a kappa increment.
+    fn extrapolate(&self, dk: &mut [Real], hydro: bool) {
+        for r in 0..self.b.len() {
+            let range = self.start[r] as usize..self.start[r + 1] as usize;
+            let mut v = if hydro { self.hydro[r] } else { 0.0 };
+            for (&j, &w) in self.j[range.clone()].iter().zip(&self.w[range]) {
+                v += w * dk[j as usize];
+            }
+            dk[self.b[r] as usize] = v;
+        }
+    }
 }
 
 impl Neighbours {
