@@ -22,8 +22,10 @@ mod render;
 mod report;
 mod run;
 mod run_dir;
+mod run_files;
 mod scene;
 mod study;
+mod writer;
 
 // Observing and stopping a stage.
 pub use cancel::{Interrupted, WithCancel};

@@ -9,9 +9,10 @@ pub(crate) use crate::quality::Quality;
 use crate::render::render_run;
 use crate::report::{Interruption, Resume, RunReport, RunStatus};
 use crate::run_dir::{frame_file_name, RunDir};
-use crate::scene::{ParticleFormat, Scene};
+use crate::run_files::{checkpoint_job, particle_frame_job, report_job};
+use crate::scene::Scene;
+use crate::writer::{Job, Writer};
 use anyhow::{Context, Result};
-use ooze_io::{write_atomic, write_frame, FrameMeta, ParticleFrame};
 use ooze_sim::Simulation;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -274,14 +275,15 @@ struct Prepared {
 }
 
 impl Prepared {
-    /// Writes the checkpoint of the simulation's current state, labelled `frame`.
-    fn checkpoint(&self, frame: u32) -> Result<()> {
-        self.dir.write_checkpoint(&ooze_io::Checkpoint {
+    /// The job writing the checkpoint of the simulation's current state, labelled `frame`.
+    fn checkpoint_job(&self, frame: u32) -> Job {
+        let checkpoint = ooze_io::Checkpoint {
             scene_json: self.json.clone(),
             scene_hash: self.hash.clone(),
             frame,
             state: self.sim.state(),
-        })
+        };
+        checkpoint_job(&self.dir, checkpoint)
     }
 
     /// Wall-clock seconds so far, the resumed runs' included.
@@ -376,8 +378,24 @@ enum Simulated {
 }
 
 /// Simulates frame after frame from `run.first`: each frame's particle files, a checkpoint
-/// every `output.checkpoint_interval` frames and at the last, and run.json after each.
+/// every `output.checkpoint_interval` frames and at the last, and run.json after each,
+/// written in that order by the writer thread (`writer.rs`) while the next frame's steps
+/// run; every file is written when this returns.
 fn simulate(run: &mut Prepared, progress: &dyn Progress) -> Result<Simulated> {
+    let mut writer = Writer::start()?;
+    let outcome = simulate_frames(run, progress, &mut writer);
+    let written = writer.finish();
+    let outcome = outcome?;
+    written?;
+    Ok(outcome)
+}
+
+/// [`simulate`]'s frame loop, handing the writes to `out`.
+fn simulate_frames(
+    run: &mut Prepared,
+    progress: &dyn Progress,
+    out: &mut Writer,
+) -> Result<Simulated> {
     let (first, frames) = (run.first, run.frames);
     let fps = run.scene.file.time.fps;
     let every = run.scene.file.output.checkpoint_interval(frames);
@@ -393,13 +411,13 @@ fn simulate(run: &mut Prepared, progress: &dyn Progress) -> Result<Simulated> {
     // its state may be past it (a SIGINT checkpoint within the first interval). Doing this
     // on a resume used to count frame 0 twice (26 frames of 25, found by the kill -9 test).
     if !run.resumed {
-        write_particle_frame(&run.dir, &run.sim, 0, formats, &mut pvd)?;
+        out.submit(particle_frame_job(&run.dir, &run.sim, 0, formats, &mut pvd))?;
         // So that a run killed before its first interval still resumes.
-        run.checkpoint(0)?;
+        out.submit(run.checkpoint_job(0))?;
         run.report.push_frame(&mut run.sim);
     }
     run.report.finish(&run.sim, run.wall_before, None);
-    run.dir.write_report(&run.report)?;
+    out.submit(report_job(&run.dir, &run.report))?;
     let mut outcome = Simulated::Done;
     for f in first + 1..=frames {
         let target = f as f64 / fps;
@@ -415,21 +433,21 @@ fn simulate(run: &mut Prepared, progress: &dyn Progress) -> Result<Simulated> {
             }
             Ok(false) => {
                 // Cancelled at a step boundary: the state so far, after frame f - 1.
-                run.checkpoint(f - 1)?;
+                out.submit(run.checkpoint_job(f - 1))?;
                 outcome = Simulated::Stopped;
                 break;
             }
             Ok(true) => {}
         }
-        write_particle_frame(&run.dir, &run.sim, f, formats, &mut pvd)?;
+        out.submit(particle_frame_job(&run.dir, &run.sim, f, formats, &mut pvd))?;
         if f % every == 0 || f == frames {
-            run.checkpoint(f)?;
+            out.submit(run.checkpoint_job(f))?;
         }
         run.report.push_frame(&mut run.sim);
         progress.advance(Stage::Simulate);
         let wall = run.wall();
         run.report.finish(&run.sim, wall, None);
-        run.dir.write_report(&run.report)?;
+        out.submit(report_job(&run.dir, &run.report))?;
     }
     progress.end(Stage::Simulate);
     Ok(outcome)
@@ -726,50 +744,4 @@ fn interrupt(dir: &RunDir, report: &mut RunReport, stage: Stage) -> Result<Inter
     });
     dir.write_report(report)?;
     Ok(i)
-}
-
-/// Writes the current state of `sim` as frame `index`, in each of `formats`; with VTU,
-/// rewrites `particles.pvd` (every frame so far with its time) after the frame.
-fn write_particle_frame(
-    dir: &RunDir,
-    sim: &Simulation,
-    index: u32,
-    formats: &[ParticleFormat],
-    pvd: &mut Vec<(f64, String)>,
-) -> Result<()> {
-    let s = sim.snapshot();
-    let cfg = sim.config();
-    let frame = ParticleFrame {
-        meta: FrameMeta {
-            frame: index,
-            time: s.time,
-            kernel: cfg.particles.kernel,
-            h: sim.h(),
-            spacing: sim.spacing() as f32,
-            rho0: cfg.material.rho0 as f32,
-        },
-        positions: s.positions,
-        velocities: s.velocities,
-        densities: s.densities,
-        masses: s.masses,
-        strain: s.strain,
-        pressure: s.pressure,
-        plastic_rate: s.plastic_rate,
-    };
-    if formats.contains(&ParticleFormat::Ply) {
-        let path = dir.particle_frame(index);
-        write_atomic(&path, |w| write_frame(w, &frame))
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    if formats.contains(&ParticleFormat::Vtu) {
-        let name = frame_file_name(index, "vtu");
-        let path = dir.particles_dir().join(&name);
-        write_atomic(&path, |w| ooze_io::write_frame_vtu(w, &frame))
-            .with_context(|| format!("cannot write {}", path.display()))?;
-        pvd.push((frame.meta.time, format!("particles/{name}")));
-        let path = dir.particles_pvd_path();
-        write_atomic(&path, |w| ooze_io::write_pvd(w, pvd))
-            .with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    Ok(())
 }
