@@ -565,14 +565,17 @@ impl Grid {
         }
     }
 
-    /// How many colours [`Grid::layer_colour`] uses: 3 along a periodic z with an odd
-    /// number of layers, else 2.
+    /// The layers next to layer `z`, below and above (wrapping along a periodic z; None
+    /// beyond the grid): the only layers whose particles the pairs owned in `z` share
+    /// with the pairs owned in another layer (the owner's layer is the other particle's
+    /// or the one below it).
     #[inline]
-    pub(crate) fn colour_count(&self) -> usize {
-        if self.periodic[2] && self.dims[2] % 2 == 1 {
-            3
+    pub(crate) fn adjacent_layers(&self, z: usize) -> [Option<usize>; 2] {
+        let n = self.dims[2];
+        if self.periodic[2] {
+            [Some((z + n - 1) % n), Some((z + 1) % n)]
         } else {
-            2
+            [z.checked_sub(1), (z + 1 < n).then_some(z + 1)]
         }
     }
 

@@ -18,6 +18,7 @@
 //! [`lanes::Lanes`]: 8 with fused multiply-adds where the CPU has AVX2 and FMA, else 4).
 
 mod lanes;
+mod schedule;
 
 use crate::kernel::Kernel;
 use crate::neighbors::{neighbor, Grid, LayerLists, ListBlock, NeighborList, RateSums};

@@ -14,7 +14,6 @@ use crate::kernel::Kernel;
 use crate::neighbors::Grid;
 use crate::Real;
 use glam::Vec3A;
-use rayon::prelude::*;
 use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 use wide::f32x4;
 
@@ -441,9 +440,9 @@ pub(super) trait LayerPass: Sync {
     fn run<L: Lanes>(&self, z: usize);
 }
 
-/// Runs `pass` over every non-empty z layer of `grid`, one colour at a time
-/// ([`Grid::layer_colour`]), one task per layer: 8 lanes with FMA where the CPU has
-/// AVX2 and FMA, else 4.
+/// Runs `pass` over every non-empty z layer of `grid`, each layer after its adjacent
+/// layers of a lower colour ([`super::schedule::run_layers`]; the sums as with one colour
+/// at a time), one task per layer: 8 lanes with FMA where the CPU has AVX2 and FMA, else 4.
 pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
     #[cfg(target_arch = "x86_64")]
     let wide8 =
@@ -452,18 +451,13 @@ pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
     let wide8 = false;
     #[cfg(test)]
     let wide8 = wide8 && !FOUR_LANES.with(|f| f.get());
-    for colour in 0..grid.colour_count() {
-        (0..grid.layer_count())
-            .into_par_iter()
-            .filter(|&z| grid.layer_colour(z) == colour && !grid.layer_range(z).is_empty())
-            .for_each(|z| {
-                #[cfg(target_arch = "x86_64")]
-                if wide8 {
-                    // SAFETY: the CPU has AVX2 and FMA (checked above).
-                    return unsafe { avx::run_layer(pass, z) };
-                }
-                let _ = wide8;
-                pass.run::<f32x4>(z)
-            });
-    }
+    super::schedule::run_layers(grid, |z| {
+        #[cfg(target_arch = "x86_64")]
+        if wide8 {
+            // SAFETY: the CPU has AVX2 and FMA (checked above).
+            return unsafe { avx::run_layer(pass, z) };
+        }
+        let _ = wide8;
+        pass.run::<f32x4>(z)
+    });
 }
