@@ -27,6 +27,7 @@
 //! treatment and the side the sphere's).
 
 mod cells;
+mod density;
 mod relax;
 mod spread;
 mod trimesh;
@@ -237,6 +238,7 @@ mod tests {
         };
         let mut nn = f64::INFINITY;
         let mut worst: f64 = 0.0;
+        let (mut compression, mut most): (f64, f64) = (0.0, 0.0);
         for (i, p) in x.iter().enumerate() {
             let mut rho = 0.0;
             for (j, q) in x.iter().enumerate() {
@@ -246,15 +248,26 @@ mod tests {
                 }
                 rho += dx.powi(3) * w(d);
             }
+            compression += (rho - 1.0).max(0.0) / x.len() as f64;
+            most = most.max(rho - 1.0);
             // Particles with a full support: the SPH summation density against rho0 = 1
             // (brute force; the lattice's own is 1.0027 with h = 1.3 dx).
             if r - (*p - c).length() > 2.0 * h {
                 worst = worst.max((rho - 1.0).abs());
             }
         }
-        // Measured: nearest neighbour 0.700 dx, worst interior density error 1.67%.
+        eprintln!(
+            "nearest {} dx, interior error {worst}, mean compression {compression:.3e}, max {most:.3e}",
+            nn / dx
+        );
+        // Measured: nearest neighbour 0.701 dx, worst interior density error 1.24% (an
+        // under-density: 1.67% over rho0 before the density pass); the mean compression
+        // over all particles, mean max(rho/rho0 - 1, 0), 2.5e-5 and the largest 8.1e-4
+        // (3.0e-3 and 1.7e-2 before the density pass).
         assert!(nn >= 0.69 * dx, "nearest neighbour {} dx", nn / dx);
-        assert!(worst < 0.025, "interior density error {worst}");
+        assert!(worst < 0.019, "interior density error {worst}");
+        assert!(compression < 4e-5, "mean compression {compression}");
+        assert!(most < 1.2e-3, "largest compression {most}");
     }
 
     #[test]

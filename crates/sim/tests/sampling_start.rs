@@ -7,10 +7,12 @@
 //! Measured (docs/model.md, "Initial condition"): the weakly compressible solver starts
 //! from the continuity density rho0 and keeps every velocity equal to the mean (to the
 //! f32 output: spread 0) from either sample; the divergence-free solver, which reads the
-//! summation density (conforming ball: 0.54% mean, 1.68% max error deeper than 2h; the
-//! lattice's 0.27% is uniform), gives the conforming sample a kick of 1.5e-2 m/s at
-//! 0.02 s that the elastic stress damps to 4.0e-3, 2.6e-3, 2.5e-3, 2.1e-3 m/s at 0.05,
-//! 0.1, 0.2, 0.4 s (the lattice: 0). Bands 1.5x.
+//! summation density (conforming ball: 0.32% mean, 1.24% max error deeper than 2h, an
+//! under-density since the sampler's density pass; the lattice's 0.27% is uniform), gives
+//! the conforming sample a kick of 7.9e-4 m/s at 0.02 s and 2.6e-4, 1.0e-4, 1.3e-4,
+//! 2.5e-4 m/s at 0.05, 0.1, 0.2, 0.4 s (the lattice: 0; before the density pass, which
+//! leaves no particle more than 0.08% over rho0, 1.5e-2 m/s at 0.02 s and 2.1e-3 m/s at
+//! 0.4 s). Bands 1.5x.
 
 use glam::DVec3;
 use ooze_sim::{sphere_drop, Body, PressureSolver, Sampling, Simulation};
@@ -117,7 +119,7 @@ fn conforming_start_gives_no_pressure_kick() {
                 solver == PressureSolver::DivergenceFree && sampling == Sampling::Conforming;
             let (first, last) = (spreads[0].0, spreads[times.len() - 1].0);
             if kicked {
-                assert!(first < 0.0225 && last < 3.1e-3, "{sampling:?}: {spreads:?}");
+                assert!(first < 1.2e-3 && last < 3.8e-4, "{sampling:?}: {spreads:?}");
             } else {
                 assert!(
                     first < 1e-6 && last < 1e-6,

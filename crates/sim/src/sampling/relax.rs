@@ -6,16 +6,17 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::cells::Cells;
+use super::density::densify;
 use super::{Surface, BAND, H_RATIO, MIN_DEPTH, MIN_GAP, RELAX_ITERATIONS, SHELL_DEPTH};
 
 /// Shifting coefficient D in units of h^2.
 const SHIFT: f64 = 0.25;
 /// Largest move of one particle in one iteration, in spacings.
-const MAX_MOVE: f64 = 0.05;
+pub(super) const MAX_MOVE: f64 = 0.05;
 /// The neighbour lists' skin, in spacings: they hold every pair within `2h + SKIN dx` and
 /// are rebuilt once a particle has moved `SKIN dx / 2` since they were built (every 4 or
 /// more iterations, at `MAX_MOVE` a step).
-const SKIN: f64 = 0.4;
+pub(super) const SKIN: f64 = 0.4;
 /// Samples of the plane marginal's table over [0, 2h].
 const TABLE: usize = 512;
 
@@ -58,31 +59,55 @@ pub(super) fn relax(
                 constrain(s, x[i] + mv, i >= n_int, dx)
             })
             .collect();
-        for (&i, p) in moving.iter().zip(&next) {
-            cand[i] = *p;
-        }
-        let gap2 = (MIN_GAP * dx).powi(2);
-        let ok: Vec<bool> = moving
-            .par_iter()
-            .enumerate()
-            .map(|(k, &i)| {
-                lists.of(k).iter().all(|&j| {
-                    let j = j as usize;
-                    let lim = gap2.min(x[i].distance_squared(x[j]));
-                    cand[i].distance_squared(x[j]) >= lim
-                        && cand[i].distance_squared(cand[j]) >= lim
-                })
+        accept(
+            &mut x,
+            &mut cand,
+            moving.iter().copied().zip(next),
+            |k| lists.of(k),
+            dx,
+        );
+    }
+    densify(s, &mut x, &moving, n_int, dx);
+    x
+}
+
+/// Takes the proposed positions `proposed` (particle index, position) of the moving
+/// particles, the `k`-th with the neighbours `nbrs(k)`: a move is taken only if it keeps
+/// the particle at least `min(MIN_GAP dx, its distance before)` from every neighbour,
+/// whether the neighbour moves too or not. `cand` equals `x` on entry and on return.
+pub(super) fn accept<'a>(
+    x: &mut [DVec3],
+    cand: &mut [DVec3],
+    proposed: impl Iterator<Item = (usize, DVec3)>,
+    nbrs: impl Fn(usize) -> &'a [u32] + Sync,
+    dx: f64,
+) {
+    let moving: Vec<usize> = proposed
+        .map(|(i, p)| {
+            cand[i] = p;
+            i
+        })
+        .collect();
+    let gap2 = (MIN_GAP * dx).powi(2);
+    let (xr, cr) = (&*x, &*cand);
+    let ok: Vec<bool> = moving
+        .par_iter()
+        .enumerate()
+        .map(|(k, &i)| {
+            nbrs(k).iter().all(|&j| {
+                let j = j as usize;
+                let lim = gap2.min(xr[i].distance_squared(xr[j]));
+                cr[i].distance_squared(xr[j]) >= lim && cr[i].distance_squared(cr[j]) >= lim
             })
-            .collect();
-        for (&i, take) in moving.iter().zip(ok) {
-            if take {
-                x[i] = cand[i];
-            } else {
-                cand[i] = x[i];
-            }
+        })
+        .collect();
+    for (&i, take) in moving.iter().zip(ok) {
+        if take {
+            x[i] = cand[i];
+        } else {
+            cand[i] = x[i];
         }
     }
-    x
 }
 
 /// The shifting move of particle `i`, `-D grad C` with `C = sum_j dx^3 W(x - x_j, h)`, less
@@ -153,7 +178,7 @@ pub(super) fn constrain(s: &impl Surface, p: DVec3, shell: bool, dx: f64) -> DVe
 
 /// Each moving particle's neighbours within a radius (compressed rows), and where the
 /// moving particles were when they were found.
-struct Lists {
+pub(super) struct Lists {
     start: Vec<usize>,
     nbr: Vec<u32>,
     at: Vec<DVec3>,
@@ -161,7 +186,7 @@ struct Lists {
 
 impl Lists {
     /// The neighbours within `radius` of each of `moving` among all of `x`.
-    fn new(x: &[DVec3], moving: &[usize], radius: f64) -> Lists {
+    pub(super) fn new(x: &[DVec3], moving: &[usize], radius: f64) -> Lists {
         let all: Vec<usize> = (0..x.len()).collect();
         let cells = Cells::new(x, &all, radius);
         let rows: Vec<Vec<u32>> = moving
@@ -189,12 +214,12 @@ impl Lists {
     }
 
     /// The neighbours of the `k`-th moving particle.
-    fn of(&self, k: usize) -> &[u32] {
+    pub(super) fn of(&self, k: usize) -> &[u32] {
         &self.nbr[self.start[k]..self.start[k + 1]]
     }
 
     /// The largest distance a moving particle has gone since the lists were built.
-    fn drift(&self, x: &[DVec3], moving: &[usize]) -> f64 {
+    pub(super) fn drift(&self, x: &[DVec3], moving: &[usize]) -> f64 {
         moving
             .par_iter()
             .zip(&self.at)
@@ -204,7 +229,7 @@ impl Lists {
 }
 
 /// The cubic spline's dW/dr (3-D normalisation) at distance `r`.
-fn dw(r: f64, h: f64) -> f64 {
+pub(super) fn dw(r: f64, h: f64) -> f64 {
     let q = r / h;
     let sigma = 1.0 / (std::f64::consts::PI * h.powi(4));
     if q < 1.0 {
