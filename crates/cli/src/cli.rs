@@ -148,7 +148,7 @@ pub(crate) struct MeshArgs {
     /// Marching-cubes cell edge, in particle spacings (default 0.5, or the run's scene).
     #[arg(long)]
     pub cell_size: Option<f32>,
-    /// Iso level of the colour field (default 0.47, or the run's scene).
+    /// Iso level of the colour field (default 0.44, or the run's scene).
     #[arg(long)]
     pub iso: Option<f32>,
     /// Smoothing length for the field, in units of the simulation's h (default 1).
@@ -158,7 +158,7 @@ pub(crate) struct MeshArgs {
     /// the run's scene).
     #[arg(long, value_parser = ooze_pipeline::parse_kernel)]
     pub kernel: Option<ooze_mesh::KernelShape>,
-    /// Smoothing iterations on the extracted mesh, volume kept (default 10, or the run's
+    /// Smoothing iterations on the extracted mesh, volume kept (default 3, or the run's
     /// scene; 0 = none).
     #[arg(long)]
     pub smoothing_iterations: Option<u32>,

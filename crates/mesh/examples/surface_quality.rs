@@ -5,8 +5,8 @@
 //! dx = 0.1167 m, h = 1.3 dx), the radial spread about the volume centroid and the volume
 //! against N dx^3; for the bunny (scenes/bunny_b.toml) the distances to the scaled input mesh
 //! and the volume difference; and the meshing time of each.
-//! `sampling=conforming` samples both bodies with the boundary-conforming sampler
-//! (`particles.sampling`); `STATS=1` also prints each sample's count, volume, nearest
+//! Both bodies are sampled by the default (boundary-conforming) sampler; `sampling=lattice`
+//! takes the paper's lattice instead (`particles.sampling`); `STATS=1` also prints each sample's count, volume, nearest
 //! neighbour distance and SPH summation density error.
 //! With `DIRS=1` also the ball's mean radius along five lattice directions and the particles'
 //! own volume in cones about them; with `AXES=1` the largest ellipsoid axes.
@@ -48,7 +48,7 @@ fn parse_args() -> Args {
     let (mut tl, mut tm) = (ooze_mesh::SMOOTHING_LAMBDA, ooze_mesh::TAUBIN_MU);
     let mut own = false;
     let mut only = false;
-    let mut sampling = ooze_sim::Sampling::Lattice;
+    let mut sampling = ooze_sim::Sampling::default();
     for arg in std::env::args().skip(1) {
         let (k, v) = arg.split_once('=').expect("KEY=VALUE");
         match k {

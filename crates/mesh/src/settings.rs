@@ -124,9 +124,10 @@ pub struct MeshSettings {
     /// above the mesh gets visibly faceted and small features (single droplets) may vanish.
     pub cell_size: f32,
     /// Iso level of the colour field (dimensionless: `c` is the local volume fraction of fluid,
-    /// about 1 deep inside and 0 far outside). Default [`DEFAULT_ISO`] = 0.47: about half a
+    /// about 1 deep inside and 0 far outside). Default [`DEFAULT_ISO`] = 0.44: about half a
     /// particle spacing outside the outermost particle centres, so the enclosed volume matches
-    /// the particles' volume `sum m/rho` (0.5 does on a flat face; on the paper's 2.5k-particle
+    /// the particles' volume `sum m/rho` on the conforming sample (whose outer particles lie
+    /// dx/2 inside the body; 0.5 does on a flat lattice face; on the paper's 2.5k-particle
     /// bodies it encloses 0.5% to 4.5% less, from their curvature and the kernel centres'
     /// diffusion). Lower values inflate the surface and merge nearby droplets; higher values
     /// shrink it and break thin sheets apart.
@@ -155,12 +156,17 @@ pub struct MeshSettings {
     pub smoothing: SmoothingKind,
 }
 
-/// Default of [`MeshSettings::iso`]: chosen on frame 0 of the sphere drop and the bunny, so
-/// that both enclose their particles' volume (docs/mesh.md, "Measured").
-pub const DEFAULT_ISO: f32 = 0.47;
+/// Default of [`MeshSettings::iso`]: chosen on frame 0 of the sphere drop and the bunny
+/// sampled by the default (conforming) sampler, so that both enclose their particles'
+/// volume (docs/mesh.md, "Conforming samples"; 0.47 was the lattice's level).
+pub const DEFAULT_ISO: f32 = 0.44;
 
-/// Default of [`MeshSettings::smoothing_iterations`].
-pub const DEFAULT_SMOOTHING: u32 = 10;
+/// Default of [`MeshSettings::smoothing_iterations`]: chosen on frame 0 of the sphere drop
+/// and the bunny with the conforming sample (docs/mesh.md, "Conforming samples"): 3
+/// iterations round the ball as well as 10 (radial std 0.077% against 0.078%) and keep
+/// the bunny's ears and creases (mean distance to the input 0.0059 / 0.0036 m against
+/// 0.0089 / 0.0060 m with 10).
+pub const DEFAULT_SMOOTHING: u32 = 3;
 
 impl Default for MeshSettings {
     fn default() -> Self {
@@ -270,12 +276,12 @@ mod tests {
         assert!(s.validate().is_ok());
         assert_eq!(
             (s.enabled, s.cell_size, s.iso, s.support_scale),
-            (true, 0.5, 0.47, 1.0)
+            (true, 0.5, 0.44, 1.0)
         );
         assert_eq!(s.formats, vec![MeshFormat::Ply, MeshFormat::Stl]);
         assert_eq!(
             (s.kernel, s.smoothing_iterations, s.smoothing),
-            (KernelShape::Anisotropic, 10, SmoothingKind::Laplacian)
+            (KernelShape::Anisotropic, 3, SmoothingKind::Laplacian)
         );
         let a = s.anisotropy;
         assert_eq!((a.lambda, a.k_r, a.k_n, a.n_eps), (0.1, 2.0, 0.5, 10));

@@ -40,7 +40,8 @@ fn conforming_samples_keep_pairs_apart_and_their_mass() {
         f.len(),
         dn
     );
-    assert!(nn >= gap, "ball: nearest pair {nn} dx");
+    // Measured 0.7005 dx: the shell R - dx/2 against the interior kept 1.2 dx deep.
+    assert!(nn >= gap.max(0.69), "ball: nearest pair {nn} dx");
     assert!(dn.abs() <= 0.5, "ball: N - V / dx^3 = {dn}");
 
     let dx = common::BUNNY_DX;
@@ -52,6 +53,7 @@ fn conforming_samples_keep_pairs_apart_and_their_mass() {
         f.len(),
         dn
     );
+    // Measured 0.5002 dx (272 pairs under 0.7 dx, in the ears and other thin parts).
     assert!(nn >= gap, "bunny: nearest pair {nn} dx");
     assert!(dn.abs() <= 0.5, "bunny: N - V / dx^3 = {dn}");
 }

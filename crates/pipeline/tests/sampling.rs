@@ -1,6 +1,6 @@
-//! `particles.sampling`: the default keeps the lattice (and run.json's scene without the
-//! key); `--set particles.sampling=conforming` gives the sphere drop's ball its volume in
-//! particles, round(4/3 pi R^3 / dx^3) = 2636 (the lattice: 2601).
+//! `particles.sampling`: the default (conforming, and run.json's scene without the key)
+//! gives the sphere drop's ball its volume in particles, round(4/3 pi R^3 / dx^3) = 2636;
+//! `--set particles.sampling=lattice` keeps the paper's lattice (2601).
 
 use ooze_pipeline::Scene;
 use std::path::Path;
@@ -15,21 +15,21 @@ fn scene(overrides: &[(String, toml::Value)]) -> Scene {
 
 #[test]
 fn sampling_key_selects_the_sampler() {
-    let lattice = scene(&[]);
-    assert_eq!(lattice.initial_state().positions.len(), 2601);
-    let json = serde_json::to_string(&lattice.file).unwrap();
-    assert!(!json.contains("sampling"), "{json}");
-
-    let set = [(
-        "particles.sampling".to_string(),
-        toml::Value::String("conforming".into()),
-    )];
-    let conforming = scene(&set);
+    let conforming = scene(&[]);
     let dx: f64 = 0.1167;
     let expected = (4.0 / 3.0 * std::f64::consts::PI / dx.powi(3)).round() as usize;
     assert_eq!(expected, 2636);
     assert_eq!(conforming.initial_state().positions.len(), expected);
-    assert!(serde_json::to_string(&conforming.file)
+    let json = serde_json::to_string(&conforming.file).unwrap();
+    assert!(!json.contains("sampling"), "{json}");
+
+    let set = [(
+        "particles.sampling".to_string(),
+        toml::Value::String("lattice".into()),
+    )];
+    let lattice = scene(&set);
+    assert_eq!(lattice.initial_state().positions.len(), 2601);
+    assert!(serde_json::to_string(&lattice.file)
         .unwrap()
-        .contains(r#""sampling":"conforming""#));
+        .contains(r#""sampling":"lattice""#));
 }

@@ -79,9 +79,10 @@ pub struct Discretisation {
     /// 100, 400 give about that many times the particles.
     #[serde(default = "one")]
     pub resolution: f64,
-    /// How bodies are sampled: `lattice` (the default) or `conforming`
-    /// ([`Sampling`](crate::Sampling)). Omitted from the serialised form when `lattice`.
-    #[serde(default, skip_serializing_if = "crate::Sampling::is_lattice")]
+    /// How spheres and mesh bodies are sampled: `conforming` (the default) or `lattice`
+    /// ([`Sampling`](crate::Sampling)); boxes and cylinders always take the lattice.
+    /// Omitted from the serialised form when `conforming`.
+    #[serde(default, skip_serializing_if = "crate::Sampling::is_default")]
     pub sampling: crate::Sampling,
 }
 

@@ -35,7 +35,7 @@ impl Default for Discretisation {
             smoothing_ratio: 1.3,
             kernel: KernelKind::CubicSpline,
             resolution: 1.0,
-            sampling: crate::Sampling::Lattice,
+            sampling: crate::Sampling::Conforming,
         }
     }
 }

@@ -2,7 +2,7 @@
 //! drop mirrors `scenes/sphere_drop_b.toml`; a test checks they agree.
 
 use crate::config::*;
-use crate::shapes::{self, Body};
+use crate::shapes::Body;
 use crate::simulation::InitialState;
 
 /// The sphere drop of `scenes/sphere_drop_b.toml`, with elastic modulus `mu` (Pa),
@@ -27,7 +27,8 @@ pub fn sphere_drop(mu: f64, k: f64, resolution: f64) -> (SimConfig, InitialState
         radius: 1.0,
         velocity: [0.0; 3],
     };
-    let positions = shapes::sample(&body, cfg.particles.effective_spacing(), None);
+    let dx = cfg.particles.effective_spacing();
+    let positions = body.sample_with(dx, None, cfg.particles.sampling);
     let initial = InitialState {
         velocities: vec![Default::default(); positions.len()],
         positions,

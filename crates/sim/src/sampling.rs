@@ -1,4 +1,4 @@
-//! Boundary-conforming initial samples (`particles.sampling = "conforming"`).
+//! Boundary-conforming initial samples (`particles.sampling = "conforming"`, the default).
 //!
 //! The lattice sampler ([`crate::shapes::sample`]) clips a cubic lattice to the body: its
 //! outer particles sit where the lattice happens to cross the surface, so the particles' own
@@ -46,11 +46,12 @@ use trimesh::TriMesh;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Sampling {
-    /// A cubic lattice clipped to the body ([`Body::sample`](crate::Body::sample)). The default.
-    #[default]
+    /// A cubic lattice clipped to the body ([`Body::sample`](crate::Body::sample)): the
+    /// paper's initial condition.
     Lattice,
     /// A shell on the surface (offset `dx/2` inwards) over the clipped lattice, relaxed; see
-    /// the module documentation.
+    /// the module documentation. The default; boxes and cylinders keep the lattice.
+    #[default]
     Conforming,
 }
 
@@ -60,8 +61,8 @@ impl Sampling {
     pub const MIN_GAP: f64 = MIN_GAP;
 
     /// True for the default (the scene file omits it).
-    pub fn is_lattice(&self) -> bool {
-        *self == Sampling::Lattice
+    pub fn is_default(&self) -> bool {
+        *self == Sampling::default()
     }
 }
 

@@ -34,9 +34,9 @@ fn sampled(body: &Body, dx: f64, surface: Option<&Mesh>, sampling: Sampling) -> 
     frame(pts, dx as f32)
 }
 
-/// The sphere drop's ball: R = 1 m at (0, 2, 0).
+/// The sphere drop's ball: R = 1 m at (0, 2, 0), sampled by the default sampler.
 pub fn ball() -> ParticleFrame {
-    ball_with(Sampling::Lattice)
+    ball_with(Sampling::default())
 }
 
 /// The sphere drop's ball sampled by `sampling`.
@@ -49,9 +49,10 @@ pub fn ball_with(sampling: Sampling) -> ParticleFrame {
     sampled(&body, BALL_DX, None, sampling)
 }
 
-/// The bunny's frame 0, and the input mesh scaled and moved as in the scene (the reference).
+/// The bunny's frame 0 (the default sampler), and the input mesh scaled and moved as in
+/// the scene (the reference).
 pub fn bunny() -> (ParticleFrame, Mesh) {
-    bunny_with(Sampling::Lattice)
+    bunny_with(Sampling::default())
 }
 
 /// The bunny's frame 0 sampled by `sampling`, and the reference.
