@@ -28,8 +28,8 @@ summation densities from bare positions, r = 0.005 m, -l 2.4, -c 1.0, -t 0.6):
                an element before `vertex`); splashsurf, which reads only float
                coordinates, meshes the XYZ of the same positions
 
-Sequence (issue 14): seq_drop, the 121 frames of `ooze run scenes/sphere_drop_b.toml` (2601
-particles), `ooze mesh RUN --format ply` against `splashsurf reconstruct RUN/particles/frame_{}.ply`
+Sequence (issue 14): seq_drop, the 121 frames of `ooze run scenes/sphere_drop_b.toml` (2636
+particles, the default conforming sample), `ooze mesh RUN --format ply` against `splashsurf reconstruct RUN/particles/frame_{}.ply`
 (-c 1 r, -t 0.5, the frame's h and rest density).
 
 --pairing (foreign files and seq_drop): iso = ooze `--kernel isotropic --smoothing-iterations 0`
@@ -256,7 +256,7 @@ def main():
                 ss_dir.mkdir(exist_ok=True)
                 ooze_cmd = [OOZE, "mesh", d, "--format", "ply", "--quiet"] + OOZE_FIELD[pairing]
                 if pairing == "iso":
-                    # Like with like: splashsurf's threshold below (ooze's default is 0.47).
+                    # Like with like: splashsurf's threshold below (ooze's default is 0.44).
                     ooze_cmd += ["--iso", 0.5]
                 ss_cmd = [splashsurf, "reconstruct", d / "particles/frame_{}.ply", "-r", r, "-l", h / r,
                           "-c", 1.0, "-t", 0.5, "--rest-density", rho0, "-n", a.threads, "-q",
