@@ -164,7 +164,7 @@ pub const DEFAULT_ISO: f32 = 0.44;
 /// Default of [`MeshSettings::smoothing_iterations`]: chosen on frame 0 of the sphere drop
 /// and the bunny with the conforming sample (docs/mesh.md, "Conforming samples"): 3
 /// iterations round the ball as well as 10 (radial std 0.077% against 0.078%) and keep
-/// the bunny's ears and creases (mean distance to the input 0.0059 / 0.0036 m against
+/// the bunny's ears and creases (mean distance to the input 0.0058 / 0.0036 m against
 /// 0.0089 / 0.0060 m with 10).
 pub const DEFAULT_SMOOTHING: u32 = 3;
 

@@ -67,10 +67,10 @@ fn bunny_figures(sampling: Sampling, s: &MeshSettings) -> Comparison {
 }
 
 /// Issue 14's frame-0 targets with the defaults. Measured: ball std 0.077%, worst 0.306%,
-/// volume -0.66% against N dx^3 (targets 0.2%, 0.6%, 1%); bunny mean distance 0.0059 m
+/// volume -0.66% against N dx^3 (targets 0.2%, 0.6%, 1%); bunny mean distance 0.0058 m
 /// (input -> mesh) and 0.0036 m (mesh -> input) against the isotropic lattice's 0.0190 /
-/// 0.0114 m at iso 0.5 (halved: 0.0095 / 0.0057, both met), Hausdorff 0.070 m, volume
-/// -0.67% (target 1.5%). Bands 1.5x the measured, the volume's the target's 1%.
+/// 0.0114 m at iso 0.5 (halved: 0.0095 / 0.0057, both met), Hausdorff 0.067 m, volume
+/// -0.64% (target 1.5%). Bands 1.5x the measured, the volume's the target's 1%.
 #[test]
 fn defaults_meet_the_frame_zero_targets() {
     let s = MeshSettings::default();

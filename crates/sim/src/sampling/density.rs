@@ -11,13 +11,14 @@
 //! by `dx^3 sum_j (lambda_i + lambda_j) grad W_ij`, under-relaxed (Jacobi), at most
 //! `MAX_MOVE dx`, put back on its shell or below its least depth, and taken only if it
 //! keeps the sample's least spacing. The deep lattice does not move but its compression
-//! counts (its `lambda` pushes the band's particles off it).
+//! counts (its `lambda` pushes the band's particles off it). A particle with no compressed
+//! neighbour is not moved, and the pass ends early once none is compressed.
 
 use glam::DVec3;
 use rayon::prelude::*;
 
 use super::relax::{accept, constrain, dw, Lists, MAX_MOVE, SKIN};
-use super::{Surface, H_RATIO};
+use super::{Surface, H_RATIO, MIN_DEPTH};
 
 /// Iterations of the pass.
 pub const DENSITY_ITERATIONS: usize = 30;
@@ -41,6 +42,17 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
     }
     let mut lists = Lists::new(x, &active, radius);
     let mut cand = x.to_vec();
+    // Each interior particle's depth at the start: while it has gone less than its depth
+    // less MIN_DEPTH from there it needs no nearest-point query (see `constrain`).
+    let start = x.to_vec();
+    let depth: Vec<f64> = moving
+        .par_iter()
+        .map(|&i| match (i < n_int).then(|| s.nearest(x[i])) {
+            None => 0.0,
+            Some(Some((q, n))) => (q - x[i]).dot(n),
+            Some(None) => f64::INFINITY,
+        })
+        .collect();
     for _ in 0..DENSITY_ITERATIONS {
         if lists.drift(x, &active) > 0.5 * SKIN * dx {
             lists = Lists::new(x, &active, radius);
@@ -51,10 +63,23 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
             .enumerate()
             .map(|(k, &i)| multiplier(xr, i, lists.of(k), dx))
             .collect();
+        if lambda.iter().all(|&l| l == 0.0) {
+            break;
+        }
+        let pushed = |k: usize| {
+            lambda[k] != 0.0
+                || lists.of(k).iter().any(|&j| {
+                    let lj = slot[j as usize];
+                    lj != u32::MAX && lambda[lj as usize] != 0.0
+                })
+        };
         let next: Vec<DVec3> = moving
             .par_iter()
             .enumerate()
             .map(|(k, &i)| {
+                if !pushed(k) {
+                    return xr[i];
+                }
                 let mut mv = DVec3::ZERO;
                 for &j in lists.of(k) {
                     let d = xr[i] - xr[j as usize];
@@ -70,7 +95,12 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
                 if len > MAX_MOVE * dx {
                     mv *= MAX_MOVE * dx / len;
                 }
-                constrain(s, xr[i] + mv, i >= n_int, dx)
+                let p = xr[i] + mv;
+                if i < n_int && depth[k] - (p - start[i]).length() > MIN_DEPTH * dx {
+                    p
+                } else {
+                    constrain(s, p, i >= n_int, dx)
+                }
             })
             .collect();
         accept(
@@ -106,20 +136,27 @@ fn with_neighbours(x: &[DVec3], moving: &[usize], radius: f64) -> Vec<usize> {
 fn multiplier(x: &[DVec3], i: usize, nbrs: &[u32], dx: f64) -> f64 {
     let h = H_RATIO * dx;
     let vol = dx.powi(3) / TARGET;
-    let (mut c, mut grad, mut sq) = (vol * w(0.0, h), DVec3::ZERO, 0.0);
+    let support2 = 4.0 * h * h;
+    let mut c = vol * w(0.0, h);
     for &j in nbrs {
-        let d = x[i] - x[j as usize];
-        let r = d.length();
-        if r > 0.0 && r < 2.0 * h {
-            c += vol * w(r, h);
-            let g = vol * dw(r, h) * d / r;
-            grad += g;
-            sq += g.length_squared();
+        let r2 = x[i].distance_squared(x[j as usize]);
+        if r2 < support2 {
+            c += vol * w(r2.sqrt(), h);
         }
     }
     let excess = c - 1.0;
     if excess <= 0.0 {
         return 0.0;
+    }
+    let (mut grad, mut sq) = (DVec3::ZERO, 0.0);
+    for &j in nbrs {
+        let d = x[i] - x[j as usize];
+        let r = d.length();
+        if r > 0.0 && r < 2.0 * h {
+            let g = vol * dw(r, h) * d / r;
+            grad += g;
+            sq += g.length_squared();
+        }
     }
     -excess / (grad.length_squared() + sq + EPS / (dx * dx))
 }

@@ -55,8 +55,15 @@ pub(super) fn relax(
             .par_iter()
             .enumerate()
             .map(|(k, &i)| {
-                let mv = shift(s, &x, i, lists.of(k), n_int, &marginal, dx);
-                constrain(s, x[i] + mv, i >= n_int, dx)
+                let (mv, depth) = shift(s, &x, i, lists.of(k), n_int, &marginal, dx);
+                // An interior particle deeper than MIN_DEPTH by more than its move stays
+                // deep (the distance to the surface changes by at most the move): no
+                // second nearest-point query.
+                if i < n_int && depth > (MIN_DEPTH + MAX_MOVE) * dx {
+                    x[i] + mv
+                } else {
+                    constrain(s, x[i] + mv, i >= n_int, dx)
+                }
             })
             .collect();
         accept(
@@ -94,11 +101,12 @@ pub(super) fn accept<'a>(
         .par_iter()
         .enumerate()
         .map(|(k, &i)| {
-            nbrs(k).iter().all(|&j| {
-                let j = j as usize;
-                let lim = gap2.min(xr[i].distance_squared(xr[j]));
-                cr[i].distance_squared(xr[j]) >= lim && cr[i].distance_squared(cr[j]) >= lim
-            })
+            cr[i] == xr[i]
+                || nbrs(k).iter().all(|&j| {
+                    let j = j as usize;
+                    let lim = gap2.min(xr[i].distance_squared(xr[j]));
+                    cr[i].distance_squared(xr[j]) >= lim && cr[i].distance_squared(cr[j]) >= lim
+                })
         })
         .collect();
     for (&i, take) in moving.iter().zip(ok) {
@@ -115,7 +123,9 @@ pub(super) fn accept<'a>(
 /// surface point: what is left is the sample's unevenness, not the free surface, which
 /// would pull the band outwards), at most `MAX_MOVE dx`. A shell particle is spread by the
 /// shell alone (the interior's unevenness would clump it), an interior one by every
-/// neighbour.
+/// neighbour. Also an interior particle's depth below the surface along the normal there
+/// (at most its distance to the surface; infinite beyond `BAND + 1` spacings, 0 for the
+/// shell).
 fn shift(
     s: &impl Surface,
     x: &[DVec3],
@@ -124,7 +134,7 @@ fn shift(
     n_int: usize,
     marginal: &Marginal,
     dx: f64,
-) -> DVec3 {
+) -> (DVec3, f64) {
     let h = H_RATIO * dx;
     let vol = dx.powi(3);
     let mut grad = DVec3::ZERO;
@@ -139,18 +149,22 @@ fn shift(
             grad += vol * dw(r, h) * d / r;
         }
     }
+    let mut depth = 0.0;
     if i < n_int {
+        depth = f64::INFINITY;
         if let Some((q, n)) = s.nearest(x[i]) {
-            grad += marginal.at((q - x[i]).dot(n)) * n;
+            depth = (q - x[i]).dot(n);
+            grad += marginal.at(depth) * n;
         }
     }
     let mv = -SHIFT * h * h * grad;
     let l = mv.length();
-    if l > MAX_MOVE * dx {
+    let mv = if l > MAX_MOVE * dx {
         mv * (MAX_MOVE * dx / l)
     } else {
         mv
-    }
+    };
+    (mv, depth)
 }
 
 /// `p` put back where it may be: a shell particle (`shell`) onto the offset surface

@@ -27,6 +27,10 @@ pub(super) struct TriMesh {
 /// A fine mesh's vertex index (see [`TriMesh::nearest`]).
 struct Fine {
     cell: f64,
+    /// The cells of edge `coarse` that hold a vertex: a point with none in the 27 about
+    /// it has no vertex within `coarse`, so no surface point within `BAND + 1` spacings.
+    occupied: CellMap<()>,
+    coarse: f64,
     vbins: CellMap<Vec<u32>>,
     start: Vec<usize>,
     tris: Vec<u32>,
@@ -136,9 +140,12 @@ impl Fine {
             return None;
         }
         let cell = 0.5 * dx;
+        let coarse = (BAND + 1.0) * dx + 2.0 * lmax + cell;
         let mut vbins: CellMap<Vec<u32>> = CellMap::default();
+        let mut occupied: CellMap<()> = CellMap::default();
         for (i, p) in v.iter().enumerate() {
             vbins.entry(key(*p, cell)).or_default().push(i as u32);
+            occupied.insert(key(*p, coarse), ());
         }
         let mut count = vec![0usize; v.len() + 1];
         for t in t {
@@ -159,10 +166,23 @@ impl Fine {
         }
         Some(Fine {
             cell,
+            occupied,
+            coarse,
             vbins,
             start,
             tris,
             lmax,
+        })
+    }
+
+    /// True if no vertex lies within `coarse` of `p` (the deep interior: the search below
+    /// would find none within its largest radius, `reach + 2 lmax + cell`).
+    fn is_far(&self, p: DVec3) -> bool {
+        let k = key(p, self.coarse);
+        !(-1..=1).any(|z| {
+            (-1..=1).any(|y| {
+                (-1..=1).any(|x| self.occupied.contains_key(&[k[0] + x, k[1] + y, k[2] + z]))
+            })
         })
     }
 
@@ -190,6 +210,9 @@ impl Fine {
     /// of the vertices within `d_v + lmax`, `d_v` the nearest vertex's distance (the
     /// nearest point's triangle has its vertices within that distance plus an edge).
     fn candidates(&self, v: &[DVec3], p: DVec3, reach: f64) -> Vec<u32> {
+        if self.is_far(p) {
+            return Vec::new();
+        }
         // The nearest vertex, in growing cubes of cells.
         let mut dv = f64::INFINITY;
         let mut r = self.cell;
