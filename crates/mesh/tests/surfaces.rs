@@ -111,11 +111,13 @@ fn jittered_ball_is_closed_outward_and_keeps_its_volume() {
                 );
             }
             eprintln!("{kernel_name}: smallest cosine of normal and radius {worst:.3}");
-            // Measured smallest cosines (iso 0.47): isotropic 0.92 to 0.98; anisotropic with
-            // the default Laplacian smoothing 0.88 (cubic) / 0.90 (Wendland); anisotropic
+            // Measured smallest cosines (iso 0.44, 3 smoothing iterations): isotropic 0.92 to
+            // 0.97; anisotropic with the default Laplacian smoothing 0.71 (cubic) / 0.68
+            // (Wendland; with 10 iterations at iso 0.47: 0.88 / 0.90); anisotropic
             // unsmoothed or with Taubin's filter, which keeps the small dents of the
-            // flattened kernels, 0.44 to 0.66.
-            let bound = if name.starts_with("anisotropic") && !name.contains("Laplacian x10") {
+            // flattened kernels, 0.48 to 0.61.
+            let smoothed = format!("Laplacian x{}", ooze_mesh::DEFAULT_SMOOTHING);
+            let bound = if name.starts_with("anisotropic") && !name.contains(&smoothed) {
                 0.27
             } else {
                 0.5
