@@ -1,4 +1,4 @@
-//! Boundary-conforming initial samples (`particles.sampling = "conforming"`).
+//! Boundary-conforming initial samples (`particles.sampling = "conforming"`, the default).
 //!
 //! The lattice sampler ([`crate::shapes::sample`]) clips a cubic lattice to the body: its
 //! outer particles sit where the lattice happens to cross the surface, so the particles' own
@@ -27,6 +27,7 @@
 //! treatment and the side the sphere's).
 
 mod cells;
+mod density;
 mod relax;
 mod spread;
 mod trimesh;
@@ -45,11 +46,12 @@ use trimesh::TriMesh;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Sampling {
-    /// A cubic lattice clipped to the body ([`Body::sample`](crate::Body::sample)). The default.
-    #[default]
+    /// A cubic lattice clipped to the body ([`Body::sample`](crate::Body::sample)): the
+    /// paper's initial condition.
     Lattice,
     /// A shell on the surface (offset `dx/2` inwards) over the clipped lattice, relaxed; see
-    /// the module documentation.
+    /// the module documentation. The default; boxes and cylinders keep the lattice.
+    #[default]
     Conforming,
 }
 
@@ -59,8 +61,8 @@ impl Sampling {
     pub const MIN_GAP: f64 = MIN_GAP;
 
     /// True for the default (the scene file omits it).
-    pub fn is_lattice(&self) -> bool {
-        *self == Sampling::Lattice
+    pub fn is_default(&self) -> bool {
+        *self == Sampling::default()
     }
 }
 
@@ -237,6 +239,7 @@ mod tests {
         };
         let mut nn = f64::INFINITY;
         let mut worst: f64 = 0.0;
+        let (mut compression, mut most): (f64, f64) = (0.0, 0.0);
         for (i, p) in x.iter().enumerate() {
             let mut rho = 0.0;
             for (j, q) in x.iter().enumerate() {
@@ -246,15 +249,26 @@ mod tests {
                 }
                 rho += dx.powi(3) * w(d);
             }
+            compression += (rho - 1.0).max(0.0) / x.len() as f64;
+            most = most.max(rho - 1.0);
             // Particles with a full support: the SPH summation density against rho0 = 1
             // (brute force; the lattice's own is 1.0027 with h = 1.3 dx).
             if r - (*p - c).length() > 2.0 * h {
                 worst = worst.max((rho - 1.0).abs());
             }
         }
-        // Measured: nearest neighbour 0.700 dx, worst interior density error 1.67%.
+        eprintln!(
+            "nearest {} dx, interior error {worst}, mean compression {compression:.3e}, max {most:.3e}",
+            nn / dx
+        );
+        // Measured: nearest neighbour 0.701 dx, worst interior density error 1.24% (an
+        // under-density: 1.67% over rho0 before the density pass); the mean compression
+        // over all particles, mean max(rho/rho0 - 1, 0), 2.5e-5 and the largest 8.1e-4
+        // (3.0e-3 and 1.7e-2 before the density pass).
         assert!(nn >= 0.69 * dx, "nearest neighbour {} dx", nn / dx);
-        assert!(worst < 0.025, "interior density error {worst}");
+        assert!(worst < 0.019, "interior density error {worst}");
+        assert!(compression < 4e-5, "mean compression {compression}");
+        assert!(most < 1.2e-3, "largest compression {most}");
     }
 
     #[test]

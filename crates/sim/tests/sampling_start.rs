@@ -6,11 +6,14 @@
 //!
 //! Measured (docs/model.md, "Initial condition"): the weakly compressible solver starts
 //! from the continuity density rho0 and keeps every velocity equal to the mean (to the
-//! f32 output: spread 0) from either sample; the divergence-free solver, which reads the
-//! summation density (conforming ball: 0.54% mean, 1.68% max error deeper than 2h; the
-//! lattice's 0.27% is uniform), gives the conforming sample a kick of 1.5e-2 m/s at
-//! 0.02 s that the elastic stress damps to 4.0e-3, 2.6e-3, 2.5e-3, 2.1e-3 m/s at 0.05,
-//! 0.1, 0.2, 0.4 s (the lattice: 0). Bands 1.5x.
+//! f32 output: spread 0) from either sample. The divergence-free solver reads the
+//! summation density (conforming ball: 0.32% mean, 1.24% max error deeper than 2h, an
+//! under-density since the sampler's density pass; the lattice's 0.27% is uniform) but
+//! signs its density solve against each particle's own starting summation density, so the
+//! sample's unevenness gives no kick either: the spread is the f32 rounding of the
+//! translated sums, 1.3e-5 to 2.7e-5 m/s (lattice) and 1.5e-5 to 2.3e-5 m/s (conforming)
+//! over 0.02-0.4 s. (Before the per-particle rest density the conforming sample's kick was
+//! 7.9e-4 m/s at 0.02 s, and before the sampler's density pass, 1.5e-2 m/s.) Bands 1.5x.
 
 use glam::DVec3;
 use ooze_sim::{sphere_drop, Body, PressureSolver, Sampling, Simulation};
@@ -113,16 +116,13 @@ fn conforming_start_gives_no_pressure_kick() {
                     "{solver:?} {sampling:?}: {speed}"
                 );
             }
-            let kicked =
-                solver == PressureSolver::DivergenceFree && sampling == Sampling::Conforming;
             let (first, last) = (spreads[0].0, spreads[times.len() - 1].0);
-            if kicked {
-                assert!(first < 0.0225 && last < 3.1e-3, "{sampling:?}: {spreads:?}");
-            } else if solver == PressureSolver::DivergenceFree {
+            if solver == PressureSolver::DivergenceFree {
                 // DFSPH's density solve is signed against each particle's own initial
                 // summation density (dfsph.rs): in free fall it answers the f32 rounding of
-                // the summation density of the translated lattice. Measured: largest
-                // |u - mean| 1.3e-5 to 2.7e-5 m/s over 0.02-0.4 s (3.9 m/s mean speed).
+                // the summation density of the translated sample, lattice or conforming
+                // alike. Measured: largest |u - mean| 1.3e-5 to 2.7e-5 m/s (lattice) and
+                // 1.5e-5 to 2.3e-5 m/s (conforming) over 0.02-0.4 s (3.9 m/s mean speed).
                 assert!(
                     first < 4e-5 && last < 4e-5,
                     "{solver:?} {sampling:?}: {spreads:?}"
