@@ -44,7 +44,7 @@
 //!   1 s to 2.4 at 2.2 s, its isotropic tension was held against the solves' pressure,
 //!   and the sphere gained energy until a particle left the domain at 1.86-2.23 s.
 //! - **Signed, relaxed Jacobi iterations**, kappa += omega (residual) alpha / dt^2 with
-//!   omega = [`OMEGA`] = 0.35 (the papers add the clamped residual, omega = 1). Both
+//!   omega = [`OMEGA`] = 0.25 (the papers add the clamped residual, omega = 1). Both
 //!   solves' kappa take either sign, so an expanding region is held together as a
 //!   compressing one is pushed apart; with the papers' clamp only compression was
 //!   corrected, and the sphere (whose elastic strain no longer resists a volume change)
@@ -133,8 +133,14 @@ const DIVERGED: f64 = 10.0;
 /// for omega < 2 / 4.9 = 0.41. Measured: 0.5 diverged at the sphere drop's impact. The
 /// ratio grows with the neighbourhood: 2.8, 4.9, 9.0, 17.6 at h = 1.0, 1.3, 1.6, 2.0 dx,
 /// so [`omega`] scales this as (1.3 dx / h)^3 above 1.3 dx (omega x ratio 1.7 at 1.6 and
-/// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop).
-const OMEGA: Real = 0.35;
+/// 2.0 dx; at 2.0 dx 0.35 diverged in the stability matrix's sphere drop). The lattice's
+/// 4.9 is not the worst case: an irregular sample packs some particles closer, and on the
+/// conforming sample (`particles.sampling = "conforming"`, the spheres' default) 0.35
+/// (omega x ratio 1.7 on the lattice) diverged in sphere_drop_a as the spread body settled
+/// (step 496, t = 1.38 s: the density solve at 100 iterations, then the divergence solve
+/// growing tenfold). 0.25 (1.2 on the lattice) runs every paper scene to its end from
+/// either sample, for 15% more density iterations on sphere_drop_a (3,998 against 3,482).
+const OMEGA: Real = 0.25;
 
 /// The relaxation for the smoothing ratio h / dx (see [`OMEGA`]).
 fn omega(smoothing_ratio: f64) -> Real {

@@ -135,12 +135,13 @@ fn weakly_compressible_dt() -> f64 {
 /// means -1.9% to -4.1% (kinetic energy 2.2e-3 of its peak after 4 s).
 ///
 /// Measured (tolerance 1e-4, the wall samples' pressure extrapolated from the fluid with
-/// the wall-normal hydrostatic term, see dfsph.rs): dt 5.0 ms against 0.80 ms (6.3x); layer
-/// means -0.70% to +0.85% below the top two layers (alternating between lattice planes, the
-/// pressure mode that exerts no force); kinetic energy 5.7e-4 of its peak after 4 s (the
-/// weakly compressible column's test asks 1e-4, not reached here; the band is 1.5x the
-/// measured value). Asserted: dt > 5x, layer means
-/// < 1%, kinetic energy < 8.5e-4 of its peak.
+/// the wall-normal hydrostatic term, see dfsph.rs; relaxation 0.25): dt 5.0 ms against
+/// 0.80 ms (6.3x); layer means -0.66% to +0.94% below the top two layers (alternating
+/// between lattice planes, the pressure mode that exerts no force); kinetic energy 1.36e-3
+/// of its peak after 4 s (the weakly compressible column's test asks 1e-4, not reached
+/// here; at relaxation 0.35, which diverged on the conforming sphere, -0.70% to +0.85% and
+/// 5.7e-4: the column settles slower with the smaller step of each iteration). Asserted:
+/// dt > 5x, layer means < 1%, kinetic energy < 2.0e-3 of its peak (1.5x).
 ///
 /// Earlier findings: with Akinci's mirror at the walls (kappa_b = kappa_i, one term) the
 /// layer means were 2-107% off and the column lost its lattice; with half the extrapolated
@@ -168,7 +169,7 @@ fn dfsph_hydrostatic_column_between_wall_particles() {
         dt / wc
     );
     assert!(dt > 5.0 * wc, "dt {dt:e} s, weakly compressible {wc:e} s");
-    assert!(ke < 8.5e-4, "kinetic energy {ke:e} of its peak");
+    assert!(ke < 2.0e-3, "kinetic energy {ke:e} of its peak");
     assert!(
         profile < 0.01,
         "layer-mean pressure error {:.2}%",
