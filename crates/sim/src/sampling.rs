@@ -26,6 +26,7 @@
 //! box's), and so are cylinders (not implemented: their flat caps would need the box's
 //! treatment and the side the sphere's).
 
+mod bvh;
 mod cells;
 mod density;
 mod relax;
@@ -38,7 +39,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::mesh::Mesh;
 use crate::shapes::{self, Body};
-use cells::key;
 use relax::{constrain, relax};
 use trimesh::TriMesh;
 
