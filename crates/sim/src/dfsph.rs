@@ -406,6 +406,11 @@ pub(crate) struct Dfsph {
     /// grad_i W_ij, built once per step by [`density_with`] in CSR form: particle i's
     /// entries are `start[i]..start[i + 1]`.
     nbr: Neighbours,
+    /// Per-task lists that [`density_with`] fills before [`Neighbours::assemble`] joins
+    /// them, kept between steps so that their memory is reused (allocated anew every step,
+    /// they grew by doubling and were returned to the system: 2.2-2.5 s of system time in
+    /// a whole sphere_drop_b run).
+    chunks: Vec<ChunkLists>,
     /// The iterations' relaxation, [`omega`] of the scene's h / dx.
     omega: Real,
     /// Each wall sample's fluid neighbours, for its extrapolated pressure.
@@ -437,6 +442,10 @@ struct WallRows {
     /// neighbours in the initial state (zero where it had none).
     normal: Vec<Vec3A>,
 }
+
+/// One task's part of the neighbour structure: each particle's neighbour count, the
+/// neighbours and their kernel gradients.
+type ChunkLists = (Vec<u32>, Vec<u32>, Vec<Vec3A>);
 
 /// The solves' neighbour structure (see [`Dfsph::nbr`]).
 #[derive(Default)]
@@ -503,6 +512,7 @@ impl Dfsph {
             total: SolverFrame::default(),
             warnings: Vec::new(),
             nbr: Neighbours::default(),
+            chunks: Vec::new(),
             omega: omega(config.particles.smoothing_ratio),
             walls: WallRows::default(),
             rest: Vec::new(),
@@ -1072,15 +1082,18 @@ fn density_with<K: Kernel, const P: bool>(
     let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
     // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
     let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    let parts: Vec<(Vec<u32>, Vec<u32>, Vec<Vec3A>)> = p
-        .rho
+    let mut parts = std::mem::take(&mut s.chunks);
+    parts.resize_with(p.rho.len().div_ceil(CHUNK), ChunkLists::default);
+    p.rho
         .par_chunks_mut(CHUNK)
         .zip(s.alpha.par_chunks_mut(CHUNK))
         .zip(s.plane_grad.par_chunks_mut(CHUNK))
+        .zip(parts.par_iter_mut())
         .enumerate()
-        .map(|(c, ((rho, alpha), pg))| {
-            let mut count = Vec::with_capacity(rho.len());
-            let (mut js, mut gs) = (Vec::new(), Vec::new());
+        .for_each(|(c, (((rho, alpha), pg), (count, js, gs)))| {
+            count.clear();
+            js.clear();
+            gs.clear();
             for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
                 let i = c * CHUNK + l;
                 let xi = x[i];
@@ -1090,8 +1103,7 @@ fn density_with<K: Kernel, const P: bool>(
                     continue;
                 }
                 let before = js.len();
-                let (r, sum, sq) =
-                    neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, &mut js, &mut gs);
+                let (r, sum, sq) = neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, js, gs);
                 count.push((js.len() - before) as u32);
                 let (r, grad) = planes_share(planes, table, half_dx, rho0, xi, r);
                 let denom = (sum + grad).length_squared() + sq;
@@ -1099,10 +1111,9 @@ fn density_with<K: Kernel, const P: bool>(
                 *alpha = if denom > tiny { r / denom } else { 0.0 };
                 *pg = grad;
             }
-            (count, js, gs)
-        })
-        .collect();
+        });
     s.nbr.assemble(&parts);
+    s.chunks = parts;
 }
 
 /// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
@@ -1270,7 +1281,7 @@ impl WallRows {
 
 impl Neighbours {
     /// The CSR lists from each task's (counts, neighbours, gradients), in task order.
-    fn assemble(&mut self, parts: &[(Vec<u32>, Vec<u32>, Vec<Vec3A>)]) {
+    fn assemble(&mut self, parts: &[ChunkLists]) {
         self.start.clear();
         self.j.clear();
         self.grad.clear();
