@@ -774,18 +774,7 @@ impl Simulation {
                 kappa[b as usize] = s.delta[b as usize];
             }
             if density {
-                let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
-                correct(
-                    &mut p.u,
-                    rho,
-                    id,
-                    fluid,
-                    ms,
-                    &s.plane_grad,
-                    &s.nbr,
-                    &s.delta,
-                    dt,
-                );
+                correct_with_delta(p, s, fluid, dt);
             }
         }
         let mut start = 0.0;
@@ -814,18 +803,7 @@ impl Simulation {
                     kappa[b as usize] += s.delta[b as usize];
                 }
             }
-            let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
-            correct(
-                &mut p.u,
-                rho,
-                id,
-                fluid,
-                ms,
-                &s.plane_grad,
-                &s.nbr,
-                &s.delta,
-                dt,
-            );
+            correct_with_delta(p, s, fluid, dt);
             l += 1;
             if l >= min_iter && error <= tol {
                 break;
@@ -890,6 +868,22 @@ impl Simulation {
         }
         Some(out)
     }
+}
+
+/// [`correct`] with the solver's increment `s.delta` on the particles' velocities.
+fn correct_with_delta(p: &mut Particles, s: &Dfsph, fluid: u32, dt: Real) {
+    let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
+    correct(
+        &mut p.u,
+        rho,
+        id,
+        fluid,
+        ms,
+        &s.plane_grad,
+        &s.nbr,
+        &s.delta,
+        dt,
+    );
 }
 
 /// v_i -= dt sum_j m_j (dk_i / rho_i + dk_j / rho_j) grad W_ij, plus the planes' share
