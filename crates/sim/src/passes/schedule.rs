@@ -22,20 +22,26 @@ pub(super) fn run_layers(grid: &Grid, run: impl Fn(usize) + Sync) {
     let n = grid.layer_count();
     let live = |z: usize| !grid.layer_range(z).is_empty();
     let before = |z: usize, a: usize| live(a) && grid.layer_colour(a) < grid.layer_colour(z);
-    let waits = (0..n)
-        .map(|z| {
-            let w = grid.adjacent_layers(z).into_iter().flatten();
-            AtomicU32::new(w.filter(|&a| before(z, a)).count() as u32)
-        })
-        .collect();
+    let count = |z: usize| {
+        let w = grid.adjacent_layers(z).into_iter().flatten();
+        w.filter(|&a| before(z, a)).count() as u32
+    };
+    let waits = (0..n).map(|z| AtomicU32::new(count(z))).collect();
     let schedule = &Schedule {
         grid,
         waits,
         run: &run,
     };
     rayon::scope(|scope| {
-        for z in (0..n).filter(|&z| live(z) && schedule.waits[z].load(Ordering::Relaxed) == 0) {
+        // The layers that wait for none, from the counts as they start, not the live
+        // ones: a layer started here may already have finished and started a layer
+        // further on (whose live count is then 0), which must not be started twice.
+        for z in (0..n).filter(|&z| live(z) && count(z) == 0) {
             scope.spawn(move |scope| schedule.go(scope, z));
+            // Tests widen the window in which a started layer finishes before the loop
+            // goes on (`quick_layers_run_once_each`).
+            #[cfg(test)]
+            std::thread::sleep(std::time::Duration::from_micros(20));
         }
     });
 }
@@ -118,6 +124,47 @@ mod tests {
             for a in grid.adjacent_layers(z).into_iter().flatten() {
                 if layers.contains(&a) && grid.layer_colour(a) < grid.layer_colour(z) {
                     assert!(at(a, false) < at(z, true), "layer {a} before {z}: {log:?}");
+                }
+            }
+        }
+    }
+
+    /// Layers with no work, many times over: a layer that a finished one makes ready
+    /// while the first layers are still being started must not be started twice. The
+    /// starting loop once read the live wait counts and started such a layer again, so
+    /// its pairs were added twice: `scenes/poiseuille.toml` (periodic z) gave different
+    /// frames from one 2-thread run to the next. With the loop's test-only delay this
+    /// failed in the first round on that rule ("layer 1 ran 2 times").
+    #[test]
+    fn quick_layers_run_once_each() {
+        let cell = 0.1;
+        // Odd periodic counts have a layer of colour 1 that waits only for a layer
+        // started before it (its other neighbour has colour 2): the case that raced.
+        for (n, periodic) in [(3usize, true), (13, true), (14, true), (14, false)] {
+            let x: Vec<Vec3A> = (0..n)
+                .map(|z| Vec3A::new(0.05, 0.05, (z as f32 + 0.5) * cell))
+                .collect();
+            let max = Vec3A::new(1.0, 1.0, n as f32 * cell);
+            let mut grid =
+                Grid::with_periodic(Vec3A::ZERO, max, cell, x.len(), [false, false, periodic]);
+            grid.sort(&x).unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(4)
+                .build()
+                .unwrap();
+            for round in 0..2000 {
+                let runs: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+                pool.install(|| {
+                    run_layers(&grid, |z| {
+                        runs[z].fetch_add(1, Ordering::Relaxed);
+                    })
+                });
+                for (z, r) in runs.iter().enumerate() {
+                    let r = r.load(Ordering::Relaxed);
+                    assert_eq!(
+                        r, 1,
+                        "round {round}, periodic {periodic}: layer {z} ran {r} times"
+                    );
                 }
             }
         }
