@@ -441,6 +441,20 @@ struct WallRows {
     /// Each wall sample's unit normal into the fluid, by `id - fluid`, from its fluid
     /// neighbours in the initial state (zero where it had none).
     normal: Vec<Vec3A>,
+    /// Per-task rows that [`wall_rows_with`] fills before joining them, kept between steps
+    /// so that the step allocates nothing (as [`Dfsph::chunks`]).
+    chunks: Vec<WallChunk>,
+}
+
+/// One task's wall rows: the samples, each one's neighbour count, neighbours, weights and
+/// hydrostatic term.
+#[derive(Default)]
+struct WallChunk {
+    b: Vec<u32>,
+    count: Vec<u32>,
+    j: Vec<u32>,
+    w: Vec<Real>,
+    hydro: Vec<Real>,
 }
 
 /// One task's part of the neighbour structure: each particle's neighbour count, the
@@ -1180,55 +1194,64 @@ fn wall_rows_with<K: Kernel, const P: bool>(
     s: &mut Dfsph,
     gravity: Vec3A,
 ) {
+    /// Particles per task.
+    const CHUNK: usize = 512;
     let (x, id, rho, fluid) = (&p.x, &p.id, &p.rho, s.fluid);
-    let normals = &s.walls.normal;
+    let w = &mut s.walls;
+    let (normals, n) = (&w.normal, p.len());
     let s2 = k.support() * k.support();
-    let rows: Vec<(u32, Vec<u32>, Vec<Real>, Real)> = (0..p.len())
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .filter(|&b| id[b] >= fluid)
-        .filter_map(|b| {
-            let (mut js, mut ws) = (Vec::new(), Vec::new());
-            let (mut sum, mut moment) = (0.0, Vec3A::ZERO);
+    w.chunks.resize_with(n.div_ceil(CHUNK), WallChunk::default);
+    w.chunks.par_iter_mut().enumerate().for_each(|(c, out)| {
+        out.b.clear();
+        out.count.clear();
+        out.j.clear();
+        out.w.clear();
+        out.hydro.clear();
+        for b in (c * CHUNK..n.min((c + 1) * CHUNK)).filter(|&b| id[b] >= fluid) {
+            let (before, (mut sum, mut moment)) = (out.j.len(), (0.0, Vec3A::ZERO));
             grid.for_each_neighbor::<P>(x, x[b], s2, |j, d, r2| {
                 if id[j] < fluid {
-                    let w = k.w(r2.sqrt());
-                    js.push(j as u32);
-                    ws.push(rho[j] * w);
-                    sum += w;
-                    moment += d * (rho[j] * w);
+                    let wj = k.w(r2.sqrt());
+                    out.j.push(j as u32);
+                    out.w.push(rho[j] * wj);
+                    sum += wj;
+                    moment += d * (rho[j] * wj);
                 }
             });
-            if js.is_empty() {
-                return None;
+            if out.j.len() == before {
+                continue;
             }
             let norm = 1.0 / (sum * rho[b]);
-            ws.iter_mut().for_each(|w| *w *= norm);
-            let n = normals
+            out.w[before..].iter_mut().for_each(|wj| *wj *= norm);
+            let nb = normals
                 .get((id[b] - fluid) as usize)
                 .copied()
                 .unwrap_or(Vec3A::ZERO);
-            let hydro = if n == Vec3A::ZERO {
+            let hydro = if nb == Vec3A::ZERO {
                 gravity.dot(moment)
             } else {
-                gravity.dot(n) * moment.dot(n)
+                gravity.dot(nb) * moment.dot(nb)
             };
-            Some((b as u32, js, ws, hydro * norm))
-        })
-        .collect();
-    let w = &mut s.walls;
+            out.b.push(b as u32);
+            out.count.push((out.j.len() - before) as u32);
+            out.hydro.push(hydro * norm);
+        }
+    });
     w.b.clear();
     w.start.clear();
     w.j.clear();
     w.w.clear();
     w.hydro.clear();
     w.start.push(0);
-    for (b, js, ws, hydro) in rows {
-        w.b.push(b);
-        w.j.extend_from_slice(&js);
-        w.w.extend_from_slice(&ws);
-        w.start.push(w.j.len() as u32);
-        w.hydro.push(hydro);
+    for ch in &w.chunks {
+        w.b.extend_from_slice(&ch.b);
+        w.j.extend_from_slice(&ch.j);
+        w.w.extend_from_slice(&ch.w);
+        w.hydro.extend_from_slice(&ch.hydro);
+        for &c in &ch.count {
+            let last = *w.start.last().unwrap();
+            w.start.push(last + c);
+        }
     }
 }
 
