@@ -54,7 +54,7 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
         })
         .collect();
     for _ in 0..DENSITY_ITERATIONS {
-        if lists.drift(x, &active) > 0.5 * SKIN * dx {
+        if lists.stale(x, &active, SKIN * dx) {
             lists = Lists::new(x, &active, radius);
         }
         let xr = &*x;

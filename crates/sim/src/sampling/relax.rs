@@ -14,8 +14,9 @@ const SHIFT: f64 = 0.25;
 /// Largest move of one particle in one iteration, in spacings.
 pub(super) const MAX_MOVE: f64 = 0.05;
 /// The neighbour lists' skin, in spacings: they hold every pair within `2h + SKIN dx` and
-/// are rebuilt once a particle has moved `SKIN dx / 2` since they were built (every 4 or
-/// more iterations, at `MAX_MOVE` a step).
+/// are rebuilt once the two particles that have moved most since they were built have
+/// gone `SKIN dx` together (no pair can then have closed in from outside the lists'
+/// radius to within `2h`: see [`Lists::stale`]).
 pub(super) const SKIN: f64 = 0.4;
 /// Samples of the plane marginal's table over [0, 2h].
 const TABLE: usize = 512;
@@ -48,7 +49,7 @@ pub(super) fn relax(
     let mut lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
     let mut cand = x.clone();
     for _ in 0..RELAX_ITERATIONS {
-        if lists.drift(&x, &moving) > 0.5 * SKIN * dx {
+        if lists.stale(&x, &moving, SKIN * dx) {
             lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
         }
         let next: Vec<DVec3> = moving
@@ -190,8 +191,9 @@ pub(super) fn constrain(s: &impl Surface, p: DVec3, shell: bool, dx: f64) -> DVe
     }
 }
 
-/// Each moving particle's neighbours within a radius (compressed rows), and where the
-/// moving particles were when they were found.
+/// Each moving particle's neighbours within a radius (compressed rows, each in ascending
+/// index order, so that the sums over a row do not depend on when the lists were built),
+/// and where the moving particles were when they were found.
 pub(super) struct Lists {
     start: Vec<usize>,
     nbr: Vec<u32>,
@@ -212,6 +214,7 @@ impl Lists {
                         row.push(j);
                     }
                 });
+                row.sort_unstable();
                 row
             })
             .collect();
@@ -232,13 +235,26 @@ impl Lists {
         &self.nbr[self.start[k]..self.start[k + 1]]
     }
 
-    /// The largest distance a moving particle has gone since the lists were built.
-    pub(super) fn drift(&self, x: &[DVec3], moving: &[usize]) -> f64 {
-        moving
+    /// True once the lists built with radius `r + skin` may miss a pair now nearer than `r`:
+    /// a pair's distance has shrunk since they were built by at most the sum of the
+    /// distances its two particles have gone (a particle that does not move goes 0), so
+    /// no pair outside them can have come within `r` while the two largest of those
+    /// distances sum to at most `skin`. The pairwise bound, not twice the largest distance:
+    /// on the paper's bunny a few shell particles go back and forth by 0.2 dx between
+    /// two projections every iteration, and twice the largest rebuilt the lists in each of
+    /// the 60 iterations (0.58 s of the bunny's 1.3 s set-up).
+    pub(super) fn stale(&self, x: &[DVec3], moving: &[usize], skin: f64) -> bool {
+        let top2 = |a: (f64, f64), b: (f64, f64)| {
+            let mut v = [a.0, a.1, b.0, b.1];
+            v.sort_by(|p, q| q.total_cmp(p));
+            (v[0], v[1])
+        };
+        let (first, second) = moving
             .par_iter()
             .zip(&self.at)
-            .map(|(&i, a)| (x[i] - *a).length())
-            .reduce(|| 0.0, f64::max)
+            .map(|(&i, a)| ((x[i] - *a).length(), 0.0))
+            .reduce(|| (0.0, 0.0), top2);
+        first + second > skin
     }
 }
 
