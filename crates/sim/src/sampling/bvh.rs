@@ -181,6 +181,47 @@ impl Bvh {
         }
         best
     }
+
+    /// Every triangle whose nearest point (by `closest`) lies within `radius` of `p`, in
+    /// ascending index order.
+    pub(super) fn within(
+        &self,
+        p: DVec3,
+        radius: f64,
+        closest: impl Fn(u32, DVec3) -> (DVec3, [f64; 3]),
+    ) -> Vec<u32> {
+        let r2 = radius * radius;
+        let mut out = Vec::new();
+        if self.nodes.is_empty() {
+            return out;
+        }
+        // Depth-first; the stack holds at most one pending sibling per level.
+        let mut stack = [0u32; 66];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let ni = stack[top];
+            let n = &self.nodes[ni as usize];
+            if n.dist2(p) > r2 {
+                continue;
+            }
+            if n.count > 0 {
+                let range = n.first as usize..(n.first + n.count) as usize;
+                out.extend(
+                    self.order[range]
+                        .iter()
+                        .copied()
+                        .filter(|&t| (p - closest(t, p).0).length_squared() <= r2),
+                );
+            } else {
+                stack[top] = n.first;
+                stack[top + 1] = ni + 1;
+                top += 2;
+            }
+        }
+        out.sort_unstable();
+        out
+    }
 }
 
 #[cfg(test)]
@@ -188,7 +229,7 @@ mod tests {
     use super::*;
 
     /// Against a brute-force scan of every triangle, on a random soup of small
-    /// triangles, with and without a reach.
+    /// triangles, with and without a reach; and the triangles within a radius.
     #[test]
     fn nearest_matches_brute_force() {
         let mut s = 0x2545_f491_4f6c_dd1du64;
@@ -231,6 +272,11 @@ mod tests {
                 }
                 (b, h) => panic!("{p}: brute {b:?}, bvh {:?}", h.map(|h| h.tri)),
             }
+            let radius = 0.4 * rnd();
+            let brute: Vec<u32> = (0..t.len() as u32)
+                .filter(|&k| (p - closest(k, p).0).length_squared() <= radius * radius)
+                .collect();
+            assert_eq!(bvh.within(p, radius, closest), brute, "{p}");
         }
     }
 }

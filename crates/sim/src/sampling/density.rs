@@ -17,7 +17,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::relax::{accept, constrain, dw, Lists, MAX_MOVE, SKIN};
+use super::near::Near;
+use super::relax::{accept, constrain_near, dw, Lists, MAX_MOVE, SKIN};
 use super::{Surface, H_RATIO, MIN_DEPTH};
 
 /// Iterations of the pass.
@@ -30,8 +31,16 @@ const OMEGA: f64 = 0.5;
 const EPS: f64 = 1e-3;
 
 /// Pushes the summation density of `moving` (and of the particles within 2h of them)
-/// under `TARGET rho0`; `x[..n_int]` is the interior, the rest the shell.
-pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int: usize, dx: f64) {
+/// under `TARGET rho0`; `x[..n_int]` is the interior, the rest the shell; `near[k]` is
+/// the `k`-th moving particle's nearby triangles.
+pub(super) fn densify(
+    s: &impl Surface,
+    x: &mut [DVec3],
+    moving: &[usize],
+    n_int: usize,
+    dx: f64,
+    near: &mut [Near],
+) {
     let h = H_RATIO * dx;
     let radius = 2.0 * h + SKIN * dx;
     let active = with_neighbours(x, moving, radius);
@@ -47,11 +56,14 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
     let start = x.to_vec();
     let depth: Vec<f64> = moving
         .par_iter()
-        .map(|&i| match (i < n_int).then(|| s.nearest(x[i])) {
-            None => 0.0,
-            Some(Some((q, n))) => (q - x[i]).dot(n),
-            Some(None) => f64::INFINITY,
-        })
+        .zip(near.par_iter_mut())
+        .map(
+            |(&i, nr)| match (i < n_int).then(|| s.nearest_near(x[i], nr)) {
+                None => 0.0,
+                Some(Some((q, n))) => (q - x[i]).dot(n),
+                Some(None) => f64::INFINITY,
+            },
+        )
         .collect();
     for _ in 0..DENSITY_ITERATIONS {
         if lists.stale(x, &active, SKIN * dx) {
@@ -75,8 +87,9 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
         };
         let next: Vec<DVec3> = moving
             .par_iter()
+            .zip(near.par_iter_mut())
             .enumerate()
-            .map(|(k, &i)| {
+            .map(|(k, (&i, nr))| {
                 if !pushed(k) {
                     return xr[i];
                 }
@@ -99,7 +112,7 @@ pub(super) fn densify(s: &impl Surface, x: &mut [DVec3], moving: &[usize], n_int
                 if i < n_int && depth[k] - (p - start[i]).length() > MIN_DEPTH * dx {
                     p
                 } else {
-                    constrain(s, p, i >= n_int, dx)
+                    constrain_near(s, p, i >= n_int, dx, nr)
                 }
             })
             .collect();

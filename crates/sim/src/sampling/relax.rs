@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use super::cells::Cells;
 use super::density::densify;
+use super::near::Near;
 use super::{Surface, BAND, H_RATIO, MIN_DEPTH, MIN_GAP, RELAX_ITERATIONS, SHELL_DEPTH};
 
 /// Shifting coefficient D in units of h^2.
@@ -48,22 +49,24 @@ pub(super) fn relax(
     let marginal = Marginal::new(h);
     let mut lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
     let mut cand = x.clone();
+    let mut near = vec![Near::default(); moving.len()];
     for _ in 0..RELAX_ITERATIONS {
         if lists.stale(&x, &moving, SKIN * dx) {
             lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
         }
         let next: Vec<DVec3> = moving
             .par_iter()
+            .zip(near.par_iter_mut())
             .enumerate()
-            .map(|(k, &i)| {
-                let (mv, depth) = shift(s, &x, i, lists.of(k), n_int, &marginal, dx);
+            .map(|(k, (&i, nr))| {
+                let (mv, depth) = shift(s, &x, i, lists.of(k), n_int, &marginal, dx, nr);
                 // An interior particle deeper than MIN_DEPTH by more than its move stays
                 // deep (the distance to the surface changes by at most the move): no
                 // second nearest-point query.
                 if i < n_int && depth > (MIN_DEPTH + MAX_MOVE) * dx {
                     x[i] + mv
                 } else {
-                    constrain(s, x[i] + mv, i >= n_int, dx)
+                    constrain_near(s, x[i] + mv, i >= n_int, dx, nr)
                 }
             })
             .collect();
@@ -75,7 +78,7 @@ pub(super) fn relax(
             dx,
         );
     }
-    densify(s, &mut x, &moving, n_int, dx);
+    densify(s, &mut x, &moving, n_int, dx, &mut near);
     x
 }
 
@@ -127,6 +130,7 @@ pub(super) fn accept<'a>(
 /// neighbour. Also an interior particle's depth below the surface along the normal there
 /// (at most its distance to the surface; infinite beyond `BAND + 1` spacings, 0 for the
 /// shell).
+#[allow(clippy::too_many_arguments)]
 fn shift(
     s: &impl Surface,
     x: &[DVec3],
@@ -135,6 +139,7 @@ fn shift(
     n_int: usize,
     marginal: &Marginal,
     dx: f64,
+    near: &mut Near,
 ) -> (DVec3, f64) {
     let h = H_RATIO * dx;
     let vol = dx.powi(3);
@@ -153,7 +158,7 @@ fn shift(
     let mut depth = 0.0;
     if i < n_int {
         depth = f64::INFINITY;
-        if let Some((q, n)) = s.nearest(x[i]) {
+        if let Some((q, n)) = s.nearest_near(x[i], near) {
             depth = (q - x[i]).dot(n);
             grad += marginal.at(depth) * n;
         }
@@ -171,7 +176,23 @@ fn shift(
 /// `p` put back where it may be: a shell particle (`shell`) onto the offset surface
 /// `SHELL_DEPTH` deep, an interior one at least `MIN_DEPTH` deep.
 pub(super) fn constrain(s: &impl Surface, p: DVec3, shell: bool, dx: f64) -> DVec3 {
-    let Some((q, n)) = s.nearest(p) else {
+    place(s.nearest(p), p, shell, dx)
+}
+
+/// [`constrain`] for a particle that keeps its nearby triangles in `near`.
+pub(super) fn constrain_near(
+    s: &impl Surface,
+    p: DVec3,
+    shell: bool,
+    dx: f64,
+    near: &mut Near,
+) -> DVec3 {
+    place(s.nearest_near(p, near), p, shell, dx)
+}
+
+/// `p` put back where it may be, given its nearest surface point and the normal there.
+fn place(nearest: Option<(DVec3, DVec3)>, p: DVec3, shell: bool, dx: f64) -> DVec3 {
+    let Some((q, n)) = nearest else {
         return p;
     };
     // Away from the nearest surface point q, inwards (along the normal if p went

@@ -4,7 +4,8 @@
 
 use glam::DVec3;
 
-use super::bvh::Bvh;
+use super::bvh::{Bvh, Hit};
+use super::near::{Near, MARGIN};
 use super::{Surface, BAND};
 use crate::mesh::Mesh;
 
@@ -91,17 +92,63 @@ impl TriMesh {
     }
 }
 
-impl Surface for TriMesh {
-    fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)> {
-        let reach = (BAND + 1.0) * self.cell;
-        let hit = self.bvh.nearest(p, reach, |ti, p| {
-            let t = self.t[ti as usize].map(|i| self.v[i as usize]);
-            closest_on_triangle(p, t[0], t[1], t[2])
-        })?;
+impl TriMesh {
+    /// Triangle `ti`'s point nearest to `p` and its barycentric coordinates.
+    fn closest(&self, ti: u32, p: DVec3) -> (DVec3, [f64; 3]) {
+        let t = self.t[ti as usize].map(|i| self.v[i as usize]);
+        closest_on_triangle(p, t[0], t[1], t[2])
+    }
+
+    /// The nearest point and the interpolated vertex normal there.
+    fn answer(&self, hit: Hit) -> (DVec3, DVec3) {
         let t = self.t[hit.tri as usize].map(|i| i as usize);
         let n =
             self.vn[t[0]] * hit.bary[0] + self.vn[t[1]] * hit.bary[1] + self.vn[t[2]] * hit.bary[2];
-        Some((hit.point, n.normalize_or_zero()))
+        (hit.point, n.normalize_or_zero())
+    }
+
+    /// The nearest point within the reach among `tris`, with [`Bvh::nearest`]'s tie rule.
+    fn scan(&self, p: DVec3, tris: &[u32]) -> Option<Hit> {
+        let reach = (BAND + 1.0) * self.cell;
+        let mut best: Option<Hit> = None;
+        for &tri in tris {
+            let (q, bary) = self.closest(tri, p);
+            let e2 = (p - q).length_squared();
+            let better = match &best {
+                None => e2 <= reach * reach,
+                Some(b) => e2 < b.dist2 || (e2 == b.dist2 && tri < b.tri),
+            };
+            if better {
+                best = Some(Hit {
+                    tri,
+                    point: q,
+                    bary,
+                    dist2: e2,
+                });
+            }
+        }
+        best
+    }
+}
+
+impl Surface for TriMesh {
+    fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)> {
+        let reach = (BAND + 1.0) * self.cell;
+        let hit = self.bvh.nearest(p, reach, |ti, p| self.closest(ti, p))?;
+        Some(self.answer(hit))
+    }
+
+    fn nearest_near(&self, p: DVec3, near: &mut Near) -> Option<(DVec3, DVec3)> {
+        let m = MARGIN * self.cell;
+        if !near.covers(p, m) {
+            let reach = (BAND + 1.0) * self.cell;
+            let hit = self.bvh.nearest(p, reach, |ti, p| self.closest(ti, p));
+            let radius = hit.as_ref().map_or(reach, |h| h.dist2.sqrt()) + m;
+            near.tris = self.bvh.within(p, radius, |ti, p| self.closest(ti, p));
+            near.at = Some(p);
+            return hit.map(|h| self.answer(h));
+        }
+        self.scan(p, &near.tris).map(|h| self.answer(h))
     }
 }
 
@@ -141,4 +188,58 @@ pub(super) fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DV
     let denom = 1.0 / (va + vb + vc);
     let (v, w) = (vb * denom, vc * denom);
     (a + ab * v + ac * w, [1.0 - v - w, v, w])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A particle's kept triangles give exactly the full query's answer (point and normal,
+    /// bit for bit), on random walks over a soup of small triangles with steps up to the
+    /// relaxation's largest move and occasional jumps (a projection).
+    #[test]
+    fn nearest_near_matches_nearest() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut vertices = Vec::new();
+        let mut triangles = Vec::new();
+        for i in 0..400u32 {
+            let c = [rnd(), rnd(), rnd()].map(|u| 4.0 * u);
+            for _ in 0..3 {
+                vertices.push([0, 1, 2].map(|a| (c[a] + 0.3 * rnd()) as f32));
+            }
+            triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        let mesh = Mesh {
+            vertices,
+            normals: vec![],
+            triangles,
+        };
+        let dx = 0.1;
+        let tm = TriMesh::new(&mesh, 1.0, DVec3::ZERO, dx);
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..200 {
+            let mut p = DVec3::new(rnd(), rnd(), rnd()) * 4.4 - DVec3::splat(0.2);
+            let mut near = Near::default();
+            for step in 0..60 {
+                let d = DVec3::new(rnd(), rnd(), rnd()) - DVec3::splat(0.5);
+                let len = if step % 17 == 16 { 0.5 } else { 0.1 * rnd() };
+                p += d.normalize_or_zero() * len * dx;
+                let full = tm.nearest(p);
+                assert_eq!(tm.nearest_near(p, &mut near), full, "{p}");
+                if full.is_some() {
+                    hits += 1;
+                } else {
+                    misses += 1;
+                }
+            }
+        }
+        // Both kinds of answer are exercised.
+        assert!(hits > 1000 && misses > 1000, "{hits} hits, {misses} misses");
+    }
 }
