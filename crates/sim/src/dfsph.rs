@@ -403,14 +403,11 @@ pub(crate) struct Dfsph {
     total: SolverFrame,
     warnings: Vec<SolverWarning>,
     /// Every fluid particle's neighbours (wall samples included, itself not) and
-    /// grad_i W_ij, built once per step by [`density_with`] in CSR form: particle i's
-    /// entries are `start[i]..start[i + 1]`.
+    /// grad_i W_ij, built once per step by [`density_with`].
     nbr: Neighbours,
-    /// Per-task lists that [`density_with`] fills before [`Neighbours::assemble`] joins
-    /// them, kept between steps so that their memory is reused (allocated anew every step,
-    /// they grew by doubling and were returned to the system: 2.2-2.5 s of system time in
-    /// a whole sphere_drop_b run).
-    chunks: Vec<ChunkLists>,
+    /// Each particle's kappa increment over its density, dk_i / rho_i, for
+    /// [`correct`] (formed once per particle, not once per pair).
+    ratio: Vec<Real>,
     /// The iterations' relaxation, [`omega`] of the scene's h / dx.
     omega: Real,
     /// Each wall sample's fluid neighbours, for its extrapolated pressure.
@@ -457,25 +454,37 @@ struct WallChunk {
     hydro: Vec<Real>,
 }
 
-/// One task's part of the neighbour structure: each particle's neighbour count, the
-/// neighbours and their kernel gradients.
-type ChunkLists = (Vec<u32>, Vec<u32>, Vec<Vec3A>);
+/// Particles per task of [`density_with`], and so per part of [`Neighbours`].
+const LIST_CHUNK: usize = 512;
 
-/// The solves' neighbour structure (see [`Dfsph::nbr`]).
+/// One task's part of the neighbour structure, particles `c * LIST_CHUNK..` of part `c`:
+/// local particle `l`'s entries are `start[l]..start[l + 1]` of `j` and `grad`.
 #[derive(Default)]
-struct Neighbours {
+struct ChunkLists {
     start: Vec<u32>,
     j: Vec<u32>,
     grad: Vec<Vec3A>,
 }
 
+/// The solves' neighbour structure (see [`Dfsph::nbr`]): CSR lists, one part per task of
+/// [`density_with`], read where the tasks wrote them. (Joined into one list per step,
+/// the copy took 2.7% of a sphere_drop_b run's samples.) The parts are kept between
+/// steps so that their memory is reused: allocated anew every step, they grew by doubling
+/// and were returned to the system, 2.2-2.5 s of system time in a whole sphere_drop_b run.
+#[derive(Default)]
+struct Neighbours {
+    parts: Vec<ChunkLists>,
+}
+
 impl Neighbours {
     #[inline]
     fn of(&self, i: usize) -> impl Iterator<Item = (usize, Vec3A)> + '_ {
-        let r = self.start[i] as usize..self.start[i + 1] as usize;
-        self.j[r.clone()]
+        let part = &self.parts[i / LIST_CHUNK];
+        let l = i % LIST_CHUNK;
+        let r = part.start[l] as usize..part.start[l + 1] as usize;
+        part.j[r.clone()]
             .iter()
-            .zip(&self.grad[r])
+            .zip(&part.grad[r])
             .map(|(&j, &g)| (j as usize, g))
     }
 }
@@ -526,7 +535,7 @@ impl Dfsph {
             total: SolverFrame::default(),
             warnings: Vec::new(),
             nbr: Neighbours::default(),
-            chunks: Vec::new(),
+            ratio: vec![0.0; total],
             omega: omega(config.particles.smoothing_ratio),
             walls: WallRows::default(),
             rest: Vec::new(),
@@ -885,34 +894,29 @@ impl Simulation {
 }
 
 /// [`correct`] with the solver's increment `s.delta` on the particles' velocities.
-fn correct_with_delta(p: &mut Particles, s: &Dfsph, fluid: u32, dt: Real) {
+fn correct_with_delta(p: &mut Particles, s: &mut Dfsph, fluid: u32, dt: Real) {
     let (rho, id, ms) = (&p.rho, &p.id, &p.mass);
-    correct(
-        &mut p.u,
-        rho,
-        id,
-        fluid,
-        ms,
-        &s.plane_grad,
-        &s.nbr,
-        &s.delta,
-        dt,
-    );
+    s.ratio
+        .par_iter_mut()
+        .zip(s.delta.par_iter())
+        .zip(rho.par_iter())
+        .with_min_len(4 * MIN_LEN)
+        .for_each(|((q, &dk), &rho)| *q = dk / rho);
+    correct(&mut p.u, id, fluid, ms, &s.plane_grad, &s.nbr, &s.ratio, dt);
 }
 
 /// v_i -= dt sum_j m_j (dk_i / rho_i + dk_j / rho_j) grad W_ij, plus the planes' share
-/// dt (dk_i / rho_i) grad(rho0 V): the velocity change of the kappa increments `dk` (zero
-/// at wall particles, which do not move).
+/// dt (dk_i / rho_i) grad(rho0 V): the velocity change of the kappa increments dk, given
+/// as `ratio` = dk / rho (zero at wall particles, which do not move).
 #[allow(clippy::too_many_arguments)]
 fn correct(
     u: &mut [Vec3A],
-    rho: &[Real],
     id: &[u32],
     fluid: u32,
     ms: &[Real],
     pg: &[Vec3A],
     nbr: &Neighbours,
-    dk: &[Real],
+    ratio: &[Real],
     dt: Real,
 ) {
     u.par_iter_mut()
@@ -922,10 +926,10 @@ fn correct(
             if id[i] >= fluid {
                 return;
             }
-            let ki = dk[i] / rho[i];
+            let ki = ratio[i];
             let mut acc = pg[i] * ki;
             for (j, g) in nbr.of(i) {
-                acc += g * (ms[j] * (ki + dk[j] / rho[j]));
+                acc += g * (ms[j] * (ki + ratio[j]));
             }
             *ui -= acc * dt;
         });
@@ -959,7 +963,11 @@ impl Sweep {
         let (rho, id, u, ms) = (&p.rho, &p.id, &p.u, &p.mass);
         let (alpha, pg, nbr, fluid) = (&s.alpha, &s.plane_grad, &s.nbr, s.fluid);
         let rest = &s.rest;
-        let kappa: &[Real] = if self.density { &s.kappa } else { &s.kappa_v };
+        let kappa = if self.density {
+            &mut s.kappa
+        } else {
+            &mut s.kappa_v
+        };
         let Sweep {
             rho0,
             relax,
@@ -969,17 +977,20 @@ impl Sweep {
             closed,
             n_fluid,
         } = *self;
+        // The kappa update rides in the same loop (kappa_i is read at i only), except for a
+        // closed fluid, whose increments wait for the mean residual.
         s.delta
             .par_iter_mut()
             .zip(s.err.par_iter_mut())
+            .zip(kappa.par_iter_mut())
             .enumerate()
             .with_min_len(MIN_LEN)
-            .for_each(|(i, (del, err))| {
+            .for_each(|(i, ((del, err), kappa))| {
                 if id[i] >= fluid {
                     (*del, *err) = (0.0, 0.0);
                     return;
                 }
-                let (ui, ki) = (u[i], kappa[i]);
+                let (ui, ki) = (u[i], *kappa);
                 let mut div = ui.dot(pg[i]);
                 for (j, g) in nbr.of(i) {
                     div += ms[j] * (ui - u[j]).dot(g);
@@ -997,6 +1008,7 @@ impl Sweep {
                 }
                 let new = ki + relax * resid * inv_dt2 * alpha[i];
                 *del = new - ki;
+                *kappa += *del;
                 // Either solve's error is its residual of either sign.
                 *err = resid.abs() / rho0;
             });
@@ -1005,26 +1017,18 @@ impl Sweep {
             s.delta
                 .par_iter_mut()
                 .zip(s.err.par_iter_mut())
+                .zip(kappa.par_iter_mut())
                 .enumerate()
                 .with_min_len(MIN_LEN)
-                .for_each(|(i, (del, err))| {
+                .for_each(|(i, ((del, err), kappa))| {
                     if id[i] < fluid {
                         let resid = *err - mean;
                         *del = relax * resid * inv_dt2 * alpha[i];
+                        *kappa += *del;
                         *err = resid.abs() / rho0;
                     }
                 });
         }
-        let kappa = if self.density {
-            &mut s.kappa
-        } else {
-            &mut s.kappa_v
-        };
-        kappa
-            .par_iter_mut()
-            .zip(s.delta.par_iter())
-            .with_min_len(MIN_LEN)
-            .for_each(|(k, d)| *k += d);
     }
 }
 
@@ -1084,13 +1088,24 @@ fn density_with<K: Kernel, const P: bool>(
     s: &mut Dfsph,
     rho0: Real,
 ) {
-    /// Particles per task; each task fills its own part of the lists.
-    const CHUNK: usize = 512;
-    let (x, id) = (&p.x, &p.id);
-    let (ms, planes, table, half_dx, fluid) = (&p.mass, &s.planes, &s.table, s.half_dx, s.fluid);
-    // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
-    let tiny = 1e-9 * (rho0 / k.h()) * (rho0 / k.h());
-    let mut parts = std::mem::take(&mut s.chunks);
+    const CHUNK: usize = LIST_CHUNK;
+    let task = DensityTask::<K, P> {
+        grid,
+        k,
+        x: &p.x,
+        ms: &p.mass,
+        id: &p.id,
+        fluid: s.fluid,
+        planes: &s.planes,
+        table: &s.table,
+        half_dx: s.half_dx,
+        rho0,
+        // alpha's denominator is about (rho0 / h)^2 in a full neighbourhood.
+        tiny: 1e-9 * (rho0 / k.h()) * (rho0 / k.h()),
+    };
+    #[cfg(target_arch = "x86_64")]
+    let avx = std::arch::is_x86_feature_detected!("avx");
+    let mut parts = std::mem::take(&mut s.nbr.parts);
     parts.resize_with(p.rho.len().div_ceil(CHUNK), ChunkLists::default);
     p.rho
         .par_chunks_mut(CHUNK)
@@ -1098,66 +1113,125 @@ fn density_with<K: Kernel, const P: bool>(
         .zip(s.plane_grad.par_chunks_mut(CHUNK))
         .zip(parts.par_iter_mut())
         .enumerate()
-        .for_each(|(c, (((rho, alpha), pg), (count, js, gs)))| {
-            count.clear();
-            js.clear();
-            gs.clear();
-            for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
-                let i = c * CHUNK + l;
-                let xi = x[i];
-                if id[i] >= fluid {
-                    (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
-                    count.push(0);
-                    continue;
-                }
-                let before = js.len();
-                let (r, sum, sq) = neighbour_sums::<K, P>(grid, k, x, ms, id, fluid, i, js, gs);
-                count.push((js.len() - before) as u32);
-                let (r, grad) = planes_share(planes, table, half_dx, rho0, xi, r);
-                let denom = (sum + grad).length_squared() + sq;
-                *rho = r;
-                *alpha = if denom > tiny { r / denom } else { 0.0 };
-                *pg = grad;
+        .for_each(|(c, (((rho, alpha), pg), part))| {
+            let out = (rho, alpha, pg, part);
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: the CPU has AVX (checked above).
+                return unsafe { task.fill_avx(c * CHUNK, out) };
             }
+            task.fill::<false>(c * CHUNK, out)
         });
-    s.nbr.assemble(&parts);
-    s.chunks = parts;
+    s.nbr.parts = parts;
 }
 
-/// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
-/// included) and sum_j |m_j grad W_ij|^2 (fluid only); appends each neighbour j != i and
-/// grad W_ij to `js`, `gs`.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn neighbour_sums<K: Kernel, const P: bool>(
-    grid: &Grid,
+/// What [`density_with`]'s tasks read.
+struct DensityTask<'a, K, const P: bool> {
+    grid: &'a Grid,
     k: K,
-    x: &[Vec3A],
-    ms: &[Real],
-    id: &[u32],
+    x: &'a [Vec3A],
+    ms: &'a [Real],
+    id: &'a [u32],
     fluid: u32,
-    i: usize,
-    js: &mut Vec<u32>,
-    gs: &mut Vec<Vec3A>,
-) -> (Real, Vec3A, Real) {
-    let s2 = k.support() * k.support();
-    let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
-    grid.for_each_neighbor::<P>(x, x[i], s2, |j, d, r2| {
-        let dist = r2.sqrt();
-        r += ms[j] * k.w(dist);
-        if j == i {
-            return;
+    planes: &'a [Plane],
+    table: &'a HalfSpace,
+    half_dx: Real,
+    rho0: Real,
+    /// Below this alpha's denominator counts as empty (alpha = 0).
+    tiny: Real,
+}
+
+/// One task's outputs: density, alpha and the planes' gradient of its particles, and
+/// its part of the lists.
+type DensityOut<'o> = (
+    &'o mut [Real],
+    &'o mut [Real],
+    &'o mut [Vec3A],
+    &'o mut ChunkLists,
+);
+
+impl<K: Kernel, const P: bool> DensityTask<'_, K, P> {
+    /// [`DensityTask::fill`] with the grid's filter on AVX (where the scan is most of
+    /// this pass; measured in docs/tradeoff.md, "DFSPH step cost").
+    ///
+    /// # Safety
+    /// The CPU must have AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn fill_avx(&self, first: usize, out: DensityOut<'_>) {
+        self.fill::<true>(first, out)
+    }
+
+    /// The particles from `first` on, as many as `out` holds.
+    #[inline(always)]
+    fn fill<const AVX: bool>(&self, first: usize, (rho, alpha, pg, part): DensityOut<'_>) {
+        let (id, fluid, rho0) = (self.id, self.fluid, self.rho0);
+        let ChunkLists {
+            start,
+            j: js,
+            grad: gs,
+        } = part;
+        start.clear();
+        js.clear();
+        gs.clear();
+        start.push(0);
+        for (l, ((rho, alpha), pg)) in rho.iter_mut().zip(alpha).zip(pg).enumerate() {
+            let i = first + l;
+            if id[i] >= fluid {
+                (*rho, *alpha, *pg) = (rho0, 0.0, Vec3A::ZERO);
+                start.push(js.len() as u32);
+                continue;
+            }
+            let (r, sum, sq) = self.neighbour_sums::<AVX>(i, js, gs);
+            start.push(js.len() as u32);
+            let (r, grad) = planes_share(self.planes, self.table, self.half_dx, rho0, self.x[i], r);
+            let denom = (sum + grad).length_squared() + sq;
+            *rho = r;
+            *alpha = if denom > self.tiny { r / denom } else { 0.0 };
+            *pg = grad;
         }
-        let g = d * k.grad_over_r(dist);
-        js.push(j as u32);
-        gs.push(g);
-        let mg = g * ms[j];
-        sum += mg;
-        if id[j] < fluid {
-            sq += mg.length_squared();
+    }
+
+    /// Particle i's summation density over the grid, sum_j m_j grad W_ij (wall samples
+    /// included) and sum_j |m_j grad W_ij|^2 (fluid only); appends each neighbour j != i
+    /// and grad W_ij to `js`, `gs`.
+    #[inline(always)]
+    fn neighbour_sums<const AVX: bool>(
+        &self,
+        i: usize,
+        js: &mut Vec<u32>,
+        gs: &mut Vec<Vec3A>,
+    ) -> (Real, Vec3A, Real) {
+        let (k, ms, id, fluid) = (self.k, self.ms, self.id, self.fluid);
+        let s2 = k.support() * k.support();
+        let (mut r, mut sum, mut sq) = (0.0, Vec3A::ZERO, 0.0);
+        let add = |j: usize, d: Vec3A, r2: Real| {
+            let dist = r2.sqrt();
+            r += ms[j] * k.w(dist);
+            if j == i {
+                return;
+            }
+            let g = d * k.grad_over_r(dist);
+            js.push(j as u32);
+            gs.push(g);
+            let mg = g * ms[j];
+            sum += mg;
+            if id[j] < fluid {
+                sq += mg.length_squared();
+            }
+        };
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX only where the CPU has it ([`DensityTask::fill_avx`]).
+            unsafe {
+                self.grid
+                    .for_each_neighbor_avx::<P>(self.x, self.x[i], s2, add)
+            };
+            return (r, sum, sq);
         }
-    });
-    (r, sum, sq)
+        self.grid.for_each_neighbor::<P>(self.x, self.x[i], s2, add);
+        (r, sum, sq)
+    }
 }
 
 /// The planes' share of the density at `xi` added to `r`, and its gradient
@@ -1292,25 +1366,6 @@ impl WallRows {
                 v += w * dk[j as usize];
             }
             dk[self.b[r] as usize] = v;
-        }
-    }
-}
-
-impl Neighbours {
-    /// The CSR lists from each task's (counts, neighbours, gradients), in task order.
-    fn assemble(&mut self, parts: &[ChunkLists]) {
-        self.start.clear();
-        self.j.clear();
-        self.grad.clear();
-        self.start.push(0);
-        let mut at = 0u32;
-        for (count, js, gs) in parts {
-            for &c in count {
-                at += c;
-                self.start.push(at);
-            }
-            self.j.extend_from_slice(js);
-            self.grad.extend_from_slice(gs);
         }
     }
 }

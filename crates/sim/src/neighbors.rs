@@ -213,8 +213,9 @@ impl Grid {
     }
 
     /// The 9 contiguous rows (3 cells along x each) around `x` in a grid without periodic
-    /// axes.
-    #[inline]
+    /// axes. (Always inlined, so that the AVX filter of [`Grid::for_each_neighbor_avx`]
+    /// compiles into its caller's instruction set.)
+    #[inline(always)]
     fn for_each_row(&self, x: Vec3A, mut f: impl FnMut(Range<usize>)) {
         let Some(c) = self.coords(x) else { return };
         let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
@@ -274,7 +275,8 @@ impl Grid {
     /// may lie within one cell edge of `x`; a particle `j` of the range is seen at
     /// `x_j + shift` (its periodic image). Without periodic axes these are the 9 rows of 3
     /// cells along x, each contiguous; a row that wraps along x is split per cell.
-    #[inline]
+    /// (Always inlined, as [`Grid::for_each_row`].)
+    #[inline(always)]
     pub(crate) fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>, Vec3A)) {
         if !self.is_periodic() {
             self.for_each_row(x, |range| f(range, Vec3A::ZERO));
@@ -341,6 +343,38 @@ impl Grid {
         positions: &[Vec3A],
         xi: Vec3A,
         radius2: Real,
+        f: impl FnMut(usize, Vec3A, Real),
+    ) {
+        self.neighbors_with::<PERIODIC, false>(positions, xi, radius2, f)
+    }
+
+    /// [`Grid::for_each_neighbor`] with the filter's 8 candidates in one AVX register
+    /// instead of two SSE ones: the same arithmetic, so the same neighbours in the same
+    /// order.
+    ///
+    /// # Safety
+    /// The CPU must have AVX. The caller must be compiled with it
+    /// (`#[target_feature(enable = "avx")]`) for the filter to inline as AVX instructions.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(crate) unsafe fn for_each_neighbor_avx<const PERIODIC: bool>(
+        &self,
+        positions: &[Vec3A],
+        xi: Vec3A,
+        radius2: Real,
+        f: impl FnMut(usize, Vec3A, Real),
+    ) {
+        self.neighbors_with::<PERIODIC, true>(positions, xi, radius2, f)
+    }
+
+    /// [`Grid::for_each_neighbor`], on AVX where `AVX` (see
+    /// [`Grid::for_each_neighbor_avx`]).
+    #[inline(always)]
+    fn neighbors_with<const PERIODIC: bool, const AVX: bool>(
+        &self,
+        positions: &[Vec3A],
+        xi: Vec3A,
+        radius2: Real,
         mut f: impl FnMut(usize, Vec3A, Real),
     ) {
         // Particle j of a range is seen at x_j + shift: test x_i - shift against x_j.
@@ -354,7 +388,7 @@ impl Grid {
             radius2
         };
         let mut scan = |range: Range<usize>, xs_i: Vec3A| {
-            self.filter(range, xs_i, stored2, |j| {
+            self.filter::<AVX>(range, xs_i, stored2, |j| {
                 let d = xs_i - positions[j];
                 let r2 = d.length_squared();
                 if skin == 0.0 || r2 < radius2 {
@@ -473,16 +507,32 @@ impl Grid {
     /// Calls `f(j)` for each `j` of `range` with `|c - x_j|^2 < radius2`, in increasing
     /// order: a branch-free distance test of `GROUP` candidates into a bit mask, then
     /// its set bits.
+    /// With `AVX` the mask is [`group_mask_avx`]'s (the CPU must have AVX).
     #[inline(always)]
-    fn filter(&self, range: Range<usize>, c: Vec3A, radius2: Real, mut f: impl FnMut(usize)) {
+    fn filter<const AVX: bool>(
+        &self,
+        range: Range<usize>,
+        c: Vec3A,
+        radius2: Real,
+        mut f: impl FnMut(usize),
+    ) {
         let [xs, ys, zs] = &self.soa;
         let mut k = range.start;
         while k < range.end {
             let left = range.end - k;
             let keep = (1u32 << left.min(GROUP)) - 1;
             // SAFETY: k < range.end <= the particle count, and the arrays hold GROUP
-            // elements of padding past it.
-            let mut bits = unsafe { group_mask(xs, ys, zs, k, c, radius2) } & keep;
+            // elements of padding past it; AVX only where the CPU has it (the caller's
+            // contract).
+            #[cfg(target_arch = "x86_64")]
+            let mask = if AVX {
+                unsafe { group_mask_avx(xs, ys, zs, k, c, radius2) }
+            } else {
+                unsafe { group_mask(xs, ys, zs, k, c, radius2) }
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let mask = unsafe { group_mask(xs, ys, zs, k, c, radius2) };
+            let mut bits = mask & keep;
             while bits != 0 {
                 f(k + bits.trailing_zeros() as usize);
                 bits &= bits - 1;
@@ -535,6 +585,37 @@ unsafe fn group_mask(
             bits |= ((dx * dx + dy * dy + dz * dz < radius2) as u32) << l;
         }
         bits
+    }
+}
+
+/// [`group_mask`] in one AVX register: the same operations on the same values, so the
+/// same bits.
+///
+/// # Safety
+/// As [`group_mask`]; and the CPU must have AVX.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn group_mask_avx(
+    xs: &[Real],
+    ys: &[Real],
+    zs: &[Real],
+    k: usize,
+    c: Vec3A,
+    radius2: Real,
+) -> u32 {
+    debug_assert!(k + GROUP <= xs.len() && k + GROUP <= ys.len() && k + GROUP <= zs.len());
+    use std::arch::x86_64::*;
+    // SAFETY: the eight loads from each array are in bounds, and the CPU has AVX (the
+    // caller's contract).
+    unsafe {
+        let dx = _mm256_sub_ps(_mm256_set1_ps(c.x), _mm256_loadu_ps(xs.as_ptr().add(k)));
+        let dy = _mm256_sub_ps(_mm256_set1_ps(c.y), _mm256_loadu_ps(ys.as_ptr().add(k)));
+        let dz = _mm256_sub_ps(_mm256_set1_ps(c.z), _mm256_loadu_ps(zs.as_ptr().add(k)));
+        let r2 = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(dx, dx), _mm256_mul_ps(dy, dy)),
+            _mm256_mul_ps(dz, dz),
+        );
+        _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(r2, _mm256_set1_ps(radius2))) as u32
     }
 }
 
