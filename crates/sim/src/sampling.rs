@@ -29,6 +29,7 @@
 mod bvh;
 mod cells;
 mod density;
+mod near;
 mod relax;
 mod spread;
 mod trimesh;
@@ -39,6 +40,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::mesh::Mesh;
 use crate::shapes::{self, Body};
+use near::Near;
 use relax::{constrain, relax};
 use trimesh::TriMesh;
 
@@ -99,6 +101,14 @@ trait Surface: Sync {
     /// The nearest surface point to `p` and the outward unit normal there, if one lies
     /// within `BAND + 1` spacings (further points are deep inside).
     fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)>;
+
+    /// As [`Surface::nearest`], for a particle that asks again and again from about the
+    /// same place: `near` keeps what its earlier queries found (the same answer, fewer
+    /// triangles tested; see [`near`]).
+    fn nearest_near(&self, p: DVec3, near: &mut Near) -> Option<(DVec3, DVec3)> {
+        let _ = near;
+        self.nearest(p)
+    }
 }
 
 /// A sphere of centre `c` and radius `r`.
