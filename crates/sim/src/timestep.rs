@@ -14,13 +14,22 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The viscous bound's factor: dt <= VISCOUS rho0 h^2 / nu. The Morris operator's largest
+/// eigenvalue on a lattice is at most 6.81 nu / (rho0 h^2) (Wendland C2 at h = 2 dx; 5.97
+/// for the cubic spline at 1.3 dx), so lambda_nu dt <= 1.36 against the limit 2, and with
+/// the CFL bound at cfl = 1 and k dt = 1 binding at once the coupled ratio stays <= 0.98
+/// (`coupled_condition_holds`). It was Morris et al.'s 0.125 (lambda_nu dt <= 0.85), which
+/// set the divergence-free solver's step in the paper scenes (2.8 ms in sphere_drop_b,
+/// below its CFL bound's ~7 ms): docs/timestep.md, "The viscous factor".
+pub const VISCOUS: f64 = 0.2;
+
 /// Which bound set a step's dt.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DtLimit {
     /// dt <= cfl h / (c_eff + |u|max).
     Cfl,
-    /// dt <= 0.125 rho0 h^2 / nu (docs/timestep.md; no viscoplastic term).
+    /// dt <= VISCOUS rho0 h^2 / nu (docs/timestep.md; no viscoplastic term).
     Viscous,
     /// dt <= 0.25 sqrt(h / |a|max).
     Force,
@@ -79,13 +88,12 @@ impl StepBounds {
         (self.c * self.c + (self.mu + eta * self.k) / self.rho0).sqrt()
     }
 
-    /// The viscous bound 0.125 rho0 h^2 / nu (s), infinite for nu = 0. The viscoplastic
-    /// stress is not a viscosity on grad u and has no place here (docs/timestep.md); the
-    /// Morris operator's largest eigenvalue is 6.8 nu / (rho0 h^2), so this keeps
-    /// lambda_nu dt <= 0.85 against the limit 2.
+    /// The viscous bound [`VISCOUS`] rho0 h^2 / nu (s), infinite for nu = 0. The
+    /// viscoplastic stress is not a viscosity on grad u and has no place here
+    /// (docs/timestep.md).
     pub fn viscous(&self) -> f64 {
         if self.nu > 0.0 {
-            0.125 * self.rho0 * self.h * self.h / self.nu
+            VISCOUS * self.rho0 * self.h * self.h / self.nu
         } else {
             f64::INFINITY
         }
@@ -172,9 +180,9 @@ mod tests {
         let eta = b.eta_bound(0.0, 11.0);
         assert_eq!(eta, 11.5326);
         assert!((b.c_eff(eta) - (100.0f64 + 111.5326).sqrt()).abs() < 1e-12);
-        // The viscous bound holds nu alone: 0.125 rho0 h^2 / nu = 0.0125 s, against
+        // The viscous bound holds nu alone: 0.2 rho0 h^2 / nu = 0.02 s, against
         // 0.125 rho0 h^2 / (nu + eta) = 1.07e-4 s in model.md.
-        assert!((b.viscous() - 0.125 * 0.01 / 0.1).abs() < 1e-15);
+        assert!((b.viscous() - 0.2 * 0.01 / 0.1).abs() < 1e-15);
         let (dt, limit) = b.stable(0.0, 9.81, eta);
         assert_eq!(limit, DtLimit::Cfl);
         assert!((dt - 0.25 * 0.1 / b.c_eff(eta)).abs() < 1e-15);
@@ -292,9 +300,9 @@ mod tests {
                         }
                         let kd2 = kd[0] * kd[0] + kd[1] * kd[1] + kd[2] * kd[2];
                         // dt = cfl h / c_eff with cfl = 1: b = kd2 / m h^2 at worst; the
-                        // viscous bound: g = 0.125 h^2 visc.
+                        // viscous bound: g = VISCOUS h^2 visc.
                         let b = kd2 / moment * h * h;
-                        let g = 0.125 * h * h * visc;
+                        let g = VISCOUS * h * h * visc;
                         ratio_max = ratio_max.max(b / ((2.0 - 1.0) * (2.0 - g)));
                         kd_max = kd_max.max(kd2.sqrt() * h);
                         visc_max = visc_max.max(visc * h * h);
@@ -308,14 +316,15 @@ mod tests {
                 ("cubic spline", worst::<CubicSpline>(ratio)),
                 ("Wendland C2", worst::<WendlandC2>(ratio)),
             ] {
-                // docs/timestep.md's table: kappa_D h <= 1.16, lambda h^2 <= 6.82, the
-                // coupled ratio <= 0.83 at cfl = 1.
+                // docs/timestep.md's table: kappa_D h <= 1.16, lambda h^2 <= 6.82; the
+                // coupled ratio (0.98 at most, Wendland C2 at h = 2 dx) below the stability
+                // limit 1 at cfl = 1.
                 assert!(
                     kd < 1.17 && visc < 6.9,
                     "{name} h = {ratio} dx: {kd} {visc}"
                 );
                 assert!(
-                    r < 0.85,
+                    r < 1.0,
                     "{name} h = {ratio} dx: coupled ratio {r} at cfl = 1"
                 );
             }
