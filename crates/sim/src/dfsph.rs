@@ -1088,7 +1088,6 @@ fn density_with<K: Kernel, const P: bool>(
     s: &mut Dfsph,
     rho0: Real,
 ) {
-    const CHUNK: usize = LIST_CHUNK;
     let task = DensityTask::<K, P> {
         grid,
         k,
@@ -1106,11 +1105,11 @@ fn density_with<K: Kernel, const P: bool>(
     #[cfg(target_arch = "x86_64")]
     let avx = std::arch::is_x86_feature_detected!("avx");
     let mut parts = std::mem::take(&mut s.nbr.parts);
-    parts.resize_with(p.rho.len().div_ceil(CHUNK), ChunkLists::default);
+    parts.resize_with(p.rho.len().div_ceil(LIST_CHUNK), ChunkLists::default);
     p.rho
-        .par_chunks_mut(CHUNK)
-        .zip(s.alpha.par_chunks_mut(CHUNK))
-        .zip(s.plane_grad.par_chunks_mut(CHUNK))
+        .par_chunks_mut(LIST_CHUNK)
+        .zip(s.alpha.par_chunks_mut(LIST_CHUNK))
+        .zip(s.plane_grad.par_chunks_mut(LIST_CHUNK))
         .zip(parts.par_iter_mut())
         .enumerate()
         .for_each(|(c, (((rho, alpha), pg), part))| {
@@ -1118,9 +1117,9 @@ fn density_with<K: Kernel, const P: bool>(
             #[cfg(target_arch = "x86_64")]
             if avx {
                 // SAFETY: the CPU has AVX (checked above).
-                return unsafe { task.fill_avx(c * CHUNK, out) };
+                return unsafe { task.fill_avx(c * LIST_CHUNK, out) };
             }
-            task.fill::<false>(c * CHUNK, out)
+            task.fill::<false>(c * LIST_CHUNK, out)
         });
     s.nbr.parts = parts;
 }

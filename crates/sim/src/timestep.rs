@@ -19,8 +19,9 @@ use serde::{Deserialize, Serialize};
 /// for the cubic spline at 1.3 dx), so lambda_nu dt <= 1.36 against the limit 2, and with
 /// the CFL bound at cfl = 1 and k dt = 1 binding at once the coupled ratio stays <= 0.98
 /// (`coupled_condition_holds`). It was Morris et al.'s 0.125 (lambda_nu dt <= 0.85), which
-/// set the divergence-free solver's step in the paper scenes (2.8 ms in sphere_drop_b,
-/// below its CFL bound's ~7 ms): docs/timestep.md, "The viscous factor".
+/// set the divergence-free solver's step in the paper scenes (2.8 ms in sphere_drop_b;
+/// without it the force bound sets most steps, mean 6.4 ms): docs/timestep.md, "The
+/// viscous factor".
 pub const VISCOUS: f64 = 0.2;
 
 /// Which bound set a step's dt.

@@ -141,22 +141,9 @@ impl Bvh {
             if n.count > 0 {
                 let range = n.first as usize..(n.first + n.count) as usize;
                 for &tri in &self.order[range] {
-                    let (q, bary) = closest(tri, p);
-                    let e2 = (p - q).length_squared();
-                    let better = match &best {
-                        None => e2 <= bound,
-                        Some(b) => e2 < b.dist2 || (e2 == b.dist2 && tri < b.tri),
-                    };
-                    if better {
-                        bound = e2;
-                        best = Some(Hit {
-                            tri,
-                            point: q,
-                            bary,
-                            dist2: e2,
-                        });
-                    }
+                    offer(&mut best, bound, tri, p, closest(tri, p));
                 }
+                bound = best.as_ref().map_or(bound, |b| b.dist2);
             } else {
                 let (a, b) = (ni + 1, n.first);
                 let (da, db) = (
@@ -178,6 +165,21 @@ impl Bvh {
                     top += 1;
                 }
             }
+        }
+        best
+    }
+
+    /// [`Bvh::nearest`] among the triangles `tris` only (the same answer wherever `tris`
+    /// holds every triangle within the answer's distance of `p`).
+    pub(super) fn nearest_among(
+        p: DVec3,
+        reach: f64,
+        tris: &[u32],
+        closest: impl Fn(u32, DVec3) -> (DVec3, [f64; 3]),
+    ) -> Option<Hit> {
+        let mut best = None;
+        for &tri in tris {
+            offer(&mut best, reach * reach, tri, p, closest(tri, p));
         }
         best
     }
@@ -224,6 +226,48 @@ impl Bvh {
     }
 }
 
+/// Takes triangle `tri`'s point nearest to `p`, `(q, bary)`, into `best` if it is nearer
+/// (ties to the lower triangle index, so that the answer does not depend on the order of
+/// the offers), or if `best` is empty and it lies within `limit2` (squared).
+fn offer(best: &mut Option<Hit>, limit2: f64, tri: u32, p: DVec3, (q, bary): (DVec3, [f64; 3])) {
+    let e2 = (p - q).length_squared();
+    let better = match best {
+        None => e2 <= limit2,
+        Some(b) => e2 < b.dist2 || (e2 == b.dist2 && tri < b.tri),
+    };
+    if better {
+        *best = Some(Hit {
+            tri,
+            point: q,
+            bary,
+            dist2: e2,
+        });
+    }
+}
+
+/// A random soup of `count` small triangles (edges up to 0.3 m) in a 4 m box, from a
+/// xorshift generator seeded by `seed`, and the generator, for the sampler's tests.
+#[cfg(test)]
+pub(super) fn soup(seed: u64, count: u32) -> (Vec<DVec3>, Vec<[u32; 3]>, impl FnMut() -> f64) {
+    let mut s = seed;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut v = Vec::new();
+    let mut t = Vec::new();
+    for i in 0..count {
+        let c = DVec3::new(rnd(), rnd(), rnd()) * 4.0;
+        for _ in 0..3 {
+            v.push(c + DVec3::new(rnd(), rnd(), rnd()) * 0.3);
+        }
+        t.push([3 * i, 3 * i + 1, 3 * i + 2]);
+    }
+    (v, t, rnd)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,22 +276,7 @@ mod tests {
     /// triangles, with and without a reach; and the triangles within a radius.
     #[test]
     fn nearest_matches_brute_force() {
-        let mut s = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut v = Vec::new();
-        let mut t = Vec::new();
-        for i in 0..500u32 {
-            let c = DVec3::new(rnd(), rnd(), rnd()) * 4.0;
-            for _ in 0..3 {
-                v.push(c + DVec3::new(rnd(), rnd(), rnd()) * 0.3);
-            }
-            t.push([3 * i, 3 * i + 1, 3 * i + 2]);
-        }
+        let (v, t, mut rnd) = soup(0x2545_f491_4f6c_dd1d, 500);
         let bvh = Bvh::new(&v, &t);
         let closest = |tri: u32, p: DVec3| {
             let [a, b, c] = t[tri as usize].map(|k| v[k as usize]);

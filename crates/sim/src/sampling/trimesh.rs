@@ -107,48 +107,33 @@ impl TriMesh {
         (hit.point, n.normalize_or_zero())
     }
 
-    /// The nearest point within the reach among `tris`, with [`Bvh::nearest`]'s tie rule.
-    fn scan(&self, p: DVec3, tris: &[u32]) -> Option<Hit> {
-        let reach = (BAND + 1.0) * self.cell;
-        let mut best: Option<Hit> = None;
-        for &tri in tris {
-            let (q, bary) = self.closest(tri, p);
-            let e2 = (p - q).length_squared();
-            let better = match &best {
-                None => e2 <= reach * reach,
-                Some(b) => e2 < b.dist2 || (e2 == b.dist2 && tri < b.tri),
-            };
-            if better {
-                best = Some(Hit {
-                    tri,
-                    point: q,
-                    bary,
-                    dist2: e2,
-                });
-            }
-        }
-        best
+    /// How far a query looks: `BAND + 1` spacings (further points are deep inside).
+    fn reach(&self) -> f64 {
+        (BAND + 1.0) * self.cell
     }
 }
 
 impl Surface for TriMesh {
     fn nearest(&self, p: DVec3) -> Option<(DVec3, DVec3)> {
-        let reach = (BAND + 1.0) * self.cell;
-        let hit = self.bvh.nearest(p, reach, |ti, p| self.closest(ti, p))?;
+        let hit = self
+            .bvh
+            .nearest(p, self.reach(), |ti, p| self.closest(ti, p))?;
         Some(self.answer(hit))
     }
 
     fn nearest_near(&self, p: DVec3, near: &mut Near) -> Option<(DVec3, DVec3)> {
-        let m = MARGIN * self.cell;
-        if !near.covers(p, m) {
-            let reach = (BAND + 1.0) * self.cell;
-            let hit = self.bvh.nearest(p, reach, |ti, p| self.closest(ti, p));
+        let (m, reach) = (MARGIN * self.cell, self.reach());
+        let closest = |ti, p| self.closest(ti, p);
+        let hit = if near.covers(p, m) {
+            Bvh::nearest_among(p, reach, &near.tris, closest)
+        } else {
+            let hit = self.bvh.nearest(p, reach, closest);
             let radius = hit.as_ref().map_or(reach, |h| h.dist2.sqrt()) + m;
-            near.tris = self.bvh.within(p, radius, |ti, p| self.closest(ti, p));
+            near.tris = self.bvh.within(p, radius, closest);
             near.at = Some(p);
-            return hit.map(|h| self.answer(h));
-        }
-        self.scan(p, &near.tris).map(|h| self.answer(h))
+            hit
+        };
+        hit.map(|h| self.answer(h))
     }
 }
 
@@ -192,6 +177,7 @@ pub(super) fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DV
 
 #[cfg(test)]
 mod tests {
+    use super::super::bvh::soup;
     use super::*;
 
     /// A particle's kept triangles give exactly the full query's answer (point and normal,
@@ -199,24 +185,9 @@ mod tests {
     /// relaxation's largest move and occasional jumps (a projection).
     #[test]
     fn nearest_near_matches_nearest() {
-        let mut s = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut vertices = Vec::new();
-        let mut triangles = Vec::new();
-        for i in 0..400u32 {
-            let c = [rnd(), rnd(), rnd()].map(|u| 4.0 * u);
-            for _ in 0..3 {
-                vertices.push([0, 1, 2].map(|a| (c[a] + 0.3 * rnd()) as f32));
-            }
-            triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
-        }
+        let (v, triangles, mut rnd) = soup(0x9e37_79b9_7f4a_7c15, 400);
         let mesh = Mesh {
-            vertices,
+            vertices: v.iter().map(|p| p.as_vec3().to_array()).collect(),
             normals: vec![],
             triangles,
         };
