@@ -1,14 +1,16 @@
 //! Uniform-grid neighbour search (the paper's grid of cells of edge 2h).
 //!
-//! Particles are counting-sorted by cell (x fastest, then y, then z), so the particles of
-//! one cell, and of three cells adjacent along x, are contiguous in memory. A particle's
-//! neighbours within the kernel support are then in 9 contiguous index ranges (the 3 x 3
-//! rows of cells around it). All buffers are allocated once; [`Grid::sort`] allocates
-//! nothing.
+//! Particles are counting-sorted by cell, one axis fastest (the *row* axis), then a second,
+//! then the *layer* axis, so the particles of one cell, and of three cells adjacent along
+//! the row axis, are contiguous in memory. A particle's neighbours within the kernel
+//! support are then in 9 contiguous index ranges (the 3 x 3 rows of cells around it). Each
+//! sort picks the layer axis from the particles' positions alone ([`Grid::sort`]): the
+//! one whose layers split the work most evenly, which is what bounds the passes' 2-thread
+//! speed. All buffers are allocated once; [`Grid::sort`] allocates nothing.
 //!
 //! Each pair is evaluated once in both passes: the particle that *owns* a pair finds it
 //! (in the ranges of [`Grid::for_each_owned_range`]) and keeps it in its [`NeighborList`] (see
-//! [`Grid::owned_bounds`]), and the pair's two contributions go to both particles. The owner's z layer of cells is the
+//! [`Grid::owned_bounds`]), and the pair's two contributions go to both particles. The owner's layer of cells is the
 //! other's layer or the one below it, so a pass that runs the layers of one colour
 //! ([`Grid::layer_colour`]) at a time writes disjoint memory from each layer, in an order
 //! fixed by the geometry alone: results are the same for any number of threads.
@@ -28,6 +30,14 @@ pub struct Grid {
     /// Cells per metre along each axis (1 / cell edge).
     inv_cell: Vec3A,
     dims: [usize; 3],
+    /// The axes of the sort order (indices into x, y, z): `order[0]` the row axis
+    /// (fastest), `order[2]` the layer axis (slowest). Chosen by each [`Grid::sort`].
+    order: [usize; 3],
+    /// `dims` in sort order: `dims[order[k]]`.
+    sorted_dims: [usize; 3],
+    /// Particles per layer of cells along each axis at the last sort, for the choice of
+    /// the layer axis.
+    per_layer: [Vec<u32>; 3],
     /// Period along each periodic axis (the domain's extent), 0 along the others.
     period: Vec3A,
     periodic: [bool; 3],
@@ -95,6 +105,9 @@ impl Grid {
             origin: min,
             inv_cell,
             dims,
+            order: [0, 1, 2],
+            sorted_dims: dims,
+            per_layer: dims.map(|d| vec![0; d]),
             period,
             periodic,
             cell_start: vec![0; cells + 1],
@@ -139,14 +152,19 @@ impl Grid {
 
     /// Bytes the grid holds, for memory estimates.
     pub(crate) fn bytes(&self) -> usize {
-        4 * (self.cell_start.len() + self.cell_of.len() + self.perm.len() + 3 * self.soa[0].len())
+        let per_layer: usize = self.per_layer.iter().map(Vec::len).sum();
+        4 * (self.cell_start.len()
+            + self.cell_of.len()
+            + self.perm.len()
+            + 3 * self.soa[0].len()
+            + per_layer)
     }
 
     /// Bytes a grid over this domain would hold, without building it.
     pub(crate) fn bytes_for(min: Vec3A, max: Vec3A, cell: Real, capacity: usize) -> f64 {
         let e = (max - min) / cell;
-        4.0 * ((e.x.floor() as f64 + 1.0) * (e.y.floor() as f64 + 1.0) * (e.z.floor() as f64 + 1.0)
-            + 5.0 * capacity as f64)
+        let d = (e.floor() + Vec3A::ONE).as_dvec3();
+        4.0 * (d.x * d.y * d.z + d.x + d.y + d.z + 5.0 * capacity as f64)
     }
 
     #[inline]
@@ -169,23 +187,56 @@ impl Grid {
         Some(out)
     }
 
+    /// The cell of `x` as coordinates in sort order (row, middle, layer), or None
+    /// outside the domain.
+    #[inline(always)]
+    fn sorted_coords(&self, x: Vec3A) -> Option<[usize; 3]> {
+        let c = self.coords(x)?;
+        Some(self.order.map(|a| c[a]))
+    }
+
+    /// The cell index of coordinates in sort order.
     #[inline]
     fn index(&self, c: [usize; 3]) -> usize {
-        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+        c[0] + self.sorted_dims[0] * (c[1] + self.sorted_dims[1] * c[2])
+    }
+
+    /// The layer axis (0, 1, 2 for x, y, z) of the last sort.
+    #[cfg(test)]
+    pub(crate) fn layer_axis(&self) -> usize {
+        self.order[2]
     }
 
     /// Bins `positions` and computes the sorting permutation (counting sort, stable).
     /// After this, [`Grid::permutation`] says how to reorder every particle array, and
     /// ranges refer to the *reordered* indices.
+    ///
+    /// The layer axis is chosen here, from the positions alone (so a run restored from
+    /// a checkpoint sorts as the run that wrote it, and the result does not depend on the
+    /// thread count): the passes run the layers' pairs as tasks, and two adjacent layers
+    /// share particles, so they never run at once. The axis whose heaviest two adjacent
+    /// layers hold the fewest particles wins (ties: z, then x, then y). The other two
+    /// axes keep their x, y, z order, so a body laid out along z sorts as it always did.
     pub fn sort(&mut self, positions: &[Vec3A]) -> Result<(), OutOfDomain> {
         let n = positions.len();
         assert!(n <= self.perm.len(), "grid capacity exceeded");
-        self.cell_start.fill(0);
+        for counts in &mut self.per_layer {
+            counts.fill(0);
+        }
         for (i, &x) in positions.iter().enumerate() {
             let c = self.coords(x).ok_or(OutOfDomain {
                 index: i,
                 position: x,
             })?;
+            for (counts, &k) in self.per_layer.iter_mut().zip(&c) {
+                counts[k] += 1;
+            }
+        }
+        self.choose_layer_axis();
+        self.cell_start.fill(0);
+        for (i, &x) in positions.iter().enumerate() {
+            // In the domain: checked above.
+            let c = self.sorted_coords(x).expect("binned above");
             let c = self.index(c);
             self.cell_of[i] = c as u32;
             self.cell_start[c + 1] += 1;
@@ -207,6 +258,39 @@ impl Grid {
         Ok(())
     }
 
+    /// Sets the sort order from [`Grid::per_layer`]: the layer axis whose heaviest pair of
+    /// adjacent layers (the two ends too, along a periodic axis) holds the fewest
+    /// particles. One task per layer, and adjacent layers one after the other: that pair
+    /// bounds how much of the pass two threads can share (the bunny of `bunny_b` stands
+    /// in 6-7 layers along z, two adjacent ones holding 65% of it, and in 10 along x).
+    fn choose_layer_axis(&mut self) {
+        let heaviest_pair = |a: usize| -> u32 {
+            let w = &self.per_layer[a];
+            let mut worst = w.iter().copied().max().unwrap_or(0);
+            for k in 1..w.len() {
+                worst = worst.max(w[k - 1] + w[k]);
+            }
+            if self.periodic[a] && w.len() > 1 {
+                worst = worst.max(w[0] + w[w.len() - 1]);
+            }
+            worst
+        };
+        let mut layer = 2;
+        let mut best = heaviest_pair(2);
+        for a in [0, 1] {
+            let w = heaviest_pair(a);
+            if w < best {
+                (layer, best) = (a, w);
+            }
+        }
+        self.order = match layer {
+            0 => [1, 2, 0],
+            1 => [0, 2, 1],
+            _ => [0, 1, 2],
+        };
+        self.sorted_dims = self.order.map(|a| self.dims[a]);
+    }
+
     /// The permutation of the last [`Grid::sort`]: sorted slot `k` holds old particle `perm[k]`.
     pub fn permutation(&self, n: usize) -> &[u32] {
         &self.perm[..n]
@@ -217,10 +301,13 @@ impl Grid {
     /// compiles into its caller's instruction set.)
     #[inline(always)]
     fn for_each_row(&self, x: Vec3A, mut f: impl FnMut(Range<usize>)) {
-        let Some(c) = self.coords(x) else { return };
-        let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
-        for z in c[2].saturating_sub(1)..=(c[2] + 1).min(self.dims[2] - 1) {
-            for y in c[1].saturating_sub(1)..=(c[1] + 1).min(self.dims[1] - 1) {
+        let Some(c) = self.sorted_coords(x) else {
+            return;
+        };
+        let d = self.sorted_dims;
+        let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(d[0] - 1));
+        for z in c[2].saturating_sub(1)..=(c[2] + 1).min(d[2] - 1) {
+            for y in c[1].saturating_sub(1)..=(c[1] + 1).min(d[1] - 1) {
                 let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
                 let range = self.cell_start[first] as usize..self.cell_start[last + 1] as usize;
                 if !range.is_empty() {
@@ -274,7 +361,7 @@ impl Grid {
     /// Calls `f(range, shift)` for each contiguous sorted-index range of particles that
     /// may lie within one cell edge of `x`; a particle `j` of the range is seen at
     /// `x_j + shift` (its periodic image). Without periodic axes these are the 9 rows of 3
-    /// cells along x, each contiguous; a row that wraps along x is split per cell.
+    /// cells along the row axis, each contiguous; a row that wraps is split per cell.
     /// (Always inlined, as [`Grid::for_each_row`].)
     #[inline(always)]
     pub(crate) fn for_each_neighbor_range(&self, x: Vec3A, mut f: impl FnMut(Range<usize>, Vec3A)) {
@@ -282,35 +369,45 @@ impl Grid {
             self.for_each_row(x, |range| f(range, Vec3A::ZERO));
             return;
         }
-        let Some(c) = self.coords(x) else { return };
+        let Some(c) = self.sorted_coords(x) else {
+            return;
+        };
+        let [ax, ay, az] = self.order;
         let mut emit = |first: usize, last: usize, shift: Vec3A| {
             let range = self.cell_start[first] as usize..self.cell_start[last + 1] as usize;
             if !range.is_empty() {
                 f(range, shift);
             }
         };
+        // Coordinates in sort order (x the row axis, z the layer axis); the shift is a
+        // vector along the physical axes.
+        let shift = |sx: Real, sy: Real, sz: Real| {
+            let mut s = Vec3A::ZERO;
+            (s[ax], s[ay], s[az]) = (sx, sy, sz);
+            s
+        };
         for oz in -1..=1 {
-            let Some((z, sz)) = self.neighbor_cell(2, c[2], oz) else {
+            let Some((z, sz)) = self.neighbor_cell(az, c[2], oz) else {
                 continue;
             };
             for oy in -1..=1 {
-                let Some((y, sy)) = self.neighbor_cell(1, c[1], oy) else {
+                let Some((y, sy)) = self.neighbor_cell(ay, c[1], oy) else {
                     continue;
                 };
-                let wraps_x = self.periodic[0] && (c[0] == 0 || c[0] + 1 == self.dims[0]);
+                let wraps_x = self.periodic[ax] && (c[0] == 0 || c[0] + 1 == self.dims[ax]);
                 if wraps_x {
                     for ox in -1..=1 {
-                        if let Some((xc, sx)) = self.neighbor_cell(0, c[0], ox) {
+                        if let Some((xc, sx)) = self.neighbor_cell(ax, c[0], ox) {
                             let i = self.index([xc, y, z]);
-                            emit(i, i, Vec3A::new(sx, sy, sz));
+                            emit(i, i, shift(sx, sy, sz));
                         }
                     }
                 } else {
-                    let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
+                    let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[ax] - 1));
                     emit(
                         self.index([x0, y, z]),
                         self.index([x1, y, z]),
-                        Vec3A::new(0.0, sy, sz),
+                        shift(0.0, sy, sz),
                     );
                 }
             }
@@ -448,8 +545,11 @@ impl Grid {
             }
         } else {
             debug_assert!(!self.is_periodic());
-            let Some(c) = self.coords(xi) else { return };
-            let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(self.dims[0] - 1));
+            let Some(c) = self.sorted_coords(xi) else {
+                return;
+            };
+            let d = self.sorted_dims;
+            let (x0, x1) = (c[0].saturating_sub(1), (c[0] + 1).min(d[0] - 1));
             let row = |y: usize, z: usize| {
                 let (first, last) = (self.index([x0, y, z]), self.index([x1, y, z]));
                 (
@@ -460,12 +560,12 @@ impl Grid {
             let mut rows = [(0usize, 0usize); 5];
             let (start, end) = row(c[1], c[2]);
             rows[0] = (start.max(i + 1), end);
-            if c[1] + 1 < self.dims[1] {
+            if c[1] + 1 < d[1] {
                 rows[1] = row(c[1] + 1, c[2]);
             }
-            if c[2] + 1 < self.dims[2] {
+            if c[2] + 1 < d[2] {
                 let y0 = c[1].saturating_sub(1);
-                for y in y0..=(c[1] + 1).min(self.dims[1] - 1) {
+                for y in y0..=(c[1] + 1).min(d[1] - 1) {
                     rows[2 + y - y0] = row(y, c[2] + 1);
                 }
             }
@@ -620,40 +720,48 @@ unsafe fn group_mask_avx(
 }
 
 impl Grid {
-    /// Number of z layers of cells.
+    /// Number of layers of cells (along the layer axis of the last [`Grid::sort`]; the
+    /// layers are named `z` below whatever that axis is).
     #[inline]
     pub(crate) fn layer_count(&self) -> usize {
-        self.dims[2]
+        self.sorted_dims[2]
     }
 
-    /// The sorted index range of the particles in z layer `z` (after [`Grid::sort`]).
+    /// Whether the layer axis is periodic.
+    #[inline]
+    fn layers_wrap(&self) -> bool {
+        self.periodic[self.order[2]]
+    }
+
+    /// The sorted index range of the particles in layer `z` (after [`Grid::sort`]).
     #[inline]
     pub(crate) fn layer_range(&self, z: usize) -> Range<usize> {
-        let per = self.dims[0] * self.dims[1];
+        let per = self.sorted_dims[0] * self.sorted_dims[1];
         self.cell_start[z * per] as usize..self.cell_start[(z + 1) * per] as usize
     }
 
     /// The colour of layer `z`: the layers of one colour are two or more layers apart
-    /// (modulo the count along a periodic z), so the pairs they own touch disjoint
+    /// (modulo the count along a periodic layer axis), so the pairs they own touch disjoint
     /// particles. Colours are 0 and 1 by parity, and 2 for the last layer of an odd
-    /// count along a periodic z.
+    /// count along a periodic layer axis.
     #[inline]
     pub(crate) fn layer_colour(&self, z: usize) -> usize {
-        if self.periodic[2] && self.dims[2] % 2 == 1 && z + 1 == self.dims[2] {
+        let n = self.layer_count();
+        if self.layers_wrap() && n % 2 == 1 && z + 1 == n {
             2
         } else {
             z % 2
         }
     }
 
-    /// The layers next to layer `z`, below and above (wrapping along a periodic z; None
-    /// beyond the grid): the only layers whose particles the pairs owned in `z` share
-    /// with the pairs owned in another layer (the owner's layer is the other particle's
-    /// or the one below it).
+    /// The layers next to layer `z`, below and above (wrapping along a periodic layer
+    /// axis; None beyond the grid): the only layers whose particles the pairs owned in `z`
+    /// share with the pairs owned in another layer (the owner's layer is the other
+    /// particle's or the one below it).
     #[inline]
     pub(crate) fn adjacent_layers(&self, z: usize) -> [Option<usize>; 2] {
-        let n = self.dims[2];
-        if self.periodic[2] {
+        let n = self.layer_count();
+        if self.layers_wrap() {
             [Some((z + n - 1) % n), Some((z + 1) % n)]
         } else {
             [z.checked_sub(1), (z + 1 < n).then_some(z + 1)]
@@ -661,23 +769,23 @@ impl Grid {
     }
 
     /// Which neighbours the particle `i` at `xi` owns: `j` is owned when
-    /// `i < j < hi` or `j < wrap`. A particle owns its neighbours later in its own z
-    /// layer and those in the next layer (layer 0 after the last along a periodic z), so
-    /// each pair has exactly one owner (layers along a periodic axis number at least 3);
-    /// without a periodic z this is simply `j > i`.
+    /// `i < j < hi` or `j < wrap`. A particle owns its neighbours later in its own
+    /// layer and those in the next layer (layer 0 after the last along a periodic layer
+    /// axis), so each pair has exactly one owner (layers along a periodic axis number at
+    /// least 3); without a periodic layer axis this is simply `j > i`.
     #[inline]
     #[allow(dead_code)] // no caller at present (passes use `owned_bounds_of_layer`); it states the rule
     pub(crate) fn owned_bounds(&self, xi: Vec3A) -> (usize, usize) {
-        let z = self.coords(xi).map_or(0, |c| c[2]);
+        let z = self.sorted_coords(xi).map_or(0, |c| c[2]);
         self.owned_bounds_of_layer(z)
     }
 
     /// [`Grid::owned_bounds`] for a particle of layer `z`.
     #[inline]
     pub(crate) fn owned_bounds_of_layer(&self, z: usize) -> (usize, usize) {
-        let per = self.dims[0] * self.dims[1];
+        let per = self.sorted_dims[0] * self.sorted_dims[1];
         let hi = self.cell_start[((z + 2) * per).min(self.cell_start.len() - 1)] as usize;
-        let wrap = if self.periodic[2] && z + 1 == self.dims[2] {
+        let wrap = if self.layers_wrap() && z + 1 == self.layer_count() {
             self.cell_start[per] as usize
         } else {
             0
@@ -1022,6 +1130,16 @@ mod tests {
         pairs
     }
 
+    /// Scales for a cloud long along axis `long` (the others squashed to a quarter; none
+    /// for `long` = 3).
+    fn squash(long: usize) -> Vec3A {
+        let mut s = Vec3A::splat(if long < 3 { 0.25 } else { 1.0 });
+        if long < 3 {
+            s[long] = 1.0;
+        }
+        s
+    }
+
     fn brute_pairs(points: &[Vec3A], radius: Real) -> Vec<(u32, u32)> {
         let mut pairs = Vec::new();
         for (i, &a) in points.iter().enumerate() {
@@ -1037,17 +1155,19 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// Random clouds, with points snapped onto cell faces and duplicated.
+        /// Random clouds, with points snapped onto cell faces and duplicated; some long
+        /// along one axis, so that every layer axis is sorted along.
         #[test]
         fn grid_equals_brute_force(
             raw in prop::collection::vec((0u32..41, 0u32..41, 0u32..41, 0u32..3), 1..300),
             radius in prop::sample::select(vec![0.25f32, 0.5, 1.0]),
+            long in 0usize..4,
         ) {
             let (min, max) = (Vec3A::ZERO, Vec3A::splat(4.0));
             let mut points = Vec::new();
             for (x, y, z, kind) in raw {
                 // On a lattice of 0.1: many points lie exactly on cell faces.
-                let p = Vec3A::new(x as f32, y as f32, z as f32) * 0.1;
+                let p = Vec3A::new(x as f32, y as f32, z as f32) * 0.1 * squash(long);
                 points.push(p);
                 if kind == 0 {
                     points.push(p); // coincident particle
@@ -1065,11 +1185,12 @@ mod tests {
         fn periodic_grid_equals_minimum_image_brute_force(
             raw in prop::collection::vec((0u32..40, 0u32..40, 0u32..40), 1..250),
             periodic in prop::array::uniform3(any::<bool>()),
+            long in 0usize..4,
         ) {
             // A radius that is no lattice distance, so no pair sits on the cutoff (where the
             // two rounding paths may disagree by an ulp).
             let (l, radius) = (4.0f32, 0.87f32);
-            let points: Vec<Vec3A> = raw.iter().map(|&(x, y, z)| Vec3A::new(x as f32, y as f32, z as f32) * 0.1).collect();
+            let points: Vec<Vec3A> = raw.iter().map(|&(x, y, z)| Vec3A::new(x as f32, y as f32, z as f32) * 0.1 * squash(long)).collect();
             let mut grid = Grid::with_periodic(Vec3A::ZERO, Vec3A::splat(l), radius, points.len(), periodic);
             grid.sort(&points).unwrap();
             let perm = grid.permutation(points.len()).to_vec();
@@ -1088,6 +1209,52 @@ mod tests {
             pairs.sort_unstable();
             prop_assert_eq!(pairs, brute_pairs_periodic(&points, radius, l, periodic));
         }
+    }
+
+    /// The layer axis: a block 10 cells long along x, 3 along y, 6 along z (the bunny's
+    /// shape, 65% of it in two adjacent z layers) sorts in x layers; the same block
+    /// turned sorts along its long axis; a cube keeps z.
+    #[test]
+    fn sort_lays_layers_along_the_most_even_axis() {
+        let block = |len: [usize; 3]| {
+            let mut x = Vec::new();
+            for k in 0..len[2] {
+                // Layers 2 and 3 of z hold most of the block.
+                let reps = if len[2] == 6 && (k == 2 || k == 3) {
+                    5
+                } else {
+                    1
+                };
+                for _ in 0..reps {
+                    for j in 0..len[1] {
+                        for i in 0..len[0] {
+                            x.push(Vec3A::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5));
+                        }
+                    }
+                }
+            }
+            let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(12.0), 1.0, x.len());
+            grid.sort(&x).unwrap();
+            let axis = grid.layer_axis();
+            // The permutation is still a counting sort by cell along the chosen order:
+            // layer ranges cover every particle once, in order.
+            let mut next = 0;
+            for z in 0..grid.layer_count() {
+                let r = grid.layer_range(z);
+                assert_eq!(r.start, next);
+                next = r.end;
+                let perm = grid.permutation(x.len());
+                for &p in &perm[r] {
+                    assert_eq!((x[p as usize][axis] - 0.5) as usize, z);
+                }
+            }
+            assert_eq!(next, x.len());
+            axis
+        };
+        assert_eq!(block([10, 3, 6]), 0);
+        assert_eq!(block([3, 10, 4]), 1);
+        assert_eq!(block([3, 4, 10]), 2);
+        assert_eq!(block([5, 5, 5]), 2);
     }
 
     #[test]

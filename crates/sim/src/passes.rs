@@ -928,8 +928,13 @@ mod tests {
 
     /// [`cloud`] on a grid for a Verlet skin of `skin` (m).
     fn cloud_with_skin(skin: f32) -> (Particles, Grid, CubicSpline, Coefficients) {
-        let (side, dx, h) = (9usize, 0.1f32, 0.13f32);
-        let n = side * side * side;
+        cloud_shaped(skin, [9, 9, 9])
+    }
+
+    /// [`cloud_with_skin`] with `shape` lattice sites along x, y, z (729 in all).
+    fn cloud_shaped(skin: f32, shape: [usize; 3]) -> (Particles, Grid, CubicSpline, Coefficients) {
+        let (dx, h) = (0.1f32, 0.13f32);
+        let n = shape[0] * shape[1] * shape[2];
         let terms = Terms {
             elastic: true,
             plastic: false,
@@ -944,7 +949,11 @@ mod tests {
             ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
         };
         for i in 0..n {
-            let (a, b, c) = (i % side, (i / side) % side, i / (side * side));
+            let (a, b, c) = (
+                i % shape[0],
+                (i / shape[0]) % shape[1],
+                i / (shape[0] * shape[1]),
+            );
             p.x[i] = Vec3A::new(a as f32, b as f32, c as f32) * dx
                 + Vec3A::new(rnd(), rnd(), rnd()) * (0.3 * dx)
                 + Vec3A::splat(0.2);
@@ -952,7 +961,7 @@ mod tests {
             p.mass[i] = 1e-3 * (1.0 + 0.2 * rnd());
             p.rho[i] = 1.0 + 0.1 * rnd();
         }
-        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(1.4), 2.0 * h + skin, n);
+        let mut grid = Grid::new(Vec3A::ZERO, Vec3A::splat(3.0), 2.0 * h + skin, n);
         grid.set_skin(skin);
         grid.sort(&p.x).unwrap();
         let perm = grid.permutation(n).to_vec();
@@ -1116,5 +1125,48 @@ mod tests {
         let (b, overflowed) = accelerations(2, four_lanes);
         assert!(overflowed);
         assert_eq!(a, b);
+    }
+
+    /// Bodies long along x, y and z: the sort lays the layers along the long axis (the one
+    /// whose two heaviest adjacent layers hold the fewest particles), and both passes, on
+    /// Verlet lists read after moves within half the skin, still match the direct sums.
+    #[test]
+    fn passes_match_the_direct_sums_along_every_layer_axis() {
+        let k0 = CubicSpline::new(0.13);
+        let skin = 0.1 * k0.support();
+        for (axis, shape) in [(0, [27, 3, 9]), (1, [9, 27, 3]), (2, [3, 9, 27])] {
+            let (mut p, grid, k, c) = cloud_shaped(skin, shape);
+            assert_eq!(grid.layer_axis(), axis, "shape {shape:?}");
+            let mut list = NeighborList::new(p.len(), NeighborList::slots_for(1.3, 0.1));
+            let stress = p.stress_over_rho2.clone();
+            let radius = k.support() + skin;
+            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, radius));
+            let mut s = 7u64;
+            for x in p.x.iter_mut() {
+                let mut rnd = || {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+                };
+                *x += Vec3A::new(rnd(), rnd(), rnd()) * (0.55 * skin);
+            }
+            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, radius));
+            p.stress_over_rho2 = stress;
+            p.a.fill(Vec3A::ZERO);
+            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
+            assert!((0..p.len()).all(|i| list.get(i).is_some()));
+            let (drho, acc) = direct_sums(&p, k, &c);
+            let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
+            let got_acc: Vec<DVec3> = p.a.iter().map(|v| v.as_dvec3()).collect();
+            let d = worst(&got_drho, &drho, f64::abs, |a, b| a - b);
+            let a = worst(&got_acc, &acc, |v: DVec3| v.length(), |a, b| a - b);
+            let (drho, acc) = (d.0 / d.1, a.0 / a.1);
+            eprintln!("layers along {axis}: d rho/dt {drho:.2e}, acceleration {acc:.2e}");
+            assert!(
+                drho < 3.8e-7 && acc < 2.4e-7,
+                "axis {axis}: {drho:e} {acc:e}"
+            );
+        }
     }
 }
