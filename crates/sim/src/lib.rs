@@ -28,6 +28,7 @@ mod stats;
 mod tensor;
 mod timestep;
 mod walls;
+mod warm;
 
 // The scene's parameters and their checks.
 pub use checks::MemoryEstimate;

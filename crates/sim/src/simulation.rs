@@ -495,6 +495,7 @@ impl Simulation {
 
     /// One step of size `dt` (s): leapfrog, or DFSPH's (`dfsph.rs`).
     pub fn step_by(&mut self, dt: f64) -> Result<(), SimError> {
+        let _warm = crate::warm::KeepWarm::start();
         if self.dfsph.is_some() {
             return self.step_divergence_free(dt);
         }
