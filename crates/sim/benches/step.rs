@@ -13,6 +13,13 @@ use ooze_sim::Simulation;
 use std::time::Duration;
 
 fn bench_step(c: &mut Criterion) {
+    // The calling thread joins the pool (RAYON_NUM_THREADS threads in all), as `ooze run`
+    // steps on one of its pool's threads: a step then keeps the others awake
+    // (`warm.rs`), which it cannot do for a caller outside the pool.
+    let _pool = rayon::ThreadPoolBuilder::new()
+        .use_current_thread()
+        .build()
+        .expect("the bench's thread pool");
     let sizes: Vec<f64> = std::env::var("OOZE_BENCH_SIZES")
         .ok()
         .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect())
