@@ -29,6 +29,7 @@
 mod bvh;
 mod cells;
 mod density;
+mod lists;
 mod near;
 mod relax;
 mod spread;

@@ -170,28 +170,38 @@ impl Bvh {
     }
 
     /// [`Bvh::nearest`] among the triangles `tris` only (the same answer wherever `tris`
-    /// holds every triangle within the answer's distance of `p`).
+    /// holds every triangle within the answer's distance of `p`): `tris` holds each
+    /// triangle with its distance from a point `at`, ascending, and `slack` is at least
+    /// `|p - at|` (plus rounding). A triangle `d` from `at` is at least `d - slack` from
+    /// `p`, so the scan stops at the first one farther than that from the best answer so
+    /// far (or than the reach): most queries test the first two or three triangles, not
+    /// the whole list (~26 on the paper's bunny, all of them tested before).
     pub(super) fn nearest_among(
         p: DVec3,
         reach: f64,
-        tris: &[u32],
+        tris: &[(u32, f64)],
+        slack: f64,
         closest: impl Fn(u32, DVec3) -> (DVec3, [f64; 3]),
     ) -> Option<Hit> {
-        let mut best = None;
-        for &tri in tris {
+        let mut best: Option<Hit> = None;
+        for &(tri, d) in tris {
+            let bound = best.as_ref().map_or(reach, |b| b.dist2.sqrt());
+            if d - slack > bound {
+                break;
+            }
             offer(&mut best, reach * reach, tri, p, closest(tri, p));
         }
         best
     }
 
-    /// Every triangle whose nearest point (by `closest`) lies within `radius` of `p`, in
-    /// ascending index order.
+    /// Every triangle whose nearest point (by `closest`) lies within `radius` of `p`, with
+    /// the squared distance to that point, in ascending index order.
     pub(super) fn within(
         &self,
         p: DVec3,
         radius: f64,
         closest: impl Fn(u32, DVec3) -> (DVec3, [f64; 3]),
-    ) -> Vec<u32> {
+    ) -> Vec<(u32, f64)> {
         let r2 = radius * radius;
         let mut out = Vec::new();
         if self.nodes.is_empty() {
@@ -212,8 +222,8 @@ impl Bvh {
                 out.extend(
                     self.order[range]
                         .iter()
-                        .copied()
-                        .filter(|&t| (p - closest(t, p).0).length_squared() <= r2),
+                        .map(|&t| (t, (p - closest(t, p).0).length_squared()))
+                        .filter(|&(_, d2)| d2 <= r2),
                 );
             } else {
                 stack[top] = n.first;
@@ -221,7 +231,7 @@ impl Bvh {
                 top += 2;
             }
         }
-        out.sort_unstable();
+        out.sort_unstable_by_key(|e| e.0);
         out
     }
 }
@@ -302,8 +312,9 @@ mod tests {
                 (b, h) => panic!("{p}: brute {b:?}, bvh {:?}", h.map(|h| h.tri)),
             }
             let radius = 0.4 * rnd();
-            let brute: Vec<u32> = (0..t.len() as u32)
-                .filter(|&k| (p - closest(k, p).0).length_squared() <= radius * radius)
+            let brute: Vec<(u32, f64)> = (0..t.len() as u32)
+                .map(|k| (k, (p - closest(k, p).0).length_squared()))
+                .filter(|&(_, d2)| d2 <= radius * radius)
                 .collect();
             assert_eq!(bvh.within(p, radius, closest), brute, "{p}");
         }

@@ -17,8 +17,9 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
+use super::lists::{Lists, Rows};
 use super::near::Near;
-use super::relax::{accept, constrain_near, dw, Lists, MAX_MOVE, SKIN};
+use super::relax::{accept, constrain_near, dw, MAX_MOVE, POOL_SKIN, SKIN};
 use super::{Surface, H_RATIO, MIN_DEPTH};
 
 /// Iterations of the pass.
@@ -49,7 +50,7 @@ pub(super) fn densify(
     for (k, &i) in active.iter().enumerate() {
         slot[i] = k as u32;
     }
-    let mut lists = Lists::new(x, &active, radius);
+    let mut lists = Lists::new(x, &active, radius, POOL_SKIN * dx);
     let mut cand = x.to_vec();
     // Each interior particle's depth at the start: while it has gone less than its depth
     // less MIN_DEPTH from there it needs no nearest-point query (see `constrain`).
@@ -67,7 +68,7 @@ pub(super) fn densify(
         .collect();
     for _ in 0..DENSITY_ITERATIONS {
         if lists.stale(x, &active, SKIN * dx) {
-            lists = Lists::new(x, &active, radius);
+            lists.rebuild(x, &active);
         }
         let xr = &*x;
         let lambda: Vec<f64> = active
@@ -128,7 +129,7 @@ pub(super) fn densify(
 
 /// `moving` followed by every other particle within `radius` of one of them.
 fn with_neighbours(x: &[DVec3], moving: &[usize], radius: f64) -> Vec<usize> {
-    let lists = Lists::new(x, moving, radius);
+    let lists = Rows::within(x, moving, radius);
     let mut seen = vec![false; x.len()];
     for &i in moving {
         seen[i] = true;

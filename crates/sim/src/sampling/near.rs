@@ -10,7 +10,7 @@
 //! the answer lies at most `d + m/2` from `p` (the old nearest point is that near), so at
 //! most `d + m` from `at`; and any point within the reach of `p` lies within `R + m/2` of
 //! `at`. On the paper's bunny a full query tests 33 triangles (3,674 in the mesh); a
-//! particle's list holds a handful.
+//! particle's list holds ~26, nearest first, of which a query tests the first few.
 
 use glam::DVec3;
 
@@ -23,14 +23,17 @@ pub(super) const MARGIN: f64 = 0.5;
 pub(super) struct Near {
     /// Where the list was made; `None` until then.
     pub at: Option<DVec3>,
-    /// Triangle indices within the list's radius of `at`, ascending.
-    pub tris: Vec<u32>,
+    /// The triangles within the list's radius of `at`, each with its distance from `at`,
+    /// nearest first (ties by index).
+    pub tris: Vec<(u32, f64)>,
 }
 
 impl Near {
-    /// True if a query at `p` may be answered from the list (`p` within `m / 2` of where
-    /// it was made, `m` the margin in metres).
-    pub fn covers(&self, p: DVec3, m: f64) -> bool {
-        self.at.is_some_and(|a| (p - a).length() <= 0.5 * m)
+    /// `|p - at|` if a query at `p` may be answered from the list (`p` within `m / 2` of
+    /// where it was made, `m` the margin in metres), else `None`.
+    pub fn covers(&self, p: DVec3, m: f64) -> Option<f64> {
+        self.at
+            .map(|a| (p - a).length())
+            .filter(|&go| go <= 0.5 * m)
     }
 }

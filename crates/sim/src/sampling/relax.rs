@@ -5,8 +5,8 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::cells::Cells;
 use super::density::densify;
+use super::lists::Lists;
 use super::near::Near;
 use super::{Surface, BAND, H_RATIO, MIN_DEPTH, MIN_GAP, RELAX_ITERATIONS, SHELL_DEPTH};
 
@@ -19,6 +19,10 @@ pub(super) const MAX_MOVE: f64 = 0.05;
 /// gone `SKIN dx` together (no pair can then have closed in from outside the lists'
 /// radius to within `2h`: see [`Lists::stale`]).
 pub(super) const SKIN: f64 = 0.4;
+/// The lists' pool's skin beyond theirs, in spacings: the pool is rebuilt once the two
+/// particles that have moved most since it was built have gone this far together (see
+/// [`Lists::rebuild`]).
+pub(super) const POOL_SKIN: f64 = 0.8;
 /// Samples of the plane marginal's table over [0, 2h].
 const TABLE: usize = 512;
 
@@ -47,12 +51,12 @@ pub(super) fn relax(
         })
         .collect();
     let marginal = Marginal::new(h);
-    let mut lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
+    let mut lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx, POOL_SKIN * dx);
     let mut cand = x.clone();
     let mut near = vec![Near::default(); moving.len()];
     for _ in 0..RELAX_ITERATIONS {
         if lists.stale(&x, &moving, SKIN * dx) {
-            lists = Lists::new(&x, &moving, 2.0 * h + SKIN * dx);
+            lists.rebuild(&x, &moving);
         }
         let next: Vec<DVec3> = moving
             .par_iter()
@@ -144,11 +148,14 @@ fn shift(
     let h = H_RATIO * dx;
     let vol = dx.powi(3);
     let mut grad = DVec3::ZERO;
-    for &j in nbrs {
+    // The row is ascending: a shell particle's skips its interior prefix.
+    let from = if i >= n_int {
+        nbrs.partition_point(|&j| (j as usize) < n_int)
+    } else {
+        0
+    };
+    for &j in &nbrs[from..] {
         let j = j as usize;
-        if i >= n_int && j < n_int {
-            continue;
-        }
         let d = x[i] - x[j];
         let r = d.length();
         if r > 0.0 && r < 2.0 * h {
@@ -209,73 +216,6 @@ fn place(nearest: Option<(DVec3, DVec3)>, p: DVec3, shell: bool, dx: f64) -> DVe
         q + MIN_DEPTH * dx * dir
     } else {
         p
-    }
-}
-
-/// Each moving particle's neighbours within a radius (compressed rows, each in ascending
-/// index order, so that the sums over a row do not depend on when the lists were built),
-/// and where the moving particles were when they were found.
-pub(super) struct Lists {
-    start: Vec<usize>,
-    nbr: Vec<u32>,
-    at: Vec<DVec3>,
-}
-
-impl Lists {
-    /// The neighbours within `radius` of each of `moving` among all of `x`.
-    pub(super) fn new(x: &[DVec3], moving: &[usize], radius: f64) -> Lists {
-        let all: Vec<usize> = (0..x.len()).collect();
-        let cells = Cells::new(x, &all, radius);
-        let rows: Vec<Vec<u32>> = moving
-            .par_iter()
-            .map(|&i| {
-                let mut row = Vec::new();
-                cells.around(x[i], |j| {
-                    if j as usize != i && (x[i] - x[j as usize]).length() < radius {
-                        row.push(j);
-                    }
-                });
-                row.sort_unstable();
-                row
-            })
-            .collect();
-        let mut start = Vec::with_capacity(rows.len() + 1);
-        start.push(0);
-        for r in &rows {
-            start.push(start.last().unwrap() + r.len());
-        }
-        Lists {
-            start,
-            nbr: rows.concat(),
-            at: moving.iter().map(|&i| x[i]).collect(),
-        }
-    }
-
-    /// The neighbours of the `k`-th moving particle.
-    pub(super) fn of(&self, k: usize) -> &[u32] {
-        &self.nbr[self.start[k]..self.start[k + 1]]
-    }
-
-    /// True once the lists built with radius `r + skin` may miss a pair now nearer than `r`:
-    /// a pair's distance has shrunk since they were built by at most the sum of the
-    /// distances its two particles have gone (a particle that does not move goes 0), so
-    /// no pair outside them can have come within `r` while the two largest of those
-    /// distances sum to at most `skin`. The pairwise bound, not twice the largest distance:
-    /// on the paper's bunny a few shell particles go back and forth by 0.2 dx between
-    /// two projections every iteration, and twice the largest rebuilt the lists in each of
-    /// the 60 iterations (0.58 s of the bunny's 1.3 s set-up).
-    pub(super) fn stale(&self, x: &[DVec3], moving: &[usize], skin: f64) -> bool {
-        let top2 = |a: (f64, f64), b: (f64, f64)| {
-            let mut v = [a.0, a.1, b.0, b.1];
-            v.sort_by(|p, q| q.total_cmp(p));
-            (v[0], v[1])
-        };
-        let (first, second) = moving
-            .par_iter()
-            .zip(&self.at)
-            .map(|(&i, a)| ((x[i] - *a).length(), 0.0))
-            .reduce(|| (0.0, 0.0), top2);
-        first + second > skin
     }
 }
 

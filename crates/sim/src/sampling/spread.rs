@@ -33,7 +33,7 @@ pub(super) fn spread(
     }
     // The candidates clear of the interior (this does not depend on r), shuffled.
     let all: Vec<usize> = (0..fixed.len()).collect();
-    let cells = Cells::new(fixed, &all, gap);
+    let cells = Cells::new(fixed, &all, gap, 1);
     let mut free: Vec<(u64, (DVec3, DVec3))> = candidates
         .par_iter()
         .enumerate()

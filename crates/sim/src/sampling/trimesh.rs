@@ -124,12 +124,17 @@ impl Surface for TriMesh {
     fn nearest_near(&self, p: DVec3, near: &mut Near) -> Option<(DVec3, DVec3)> {
         let (m, reach) = (MARGIN * self.cell, self.reach());
         let closest = |ti, p| self.closest(ti, p);
-        let hit = if near.covers(p, m) {
-            Bvh::nearest_among(p, reach, &near.tris, closest)
+        let hit = if let Some(go) = near.covers(p, m) {
+            // The slack's 1e-9 dx: far above the rounding of the distances (~1e-15 m).
+            Bvh::nearest_among(p, reach, &near.tris, go + 1e-9 * self.cell, closest)
         } else {
             let hit = self.bvh.nearest(p, reach, closest);
             let radius = hit.as_ref().map_or(reach, |h| h.dist2.sqrt()) + m;
-            near.tris = self.bvh.within(p, radius, closest);
+            let mut tris: Vec<(u32, f64)> = (self.bvh.within(p, radius, closest).into_iter())
+                .map(|(t, d2)| (t, d2.sqrt()))
+                .collect();
+            tris.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+            near.tris = tris;
             near.at = Some(p);
             hit
         };

@@ -1,0 +1,254 @@
+//! The relaxation's neighbour lists: each moving particle's neighbours within a radius,
+//! rebuilt when they may have gone stale, from a wider pool of candidates that is itself
+//! rebuilt (from a grid of cells) only when it may have gone stale.
+//!
+//! Why two levels: the bunny's lists went stale 23 times in 90 iterations, and each
+//! rebuild from the grid tested ~730 candidates a row and sorted the row; a rebuild from
+//! the pool tests only the pool's row (its sphere, not 27 cells) and needs no sort (the
+//! pool's rows are ascending, and so a filter of them is). The lists are exactly those a
+//! rebuild from the grid would give (the same pairs, the same order): the pool holds every
+//! pair that can be within the lists' radius (see [`Lists::rebuild`]).
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::cells::Cells;
+
+/// Moving particles per parallel task when rows are built.
+const CHUNK: usize = 64;
+
+/// Compressed rows: row `k`'s neighbours are `nbr[start[k]..start[k + 1]]`, ascending.
+pub(super) struct Rows {
+    start: Vec<usize>,
+    nbr: Vec<u32>,
+}
+
+impl Rows {
+    /// The neighbours within `radius` of each of `moving` among all of `x` (not the
+    /// particle itself), from a grid of cells.
+    pub(super) fn within(x: &[DVec3], moving: &[usize], radius: f64) -> Rows {
+        let all: Vec<usize> = (0..x.len()).collect();
+        // Cells of half the radius: the 125 cells about a particle span 2.5 radii, not
+        // the 27 cells' 3 (~420 candidates a row on the bunny against ~730).
+        let cells = Cells::new(x, &all, radius, 2);
+        let r2 = below(radius);
+        Rows::chunked(moving, |_, i, out| {
+            let s = out.len();
+            cells.runs(x[i], |ids, pos| {
+                for (&j, q) in ids.iter().zip(pos) {
+                    if j as usize != i && (x[i] - *q).length_squared() < r2 {
+                        out.push(j);
+                    }
+                }
+            });
+            out[s..].sort_unstable();
+        })
+    }
+
+    /// The pairs of `self`'s rows (of `moving`) within `radius`, ascending as `self`'s.
+    fn filter(&self, x: &[DVec3], moving: &[usize], radius: f64) -> Rows {
+        let r2 = below(radius);
+        Rows::chunked(moving, |k, i, out| {
+            out.extend(
+                self.of(k)
+                    .iter()
+                    .filter(|&&j| (x[i] - x[j as usize]).length_squared() < r2),
+            );
+        })
+    }
+
+    /// Rows made by `row(k, i, out)` (which appends the `k`-th row, particle `i`'s, to
+    /// `out`), in parallel over chunks of `moving`.
+    fn chunked(moving: &[usize], row: impl Fn(usize, usize, &mut Vec<u32>) + Sync) -> Rows {
+        let parts: Vec<(Vec<u32>, Vec<usize>)> = moving
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, ch)| {
+                let mut nbr = Vec::new();
+                let mut len = Vec::with_capacity(ch.len());
+                for (k, &i) in ch.iter().enumerate() {
+                    let s = nbr.len();
+                    row(c * CHUNK + k, i, &mut nbr);
+                    len.push(nbr.len() - s);
+                }
+                (nbr, len)
+            })
+            .collect();
+        let mut start = Vec::with_capacity(moving.len() + 1);
+        start.push(0);
+        let mut nbr = Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum());
+        for (n, len) in parts {
+            for l in len {
+                start.push(start.last().unwrap() + l);
+            }
+            nbr.extend(n);
+        }
+        Rows { start, nbr }
+    }
+
+    /// Row `k`.
+    pub(super) fn of(&self, k: usize) -> &[u32] {
+        &self.nbr[self.start[k]..self.start[k + 1]]
+    }
+}
+
+/// Each moving particle's neighbours within a radius (compressed rows, each in ascending
+/// index order, so that the sums over a row do not depend on when the lists were built),
+/// where the moving particles were when they were found, and the pool they were found in.
+pub(super) struct Lists {
+    radius: f64,
+    rows: Rows,
+    at: Vec<DVec3>,
+    /// Every pair within `radius + pool_skin` when the pool was built, at `pool_at`.
+    pool: Rows,
+    pool_at: Vec<DVec3>,
+    pool_skin: f64,
+}
+
+impl Lists {
+    /// The neighbours within `radius` of each of `moving` among all of `x`, and a pool
+    /// of those within `radius + pool_skin`.
+    pub(super) fn new(x: &[DVec3], moving: &[usize], radius: f64, pool_skin: f64) -> Lists {
+        let pool = Rows::within(x, moving, radius + pool_skin);
+        let rows = pool.filter(x, moving, radius);
+        let at: Vec<DVec3> = moving.iter().map(|&i| x[i]).collect();
+        Lists {
+            radius,
+            rows,
+            pool,
+            pool_at: at.clone(),
+            at,
+            pool_skin,
+        }
+    }
+
+    /// The lists rebuilt at `x` (the same as [`Lists::new`]'s): from the pool while no
+    /// pair outside it can have come within the radius (its two particles' distances gone
+    /// since it was built sum to at most its skin, less a margin for rounding), else from
+    /// a new pool.
+    pub(super) fn rebuild(&mut self, x: &[DVec3], moving: &[usize]) {
+        if moved(x, moving, &self.pool_at) > self.pool_skin * (1.0 - 1e-9) {
+            *self = Lists::new(x, moving, self.radius, self.pool_skin);
+            return;
+        }
+        self.rows = self.pool.filter(x, moving, self.radius);
+        self.at = moving.iter().map(|&i| x[i]).collect();
+    }
+
+    /// The neighbours of the `k`-th moving particle.
+    pub(super) fn of(&self, k: usize) -> &[u32] {
+        self.rows.of(k)
+    }
+
+    /// True once the lists built with radius `r + skin` may miss a pair now nearer than `r`:
+    /// a pair's distance has shrunk since they were built by at most the sum of the
+    /// distances its two particles have gone (a particle that does not move goes 0), so
+    /// no pair outside them can have come within `r` while the two largest of those
+    /// distances sum to at most `skin`. The pairwise bound, not twice the largest distance:
+    /// on the paper's bunny a few shell particles go back and forth by 0.2 dx between
+    /// two projections every iteration, and twice the largest rebuilt the lists in each of
+    /// the 60 iterations (0.58 s of the bunny's 1.3 s set-up).
+    pub(super) fn stale(&self, x: &[DVec3], moving: &[usize], skin: f64) -> bool {
+        moved(x, moving, &self.at) > skin
+    }
+}
+
+/// The least `t` with `sqrt(t) >= radius`: `d.length() < radius` exactly where
+/// `d.length_squared() < t` (the square root is correctly rounded, so monotone), and the
+/// rows' test needs no square root.
+fn below(radius: f64) -> f64 {
+    let mut t = radius * radius;
+    while t.sqrt() < radius {
+        t = t.next_up();
+    }
+    while t.next_down().sqrt() >= radius {
+        t = t.next_down();
+    }
+    t
+}
+
+/// The sum of the two largest distances `moving` have gone from `at`.
+fn moved(x: &[DVec3], moving: &[usize], at: &[DVec3]) -> f64 {
+    let top2 = |a: (f64, f64), b: (f64, f64)| {
+        let mut v = [a.0, a.1, b.0, b.1];
+        v.sort_by(|p, q| q.total_cmp(p));
+        (v[0], v[1])
+    };
+    let (first, second) = moving
+        .par_iter()
+        .zip(at)
+        .map(|(&i, a)| ((x[i] - *a).length(), 0.0))
+        .reduce(|| (0.0, 0.0), top2);
+    first + second
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The squared threshold agrees with the square root's test on either side of it.
+    #[test]
+    fn below_is_the_square_roots_threshold() {
+        for radius in [0.3, 0.1167 * 3.0, 0.0852 * 3.0, 1.0, 7.77e-3, 12345.678] {
+            let t = below(radius);
+            assert!(
+                t.sqrt() >= radius && t.next_down().sqrt() < radius,
+                "{radius}"
+            );
+            for k in 0..2000 {
+                let d2 = t * (1.0 + (k as f64 - 1000.0) * 1e-15);
+                assert_eq!(d2.sqrt() < radius, d2 < t, "{radius} {d2}");
+            }
+        }
+    }
+
+    /// Lists rebuilt from their pool along a random walk equal a brute-force scan at every
+    /// rebuild (pairs and order), whether the pool was rebuilt or not.
+    #[test]
+    fn rebuilt_lists_match_brute_force() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut x: Vec<DVec3> = (0..800)
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()) * 2.0)
+            .collect();
+        let moving: Vec<usize> = (0..x.len()).filter(|i| i % 4 != 1).collect();
+        let (radius, skin, pool_skin) = (0.3, 0.04, 0.1);
+        let brute = |x: &[DVec3]| -> Vec<Vec<u32>> {
+            moving
+                .iter()
+                .map(|&i| {
+                    (0..x.len() as u32)
+                        .filter(|&j| j as usize != i && (x[i] - x[j as usize]).length() < radius)
+                        .collect()
+                })
+                .collect()
+        };
+        let mut lists = Lists::new(&x, &moving, radius, pool_skin);
+        let (mut rebuilds, mut pools) = (0, 0);
+        for _ in 0..200 {
+            for &i in &moving {
+                x[i] += (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.01;
+            }
+            if lists.stale(&x, &moving, skin) {
+                let before = lists.pool_at[0];
+                lists.rebuild(&x, &moving);
+                rebuilds += 1;
+                pools += usize::from(lists.pool_at[0] != before);
+                let want = brute(&x);
+                for (k, row) in want.iter().enumerate() {
+                    assert_eq!(lists.of(k), &row[..], "row {k}");
+                }
+            }
+        }
+        // Both kinds of rebuild are exercised.
+        assert!(
+            pools >= 3 && rebuilds >= pools + 3,
+            "{rebuilds} rebuilds, {pools} pools"
+        );
+    }
+}
