@@ -29,19 +29,26 @@ impl Rows {
     pub(super) fn within(x: &[DVec3], moving: &[usize], radius: f64) -> Rows {
         let all: Vec<usize> = (0..x.len()).collect();
         // Cells of half the radius: the 125 cells about a particle span 2.5 radii, not
-        // the 27 cells' 3 (~420 candidates a row on the bunny against ~730).
+        // the 27 cells' 3 (~0.58 of their candidates; a third of the radius, 343 cells,
+        // cost more in shorter runs).
         let cells = Cells::new(x, &all, radius, 2);
         let r2 = below(radius);
         Rows::chunked(moving, |_, i, out| {
             let s = out.len();
-            cells.runs(x[i], |ids, pos| {
-                for (&j, q) in ids.iter().zip(pos) {
-                    if j as usize != i && (x[i] - *q).length_squared() < r2 {
-                        out.push(j);
-                    }
+            cells.runs(x[i], |ids, [xs, ys, zs]| {
+                // A branchless compaction of the run's pairs within the radius (the same
+                // sums as `length_squared`'s, in the same order).
+                let p = x[i];
+                let mut n = out.len();
+                out.resize(n + ids.len(), 0);
+                for (t, &j) in ids.iter().enumerate() {
+                    let (u, v, w) = (p.x - xs[t], p.y - ys[t], p.z - zs[t]);
+                    out[n] = j;
+                    n += usize::from(u * u + v * v + w * w < r2 && j as usize != i);
                 }
+                out.truncate(n);
             });
-            out[s..].sort_unstable();
+            sort(&mut out[s..]);
         })
     }
 
@@ -153,6 +160,38 @@ impl Lists {
     }
 }
 
+/// Sorts a row of distinct indices ascending (as `sort_unstable`, whose result it is):
+/// by two passes of a radix sort on the index less the row's least where the row spans
+/// fewer than 2^16 indices (the bunny's, the ball's at the paper's resolution), a third
+/// of the comparison sort's cost on the pool's rows of ~230; else by `sort_unstable`.
+fn sort(v: &mut [u32]) {
+    let (Some(&lo), Some(&hi)) = (v.iter().min(), v.iter().max()) else {
+        return;
+    };
+    if v.len() < 48 || hi - lo >= 1 << 16 {
+        v.sort_unstable();
+        return;
+    }
+    let mut tmp = vec![0u32; v.len()];
+    for shift in [0, 8] {
+        let digit = |e: u32| ((e - lo) >> shift) as usize & 255;
+        // u32 counts (a row holds at most 2^16 indices here): half the table to clear.
+        let mut at = [0u32; 257];
+        for &e in v.iter() {
+            at[digit(e) + 1] += 1;
+        }
+        for d in 0..256 {
+            at[d + 1] += at[d];
+        }
+        for &e in v.iter() {
+            let d = digit(e);
+            tmp[at[d] as usize] = e;
+            at[d] += 1;
+        }
+        v.copy_from_slice(&tmp);
+    }
+}
+
 /// The least `t` with `sqrt(t) >= radius`: `d.length() < radius` exactly where
 /// `d.length_squared() < t` (the square root is correctly rounded, so monotone), and the
 /// rows' test needs no square root.
@@ -185,6 +224,37 @@ fn moved(x: &[DVec3], moving: &[usize], at: &[DVec3]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The row sort is `sort_unstable`'s, on rows short and long, narrow and wide.
+    #[test]
+    fn row_sort_matches_sort_unstable() {
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        for (len, spread) in [
+            (0, 10),
+            (5, 100),
+            (47, 1000),
+            (48, 1000),
+            (230, 3000),
+            (900, 65535),
+            (300, 70000),
+            (400, 1 << 30),
+        ] {
+            let mut v: Vec<u32> = Vec::new();
+            while v.len() < len {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                let e = 12345 + (s % spread) as u32;
+                if !v.contains(&e) {
+                    v.push(e);
+                }
+            }
+            let mut want = v.clone();
+            want.sort_unstable();
+            sort(&mut v);
+            assert_eq!(v, want, "{len} {spread}");
+        }
+    }
 
     /// The squared threshold agrees with the square root's test on either side of it.
     #[test]

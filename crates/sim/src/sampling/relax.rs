@@ -103,16 +103,30 @@ pub(super) fn accept<'a>(
             i
         })
         .collect();
-    let gap2 = (MIN_GAP * dx).powi(2);
+    let gap = MIN_GAP * dx;
+    let gap2 = gap.powi(2);
     let (xr, cr) = (&*x, &*cand);
+    // Each particle's proposed step (0 for those that do not move): a pair farther apart
+    // than the least spacing plus both steps (and a margin far above rounding) keeps it
+    // whatever happens, and needs neither of the two distances after.
+    let mut step = vec![0.0; x.len()];
+    for &i in &moving {
+        step[i] = (cr[i] - xr[i]).length();
+    }
     let ok: Vec<bool> = moving
         .par_iter()
         .enumerate()
         .map(|(k, &i)| {
+            let reach = gap + step[i] + 1e-9 * dx;
             cr[i] == xr[i]
                 || nbrs(k).iter().all(|&j| {
                     let j = j as usize;
-                    let lim = gap2.min(xr[i].distance_squared(xr[j]));
+                    let before = xr[i].distance_squared(xr[j]);
+                    let far = reach + step[j];
+                    if before >= far * far {
+                        return true;
+                    }
+                    let lim = gap2.min(before);
                     cr[i].distance_squared(xr[j]) >= lim && cr[i].distance_squared(cr[j]) >= lim
                 })
         })

@@ -9,7 +9,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::cells::{key, CellMap, Cells};
+use super::cells::{Cells, Linked};
 
 /// Normals whose dot product exceeds this are on the same side (within 120 degrees).
 const SAME_SIDE: f64 = -0.5;
@@ -68,30 +68,22 @@ pub(super) fn spread(
 fn greedy(free: &[(DVec3, DVec3)], r: f64, gap: f64, n: usize) -> Vec<DVec3> {
     let mut taken: Vec<DVec3> = Vec::with_capacity(n);
     let mut normals: Vec<DVec3> = Vec::with_capacity(n);
-    let mut cells: CellMap<Vec<u32>> = CellMap::default();
+    let (mut lo, mut hi) = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+    for &(p, _) in free {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let mut cells = Linked::new(lo, hi, r, n);
     for &(p, nrm) in free {
         if taken.len() == n {
             break;
         }
-        let k = key(p, r);
-        let mut clear = true;
-        'search: for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if let Some(v) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        if v.iter().any(|&j| {
-                            let (j, d) = (j as usize, (p - taken[j as usize]).length());
-                            d < gap || (d < r && nrm.dot(normals[j]) > SAME_SIDE)
-                        }) {
-                            clear = false;
-                            break 'search;
-                        }
-                    }
-                }
-            }
-        }
-        if clear {
-            cells.entry(k).or_default().push(taken.len() as u32);
+        let blocked = cells.any_around(p, |j| {
+            let (j, d) = (j as usize, (p - taken[j as usize]).length());
+            d < gap || (d < r && nrm.dot(normals[j]) > SAME_SIDE)
+        });
+        if !blocked {
+            cells.push(p);
             taken.push(p);
             normals.push(nrm);
         }
