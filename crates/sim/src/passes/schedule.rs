@@ -1,5 +1,6 @@
-//! The order of a pass's z layers ([`run_layers`]): each layer as soon as the layers it
-//! shares particles with allow, not one colour after the other.
+//! The order of a pass's layers of cells ([`run_layers`]; along the axis the last sort
+//! chose, called z here): each layer as soon as the layers it shares particles with
+//! allow, not one colour after the other, the largest of the first ones first.
 //!
 //! The pairs owned in layer `z` write to the particles of `z` and `z + 1` only, so two
 //! layers' tasks touch the same particles only when the layers are adjacent
@@ -11,12 +12,14 @@
 //! layer of the second colour for every layer of the first: with a body a few layers
 //! thick (the paper's bunny b spans 6-7 layers of 2.3 h), the colour phases each split
 //! 3-4 unequal layers over the threads, and the 2-thread efficiency of the best split
-//! is 0.78 (docs/tradeoff.md, "Fifth round").
+//! is 0.78 (docs/tradeoff.md, "Fifth round"). Which layers start first does not change
+//! the sums either; the big ones do, since the layers of the next colour wait for them
+//! (docs/tradeoff.md, "Sixth round": 0.86x the time per step at 2.6k).
 
 use crate::neighbors::Grid;
 use std::sync::atomic::{AtomicU32, Ordering};
 
-/// Runs `run(z)` once for every non-empty z layer of `grid`, in parallel (rayon), each
+/// Runs `run(z)` once for every non-empty layer of `grid`, in parallel (rayon), each
 /// layer after its adjacent non-empty layers of a lower colour.
 pub(super) fn run_layers(grid: &Grid, run: impl Fn(usize) + Sync) {
     let n = grid.layer_count();
@@ -32,11 +35,20 @@ pub(super) fn run_layers(grid: &Grid, run: impl Fn(usize) + Sync) {
         waits,
         run: &run,
     };
+    // The layers that wait for none, from the counts as they start, not the live ones: a
+    // layer started here may already have finished and started a layer further on
+    // (whose live count is then 0), which must not be started twice.
+    let mut ready: Vec<usize> = (0..n).filter(|&z| live(z) && count(z) == 0).collect();
+    // Largest first for every thread: the layers that the others wait for are the big
+    // ones. This thread takes the last spawned first and a thief the first spawned, so
+    // the largest, the third largest, ... are spawned first and the second largest last.
+    ready.sort_by_key(|&z| std::cmp::Reverse(grid.layer_range(z).len()));
+    let order: Vec<usize> = (ready.iter().step_by(2))
+        .chain(ready.iter().skip(1).step_by(2).rev())
+        .copied()
+        .collect();
     rayon::scope(|scope| {
-        // The layers that wait for none, from the counts as they start, not the live
-        // ones: a layer started here may already have finished and started a layer
-        // further on (whose live count is then 0), which must not be started twice.
-        for z in (0..n).filter(|&z| live(z) && count(z) == 0) {
+        for z in order {
             scope.spawn(move |scope| schedule.go(scope, z));
             // Tests widen the window in which a started layer finishes before the loop
             // goes on (`quick_layers_run_once_each`).
