@@ -296,7 +296,7 @@ impl Grid {
         &self.perm[..n]
     }
 
-    /// The 9 contiguous rows (3 cells along x each) around `x` in a grid without periodic
+    /// The 9 contiguous rows (3 cells along the row axis each) around `x` in a grid without periodic
     /// axes. (Always inlined, so that the AVX filter of [`Grid::for_each_neighbor_avx`]
     /// compiles into its caller's instruction set.)
     #[inline(always)]
@@ -799,7 +799,7 @@ impl Grid {
 /// recomputes the distance and the kernel from the positions, which costs less than
 /// storing them). An index `j` of particle `i`'s list is stored as the 16-bit offset
 /// `(j - i) mod n` (owned neighbours lie within the next layer of cells, so the offset is
-/// small; a particle with a larger one keeps no list). Storage is one region per z layer
+/// small; a particle with a larger one keeps no list). Storage is one region per layer
 /// of cells, with room for `slots` indices per particle of the layer on average,
 /// allocated once; a particle whose list does not fit keeps none, and pass 2 scans the
 /// grid for it.
@@ -871,7 +871,7 @@ pub(crate) fn decode_into(i: usize, offsets: &[u16], n: usize, js: &mut [u32]) {
     }
 }
 
-/// The lists of one z layer of cells being filled: the particles' (start, count) and the
+/// The lists of one layer of cells being filled: the particles' (start, count) and the
 /// layer's index slots. Fill with [`ListBlock::set`] per particle, in particle order.
 pub(crate) struct ListBlock<'a> {
     /// The layer's first particle.
@@ -992,7 +992,7 @@ impl NeighborList {
         (n != OVERFLOW).then(|| &self.index[s..s + n as usize])
     }
 
-    /// The lists of every z layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
+    /// The lists of every layer, to fill in parallel ([`LayerLists::layer`]); and pass 1's
     /// sums, one per particle, zeroed when `sums` (else empty). Allocates nothing after the
     /// first call.
     pub(crate) fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
@@ -1019,7 +1019,7 @@ impl NeighborList {
     }
 }
 
-/// Every particle's list of a [`NeighborList`], handed out one z layer at a time.
+/// Every particle's list of a [`NeighborList`], handed out one layer at a time.
 pub(crate) struct LayerLists<'a> {
     start: *mut u32,
     count: *mut u32,
@@ -1034,7 +1034,7 @@ unsafe impl Send for LayerLists<'_> {}
 unsafe impl Sync for LayerLists<'_> {}
 
 impl LayerLists<'_> {
-    /// The lists of the particles `range` (a z layer: a particle `i` has the slots from
+    /// The lists of the particles `range` (a layer: a particle `i` has the slots from
     /// `i * slots`).
     ///
     /// # Safety
