@@ -1036,6 +1036,44 @@ mod tests {
         })
     }
 
+    /// Both passes on Verlet lists of `list_radius` built at the stored positions of a
+    /// [`cloud_shaped`] with a skin of `skin`, then read after every particle has moved by
+    /// up to `amplitude` x 0.866 skin (random moves from `seed`) without a sort, against
+    /// the direct sums at the moved positions: the largest errors of d rho/dt and of the
+    /// acceleration relative to the largest value, and the grid's layer axis.
+    fn errors_after_moves(
+        shape: [usize; 3],
+        skin: f32,
+        list_radius: f32,
+        (amplitude, seed): (f32, u64),
+    ) -> (f64, f64, usize) {
+        let (mut p, grid, k, c) = cloud_shaped(skin, shape);
+        let mut list = NeighborList::new(p.len(), NeighborList::slots_for(1.3, 0.1));
+        let stress = p.stress_over_rho2.clone();
+        rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, list_radius));
+        let mut s = seed;
+        for x in p.x.iter_mut() {
+            let mut rnd = || {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+            };
+            *x += Vec3A::new(rnd(), rnd(), rnd()) * (amplitude * skin);
+        }
+        rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, list_radius));
+        p.stress_over_rho2 = stress;
+        p.a.fill(Vec3A::ZERO);
+        momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
+        assert!((0..p.len()).all(|i| list.get(i).is_some()));
+        let (drho, acc) = direct_sums(&p, k, &c);
+        let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
+        let got_acc: Vec<DVec3> = p.a.iter().map(|v| v.as_dvec3()).collect();
+        let d = worst(&got_drho, &drho, f64::abs, |a, b| a - b);
+        let a = worst(&got_acc, &acc, |v: DVec3| v.length(), |a, b| a - b);
+        (d.0 / d.1, a.0 / a.1, grid.layer_axis())
+    }
+
     /// Verlet lists: built with the skin at the stored positions, then read after every
     /// particle has moved by up to (nearly) half the skin, without a sort: both passes
     /// against the direct sums at the moved positions. And the same lists built without
@@ -1044,33 +1082,11 @@ mod tests {
     fn verlet_lists_hold_every_pair_after_moves_within_half_the_skin() {
         let k0 = CubicSpline::new(0.13);
         let skin = 0.1 * k0.support();
+        // Moves of up to 0.476 skin (each component below 0.275 skin).
         let errors = |list_radius: f32, amplitude: f32| {
-            let (mut p, grid, k, c) = cloud_with_skin(skin);
-            let mut list = NeighborList::new(p.len(), NeighborList::slots_for(1.3, 0.1));
-            let stress = p.stress_over_rho2.clone();
-            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, list_radius));
-            // Moves of up to 0.476 skin (each component below 0.275 skin).
-            let mut s = 99u64;
-            for x in p.x.iter_mut() {
-                let mut rnd = || {
-                    s = s
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-                };
-                *x += Vec3A::new(rnd(), rnd(), rnd()) * (amplitude * skin);
-            }
-            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, list_radius));
-            p.stress_over_rho2 = stress;
-            p.a.fill(Vec3A::ZERO);
-            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
-            assert!((0..p.len()).all(|i| list.get(i).is_some()));
-            let (drho, acc) = direct_sums(&p, k, &c);
-            let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
-            let got_acc: Vec<DVec3> = p.a.iter().map(|v| v.as_dvec3()).collect();
-            let d = worst(&got_drho, &drho, f64::abs, |a, b| a - b);
-            let a = worst(&got_acc, &acc, |v: DVec3| v.length(), |a, b| a - b);
-            (d.0 / d.1, a.0 / a.1)
+            let moves = (amplitude, 99);
+            let (drho, acc, _) = errors_after_moves([9, 9, 9], skin, list_radius, moves);
+            (drho, acc)
         };
         let (drho, acc) = errors(k0.support() + skin, 0.55);
         eprintln!("with the skin: d rho/dt {drho:.2e}, acceleration {acc:.2e} (relative)");
@@ -1135,33 +1151,9 @@ mod tests {
         let k0 = CubicSpline::new(0.13);
         let skin = 0.1 * k0.support();
         for (axis, shape) in [(0, [27, 3, 9]), (1, [9, 27, 3]), (2, [3, 9, 27])] {
-            let (mut p, grid, k, c) = cloud_shaped(skin, shape);
-            assert_eq!(grid.layer_axis(), axis, "shape {shape:?}");
-            let mut list = NeighborList::new(p.len(), NeighborList::slots_for(1.3, 0.1));
-            let stress = p.stress_over_rho2.clone();
-            let radius = k.support() + skin;
-            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, radius));
-            let mut s = 7u64;
-            for x in p.x.iter_mut() {
-                let mut rnd = || {
-                    s = s
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-                };
-                *x += Vec3A::new(rnd(), rnd(), rnd()) * (0.55 * skin);
-            }
-            rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (false, radius));
-            p.stress_over_rho2 = stress;
-            p.a.fill(Vec3A::ZERO);
-            momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
-            assert!((0..p.len()).all(|i| list.get(i).is_some()));
-            let (drho, acc) = direct_sums(&p, k, &c);
-            let got_drho: Vec<f64> = p.drho.iter().map(|&v| v as f64).collect();
-            let got_acc: Vec<DVec3> = p.a.iter().map(|v| v.as_dvec3()).collect();
-            let d = worst(&got_drho, &drho, f64::abs, |a, b| a - b);
-            let a = worst(&got_acc, &acc, |v: DVec3| v.length(), |a, b| a - b);
-            let (drho, acc) = (d.0 / d.1, a.0 / a.1);
+            let moves = (0.55, 7);
+            let (drho, acc, got) = errors_after_moves(shape, skin, k0.support() + skin, moves);
+            assert_eq!(got, axis, "shape {shape:?}");
             eprintln!("layers along {axis}: d rho/dt {drho:.2e}, acceleration {acc:.2e}");
             assert!(
                 drho < 3.8e-7 && acc < 2.4e-7,

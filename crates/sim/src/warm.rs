@@ -4,9 +4,9 @@
 //! sort's bookkeeping, the constitutive update at small sizes). Rayon puts an idle thread
 //! to sleep after a few dozen microseconds of finding no work, and waking it costs more:
 //! measured on the 2-core development machine (a KVM guest), a `join` of two 20 us halves
-//! took 53 us after a serial gap of 20 us or more (22 us right after another join). At
-//! 2.6k particles, where a pass is ~0.3 ms, two threads then ran the step only 1.1x
-//! faster than one. So each step keeps the other threads spinning on
+//! took 40 us after a serial gap of 20 us and 53 us after 50 us or more (22 us right
+//! after another join). At 2.6k particles, where a pass is ~0.3 ms, two threads then ran
+//! the step only 1.05-1.16x faster than one. So each step keeps the other threads spinning on
 //! [`rayon::yield_now`], which runs any work the step makes available the moment it
 //! appears, in jobs of [`CHUNK`] that hand over to each other, and lets them go back to
 //! rayon's own idle loop (and sleep) when the step ends. Scheduling only: the work and
@@ -95,17 +95,29 @@ mod tests {
     use super::*;
     use std::time::Duration;
 
-    /// Inside a 2-thread pool the other thread spins while a guard lives, runs the work
-    /// given meanwhile, and leaves the spin loop when the guard drops (a watchdog turns
-    /// a hang into a failure).
-    #[test]
-    fn the_other_threads_are_released() {
+    /// `f` on a 2-thread pool of its own, on a thread of its own, with a watchdog that
+    /// turns a hang into a failure after `limit`.
+    fn in_pool<T: Send + 'static>(
+        limit: Duration,
+        f: impl FnOnce(&rayon::ThreadPool) -> T + Send + 'static,
+    ) -> T {
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(2)
                 .build()
                 .unwrap();
+            tx.send(f(&pool)).unwrap();
+        });
+        rx.recv_timeout(limit).expect("the pool hung")
+    }
+
+    /// Inside a 2-thread pool the other thread spins while a guard lives, runs the work
+    /// given meanwhile, and leaves the spin loop when the guard drops (a watchdog turns
+    /// a hang into a failure).
+    #[test]
+    fn the_other_threads_are_released() {
+        let (sums, seen, left) = in_pool(Duration::from_secs(20), |pool| {
             let sums: Vec<u64> = pool.install(|| {
                 (0..200u64)
                     .map(|round| {
@@ -123,12 +135,8 @@ mod tests {
             while SPINNING.load(Ordering::SeqCst) > 0 && t.elapsed() < Duration::from_secs(5) {
                 std::thread::sleep(Duration::from_millis(1));
             }
-            let left = SPINNING.load(Ordering::SeqCst);
-            tx.send((sums, seen, left)).unwrap();
+            (sums, seen, SPINNING.load(Ordering::SeqCst))
         });
-        let (sums, seen, left) = rx
-            .recv_timeout(Duration::from_secs(20))
-            .expect("the pool hung");
         assert_eq!(left, 0, "threads left spinning");
         assert_eq!(sums, (0..200u64).map(|r| 3 * r).collect::<Vec<_>>());
         assert_eq!(seen, vec![0, 1]);
@@ -143,30 +151,20 @@ mod tests {
     #[test]
     fn nested_joins_finish_while_warm() {
         use rayon::prelude::*;
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(2)
-                .build()
-                .unwrap();
-            let total: u64 = pool.install(|| {
+        let total = in_pool(Duration::from_secs(30), |pool| {
+            pool.install(|| {
                 (0..300u64)
                     .map(|round| {
                         let _warm = KeepWarm::start();
                         (0..4096usize)
                             .into_par_iter()
                             .with_max_len(16)
-                            .map(|i| i as u64)
-                            .map(|i| i ^ round)
+                            .map(|i| i as u64 ^ round)
                             .sum::<u64>()
                     })
-                    .sum()
-            });
-            tx.send(total).unwrap();
+                    .sum::<u64>()
+            })
         });
-        let total = rx
-            .recv_timeout(Duration::from_secs(30))
-            .expect("the pool hung");
         let want: u64 = (0..300u64)
             .map(|r| (0..4096u64).map(|i| i ^ r).sum::<u64>())
             .sum();

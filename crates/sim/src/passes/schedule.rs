@@ -43,12 +43,10 @@ pub(super) fn run_layers(grid: &Grid, run: impl Fn(usize) + Sync) {
     // ones. This thread takes the last spawned first and a thief the first spawned, so
     // the largest, the third largest, ... are spawned first and the second largest last.
     ready.sort_by_key(|&z| std::cmp::Reverse(grid.layer_range(z).len()));
-    let order: Vec<usize> = (ready.iter().step_by(2))
-        .chain(ready.iter().skip(1).step_by(2).rev())
-        .copied()
-        .collect();
+    let m = ready.len();
     rayon::scope(|scope| {
-        for z in order {
+        for k in (0..m).step_by(2).chain((1..m).step_by(2).rev()) {
+            let z = ready[k];
             scope.spawn(move |scope| schedule.go(scope, z));
             // Tests widen the window in which a started layer finishes before the loop
             // goes on (`quick_layers_run_once_each`).

@@ -255,17 +255,24 @@ fn offer(best: &mut Option<Hit>, limit2: f64, tri: u32, p: DVec3, (q, bary): (DV
     }
 }
 
-/// A random soup of `count` small triangles (edges up to 0.3 m) in a 4 m box, from a
-/// xorshift generator seeded by `seed`, and the generator, for the sampler's tests.
+/// A xorshift generator of uniform numbers in [0, 1), seeded by `seed`, for the
+/// sampler's tests.
 #[cfg(test)]
-pub(super) fn soup(seed: u64, count: u32) -> (Vec<DVec3>, Vec<[u32; 3]>, impl FnMut() -> f64) {
+pub(super) fn xorshift(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed;
-    let mut rnd = move || {
+    move || {
         s ^= s << 13;
         s ^= s >> 7;
         s ^= s << 17;
         (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    }
+}
+
+/// A random soup of `count` small triangles (edges up to 0.3 m) in a 4 m box, from
+/// [`xorshift`] seeded by `seed`, and the generator, for the sampler's tests.
+#[cfg(test)]
+pub(super) fn soup(seed: u64, count: u32) -> (Vec<DVec3>, Vec<[u32; 3]>, impl FnMut() -> f64) {
+    let mut rnd = xorshift(seed);
     let mut v = Vec::new();
     let mut t = Vec::new();
     for i in 0..count {

@@ -226,13 +226,7 @@ mod tests {
     /// (the capped grid); and by the linked grid (queries at the points).
     #[test]
     fn runs_hold_every_point_within_reach() {
-        let mut s = 0x2545_f491_4f6c_dd1du64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = super::super::bvh::xorshift(0x2545_f491_4f6c_dd1du64);
         for (span, diagonal) in [(1, false), (2, false), (3, false), (1, true)] {
             let pts: Vec<DVec3> = (0..600)
                 .map(|_| {

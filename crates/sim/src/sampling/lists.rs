@@ -276,13 +276,7 @@ mod tests {
     /// rebuild (pairs and order), whether the pool was rebuilt or not.
     #[test]
     fn rebuilt_lists_match_brute_force() {
-        let mut s = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = super::super::bvh::xorshift(0x9e37_79b9_7f4a_7c15u64);
         let mut x: Vec<DVec3> = (0..800)
             .map(|_| DVec3::new(rnd(), rnd(), rnd()) * 2.0)
             .collect();
