@@ -15,7 +15,8 @@
 //! number of threads. Which terms run is
 //! chosen by const generics, so a term a scene does not need costs nothing in the pair
 //! loop. The pair arithmetic runs on several neighbours at once (the lanes of
-//! [`lanes::Lanes`]: 8 with fused multiply-adds where the CPU has AVX2 and FMA, else 4).
+//! [`lanes::Lanes`]: 8 with fused multiply-adds where the CPU has AVX2 and FMA, in AVX-512's
+//! 32 registers where it has those too, else 4).
 
 mod lanes;
 mod schedule;
@@ -919,6 +920,7 @@ mod tests {
     use crate::kernel::CubicSpline;
     use crate::particles::{Scratch, Terms};
     use glam::DVec3;
+    use lanes::Width;
 
     /// A jittered 9 x 9 x 9 lattice with varied velocities, densities and stresses, sorted
     /// by the grid.
@@ -1098,49 +1100,69 @@ mod tests {
         assert!(drho > 1e-4 && acc > 1e-4, "{drho:e} {acc:e}");
     }
 
-    /// Pass 2's accelerations with `slots` list slots per particle, on 4 lanes or on the
-    /// widest the CPU has; and whether a list overflowed (so the grid fallback ran).
-    fn accelerations(slots: usize, four_lanes: bool) -> (Vec<Vec3A>, bool) {
-        lanes::FOUR_LANES.with(|f| f.set(four_lanes));
+    /// Pass 1's d rho/dt and strain rates and pass 2's accelerations with `slots` list
+    /// slots per particle, on the instruction set `width`; and whether a list overflowed
+    /// (so the grid fallback ran).
+    fn passes_on(slots: usize, width: Width) -> (Vec<Real>, Vec<Sym3>, Vec<Vec3A>, bool) {
+        lanes::WIDTH.with(|w| w.set(width));
         let (mut p, grid, k, c) = cloud();
         let mut list = NeighborList::new(p.len(), slots);
         let stress = p.stress_over_rho2.clone();
         rates::<CubicSpline, true, false>(&mut p, &grid, &mut list, k, (true, k.support()));
         p.stress_over_rho2 = stress;
         momentum::<CubicSpline, true, VISC_MORRIS, false>(&mut p, &grid, &mut list, k, &c);
+        lanes::WIDTH.with(|w| w.set(Width::Widest));
         let overflowed = (0..p.len()).any(|i| list.get(i).is_none());
-        (p.a, overflowed)
+        (p.drho, p.strain_rate, p.a, overflowed)
     }
 
     /// Each pair once, scattered to both particles, against eq. 14 summed over every
     /// neighbour of every particle directly, in f64 (the independent reference); and the
-    /// grid fallback of an overflowing list giving the very same result as the list. Both
-    /// lane widths (the 8-lane one where the CPU has AVX2 and FMA).
+    /// grid fallback of an overflowing list giving the very same result as the list. Every
+    /// instruction set the CPU has (8 lanes with AVX-512's registers, 8 with AVX2, 4).
     #[test]
     fn momentum_pass_matches_the_direct_double_sum() {
-        for four_lanes in [false, true] {
-            momentum_pass_matches_the_direct_double_sum_on(four_lanes);
+        for width in [Width::Widest, Width::Avx2, Width::Four] {
+            momentum_pass_matches_the_direct_double_sum_on(width);
         }
     }
 
-    fn momentum_pass_matches_the_direct_double_sum_on(four_lanes: bool) {
+    fn momentum_pass_matches_the_direct_double_sum_on(width: Width) {
         let (p, _, k, c) = cloud();
-        let (a, overflowed) = accelerations(NeighborList::slots_for(1.3, 0.0), four_lanes);
+        let (_, _, a, overflowed) = passes_on(NeighborList::slots_for(1.3, 0.0), width);
         assert!(!overflowed);
         let (_, want) = direct_sums(&p, k, &c);
         let got: Vec<DVec3> = a.iter().map(|v| v.as_dvec3()).collect();
         let (worst, scale) = worst(&got, &want, |v: DVec3| v.length(), |a, b| a - b);
-        // Measured: 2.92e-5 (4 lanes), 2.87e-5 (8 lanes with FMA) of 185.8 (1.6e-7, f32
-        // round-off); 1.5x that.
+        // Measured: 2.92e-5 (4 lanes), 2.87e-5 (8 lanes with FMA, AVX2 or AVX-512) of
+        // 185.8 (1.6e-7, f32 round-off); 1.5x that.
         assert!(
             worst < 2.4e-7 * scale,
-            "worst {worst} of {scale} (four lanes: {four_lanes})"
+            "worst {worst} of {scale} ({width:?})"
         );
-        eprintln!("four lanes {four_lanes}: worst {worst:.3e} of {scale:.1}");
+        eprintln!("{width:?}: worst {worst:.3e} of {scale:.1}");
         // Two slots per particle on average: the lists overflow and pass 2 scans the grid.
-        let (b, overflowed) = accelerations(2, four_lanes);
+        let (_, _, b, overflowed) = passes_on(2, width);
         assert!(overflowed);
         assert_eq!(a, b);
+    }
+
+    /// The 8-lane passes compiled with AVX-512's registers give the AVX2 build's sums to
+    /// the bit (the same intrinsics, nothing contracted), so which one a CPU runs changes
+    /// no result. Where the CPU lacks AVX-512 both runs take the AVX2 build and this checks
+    /// only that a run repeats itself; the sums themselves are checked against the direct
+    /// ones above on every width.
+    #[test]
+    fn avx512_registers_change_no_bit_of_the_passes() {
+        let slots = NeighborList::slots_for(1.3, 0.0);
+        let widest = passes_on(slots, Width::Widest);
+        let avx2 = passes_on(slots, Width::Avx2);
+        assert_eq!(widest.0, avx2.0, "d rho/dt");
+        assert_eq!(widest.1, avx2.1, "strain rate");
+        assert_eq!(widest.2, avx2.2, "acceleration");
+        let four = passes_on(slots, Width::Four);
+        // And the check can fail: 4 lanes sum in another order.
+        assert_ne!(widest.2, four.2, "4 lanes should round differently");
     }
 
     /// Bodies long along x, y and z: the sort lays the layers along the long axis (the one

@@ -446,13 +446,39 @@ mod avx {
     pub(in crate::passes) unsafe fn run_layer<P: super::LayerPass>(pass: &P, z: usize) {
         pass.run::<F8>(z)
     }
+
+    /// [`run_layer`] compiled for AVX-512F and VL as well: the same 8-lane instructions,
+    /// in their EVEX encoding, with 32 vector registers instead of AVX2's 16. Pass 1 holds
+    /// 16 lane accumulators per particle, which AVX2 keeps on the stack; here they stay in
+    /// registers (measured: 0.90-0.92x the step at 2 threads, 0.94x at 1; the same sums to
+    /// the bit, since every operation is the same intrinsic and nothing is contracted).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2, FMA, AVX-512F and AVX-512VL.
+    #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
+    pub(in crate::passes) unsafe fn run_layer_evex<P: super::LayerPass>(pass: &P, z: usize) {
+        pass.run::<F8>(z)
+    }
+}
+
+/// The instruction sets [`for_each_layer`] may run a pass on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Width {
+    /// The widest the CPU has: 8 lanes with AVX-512's registers, else with AVX2, else 4.
+    Widest,
+    /// At most 8 lanes on AVX2 and FMA, without AVX-512 (where the CPU has them).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx2,
+    /// 4 lanes (SSE) on any CPU.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Four,
 }
 
 #[cfg(test)]
 thread_local! {
-    /// Tests set this to run [`for_each_layer`] on 4 lanes on any CPU (read on the calling
-    /// thread, before the layers are handed out).
-    pub(super) static FOUR_LANES: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// Tests set this to run [`for_each_layer`] on a narrower instruction set than the
+    /// CPU's widest (read on the calling thread, before the layers are handed out).
+    pub(super) static WIDTH: std::cell::Cell<Width> = const { std::cell::Cell::new(Width::Widest) };
 }
 
 /// One z layer of a pass ([`for_each_layer`]), for any lane width.
@@ -462,24 +488,36 @@ pub(super) trait LayerPass: Sync {
     fn run<L: Lanes>(&self, z: usize);
 }
 
-/// Runs `pass` over every non-empty z layer of `grid`, each layer after its adjacent
+/// Runs `pass` over every non-empty layer of `grid`, each layer after its adjacent
 /// layers of a lower colour ([`super::schedule::run_layers`]; the sums as with one colour
-/// at a time), one task per layer: 8 lanes with FMA where the CPU has AVX2 and FMA, else 4.
+/// at a time), one task per layer, on the widest instruction set the CPU has ([`Width`]).
 pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
-    #[cfg(target_arch = "x86_64")]
-    let wide8 =
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
-    #[cfg(not(target_arch = "x86_64"))]
-    let wide8 = false;
     #[cfg(test)]
-    let wide8 = wide8 && !FOUR_LANES.with(|f| f.get());
+    let width = WIDTH.with(|w| w.get());
+    #[cfg(not(test))]
+    let width = Width::Widest;
+    #[cfg(target_arch = "x86_64")]
+    let (avx2, evex) = {
+        use std::arch::is_x86_feature_detected as has;
+        let avx2 = width != Width::Four && has!("avx2") && has!("fma");
+        (
+            avx2,
+            avx2 && width == Width::Widest && has!("avx512f") && has!("avx512vl"),
+        )
+    };
     super::schedule::run_layers(grid, |z| {
         #[cfg(target_arch = "x86_64")]
-        if wide8 {
-            // SAFETY: the CPU has AVX2 and FMA (checked above).
-            return unsafe { avx::run_layer(pass, z) };
+        {
+            if evex {
+                // SAFETY: the CPU has AVX2, FMA, AVX-512F and AVX-512VL (checked above).
+                return unsafe { avx::run_layer_evex(pass, z) };
+            }
+            if avx2 {
+                // SAFETY: the CPU has AVX2 and FMA (checked above).
+                return unsafe { avx::run_layer(pass, z) };
+            }
         }
-        let _ = wide8;
+        let _ = width;
         pass.run::<f32x4>(z)
     });
 }
