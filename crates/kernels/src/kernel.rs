@@ -9,6 +9,7 @@
 use crate::Real;
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
+use std::ops::{Add, Div, Mul, Sub};
 use wide::{f32x4, CmpLt};
 
 /// A radially symmetric smoothing kernel with compact support `2h`.
@@ -34,11 +35,46 @@ pub trait Kernel: Copy + Send + Sync + 'static {
     /// The Laplacian of W, d2W/dr2 + (2/r) dW/dr (1/m^5). Used only by the paper's literal
     /// viscosity form (model.md, "The kernel Laplacian").
     fn laplacian(&self, r: Real) -> Real;
-    /// [`Kernel::grad_over_r`] of 4 distances at once (the pair loops' SIMD lanes),
-    /// branch-free: both pieces are computed and one is selected per lane.
-    fn grad_over_r4(&self, r: f32x4) -> f32x4;
-    /// [`Kernel::laplacian`] of 4 distances at once, branch-free.
-    fn laplacian4(&self, r: f32x4) -> f32x4;
+    /// [`Kernel::grad_over_r`] of several distances at once (the pair loops' SIMD lanes,
+    /// of any width), branch-free: both pieces are computed and one is selected per lane.
+    /// Each lane's value does not depend on the width (the same IEEE operations in the
+    /// same order).
+    fn grad_over_r_lanes<L: KernelLanes>(&self, r: L) -> L;
+    /// [`Kernel::laplacian`] of several distances at once, branch-free.
+    fn laplacian_lanes<L: KernelLanes>(&self, r: L) -> L;
+    /// [`Kernel::grad_over_r_lanes`] on 4 lanes.
+    #[inline(always)]
+    fn grad_over_r4(&self, r: f32x4) -> f32x4 {
+        self.grad_over_r_lanes(r)
+    }
+    /// [`Kernel::laplacian_lanes`] on 4 lanes.
+    #[inline(always)]
+    fn laplacian4(&self, r: f32x4) -> f32x4 {
+        self.laplacian_lanes(r)
+    }
+}
+
+/// The lane arithmetic the kernels' branch-free forms are written in: `wide::f32x4` here,
+/// wider registers in the simulator's pair loops. Every operation acts on each lane alone,
+/// as IEEE f32 arithmetic, so a lane's result is the same at every width.
+pub trait KernelLanes:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// Every lane `v`.
+    fn splat(v: Real) -> Self;
+    /// Per lane: `yes` where `self < b`, else `no`.
+    fn lt_select(self, b: Self, yes: Self, no: Self) -> Self;
+}
+
+impl KernelLanes for f32x4 {
+    #[inline(always)]
+    fn splat(v: Real) -> Self {
+        f32x4::splat(v)
+    }
+    #[inline(always)]
+    fn lt_select(self, b: Self, yes: Self, no: Self) -> Self {
+        self.cmp_lt(b).blend(yes, no)
+    }
 }
 
 /// Which kernel a scene uses.
@@ -147,26 +183,24 @@ impl Kernel for CubicSpline {
         }
     }
     #[inline(always)]
-    fn grad_over_r4(&self, r: f32x4) -> f32x4 {
-        let q = r * self.inv_h;
-        let inner = f32x4::splat(-3.0) + f32x4::splat(2.25) * q;
-        let t = q
-            .cmp_lt(f32x4::splat(2.0))
-            .blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+    fn grad_over_r_lanes<L: KernelLanes>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_h);
+        let inner = L::splat(-3.0) + L::splat(2.25) * q;
+        let two = L::splat(2.0);
+        let t = q.lt_select(two, two - q, L::splat(0.0));
         // -inf at q = 0, where the inner piece is selected.
-        let outer = f32x4::splat(-0.75) * t * t / q;
-        f32x4::splat(self.sigma5) * q.cmp_lt(f32x4::ONE).blend(inner, outer)
+        let outer = L::splat(-0.75) * t * t / q;
+        L::splat(self.sigma5) * q.lt_select(L::splat(1.0), inner, outer)
     }
     #[inline(always)]
-    fn laplacian4(&self, r: f32x4) -> f32x4 {
-        let q = r * self.inv_h;
-        let t = q
-            .cmp_lt(f32x4::splat(2.0))
-            .blend(f32x4::splat(2.0) - q, f32x4::ZERO);
+    fn laplacian_lanes<L: KernelLanes>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_h);
+        let two = L::splat(2.0);
+        let t = q.lt_select(two, two - q, L::splat(0.0));
         // The scalar form's order of operations, so the values are the same.
-        let outer = f32x4::splat(self.sigma5 * 3.0) * t * (q - f32x4::ONE) / q;
-        let inner = f32x4::splat(self.sigma5) * (f32x4::splat(-9.0) + f32x4::splat(9.0) * q);
-        q.cmp_lt(f32x4::ONE).blend(inner, outer)
+        let outer = L::splat(self.sigma5 * 3.0) * t * (q - L::splat(1.0)) / q;
+        let inner = L::splat(self.sigma5) * (L::splat(-9.0) + L::splat(9.0) * q);
+        q.lt_select(L::splat(1.0), inner, outer)
     }
 }
 
@@ -233,20 +267,18 @@ impl Kernel for WendlandC2 {
         }
     }
     #[inline(always)]
-    fn grad_over_r4(&self, r: f32x4) -> f32x4 {
-        let q = r * self.inv_h;
-        let t = q
-            .cmp_lt(f32x4::splat(2.0))
-            .blend(f32x4::ONE - f32x4::splat(0.5) * q, f32x4::ZERO);
-        f32x4::splat(self.alpha2) * (f32x4::splat(-5.0) * t * t * t)
+    fn grad_over_r_lanes<L: KernelLanes>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_h);
+        let one = L::splat(1.0);
+        let t = q.lt_select(L::splat(2.0), one - L::splat(0.5) * q, L::splat(0.0));
+        L::splat(self.alpha2) * (L::splat(-5.0) * t * t * t)
     }
     #[inline(always)]
-    fn laplacian4(&self, r: f32x4) -> f32x4 {
-        let q = r * self.inv_h;
-        let t = q
-            .cmp_lt(f32x4::splat(2.0))
-            .blend(f32x4::ONE - f32x4::splat(0.5) * q, f32x4::ZERO);
-        f32x4::splat(self.alpha2 * 15.0) * t * t * (q - f32x4::ONE)
+    fn laplacian_lanes<L: KernelLanes>(&self, r: L) -> L {
+        let q = r * L::splat(self.inv_h);
+        let one = L::splat(1.0);
+        let t = q.lt_select(L::splat(2.0), one - L::splat(0.5) * q, L::splat(0.0));
+        L::splat(self.alpha2 * 15.0) * t * t * (q - one)
     }
 }
 

@@ -7,7 +7,7 @@
 
 mod kernel;
 
-pub use kernel::{CubicSpline, Kernel, KernelKind, WendlandC2};
+pub use kernel::{CubicSpline, Kernel, KernelKind, KernelLanes, WendlandC2};
 
 /// The scalar type of the hot path. Reductions (energies, momenta, errors) use `f64`.
 pub type Real = f32;

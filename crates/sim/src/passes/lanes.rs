@@ -2,7 +2,8 @@
 //! passes is written in, and two widths of it.
 //!
 //! - `F8`: 8 lanes of f32 in an AVX register, with fused multiply-adds; used where the
-//!   CPU has AVX2 and FMA (a runtime check, [`for_each_layer`]).
+//!   CPU has AVX2 and FMA (a runtime check, [`for_each_layer`]), compiled a second time
+//!   with AVX-512's 32 registers for CPUs that have AVX-512F and VL (the same results).
 //! - `wide::f32x4`: 4 lanes in an SSE register, without fusion (x86_64's baseline, and
 //!   other CPUs).
 //!
@@ -10,26 +11,18 @@
 //! order), so a run's results depend on which the CPU takes; for one CPU they do not
 //! depend on the thread count.
 
-use crate::kernel::Kernel;
+use crate::kernel::{Kernel, KernelLanes};
 use crate::neighbors::Grid;
 use crate::Real;
 use glam::{Vec3A, Vec4};
-use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
+use std::ops::{AddAssign, Neg};
 use wide::f32x4;
 
 /// Lane-parallel f32 arithmetic: lane `l` of every value belongs to the pair of lane `l`.
-pub(super) trait Lanes:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + AddAssign
-{
+/// `splat` and the arithmetic operators come from [`KernelLanes`], the kernels' own.
+pub(super) trait Lanes: KernelLanes + Neg<Output = Self> + AddAssign {
     /// The lane count.
     const N: usize;
-    fn splat(v: Real) -> Self;
     #[inline(always)]
     fn zero() -> Self {
         Self::splat(0.0)
@@ -73,10 +66,6 @@ pub(super) trait Lanes:
 
 impl Lanes for f32x4 {
     const N: usize = 4;
-    #[inline(always)]
-    fn splat(v: Real) -> Self {
-        f32x4::splat(v)
-    }
     #[inline(always)]
     fn sqrt(self) -> Self {
         f32x4::sqrt(self)
@@ -172,7 +161,7 @@ impl Lanes for f32x4 {
 /// checking that the CPU has both, and every method is inlined into it.
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{Kernel, Lanes, Real, Vec3A, Vec4};
+    use super::{Kernel, KernelLanes, Lanes, Real, Vec3A, Vec4};
     use std::arch::x86_64::*;
     use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
     use wide::f32x4;
@@ -206,6 +195,20 @@ mod avx {
             unsafe { F8(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))) }
         }
     }
+    // The kernels' branch-free forms on all 8 lanes at once (each lane as on 4).
+    impl KernelLanes for F8 {
+        #[inline(always)]
+        fn splat(v: Real) -> Self {
+            unsafe { F8(_mm256_set1_ps(v)) }
+        }
+        #[inline(always)]
+        fn lt_select(self, b: Self, yes: Self, no: Self) -> Self {
+            unsafe {
+                let mask = _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, b.0);
+                F8(_mm256_blendv_ps(no.0, yes.0, mask))
+            }
+        }
+    }
     impl AddAssign for F8 {
         #[inline(always)]
         fn add_assign(&mut self, b: F8) {
@@ -223,17 +226,6 @@ mod avx {
                 std::mem::transmute::<__m128, f32x4>(lo),
                 std::mem::transmute::<__m128, f32x4>(hi),
             ]
-        }
-    }
-
-    #[inline(always)]
-    fn join(lo: f32x4, hi: f32x4) -> F8 {
-        // SAFETY: as `halves`.
-        unsafe {
-            F8(_mm256_set_m128(
-                std::mem::transmute::<f32x4, __m128>(hi),
-                std::mem::transmute::<f32x4, __m128>(lo),
-            ))
         }
     }
 
@@ -301,10 +293,6 @@ mod avx {
     impl Lanes for F8 {
         const N: usize = 8;
         #[inline(always)]
-        fn splat(v: Real) -> Self {
-            unsafe { F8(_mm256_set1_ps(v)) }
-        }
-        #[inline(always)]
         fn sqrt(self) -> Self {
             unsafe { F8(_mm256_sqrt_ps(self.0)) }
         }
@@ -318,13 +306,11 @@ mod avx {
         }
         #[inline(always)]
         fn grad_over_r<K: Kernel>(kernel: K, r: Self) -> Self {
-            let [lo, hi] = halves(r);
-            join(kernel.grad_over_r4(lo), kernel.grad_over_r4(hi))
+            kernel.grad_over_r_lanes(r)
         }
         #[inline(always)]
         fn laplacian<K: Kernel>(kernel: K, r: Self) -> Self {
-            let [lo, hi] = halves(r);
-            join(kernel.laplacian4(lo), kernel.laplacian4(hi))
+            kernel.laplacian_lanes(r)
         }
         #[inline(always)]
         fn gather(f: impl Fn(usize) -> Real) -> Self {
@@ -458,6 +444,45 @@ mod avx {
     #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
     pub(in crate::passes) unsafe fn run_layer_evex<P: super::LayerPass>(pass: &P, z: usize) {
         pass.run::<F8>(z)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use crate::kernel::{CubicSpline, WendlandC2};
+
+        /// The kernels on 8 lanes against the scalar forms, lane by lane, across both
+        /// pieces, the support edge and r = 0: exactly the same values (the scalar forms
+        /// are the kernels crate's reference). Where the CPU lacks AVX2 and FMA the 8-lane
+        /// forms never run; the 4-lane ones are checked against the scalar forms in the
+        /// kernels crate.
+        #[test]
+        fn eight_lane_kernels_equal_the_scalar_ones() {
+            if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+                return;
+            }
+            check::<CubicSpline>();
+            check::<WendlandC2>();
+        }
+
+        fn check<K: Kernel>() {
+            let k = K::new(0.37);
+            for i in 0..=100 {
+                let r: [Real; 8] = std::array::from_fn(|l| (i as Real + l as Real / 8.0) * 0.0085);
+                let mut g = [0.0; 8];
+                let mut lap = [0.0; 8];
+                // SAFETY: the CPU has AVX2 and FMA (checked by the caller).
+                unsafe {
+                    let v = F8(_mm256_loadu_ps(r.as_ptr()));
+                    _mm256_storeu_ps(g.as_mut_ptr(), F8::grad_over_r(k, v).0);
+                    _mm256_storeu_ps(lap.as_mut_ptr(), F8::laplacian(k, v).0);
+                }
+                for l in 0..8 {
+                    assert_eq!(g[l], k.grad_over_r(r[l]), "grad at r = {}", r[l]);
+                    assert_eq!(lap[l], k.laplacian(r[l]), "laplacian at r = {}", r[l]);
+                }
+            }
+        }
     }
 }
 
