@@ -91,9 +91,12 @@ impl DtStats {
 
 /// Minimum particles per rayon task of the per-particle loops that cost a few dozen
 /// instructions a particle (kick, drift, the step's checks): below twice this, one task
-/// runs them with no fork-join, whose cost (microseconds, far more on a loaded machine
-/// where a join waits for the other thread to be scheduled) exceeds the loop's own.
-const CHEAP_MIN_LEN: usize = 4096;
+/// runs them with no fork-join. Since the step keeps the pool's other threads awake
+/// (`warm.rs`), a join costs about a microsecond, so a paper scene's 2,500 particles
+/// run in two tasks: measured 0.95-0.96x the step of 4096 (one task) at 2.6k particles on
+/// 2 threads, alternated within one process (`examples/steps`); the passes' fills and
+/// the constitutive update showed no gain from the same change (1.00-1.02x) and keep theirs.
+const CHEAP_MIN_LEN: usize = 1024;
 
 /// The Verlet skin, as a fraction of the kernel support 2h: the neighbour lists hold the
 /// pairs within `2h (1 + VERLET_SKIN)` at the last sort, and the particles are sorted and
