@@ -486,6 +486,26 @@ mod avx {
     }
 }
 
+/// Whether the CPU is AMD's: the AVX-512 build of the 8-lane passes is used only there.
+/// Measured: 0.90-0.92x the AVX2 build's step on an AMD EPYC of family 26 (Zen 5); on the
+/// Intel Xeon of 2026-12-16 the same kind of build ran 1.3x slower (docs/tradeoff.md,
+/// "Third round"; its auto-vectorised integer loops use 512-bit registers, which lower an
+/// Intel core's clock), so Intel CPUs keep the AVX2 build.
+#[cfg(target_arch = "x86_64")]
+fn amd() -> bool {
+    static AMD: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *AMD.get_or_init(|| {
+        // SAFETY: CPUID exists on every x86_64 CPU; leaf 0 gives the vendor string.
+        #[allow(unused_unsafe)]
+        let id = unsafe { std::arch::x86_64::__cpuid(0) };
+        let vendor: Vec<u8> = [id.ebx, id.edx, id.ecx]
+            .iter()
+            .flat_map(|r| r.to_le_bytes())
+            .collect();
+        vendor == b"AuthenticAMD"
+    })
+}
+
 /// The instruction sets [`for_each_layer`] may run a pass on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Width {
@@ -527,7 +547,7 @@ pub(super) fn for_each_layer<P: LayerPass>(grid: &Grid, pass: &P) {
         let avx2 = width != Width::Four && has!("avx2") && has!("fma");
         (
             avx2,
-            avx2 && width == Width::Widest && has!("avx512f") && has!("avx512vl"),
+            avx2 && width == Width::Widest && has!("avx512f") && has!("avx512vl") && amd(),
         )
     };
     super::schedule::run_layers(grid, |z| {
