@@ -489,8 +489,9 @@ mod avx {
 /// Whether the CPU is AMD's: the AVX-512 build of the 8-lane passes is used only there.
 /// Measured: 0.90-0.92x the AVX2 build's step on an AMD EPYC of family 26 (Zen 5); on the
 /// Intel Xeon of 2026-12-16 the same kind of build ran 1.3x slower (docs/tradeoff.md,
-/// "Third round"; its auto-vectorised integer loops use 512-bit registers, which lower an
-/// Intel core's clock), so Intel CPUs keep the AVX2 build.
+/// "Third round", under heavy load; not measured since. A likely cause: the compiler
+/// vectorises the lists' decoding over 512-bit registers in that build, and such
+/// instructions lower an Intel core's clock), so Intel CPUs keep the AVX2 build.
 #[cfg(target_arch = "x86_64")]
 fn amd() -> bool {
     static AMD: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
