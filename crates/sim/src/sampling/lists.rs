@@ -1,6 +1,7 @@
 //! The relaxation's neighbour lists: each moving particle's neighbours within a radius,
 //! rebuilt when they may have gone stale, from a wider pool of candidates that is itself
-//! rebuilt (from a grid of cells) only when it may have gone stale.
+//! refreshed only when it may have gone stale: the rows of the particles that have gone
+//! far are found again (from a grid of cells), the others kept.
 //!
 //! Why two levels: the bunny's lists went stale 23 times in 90 iterations, and each
 //! rebuild from the grid tested ~730 candidates a row and sorted the row; a rebuild from
@@ -106,11 +107,23 @@ pub(super) struct Lists {
     radius: f64,
     rows: Rows,
     at: Vec<DVec3>,
-    /// Every pair within `radius + pool_skin` when the pool was built, at `pool_at`.
+    /// Row `k` holds every particle whose anchor lies within `radius + pool_skin` of the
+    /// `k`-th moving particle's anchor `pool_at[k]`, and maybe a few further (ascending,
+    /// no repeats). A moving particle's anchor is where its row was last found; one that
+    /// does not move is its own anchor.
     pool: Rows,
     pool_at: Vec<DVec3>,
     pool_skin: f64,
+    /// Each particle's row, `u32::MAX` for those that do not move.
+    slot: Vec<u32>,
 }
+
+/// The part of the pool's skin a moving particle may go from its anchor before a refresh
+/// finds its row again ([`Lists::refresh`]).
+const FAST: f64 = 0.25;
+/// A refresh rebuilds the whole pool where more than this share of the moving particles
+/// have gone that far.
+const FULL: f64 = 0.25;
 
 impl Lists {
     /// The neighbours within `radius` of each of `moving` among all of `x`, and a pool
@@ -119,6 +132,10 @@ impl Lists {
         let pool = Rows::within(x, moving, radius + pool_skin);
         let rows = pool.filter(x, moving, radius);
         let at: Vec<DVec3> = moving.iter().map(|&i| x[i]).collect();
+        let mut slot = vec![u32::MAX; x.len()];
+        for (k, &i) in moving.iter().enumerate() {
+            slot[i] = k as u32;
+        }
         Lists {
             radius,
             rows,
@@ -126,20 +143,88 @@ impl Lists {
             pool_at: at.clone(),
             at,
             pool_skin,
+            slot,
         }
     }
 
     /// The lists rebuilt at `x` (the same as [`Lists::new`]'s): from the pool while no
-    /// pair outside it can have come within the radius (its two particles' distances gone
-    /// since it was built sum to at most its skin, less a margin for rounding), else from
-    /// a new pool.
+    /// pair outside it can have come within the radius, else from the pool once
+    /// [`Lists::refresh`] has made it whole again. A pair `(i, j)` outside the pool has
+    /// anchors at least `radius + pool_skin` apart, and each particle has gone its
+    /// distance from its anchor: while the two largest of those distances sum to at most
+    /// the pool's skin (less a margin for rounding), the pair is at least `radius` apart.
     pub(super) fn rebuild(&mut self, x: &[DVec3], moving: &[usize]) {
         if moved(x, moving, &self.pool_at) > self.pool_skin * (1.0 - 1e-9) {
-            *self = Lists::new(x, moving, self.radius, self.pool_skin);
-            return;
+            self.refresh(x, moving);
         }
         self.rows = self.pool.filter(x, moving, self.radius);
         self.at = moving.iter().map(|&i| x[i]).collect();
+    }
+
+    /// Makes the pool whole at `x`: the moving particles that have gone more than `FAST`
+    /// of its skin from their anchors are anchored where they are, their rows found
+    /// afresh (from a grid of every particle's anchor) and each of them added to the
+    /// rows of the others whose anchors are within the pool's radius of its own (the
+    /// distance is the same either way); the others' rows keep what they held (a pair
+    /// whose particle has gone may stay in them, further than the radius, which the
+    /// lists' filter drops). Afterwards no particle is more than `FAST` of the skin from
+    /// its anchor, so the two largest sum to half the skin at most. Where more than
+    /// `FULL` of the moving particles have gone that far, the pool is rebuilt whole.
+    ///
+    /// Why: on the paper's bunny 3 or 4 fast shell particles forced a pool rebuild
+    /// every 8 or so iterations, each ~20% of the set-up's scans; a refresh finds
+    /// their rows only.
+    fn refresh(&mut self, x: &[DVec3], moving: &[usize]) {
+        let reach = self.radius + self.pool_skin;
+        let far = FAST * self.pool_skin;
+        let fast: Vec<usize> = (0..moving.len())
+            .filter(|&k| (x[moving[k]] - self.pool_at[k]).length() > far)
+            .collect();
+        if fast.len() as f64 > FULL * moving.len() as f64 {
+            self.pool = Rows::within(x, moving, reach);
+            self.pool_at = moving.iter().map(|&i| x[i]).collect();
+            return;
+        }
+        let mut anchor = x.to_vec();
+        for &k in &fast {
+            self.pool_at[k] = x[moving[k]];
+        }
+        for (&i, &a) in moving.iter().zip(&self.pool_at) {
+            anchor[i] = a;
+        }
+        let of_fast: Vec<usize> = fast.iter().map(|&k| moving[k]).collect();
+        let fresh = Rows::within(&anchor, &of_fast, reach);
+        let mut is_fast = vec![false; moving.len()];
+        for &k in &fast {
+            is_fast[k] = true;
+        }
+        // (row, particle) for each fast particle within reach of another's anchor.
+        let mut add: Vec<(u32, u32)> = Vec::new();
+        for (t, &f) in of_fast.iter().enumerate() {
+            for &j in fresh.of(t) {
+                let k = self.slot[j as usize];
+                if k != u32::MAX && !is_fast[k as usize] {
+                    add.push((k, f as u32));
+                }
+            }
+        }
+        add.sort_unstable();
+        let mut start = Vec::with_capacity(moving.len() + 1);
+        start.push(0);
+        let mut nbr = Vec::with_capacity(self.pool.nbr.len() + fresh.nbr.len() + add.len());
+        let (mut t, mut a) = (0, 0);
+        for k in 0..moving.len() {
+            if is_fast[k] {
+                nbr.extend_from_slice(fresh.of(t));
+                t += 1;
+            } else {
+                let e = a + add[a..].partition_point(|&(r, _)| r as usize == k);
+                merge(self.pool.of(k), add[a..e].iter().map(|p| p.1), &mut nbr);
+                a = e;
+            }
+            start.push(nbr.len());
+        }
+        self.pool = Rows { start, nbr };
     }
 
     /// The neighbours of the `k`-th moving particle.
@@ -204,6 +289,21 @@ fn below(radius: f64) -> f64 {
         t = t.next_down();
     }
     t
+}
+
+/// Appends to `out` the ascending `row` merged with the ascending `extra`, each index
+/// once.
+fn merge(row: &[u32], extra: impl Iterator<Item = u32>, out: &mut Vec<u32>) {
+    let mut rest = row;
+    for e in extra {
+        let n = rest.partition_point(|&j| j < e);
+        out.extend_from_slice(&rest[..n]);
+        rest = &rest[n..];
+        if rest.first() != Some(&e) {
+            out.push(e);
+        }
+    }
+    out.extend_from_slice(rest);
 }
 
 /// The sum of the two largest distances `moving` have gone from `at`.
@@ -272,8 +372,10 @@ mod tests {
         }
     }
 
-    /// Lists rebuilt from their pool along a random walk equal a brute-force scan at every
-    /// rebuild (pairs and order), whether the pool was rebuilt or not.
+    /// Lists rebuilt from their pool along a random walk, with a few particles that go
+    /// back and forth fast, equal a brute-force scan and a full rebuild ([`Lists::new`]) at
+    /// every rebuild (pairs and order), whether the pool was kept, refreshed in part or
+    /// rebuilt whole; the pool's rows hold every pair within its reach of their anchors.
     #[test]
     fn rebuilt_lists_match_brute_force() {
         let mut rnd = super::super::bvh::xorshift(0x9e37_79b9_7f4a_7c15u64);
@@ -281,38 +383,95 @@ mod tests {
             .map(|_| DVec3::new(rnd(), rnd(), rnd()) * 2.0)
             .collect();
         let moving: Vec<usize> = (0..x.len()).filter(|i| i % 4 != 1).collect();
+        // Every 97th moving particle goes 0.012 a step along a direction of its own,
+        // turning back every 20 steps; every 50 steps all move together for 5 steps.
+        let fast: Vec<(usize, DVec3)> = (0..moving.len())
+            .step_by(97)
+            .map(|k| {
+                (
+                    k,
+                    (DVec3::new(rnd(), rnd(), rnd()) - 0.5).normalize() * 0.012,
+                )
+            })
+            .collect();
         let (radius, skin, pool_skin) = (0.3, 0.04, 0.1);
-        let brute = |x: &[DVec3]| -> Vec<Vec<u32>> {
+        let brute = |x: &[DVec3], at: &[DVec3], reach: f64| -> Vec<Vec<u32>> {
             moving
                 .iter()
-                .map(|&i| {
+                .enumerate()
+                .map(|(k, &i)| {
                     (0..x.len() as u32)
-                        .filter(|&j| j as usize != i && (x[i] - x[j as usize]).length() < radius)
+                        .filter(|&j| j as usize != i && (at[k] - x[j as usize]).length() < reach)
                         .collect()
                 })
                 .collect()
         };
         let mut lists = Lists::new(&x, &moving, radius, pool_skin);
-        let (mut rebuilds, mut pools) = (0, 0);
-        for _ in 0..200 {
+        let (mut rebuilds, mut parts, mut wholes) = (0, 0, 0);
+        for step in 0..200 {
             for &i in &moving {
                 x[i] += (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.01;
             }
+            for &(k, v) in &fast {
+                x[moving[k]] += if step / 20 % 2 == 0 { v } else { -v };
+            }
+            if step % 50 < 5 {
+                for &i in &moving {
+                    x[i] += DVec3::new(0.01, -0.004, 0.002);
+                }
+            }
             if lists.stale(&x, &moving, skin) {
-                let before = lists.pool_at[0];
+                let before = lists.pool_at.clone();
                 lists.rebuild(&x, &moving);
                 rebuilds += 1;
-                pools += usize::from(lists.pool_at[0] != before);
-                let want = brute(&x);
+                let anchored = (0..moving.len())
+                    .filter(|&k| lists.pool_at[k] != before[k])
+                    .count();
+                if anchored == moving.len() {
+                    wholes += 1;
+                } else if anchored > 0 {
+                    parts += 1;
+                }
+                let whole = Lists::new(&x, &moving, radius, pool_skin);
+                let current: Vec<DVec3> = moving.iter().map(|&i| x[i]).collect();
+                for (k, row) in brute(&x, &current, radius).iter().enumerate() {
+                    assert_eq!(lists.of(k), &row[..], "step {step}, row {k}");
+                    assert_eq!(lists.of(k), whole.of(k), "step {step}, row {k}");
+                }
+                // The pool's invariant, against the anchors (a particle that does not
+                // move is its own).
+                let mut anchor = x.clone();
+                for (k, &i) in moving.iter().enumerate() {
+                    anchor[i] = lists.pool_at[k];
+                }
+                let want = brute(&anchor, &lists.pool_at, radius + pool_skin);
                 for (k, row) in want.iter().enumerate() {
-                    assert_eq!(lists.of(k), &row[..], "row {k}");
+                    let got = lists.pool.of(k);
+                    assert!(got.windows(2).all(|w| w[0] < w[1]), "step {step}, row {k}");
+                    assert!(
+                        row.iter().all(|j| got.binary_search(j).is_ok()),
+                        "step {step}, pool row {k}"
+                    );
                 }
             }
         }
-        // Both kinds of rebuild are exercised.
+        eprintln!("{rebuilds} rebuilds, {parts} partial refreshes, {wholes} whole pools");
+        // Every kind of rebuild is exercised.
         assert!(
-            pools >= 3 && rebuilds >= pools + 3,
-            "{rebuilds} rebuilds, {pools} pools"
+            parts >= 3 && wholes >= 3 && rebuilds >= parts + wholes + 3,
+            "{rebuilds} rebuilds, {parts} partial refreshes, {wholes} whole pools"
         );
+    }
+
+    /// The merge of a row with extra indices, some already in it.
+    #[test]
+    fn merge_keeps_rows_ascending_and_once() {
+        let mut out = vec![7];
+        merge(&[2, 5, 9], [1, 5, 6, 12].into_iter(), &mut out);
+        assert_eq!(out, [7, 1, 2, 5, 6, 9, 12]);
+        out.clear();
+        merge(&[], [3].into_iter(), &mut out);
+        merge(&[4], std::iter::empty(), &mut out);
+        assert_eq!(out, [3, 4]);
     }
 }
