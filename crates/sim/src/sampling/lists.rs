@@ -57,11 +57,17 @@ impl Rows {
     fn filter(&self, x: &[DVec3], moving: &[usize], radius: f64) -> Rows {
         let r2 = below(radius);
         Rows::chunked(moving, |k, i, out| {
-            out.extend(
-                self.of(k)
-                    .iter()
-                    .filter(|&&j| (x[i] - x[j as usize]).length_squared() < r2),
-            );
+            // Branchless, as the grid's scan (a third of the instructions of an
+            // `extend` of a `filter`).
+            let row = self.of(k);
+            let p = x[i];
+            let mut n = out.len();
+            out.resize(n + row.len(), 0);
+            for &j in row {
+                out[n] = j;
+                n += usize::from((p - x[j as usize]).length_squared() < r2);
+            }
+            out.truncate(n);
         })
     }
 
