@@ -177,6 +177,17 @@ fn sample_inside(surface: &Mesh, dx: f64) -> Vec<DVec3> {
 /// The lattice points strictly inside a closed, outward-wound surface (f64 vertices), by
 /// per-row signed ray crossings.
 fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVec3> {
+    points_inside_by(vertices, triangles, dx, false)
+}
+
+/// [`points_inside`], each row's ray tested against the triangles whose box it meets, or
+/// (`every`, for the tests) against every triangle.
+fn points_inside_by(
+    vertices: &[DVec3],
+    triangles: &[[u32; 3]],
+    dx: f64,
+    every: bool,
+) -> Vec<DVec3> {
     let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for &v in vertices {
         lo = lo.min(v);
@@ -194,6 +205,16 @@ fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVe
         1.0e-7 * std::f64::consts::SQRT_2,
         1.0e-7 * std::f64::consts::PI,
     ) * dx;
+    let (start, order) = if every {
+        let rows = (n.y * n.z) as usize;
+        let len = triangles.len() as u32;
+        (
+            (0..=rows as u32).map(|r| r * len).collect(),
+            (0..rows as u32).flat_map(|_| 0..len).collect(),
+        )
+    } else {
+        rows_of_triangles(vertices, triangles, origin + jitter, n, dx)
+    };
     let mut crossings: Vec<(f64, i32)> = Vec::new();
     let mut out = Vec::new();
     for k in 0..n.z {
@@ -201,8 +222,9 @@ fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVe
             let row = origin + DVec3::new(0.0, j as f64, k as f64) * dx;
             let (y, z) = (row.y + jitter.y, row.z + jitter.z);
             crossings.clear();
-            for t in triangles {
-                let [a, b, c] = t.map(|i| vertices[i as usize]);
+            let r = (k * n.y + j) as usize;
+            for &t in &order[start[r] as usize..start[r + 1] as usize] {
+                let [a, b, c] = triangles[t as usize].map(|i| vertices[i as usize]);
                 if let Some(hit) = ray_x_crossing(a, b, c, y, z) {
                     crossings.push(hit);
                 }
@@ -219,6 +241,58 @@ fn points_inside(vertices: &[DVec3], triangles: &[[u32; 3]], dx: f64) -> Vec<DVe
         }
     }
     out
+}
+
+/// The triangles each lattice row's ray may cross, as compressed rows (row `k n.y + j`'s
+/// are `order[start[r]..start[r + 1]]`, ascending): those whose box in (y, z), widened by
+/// 0.01 dx for rounding, holds the ray's (y, z) (`o`: the ray of row (0, 0)). A ray
+/// outside a triangle's box cannot cross it (`ray_x_crossing` is None), so each row meets
+/// the same crossings in the same order as a scan of every triangle, which tested every
+/// triangle in every row (the bunny's 3.5% of its set-up, serial).
+fn rows_of_triangles(
+    vertices: &[DVec3],
+    triangles: &[[u32; 3]],
+    o: DVec3,
+    n: glam::UVec3,
+    dx: f64,
+) -> (Vec<u32>, Vec<u32>) {
+    // The rows j (or k) whose coordinate lies within lo..=hi, widened by 0.01 dx.
+    let span = |lo: f64, hi: f64, o: f64, len: u32| {
+        let a = ((lo - o) / dx - 0.01).floor().max(0.0);
+        let b = ((hi - o) / dx + 0.01).ceil().min(f64::from(len) - 1.0);
+        (a as u32)..=(b as u32)
+    };
+    let spans: Vec<_> = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            let (lo, hi) = (a.min(b).min(c), a.max(b).max(c));
+            (span(lo.y, hi.y, o.y, n.y), span(lo.z, hi.z, o.z, n.z))
+        })
+        .collect();
+    let mut start = vec![0u32; (n.y * n.z) as usize + 1];
+    for (js, ks) in &spans {
+        for k in ks.clone() {
+            for j in js.clone() {
+                start[(k * n.y + j) as usize + 1] += 1;
+            }
+        }
+    }
+    for r in 0..start.len() - 1 {
+        start[r + 1] += start[r];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0u32; *start.last().unwrap() as usize];
+    for (t, (js, ks)) in spans.iter().enumerate() {
+        for k in ks.clone() {
+            for j in js.clone() {
+                let f = &mut fill[(k * n.y + j) as usize];
+                order[*f as usize] = t as u32;
+                *f += 1;
+            }
+        }
+    }
+    (start, order)
 }
 
 /// Where the line {(s, y, z)} crosses triangle abc, and the sign of the triangle's normal
@@ -286,6 +360,63 @@ mod tests {
         );
         assert_eq!(pts.len(), 1000);
         assert_eq!(pts.len(), boxed.len());
+    }
+
+    /// The rows' triangles found from their boxes give the same points as a scan of
+    /// every triangle in every row: on a lumpy closed sphere (slivers at its poles), and
+    /// on a soup of small triangles crossing the rows at random (not closed: the
+    /// winding numbers are whatever the crossings sum to, the same either way).
+    #[test]
+    fn rows_of_triangles_match_every_triangle() {
+        let (m, l) = (24u32, 48u32);
+        let mut v = vec![DVec3::new(0.0, 0.0, -1.0), DVec3::new(0.0, 0.0, 1.0)];
+        for i in 1..m {
+            for j in 0..l {
+                let (th, ph) = (
+                    std::f64::consts::PI * f64::from(i) / f64::from(m),
+                    std::f64::consts::TAU * f64::from(j) / f64::from(l),
+                );
+                let r = 1.0 + 0.15 * (3.0 * ph).sin() * (2.0 * th).cos();
+                v.push(r * DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), -th.cos()));
+            }
+        }
+        let at = |i: u32, j: u32| 2 + (i - 1) * l + j % l;
+        let mut t = Vec::new();
+        for j in 0..l {
+            t.push([0, at(1, j + 1), at(1, j)]);
+            t.push([1, at(m - 1, j), at(m - 1, j + 1)]);
+            for i in 1..m - 1 {
+                t.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
+                t.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
+            }
+        }
+        let lumpy: Vec<DVec3> = v
+            .iter()
+            .map(|p| *p * 1.7 + DVec3::new(0.3, -2.1, 5.0))
+            .collect();
+        let inside = points_inside(&lumpy, &t, 0.09);
+        assert!(inside.len() > 20_000, "{}", inside.len());
+        assert_eq!(inside, points_inside_by(&lumpy, &t, 0.09, true));
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut v, mut t) = (Vec::new(), Vec::new());
+        for i in 0..400 {
+            let c = DVec3::new(rnd(), rnd(), rnd()) * 3.0;
+            for _ in 0..3 {
+                v.push(c + DVec3::new(rnd(), rnd(), rnd()) * 0.4);
+            }
+            t.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        for dx in [0.05, 0.1, 0.37] {
+            let soup = points_inside(&v, &t, dx);
+            assert!(!soup.is_empty());
+            assert_eq!(soup, points_inside_by(&v, &t, dx, true), "{dx}");
+        }
     }
 
     #[test]
