@@ -17,9 +17,9 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::lists::{Lists, Rows};
+use super::lists::Lists;
 use super::near::Near;
-use super::relax::{accept, constrain_near, dw, MAX_MOVE, POOL_SKIN, SKIN};
+use super::relax::{accept, constrain_near, dw, MAX_MOVE, SKIN};
 use super::{Surface, H_RATIO, MIN_DEPTH};
 
 /// Iterations of the pass.
@@ -33,7 +33,8 @@ const EPS: f64 = 1e-3;
 
 /// Pushes the summation density of `moving` (and of the particles within 2h of them)
 /// under `TARGET rho0`; `x[..n_int]` is the interior, the rest the shell; `near[k]` is
-/// the `k`-th moving particle's nearby triangles.
+/// the `k`-th moving particle's nearby triangles; `lists` are the shifting pass's lists
+/// of `moving` (radius `2h + SKIN dx`, pool skin `POOL_SKIN dx`).
 pub(super) fn densify(
     s: &impl Surface,
     x: &mut [DVec3],
@@ -41,16 +42,16 @@ pub(super) fn densify(
     n_int: usize,
     dx: f64,
     near: &mut [Near],
+    lists: Lists,
 ) {
     let h = H_RATIO * dx;
-    let radius = 2.0 * h + SKIN * dx;
-    let active = with_neighbours(x, moving, radius);
+    // The band and every particle within the lists' radius of it, and their lists.
+    let (active, mut lists) = lists.with_neighbours(x, moving);
     // Where each particle sits in `active` (u32::MAX: not there).
     let mut slot = vec![u32::MAX; x.len()];
     for (k, &i) in active.iter().enumerate() {
         slot[i] = k as u32;
     }
-    let mut lists = Lists::new(x, &active, radius, POOL_SKIN * dx);
     let mut cand = x.to_vec();
     // Each interior particle's depth at the start: while it has gone less than its depth
     // less MIN_DEPTH from there it needs no nearest-point query (see `constrain`).
@@ -125,24 +126,6 @@ pub(super) fn densify(
             dx,
         );
     }
-}
-
-/// `moving` followed by every other particle within `radius` of one of them.
-fn with_neighbours(x: &[DVec3], moving: &[usize], radius: f64) -> Vec<usize> {
-    let lists = Rows::within(x, moving, radius);
-    let mut seen = vec![false; x.len()];
-    for &i in moving {
-        seen[i] = true;
-    }
-    let mut out = moving.to_vec();
-    for k in 0..moving.len() {
-        for &j in lists.of(k) {
-            if !std::mem::replace(&mut seen[j as usize], true) {
-                out.push(j as usize);
-            }
-        }
-    }
-    out
 }
 
 /// Particle `i`'s multiplier: `-C_i / (sum_k |grad_k C_i|^2 + eps)` where its summation

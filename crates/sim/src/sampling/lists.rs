@@ -100,6 +100,14 @@ impl Rows {
         Rows { start, nbr }
     }
 
+    /// `other`'s rows after `self`'s.
+    fn append(&mut self, other: Rows) {
+        let base = self.nbr.len();
+        self.start
+            .extend(other.start[1..].iter().map(|&s| base + s));
+        self.nbr.extend(other.nbr);
+    }
+
     /// Row `k`.
     pub(super) fn of(&self, k: usize) -> &[u32] {
         &self.nbr[self.start[k]..self.start[k + 1]]
@@ -231,6 +239,44 @@ impl Lists {
             start.push(nbr.len());
         }
         self.pool = Rows { start, nbr };
+    }
+
+    /// The lists of `moving` followed by every other particle within the radius of one of
+    /// them at `x` (in the order in which `moving`'s rows meet them), and those particles:
+    /// the same lists as [`Lists::new`]'s for them (the same pairs, the same order), from
+    /// `self`'s pool (made whole if need be) and the new rows' pool, found from a grid
+    /// (the new particles do not move: their anchors are where they are). The density
+    /// pass starts from the shifting pass's lists so: a pool and a scan for the band's
+    /// neighbours were 5% of the bunny's set-up.
+    pub(super) fn with_neighbours(mut self, x: &[DVec3], moving: &[usize]) -> (Vec<usize>, Lists) {
+        self.rebuild(x, moving);
+        let mut seen = vec![false; x.len()];
+        for &i in moving {
+            seen[i] = true;
+        }
+        let mut active = moving.to_vec();
+        for k in 0..moving.len() {
+            for &j in self.of(k) {
+                if !std::mem::replace(&mut seen[j as usize], true) {
+                    active.push(j as usize);
+                }
+            }
+        }
+        let extra = &active[moving.len()..];
+        let mut anchor = x.to_vec();
+        for (&i, &a) in moving.iter().zip(&self.pool_at) {
+            anchor[i] = a;
+        }
+        let pool = Rows::within(&anchor, extra, self.radius + self.pool_skin);
+        let rows = pool.filter(x, extra, self.radius);
+        self.pool.append(pool);
+        self.rows.append(rows);
+        for (k, &i) in extra.iter().enumerate() {
+            self.slot[i] = (moving.len() + k) as u32;
+            self.pool_at.push(x[i]);
+            self.at.push(x[i]);
+        }
+        (active, self)
     }
 
     /// The neighbours of the `k`-th moving particle.
@@ -467,6 +513,57 @@ mod tests {
             parts >= 3 && wholes >= 3 && rebuilds >= parts + wholes + 3,
             "{rebuilds} rebuilds, {parts} partial refreshes, {wholes} whole pools"
         );
+    }
+
+    /// The lists extended to the moving particles' neighbours (after a walk that moved
+    /// their anchors) hold the neighbours in the order a scan of the rows meets them, and
+    /// equal a brute-force scan at every rebuild of a walk after (in which only the first
+    /// particles move).
+    #[test]
+    fn lists_with_neighbours_match_brute_force() {
+        let mut rnd = super::super::bvh::xorshift(0x2545_f491_4f6c_dd1du64);
+        let mut x: Vec<DVec3> = (0..900)
+            .map(|_| DVec3::new(rnd(), rnd(), rnd()) * 2.0)
+            .collect();
+        // The band: the particles in a slab, as the sampler's band is a layer.
+        let moving: Vec<usize> = (0..x.len()).filter(|&i| x[i].y < 0.5).collect();
+        let (radius, skin, pool_skin) = (0.3, 0.04, 0.1);
+        let mut walk = |x: &mut Vec<DVec3>, lists: &mut Lists, active: &[usize]| {
+            for _ in 0..30 {
+                for &i in &moving {
+                    x[i] += (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.015;
+                }
+                if lists.stale(x, active, skin) {
+                    lists.rebuild(x, active);
+                    for (k, &i) in active.iter().enumerate() {
+                        let want: Vec<u32> = (0..x.len() as u32)
+                            .filter(|&j| {
+                                j as usize != i && (x[i] - x[j as usize]).length() < radius
+                            })
+                            .collect();
+                        assert_eq!(lists.of(k), &want[..], "row {k}");
+                    }
+                }
+            }
+        };
+        let mut lists = Lists::new(&x, &moving, radius, pool_skin);
+        walk(&mut x, &mut lists, &moving);
+        let (active, mut lists) = lists.with_neighbours(&x, &moving);
+        let mut want = moving.clone();
+        for &i in &moving {
+            for j in 0..x.len() {
+                if j != i && (x[i] - x[j]).length() < radius && !want.contains(&j) {
+                    want.push(j);
+                }
+            }
+        }
+        assert_eq!(active, want);
+        assert!(active.len() > moving.len() + 50, "{}", active.len());
+        let whole = Lists::new(&x, &active, radius, pool_skin);
+        for k in 0..active.len() {
+            assert_eq!(lists.of(k), whole.of(k), "row {k}");
+        }
+        walk(&mut x, &mut lists, &active);
     }
 
     /// The merge of a row with extra indices, some already in it.

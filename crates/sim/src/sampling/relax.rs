@@ -82,7 +82,7 @@ pub(super) fn relax(
             dx,
         );
     }
-    densify(s, &mut x, &moving, n_int, dx, &mut near);
+    densify(s, &mut x, &moving, n_int, dx, &mut near, lists);
     x
 }
 
