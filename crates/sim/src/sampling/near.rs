@@ -15,8 +15,10 @@
 use glam::DVec3;
 
 /// How far beyond the last answer the list reaches, in spacings (a particle refreshes it
-/// after going half of this: every 5 or more iterations at `MAX_MOVE`).
-pub(super) const MARGIN: f64 = 0.5;
+/// after going half of this: every 3 or more iterations at `MAX_MOVE`). On the paper's
+/// bunny 0.3 took 1.4% fewer of the set-up's instructions than 0.5 (shorter lists to
+/// find, though more often), 0.2 the same as 0.3, 1.0 3% more.
+pub(super) const MARGIN: f64 = 0.3;
 
 /// One particle's nearby triangles (empty until its first query).
 #[derive(Clone, Debug, Default)]

@@ -19,9 +19,10 @@ pub(super) const MAX_MOVE: f64 = 0.05;
 /// gone `SKIN dx` together (no pair can then have closed in from outside the lists'
 /// radius to within `2h`: see [`Lists::stale`]).
 pub(super) const SKIN: f64 = 0.4;
-/// The lists' pool's skin beyond theirs, in spacings: the pool is rebuilt once the two
-/// particles that have moved most since it was built have gone this far together (see
-/// [`Lists::rebuild`]).
+/// The lists' pool's skin beyond theirs, in spacings: the pool is refreshed once the two
+/// particles that have gone most from their rows' anchors have gone this far together
+/// (see [`Lists::rebuild`]). On the paper's bunny 0.5 and 1.0 took more of the set-up's
+/// instructions (more whole rebuilds; longer rows to filter).
 pub(super) const POOL_SKIN: f64 = 0.8;
 /// Samples of the plane marginal's table over [0, 2h].
 const TABLE: usize = 512;
