@@ -227,8 +227,8 @@ impl Lists {
         start.push(0);
         let mut nbr = Vec::with_capacity(self.pool.nbr.len() + fresh.nbr.len() + add.len());
         let (mut t, mut a) = (0, 0);
-        for k in 0..moving.len() {
-            if is_fast[k] {
+        for (k, &found) in is_fast.iter().enumerate() {
+            if found {
                 nbr.extend_from_slice(fresh.of(t));
                 t += 1;
             } else {
