@@ -1149,7 +1149,8 @@ mod tests {
 
     /// The 8-lane passes compiled with AVX-512's registers give the AVX2 build's sums to
     /// the bit (the same intrinsics, nothing contracted), so which one a CPU runs changes
-    /// no result. Where the CPU lacks AVX-512 both runs take the AVX2 build and this checks
+    /// no result. Where the CPU lacks AVX-512 or is not AMD's (`lanes::amd`) both runs
+    /// take the AVX2 build and this checks
     /// only that a run repeats itself; the sums themselves are checked against the direct
     /// ones above on every width.
     #[test]
