@@ -997,8 +997,10 @@ impl NeighborList {
     /// first call.
     pub(crate) fn layers_mut(&mut self, sums: bool) -> (LayerLists<'_>, &mut [RateSums]) {
         let n = self.start.len();
-        if sums {
-            self.scratch.clear();
+        // The sums are not cleared here but by pass 1, layer by layer, in the task that adds
+        // to them first (`passes::first_added`), so that each layer's are cleared on the
+        // core that then adds to them.
+        if sums && self.scratch.len() < n {
             self.scratch.resize(n, Scratch([wide::f32x4::ZERO; 4]));
         }
         let lists = LayerLists {

@@ -96,12 +96,6 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
 ) {
     let n = p.len();
     let (lists, sums) = list.layers_mut(ELASTIC);
-    if !ELASTIC {
-        p.drho
-            .par_iter_mut()
-            .with_min_len(FILL_MIN_LEN)
-            .for_each(|d| *d = 0.0);
-    }
     let pass = RatesPass::<K, ELASTIC, PERIODIC> {
         x: &p.x,
         u: &p.u,
@@ -118,6 +112,21 @@ pub fn rates<K: Kernel, const ELASTIC: bool, const PERIODIC: bool>(
     if ELASTIC {
         velocity_gradients(p, sums);
     }
+}
+
+/// The layers whose sums the pairs owned in layer `z` add to first, of the two they add to
+/// (`z` and the one above): those whose other adder, if any, has a higher colour
+/// ([`Grid::layer_colour`]) and so runs after `z` ([`schedule::run_layers`]). Pass 1
+/// clears those sums before its first addition, and pass 2 sets those accelerations to
+/// gravity, on the thread that then adds to them.
+fn first_added(grid: &Grid, z: usize) -> [Option<usize>; 2] {
+    let live = |w: usize| !grid.layer_range(w).is_empty();
+    let colour = grid.layer_colour(z);
+    let [below, above] = grid.adjacent_layers(z);
+    // The other adder of z's own sums is the layer below; of the one above's, that layer.
+    let own = below.is_none_or(|b| b == z || !live(b) || grid.layer_colour(b) > colour);
+    let next = above.filter(|&a| a != z && live(a) && grid.layer_colour(a) > colour);
+    [own.then_some(z), next]
 }
 
 /// The end of pass 1 when elastic: d rho/dt and sym(grad u) from each particle's
@@ -179,6 +188,19 @@ impl<K: Kernel, const ELASTIC: bool, const PERIODIC: bool> LayerPass
         // large smoothing ratios).
         let mut js = [0u32; BUF + MAX_LANES];
         let n = self.x.len();
+        for w in first_added(grid, z).into_iter().flatten() {
+            for i in grid.layer_range(w) {
+                // SAFETY: i is in layer z or the next, which no task running meanwhile
+                // touches (the layers' order, `schedule.rs`).
+                unsafe {
+                    if ELASTIC {
+                        *self.acc.ptr(i) = [wide::f32x4::ZERO; 4];
+                    } else {
+                        *self.drho.ptr(i) = 0.0;
+                    }
+                }
+            }
+        }
         for i in grid.layer_range(z) {
             let mut own = [L::zero(); 16];
             match if self.build { None } else { block.get(i) } {
@@ -643,9 +665,6 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     kernel: K,
     c: &Coefficients,
 ) {
-    p.a.par_iter_mut()
-        .with_min_len(FILL_MIN_LEN)
-        .for_each(|a| *a = c.gravity);
     pack(p, list.records_mut(p.len()));
     let pass = MomentumPass::<K, ELASTIC, VISC, PERIODIC> {
         x: &p.x,
@@ -658,6 +677,7 @@ pub fn momentum<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
         support2: kernel.support() * kernel.support(),
         eps_h2: 0.01 * kernel.h() * kernel.h(),
         nu: c.nu,
+        gravity: c.gravity,
         acc: SharedSlice(p.a.as_mut_ptr(), p.a.len()),
     };
     for_each_layer(grid, &pass);
@@ -677,6 +697,8 @@ struct MomentumPass<'a, K, const ELASTIC: bool, const VISC: u8, const PERIODIC: 
     support2: Real,
     eps_h2: Real,
     nu: Real,
+    /// Every acceleration's start, set by the layer that adds to it first ([`first_added`]).
+    gravity: Vec3A,
     /// The accelerations.
     acc: SharedSlice<Vec3A>,
 }
@@ -687,6 +709,13 @@ impl<K: Kernel, const ELASTIC: bool, const VISC: u8, const PERIODIC: bool> Layer
     #[inline(always)]
     fn run<L: Lanes>(&self, z: usize) {
         let bounds = self.grid.owned_bounds_of_layer(z);
+        for w in first_added(self.grid, z).into_iter().flatten() {
+            for i in self.grid.layer_range(w) {
+                // SAFETY: i is in layer z or the next, which no task running meanwhile
+                // touches (the layers' order, `schedule.rs`).
+                unsafe { *self.acc.ptr(i) = self.gravity };
+            }
+        }
         for i in self.grid.layer_range(z) {
             let mut own = [L::zero(); 3];
             self.for_each_owned_chunk(
@@ -899,6 +928,16 @@ impl<T: Copy + std::ops::AddAssign + std::ops::SubAssign> SharedSlice<T> {
     unsafe fn sub(self, k: usize, v: T) {
         debug_assert!(k < self.1);
         unsafe { *self.0.add(k) -= v };
+    }
+}
+
+impl<T> SharedSlice<T> {
+    /// Element `k`. Safety: `k` is below the length (checked in debug builds only), and
+    /// no other thread accesses element `k` while the pointer is used.
+    #[inline(always)]
+    unsafe fn ptr(self, k: usize) -> *mut T {
+        debug_assert!(k < self.1);
+        unsafe { self.0.add(k) }
     }
 }
 
@@ -1164,6 +1203,54 @@ mod tests {
         let four = passes_on(slots, Width::Four);
         // And the check can fail: 4 lanes sum in another order.
         assert_ne!(widest.2, four.2, "4 lanes should round differently");
+    }
+
+    /// Each non-empty layer's sums are cleared by exactly one of the two layers that add to
+    /// them (itself and the one below), the one that runs first: on grids with empty
+    /// layers, with and without a periodic layer axis, even and odd counts (three colours).
+    #[test]
+    fn each_layers_sums_are_cleared_once_by_their_first_adder() {
+        for (n, periodic) in [
+            (14usize, false),
+            (13, false),
+            (14, true),
+            (13, true),
+            (3, true),
+        ] {
+            let cell = 0.1;
+            let layers: Vec<usize> = (0..n).filter(|z| z % 5 != 4 || *z == n - 1).collect();
+            let x: Vec<Vec3A> = layers
+                .iter()
+                .map(|&z| Vec3A::new(0.05, 0.05, (z as f32 + 0.5) * cell))
+                .collect();
+            let max = Vec3A::new(1.0, 1.0, n as f32 * cell);
+            let mut grid =
+                Grid::with_periodic(Vec3A::ZERO, max, cell, x.len(), [false, false, periodic]);
+            grid.sort(&x).unwrap();
+            let live = |w: usize| !grid.layer_range(w).is_empty();
+            for w in 0..n {
+                let by: Vec<usize> = (0..n)
+                    .filter(|&z| live(z) && first_added(&grid, z).contains(&Some(w)))
+                    .collect();
+                let case = format!("{n} layers, periodic {periodic}, layer {w}");
+                if !live(w) {
+                    assert!(by.is_empty(), "{case}: {by:?}");
+                    continue;
+                }
+                assert_eq!(by.len(), 1, "{case}: cleared by {by:?}");
+                // The adders of w: w and the layer below; the clearer runs first.
+                let below = grid.adjacent_layers(w)[0].filter(|&b| live(b));
+                let adders: Vec<usize> = [Some(w), below].into_iter().flatten().collect();
+                assert!(adders.contains(&by[0]), "{case}: {by:?} adds nothing to it");
+                for &a in &adders {
+                    assert!(
+                        grid.layer_colour(by[0]) <= grid.layer_colour(a),
+                        "{case}: cleared by {} after {a}",
+                        by[0]
+                    );
+                }
+            }
+        }
     }
 
     /// Bodies long along x, y and z: the sort lays the layers along the long axis (the one
