@@ -3,7 +3,8 @@
 //!
 //! - `F8`: 8 lanes of f32 in an AVX register, with fused multiply-adds; used where the
 //!   CPU has AVX2 and FMA (a runtime check, [`for_each_layer`]), compiled a second time
-//!   with AVX-512's 32 registers for CPUs that have AVX-512F and VL (the same results).
+//!   with AVX-512's 32 registers for AMD CPUs that have AVX-512F and VL (the same
+//!   results; [`amd`] says why AMD's only).
 //! - `wide::f32x4`: 4 lanes in an SSE register, without fusion (x86_64's baseline, and
 //!   other CPUs).
 //!
