@@ -1200,9 +1200,12 @@ mod tests {
         assert_eq!(widest.0, avx2.0, "d rho/dt");
         assert_eq!(widest.1, avx2.1, "strain rate");
         assert_eq!(widest.2, avx2.2, "acceleration");
-        let four = passes_on(slots, Width::Four);
-        // And the check can fail: 4 lanes sum in another order.
-        assert_ne!(widest.2, four.2, "4 lanes should round differently");
+        // And the check can fail: 4 lanes sum in another order (where the CPU has 8).
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            let four = passes_on(slots, Width::Four);
+            assert_ne!(widest.2, four.2, "4 lanes should round differently");
+        }
     }
 
     /// Each non-empty layer's sums are cleared by exactly one of the two layers that add to
