@@ -27,6 +27,8 @@
 //! treatment and the side the sphere's).
 
 mod bvh;
+#[cfg(test)]
+pub(crate) use bvh::soup;
 mod cells;
 mod density;
 mod lists;

@@ -397,21 +397,7 @@ mod tests {
         let inside = points_inside(&lumpy, &t, 0.09);
         assert!(inside.len() > 20_000, "{}", inside.len());
         assert_eq!(inside, points_inside_by(&lumpy, &t, 0.09, true));
-        let mut s = 0x9e37_79b9_7f4a_7c15u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let (mut v, mut t) = (Vec::new(), Vec::new());
-        for i in 0..400 {
-            let c = DVec3::new(rnd(), rnd(), rnd()) * 3.0;
-            for _ in 0..3 {
-                v.push(c + DVec3::new(rnd(), rnd(), rnd()) * 0.4);
-            }
-            t.push([3 * i, 3 * i + 1, 3 * i + 2]);
-        }
+        let (v, t, _) = crate::sampling::soup(0x9e37_79b9_7f4a_7c15, 400);
         for dx in [0.05, 0.1, 0.37] {
             let soup = points_inside(&v, &t, dx);
             assert!(!soup.is_empty());

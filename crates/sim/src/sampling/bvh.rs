@@ -269,9 +269,10 @@ pub(super) fn xorshift(seed: u64) -> impl FnMut() -> f64 {
 }
 
 /// A random soup of `count` small triangles (edges up to 0.3 m) in a 4 m box, from
-/// [`xorshift`] seeded by `seed`, and the generator, for the sampler's tests.
+/// [`xorshift`] seeded by `seed`, and the generator, for the sampler's and the lattice's
+/// tests.
 #[cfg(test)]
-pub(super) fn soup(seed: u64, count: u32) -> (Vec<DVec3>, Vec<[u32; 3]>, impl FnMut() -> f64) {
+pub(crate) fn soup(seed: u64, count: u32) -> (Vec<DVec3>, Vec<[u32; 3]>, impl FnMut() -> f64) {
     let mut rnd = xorshift(seed);
     let mut v = Vec::new();
     let mut t = Vec::new();

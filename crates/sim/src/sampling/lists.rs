@@ -199,13 +199,10 @@ impl Lists {
             self.pool_at = moving.iter().map(|&i| x[i]).collect();
             return;
         }
-        let mut anchor = x.to_vec();
         for &k in &fast {
             self.pool_at[k] = x[moving[k]];
         }
-        for (&i, &a) in moving.iter().zip(&self.pool_at) {
-            anchor[i] = a;
-        }
+        let anchor = self.anchors(x, moving);
         let of_fast: Vec<usize> = fast.iter().map(|&k| moving[k]).collect();
         let fresh = Rows::within(&anchor, &of_fast, reach);
         let mut is_fast = vec![false; moving.len()];
@@ -263,10 +260,7 @@ impl Lists {
             }
         }
         let extra = &active[moving.len()..];
-        let mut anchor = x.to_vec();
-        for (&i, &a) in moving.iter().zip(&self.pool_at) {
-            anchor[i] = a;
-        }
+        let anchor = self.anchors(x, moving);
         let pool = Rows::within(&anchor, extra, self.radius + self.pool_skin);
         let rows = pool.filter(x, extra, self.radius);
         self.pool.append(pool);
@@ -277,6 +271,16 @@ impl Lists {
             self.at.push(x[i]);
         }
         (active, self)
+    }
+
+    /// Every particle's anchor at `x`: a moving particle's is `pool_at`'s, where its pool
+    /// row was found; another's is where it is.
+    fn anchors(&self, x: &[DVec3], moving: &[usize]) -> Vec<DVec3> {
+        let mut anchor = x.to_vec();
+        for (&i, &a) in moving.iter().zip(&self.pool_at) {
+            anchor[i] = a;
+        }
+        anchor
     }
 
     /// The neighbours of the `k`-th moving particle.
@@ -451,11 +455,7 @@ mod tests {
             moving
                 .iter()
                 .enumerate()
-                .map(|(k, &i)| {
-                    (0..x.len() as u32)
-                        .filter(|&j| j as usize != i && (at[k] - x[j as usize]).length() < reach)
-                        .collect()
-                })
+                .map(|(k, &i)| brute_row(x, i, at[k], reach))
                 .collect()
         };
         let mut lists = Lists::new(&x, &moving, radius, pool_skin);
@@ -536,12 +536,7 @@ mod tests {
                 if lists.stale(x, active, skin) {
                     lists.rebuild(x, active);
                     for (k, &i) in active.iter().enumerate() {
-                        let want: Vec<u32> = (0..x.len() as u32)
-                            .filter(|&j| {
-                                j as usize != i && (x[i] - x[j as usize]).length() < radius
-                            })
-                            .collect();
-                        assert_eq!(lists.of(k), &want[..], "row {k}");
+                        assert_eq!(lists.of(k), &brute_row(x, i, x[i], radius)[..], "row {k}");
                     }
                 }
             }
@@ -567,6 +562,13 @@ mod tests {
     }
 
     /// The merge of a row with extra indices, some already in it.
+    /// Every particle but `i` closer than `reach` to `centre`, by a scan of all of `x`.
+    fn brute_row(x: &[DVec3], i: usize, centre: DVec3, reach: f64) -> Vec<u32> {
+        (0..x.len() as u32)
+            .filter(|&j| j as usize != i && (centre - x[j as usize]).length() < reach)
+            .collect()
+    }
+
     #[test]
     fn merge_keeps_rows_ascending_and_once() {
         let mut out = vec![7];
